@@ -1,0 +1,135 @@
+"""Every geometric and algorithmic constant of the project, in one place.
+
+Sources: paper appendix §7.1-7.4 (skills, dmax, planner weights) and the
+geometry of the original implementation (box, drawer, rods). Distances in
+metres, angles in radians.
+"""
+
+from __future__ import annotations
+
+import math
+
+# --- package / file schema -------------------------------------------------
+SCHEMA_VERSION = 1
+
+# --- names used everywhere (CLI, files, JSON keys) ---------------------------
+TASKS = ("rod-in-box", "rod-in-drawer")
+SKILLS = ("pick", "lift-and-drop", "open-drawer")
+MODELS = ("simulator", "analytical-pick-place", "analytical-drawer")
+METHODS = ("ours", "one-queue", "simulator-only", "analytical-only", "random-model")
+
+# --- rods ----------------------------------------------------------------------
+ROD_WIDTH = 0.023  # w: extent along the rod's local x (the axis the gripper closes on)
+ROD_LENGTH = 0.185  # l: extent along the rod's local y
+ROD_HEIGHT = 0.023  # h
+ROD_HALF_EXTENTS = (ROD_WIDTH / 2, ROD_LENGTH / 2, ROD_HEIGHT / 2)
+ROD_NOMINAL_MASS = 0.050  # kg
+# Grasp candidates: the centre and a fixed distance from each end.
+GRASP_END_MARGIN = 0.01
+GRASP_OFFSETS = (0.0, ROD_LENGTH / 2 - GRASP_END_MARGIN, -(ROD_LENGTH / 2 - GRASP_END_MARGIN))
+
+# --- skill hyperparameters (appendix §7.1) ----------------------------------------
+EPS_GRIPPER = 0.005  # commanded closing width is w - EPS_GRIPPER
+GRIPPER_CLOSED_TOL = 0.005  # Pick terminates once width <= w + this (closed on the rod)
+EPS_P = 0.01  # position tolerance of the termination conditions
+EPS_PSI = math.radians(5.0)  # yaw tolerance of the termination conditions
+W_OPEN = 0.030  # gripper counts as open above this width (wider than w)
+GRIPPER_MAX_WIDTH = 0.08  # Panda fingers: 2 x 0.04
+GRIPPER_OPEN_WIDTH = 0.07  # width commanded when opening
+IN_HAND_Z_TOL = 0.02  # a rod is "in hand" if its centre is within l/2 in xy and this in z
+
+# Workspace of the precondition: a 0.5 m x 0.6 m rectangle in x and y.
+WORKSPACE_X = (0.20, 0.70)
+WORKSPACE_Y = (-0.35, 0.25)
+WORKSPACE_Z = (0.0, 0.35)
+
+Z_FREE = 0.18  # obstacle-free travel height for Pick and LiftAndDrop
+Z_FREE_DRAWER = 0.22  # travel height of OpenDrawer (clears the chest top)
+DROP_HEIGHT = 0.18  # LiftAndDrop releases at this height
+DROP_RECT_HALF = 0.01  # drop targets inside a 2 cm x 2 cm rectangle of the goal point
+DROP_YAW_NOISE = math.radians(3.0)
+
+# OpenDrawer parameter generator (appendix §7.1.3)
+DRAWER_GRASP_BEHIND_FRONT = 0.02  # 2 cm behind the front, in +y
+DRAWER_GRASP_X_OFFSET = 0.01  # 1 cm off centre in x
+DRAWER_GRASP_ABOVE_BOTTOM = 0.04  # 4 cm above the drawer bottom
+Y_OPEN_RANGE = (0.14, 0.17)
+
+# --- box (RodInBox), its true orientation: long side along x --------------------------
+BOX_CENTER = (0.43, -0.127)
+BOX_INNER = (0.21, 0.172)  # inner size in x and y
+BOX_DEPTH = 0.116
+BOX_WALL = 0.014
+BOX_GOAL_MAX_Z = 0.09  # rod centre must be below this (inside, not on a wall)
+BOX_HEURISTIC_Z = 0.008
+
+# --- chest and drawer (RodInDrawer); the drawer opens along -y ---------------------------
+CHEST_CENTER_X = 0.40
+CHEST_FRONT_Y = 0.17  # y of the chest opening; the closed drawer's front sticks out 6 cm in front of it
+CHEST_DEPTH = 0.42  # along +y from the opening
+CHEST_HEIGHT = 0.14  # top panel's upper face
+CHEST_WALL = 0.01
+DRAWER_INNER_X = 0.23
+DRAWER_LENGTH = 0.38  # along y
+DRAWER_BOTTOM_Z = 0.005  # lower face of the drawer bottom
+DRAWER_BOTTOM_THICK = 0.01
+DRAWER_FRONT_HEIGHT = 0.08
+DRAWER_SIDE_HEIGHT = 0.07
+DRAWER_WALL = 0.01
+DRAWER_FRONT_Y_CLOSED = 0.11  # the state's drawer position is the front panel's centre
+DRAWER_TRAVEL = 0.21  # prismatic joint range [0, travel]
+DRAWER_OPEN_Y = 0.08  # the drawer is "open" when its front y <= this
+DRAWER_GOAL_Z = (0.015, 0.09)
+DRAWER_FLOOR_Z = DRAWER_BOTTOM_Z + DRAWER_BOTTOM_THICK  # upper face of the drawer bottom
+
+# --- start-state distributions ----------------------------------------------------------------
+BOX_ROD_X = (0.40, 0.58)
+BOX_ROD_Y = (0.10, 0.18)
+DRAWER_ROD_X = (0.28, 0.56)
+DRAWER_ROD_Y = (-0.30, -0.20)
+ROD_YAW = (0.0, math.radians(270.0))
+EE_START = (0.40, 0.0, 0.25)  # start pose of the end effector, yaw 0
+ROD_CLEARANCE = 0.05  # rods start at least this far apart (room for the open fingers)
+FIXTURE_CLEARANCE = 0.02  # and at least this far from the box or the drawer's sweep
+
+# --- planner (appendix §7.4) ------------------------------------------------------------------
+# Models ordered slowest to fastest per task; weights w_i per queue; epsilon of WA*.
+TASK_MODELS = {
+    "rod-in-box": ("simulator", "analytical-pick-place"),
+    "rod-in-drawer": ("simulator", "analytical-drawer", "analytical-pick-place"),
+}
+QUEUE_WEIGHTS = {"rod-in-box": (10.0, 1.0), "rod-in-drawer": (10.0, 1.1, 1.0)}
+EPSILON = {"rod-in-box": 5.0, "rod-in-drawer": 10.0}
+PARAMS_PER_SKILL = 5
+PLANNER_TIMEOUT_S = 300.0
+PLANNER_MAX_EXPANSIONS = 10_000
+
+# dmax per task and skill (appendix Table 5), metres.
+DMAX = {
+    "rod-in-box": {"pick": 0.03, "lift-and-drop": 0.08},
+    "rod-in-drawer": {"open-drawer": 0.06, "pick": 0.03, "lift-and-drop": 0.05},
+}
+
+TASK_SKILLS = {
+    "rod-in-box": ("pick", "lift-and-drop"),
+    "rod-in-drawer": ("open-drawer", "pick", "lift-and-drop"),
+}
+
+# --- MDE training (appendix §7.3, Table 4) ----------------------------------------------------
+MDE_HIDDEN = 64
+MDE_LAYERS = 2
+MDE_LR = 5e-3
+MDE_WEIGHT_DECAY = 5e-3
+LOSS_C1_UNDER = 3.0
+LOSS_C2_OVER = 1.0
+TEST_FRACTION = 0.15
+VAL_FRACTION = 0.05
+NOISE_STATE_SIGMA = 0.01
+NOISE_PARAM_SIGMA = 0.03
+
+# Skill parameters, in order. OpenDrawer: start pose then the final y of the pull.
+SKILL_PARAMS = {
+    "pick": ("x", "y", "z", "yaw"),
+    "lift-and-drop": ("x", "y", "z", "yaw"),
+    "open-drawer": ("x", "y", "z", "yaw", "y_final"),
+}

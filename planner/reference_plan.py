@@ -1,0 +1,51 @@
+"""The hand-written reference plan: each task's skills in order, with generated parameters."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.skills import generate
+from planner.state import State
+from planner.tasks import Task
+from planner.world.world import StepInfo, World
+
+
+@dataclass
+class SkillOutcome:
+    skill: str
+    params: np.ndarray
+    terminated: bool
+    exec_time_s: float
+    wall_time_s: float
+    info: StepInfo
+
+
+@dataclass
+class ReferenceRun:
+    task: str
+    seed: int
+    outcomes: list[SkillOutcome]
+    goal_reached: bool  # judged on the true state
+    final_true: State
+
+
+def run_reference_plan(world: World, task: Task, seed: int) -> ReferenceRun:
+    """RodInBox: Pick, LiftAndDrop. RodInDrawer: OpenDrawer, Pick, LiftAndDrop.
+
+    Each skill's parameters are the first the generator offers for the observed
+    state, so the run is a pure function of the seed.
+    """
+    obs = world.reset(task, seed)
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7]))
+    outcomes: list[SkillOutcome] = []
+    info = None
+    for skill in task.skills:
+        cands = generate(task, skill, obs, rng, n=1)
+        if not cands:
+            break
+        obs, info = world.execute(skill, cands[0])
+        outcomes.append(SkillOutcome(skill, cands[0], info.terminated, info.exec_time_s, info.wall_time_s, info))
+    final = info.true_state if info is not None else obs
+    return ReferenceRun(task.name, int(seed), outcomes, bool(task.is_goal(final)), final)

@@ -1,0 +1,179 @@
+"""The skills of appendix §7.1: parameters, preconditions, parameter generators and termination tests."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner import constants as C
+from planner.geometry import finger_rects, overlap, rod_rect
+from planner.state import State, wrap_angle
+from planner.tasks import Task
+
+
+class SkillError(ValueError):
+    """An unknown skill or malformed parameters."""
+
+
+def check_params(skill: str, params) -> np.ndarray:
+    if skill not in C.SKILL_PARAMS:
+        raise SkillError(f"unknown skill {skill!r}; choose one of {', '.join(C.SKILL_PARAMS)}")
+    a = np.asarray(params, dtype=np.float64).reshape(-1)
+    n = len(C.SKILL_PARAMS[skill])
+    if a.shape != (n,):
+        raise SkillError(f"{skill} takes {n} parameters ({', '.join(C.SKILL_PARAMS[skill])}), got {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise SkillError(f"{skill} parameters must be finite")
+    return a
+
+
+def fold_half_turn(yaw: float) -> float:
+    """A yaw folded into [-pi/2, pi/2): the gripper is symmetric under a half turn."""
+    return float((yaw + math.pi / 2) % math.pi - math.pi / 2)
+
+
+def in_workspace(x: float, y: float, z: float | None = None) -> bool:
+    ok = C.WORKSPACE_X[0] <= x <= C.WORKSPACE_X[1] and C.WORKSPACE_Y[0] <= y <= C.WORKSPACE_Y[1]
+    if z is not None:
+        ok = ok and C.WORKSPACE_Z[0] <= z <= C.WORKSPACE_Z[1]
+    return bool(ok)
+
+
+def rods_near_gripper(state: State) -> list[int]:
+    """Rods whose centre is within l/2 of the gripper (3-D): a rod in or at the hand."""
+    ee = state.ee[:3]
+    return [i for i in (0, 1) if np.linalg.norm(state.rod(i)[:3] - ee) < C.ROD_LENGTH / 2]
+
+
+def holding(state: State) -> int | None:
+    """The rod in hand: near the gripper and the gripper closed."""
+    near = rods_near_gripper(state)
+    if not near or state.gripper_width >= C.W_OPEN:
+        return None
+    return min(near, key=lambda i: float(np.linalg.norm(state.rod(i)[:2] - state.ee[:2])))
+
+
+def drawer_open(state: State) -> bool:
+    return bool(state.drawer[1] <= C.DRAWER_OPEN_Y)
+
+
+# --- preconditions -----------------------------------------------------------------------------
+def precondition(task: Task, skill: str, state: State, params) -> bool:
+    """The skill's own precondition (not a model's): what the appendix says each skill needs."""
+    a = check_params(skill, params)
+    if skill not in task.skills:
+        return False
+    if not in_workspace(a[0], a[1], a[2]):
+        return False
+    if skill == "pick":
+        if rods_near_gripper(state):
+            return False
+        # the open fingers at the target must not land on another rod
+        fingers = finger_rects(a[0], a[1], a[3], C.GRIPPER_OPEN_WIDTH)
+        target = nearest_rod(state, a[0], a[1])
+        for i in (0, 1):
+            if i == target:
+                continue
+            r = state.rod(i)
+            if any(overlap(f, rod_rect(r[0], r[1], r[3], margin=0.002)) for f in fingers):
+                return False
+        return True
+    if skill == "lift-and-drop":
+        return holding(state) is not None
+    # open-drawer
+    if not task.has_drawer or rods_near_gripper(state) or drawer_open(state):
+        return False
+    return in_workspace(a[0], a[4], a[2])
+
+
+def nearest_rod(state: State, x: float, y: float) -> int:
+    """The rod whose centre line passes closest to (x, y): the one a grasp there would take."""
+    def dist(i: int) -> float:
+        rx, ry, _, yaw = state.rod(i)
+        axis = np.array([-math.sin(yaw), math.cos(yaw)])
+        d = np.array([x - rx, y - ry])
+        along = float(np.clip(d @ axis, -C.ROD_LENGTH / 2, C.ROD_LENGTH / 2))
+        return float(np.linalg.norm(d - along * axis))
+
+    return min((0, 1), key=dist)
+
+
+# --- parameter generators ---------------------------------------------------------------------
+def generate(task: Task, skill: str, state: State, rng: np.random.Generator, n: int = C.PARAMS_PER_SKILL
+             ) -> list[np.ndarray]:
+    """Up to n parameter vectors for the skill that satisfy its precondition."""
+    m = 2 * n + 2  # oversample: some candidates fail the precondition
+    if skill == "pick":
+        cands = _pick_candidates(task, state, rng, m)
+    elif skill == "lift-and-drop":
+        cands = _drop_candidates(task, state, rng, m)
+    elif skill == "open-drawer":
+        cands = _drawer_candidates(state, rng, m)
+    else:
+        raise SkillError(f"unknown skill {skill!r}")
+    return [c for c in cands if precondition(task, skill, state, c)][:n]
+
+
+def _pick_candidates(task: Task, state: State, rng, n: int) -> list[np.ndarray]:
+    """Grasps across the target rod's narrow axis: centre, a fixed distance from each end, then random."""
+    x, y, z, yaw = state.rod(task.target_rod)
+    axis = np.array([-math.sin(yaw), math.cos(yaw)])  # the rod's long axis
+    span = C.ROD_LENGTH / 2 - C.GRASP_END_MARGIN
+    offsets = list(C.GRASP_OFFSETS) + list(rng.uniform(-span, span, max(0, n - len(C.GRASP_OFFSETS))))
+    hand_yaw = fold_half_turn(yaw + math.pi / 2)
+    zg = max(float(z), C.ROD_HEIGHT / 2)
+    return [np.array([x + o * axis[0], y + o * axis[1], zg, hand_yaw]) for o in offsets]
+
+
+def _drop_candidates(task: Task, state: State, rng, n: int) -> list[np.ndarray]:
+    """Drops that put the held rod's centre in a 2 cm square around the goal point, its long side along x."""
+    held = holding(state)
+    if held is None:
+        return []
+    ee, rod = state.ee, state.rod(held)
+    goal = task.drop_point(state)
+    out = []
+    for _ in range(n):
+        # turn the rod's long axis (local y) onto the world x axis; choose the turn that keeps the hand near yaw 0
+        options = [wrap_angle(t - rod[3]) for t in (math.pi / 2, -math.pi / 2)]
+        jitter = rng.normal(0.0, C.DROP_YAW_NOISE)
+        hand = min((ee[3] + d + jitter for d in options), key=lambda v: abs(wrap_angle(v)))
+        delta = hand - ee[3]
+        c, s = math.cos(delta), math.sin(delta)
+        r = rod[:2] - ee[:2]
+        r_new = np.array([c * r[0] - s * r[1], s * r[0] + c * r[1]])
+        target = goal + rng.uniform(-C.DROP_RECT_HALF, C.DROP_RECT_HALF, 2) - r_new
+        out.append(np.array([target[0], target[1], C.DROP_HEIGHT, float(wrap_angle(hand))]))
+    return out
+
+
+def _drawer_candidates(state: State, rng, n: int) -> list[np.ndarray]:
+    """Behind the front, 1 cm off centre, 4 cm above the bottom, parallel to the front; pull y_open."""
+    fx, fy, _ = state.drawer
+    x = fx + C.DRAWER_GRASP_X_OFFSET
+    y0 = fy + C.DRAWER_GRASP_BEHIND_FRONT
+    z = C.DRAWER_FLOOR_Z + C.DRAWER_GRASP_ABOVE_BOTTOM
+    return [np.array([x, y0, z, math.pi / 2, y0 - rng.uniform(*C.Y_OPEN_RANGE)]) for _ in range(n)]
+
+
+# --- termination ----------------------------------------------------------------------------------
+def goal_pose(skill: str, params: np.ndarray) -> tuple[np.ndarray, float]:
+    """The end-effector pose at which the skill ends."""
+    if skill == "open-drawer":
+        return np.array([params[0], params[4], params[2]]), float(params[3])
+    return np.array(params[:3]), float(params[3])
+
+
+def terminated(skill: str, params: np.ndarray, ee_pos: np.ndarray, ee_yaw: float, width: float) -> bool:
+    """Termination conditions of appendix §7.1, on the robot's own (proprioceptive) pose and width."""
+    pos, yaw = goal_pose(skill, params)
+    if np.linalg.norm(np.asarray(ee_pos) - pos) >= C.EPS_P:
+        return False
+    if abs(wrap_angle(2 * (ee_yaw - yaw))) / 2 >= C.EPS_PSI:  # the hand is symmetric under pi
+        return False
+    if skill == "pick":
+        return width <= C.ROD_WIDTH + C.GRIPPER_CLOSED_TOL
+    if skill == "lift-and-drop":
+        return width > C.W_OPEN
+    return True

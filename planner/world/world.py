@@ -1,0 +1,172 @@
+"""The world: a pybullet stand-in for the real robot, behind the `World` interface.
+
+`reset(task, seed)` draws the episode's start state and reality-gap profile
+from the seed; `execute(skill, params)` runs the skill's controller and
+returns the observed (noisy) next state. The true state stays available for
+judging success; models only ever see observed states.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import time
+from typing import Protocol
+
+
+import numpy as np
+import pybullet as p
+
+from planner import constants as C
+from planner.records import Frame
+from planner.skills import check_params
+from planner.state import State
+from planner.tasks import Task
+from planner.world.controller import Controller
+from planner.world.profile import PhysicsProfile, WorldProfileRanges
+from planner.world.scene import JOINT_NAMES, LINK_FRAMES, Scene, build_scene, rod_quat, rod_yaw
+
+RECORD_HZ = 25.0  # /tf and /joint_states samples per simulated second
+SETTLE_STEPS_S = 0.3  # let the scene come to rest after a reset
+
+
+@dataclass
+class StepInfo:
+    terminated: bool
+    exec_time_s: float  # simulated seconds
+    wall_time_s: float
+    true_state: State
+    frames: list[Frame] = field(default_factory=list)
+    t_start: float = 0.0
+    t_end: float = 0.0
+
+
+class World(Protocol):
+    """What a robot (simulated here, real elsewhere) offers the pipeline."""
+
+    def reset(self, task: Task, seed: int) -> State: ...
+
+    def execute(self, skill: str, params: np.ndarray) -> tuple[State, StepInfo]: ...
+
+
+def seed_rngs(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
+    """Independent streams for the start state, the physics profile and the observation noise."""
+    ss = np.random.SeedSequence(int(seed))
+    a, b, c = ss.spawn(3)
+    return np.random.default_rng(a), np.random.default_rng(b), np.random.default_rng(c)
+
+
+class PybulletWorld:
+    """The Franka scene in pybullet with a per-episode reality-gap profile."""
+
+    def __init__(self, ranges: WorldProfileRanges | None = None, record: bool = True) -> None:
+        self.ranges = ranges or WorldProfileRanges()
+        self.record = record
+        self.scene: Scene | None = None
+        self.ctl: Controller | None = None
+        self.task: Task | None = None
+        self.profile: PhysicsProfile | None = None
+        self._obs_rng: np.random.Generator | None = None
+        self.start_frames: list[Frame] = []
+
+    def close(self) -> None:
+        if self.scene is not None:
+            p.disconnect(physicsClientId=self.scene.client)
+            self.scene = None
+
+    def __enter__(self) -> "PybulletWorld":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- World interface ---------------------------------------------------------------
+    def reset(self, task: Task, seed: int) -> State:
+        if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
+            raise ValueError(f"seed must be an integer, got {seed!r}")
+        self.close()
+        start_rng, profile_rng, obs_rng = seed_rngs(int(seed))
+        self.task = task
+        self.profile = self.ranges.draw(profile_rng)
+        self._obs_rng = obs_rng
+        self.scene = build_scene(task.name, self.profile)
+        self.ctl = Controller(self.scene, self.profile)
+        start = task.sample_start(start_rng)
+        cid = self.scene.client
+        for body, (x, y, yaw) in zip(self.scene.rods, start.rods):
+            p.resetBasePositionAndOrientation(body, [x, y, C.ROD_HEIGHT / 2], rod_quat(yaw), physicsClientId=cid)
+        self.ctl.reset_arm(start.ee[:3], start.ee[3], start.gripper_width)
+        self.ctl.step(round(SETTLE_STEPS_S / self.profile.time_step))
+        self.ctl.t = 0.0
+        self.start_frames = [self.frame(0.0)] if self.record else []
+        return self.observe()
+
+    def execute(self, skill: str, params) -> tuple[State, StepInfo]:
+        if self.ctl is None:
+            raise RuntimeError("reset the world before executing a skill")
+        a = check_params(skill, params)
+        t0 = time.perf_counter()
+        t_start = self.ctl.t
+        res = self.ctl.execute(skill, a, record_hz=RECORD_HZ if self.record else None,
+                               frame_fn=self.frame if self.record else None)
+        info = StepInfo(res.terminated, res.duration, time.perf_counter() - t0, self.true_state(),
+                        res.frames, t_start, self.ctl.t)
+        return self.observe(), info
+
+    # --- state -------------------------------------------------------------------------------
+    def true_state(self) -> State:
+        assert self.scene is not None and self.ctl is not None
+        cid = self.scene.client
+        pos, yaw = self.ctl.ee_pose()
+        rods = []
+        for body in self.scene.rods:
+            rp, rq = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+            rods.append([*rp, rod_yaw(rq)])
+        drawer = (0.0, 0.0, 0.0)
+        if self.scene.chest is not None:
+            drawer = p.getLinkState(self.scene.chest, 0, computeForwardKinematics=1, physicsClientId=cid)[4]
+        return State.from_parts([*pos, yaw], rods[0], rods[1], self.ctl.gripper_width(), drawer)
+
+    def observe(self) -> State:
+        """The true state seen through perception noise (positions, yaws, gripper width)."""
+        assert self.profile is not None and self._obs_rng is not None
+        v = self.true_state().vec.copy()
+        rng, pr = self._obs_rng, self.profile
+        for base in (0, 4, 8):
+            v[base:base + 3] += rng.normal(0.0, pr.obs_pos_sigma, 3)
+            v[base + 3] += rng.normal(0.0, pr.obs_yaw_sigma)
+        v[4 + 3] = (v[4 + 3] + np.pi / 2) % np.pi - np.pi / 2
+        v[8 + 3] = (v[8 + 3] + np.pi / 2) % np.pi - np.pi / 2
+        v[12] += rng.normal(0.0, pr.obs_width_sigma)
+        if self.task is not None and self.task.has_drawer:
+            v[13:16] += rng.normal(0.0, pr.obs_pos_sigma, 3)
+        return State(v)
+
+    def frame(self, t: float) -> Frame:
+        """Poses of the Panda links and the objects, and the joint states, for /tf and /joint_states."""
+        assert self.scene is not None and self.ctl is not None
+        cid, panda = self.scene.client, self.scene.panda
+        poses = {}
+        for name, link in LINK_FRAMES.items():
+            if link < 0:
+                pos, q = p.getBasePositionAndOrientation(panda, physicsClientId=cid)
+            else:
+                ls = p.getLinkState(panda, link, computeForwardKinematics=1, physicsClientId=cid)
+                pos, q = ls[4], ls[5]
+            poses[name] = (tuple(pos), tuple(q))
+        for i, body in enumerate(self.scene.rods):
+            pos, q = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+            poses[f"rod{i}"] = (tuple(pos), tuple(q))
+        if self.scene.box is not None:
+            pos, q = p.getBasePositionAndOrientation(self.scene.box, physicsClientId=cid)
+            poses["box"] = (tuple(pos), tuple(q))
+        if self.scene.chest is not None:
+            ls = p.getLinkState(self.scene.chest, 0, computeForwardKinematics=1, physicsClientId=cid)
+            poses["chest"] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+            poses["drawer"] = (tuple(ls[4]), tuple(ls[5]))
+        q = self.ctl.joint_positions()
+        js = p.getJointStates(panda, list(range(7)) + [9, 10], physicsClientId=cid)
+        return Frame(t, poses, JOINT_NAMES, tuple(q), tuple(s[1] for s in js))
+
+    def profile_dict(self) -> dict:
+        assert self.profile is not None
+        return self.profile.to_dict()
