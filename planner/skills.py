@@ -7,12 +7,13 @@ import math
 import numpy as np
 
 from planner import constants as C
+from planner.errors import UserError
 from planner.geometry import finger_rects, overlap, rod_rect
 from planner.state import State, wrap_angle
 from planner.tasks import Task
 
 
-class SkillError(ValueError):
+class SkillError(UserError):
     """An unknown skill or malformed parameters."""
 
 

@@ -8,10 +8,11 @@ import numpy as np
 
 from planner import constants as C
 from planner.geometry import box_rect, drawer_sweep_rect, overlap, rod_rect
+from planner.errors import UserError
 from planner.state import State
 
 
-class TaskError(ValueError):
+class TaskError(UserError):
     """A task name or task setting that does not exist."""
 
 

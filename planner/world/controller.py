@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import pybullet as p
+from planner.world.bullet import p
 
 from planner import constants as C
 from planner.records import Frame
@@ -215,7 +215,7 @@ class Controller:
             tick += 1
             k += 1
             done = self.terminated(skill, params)
-        if frame_fn and record_every:
+        if frame_fn and record_every and (not frames or frames[-1].t < self.t - 1e-9):
             frames.append(frame_fn(self.t))
         return ExecResult(done, self.t - t_start, frames)
 

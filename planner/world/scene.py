@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
+from planner.world.bullet import p
 import pybullet_data
 
 from planner import constants as C

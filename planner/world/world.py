@@ -14,7 +14,7 @@ from typing import Protocol
 
 
 import numpy as np
-import pybullet as p
+from planner.world.bullet import p
 
 from planner import constants as C
 from planner.records import Frame

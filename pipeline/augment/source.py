@@ -1,0 +1,147 @@
+"""What the augment stage consumes: episodes of transitions, flattened into rows per (skill, model).
+
+The collect stage hands over `EpisodeTransitions`; every transition gives one row
+for each model it has a prediction for, labelled with that prediction's deviation.
+Validation happens here, once, so later steps can trust the arrays.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.constants import MODELS, SKILL_PARAMS, SKILLS, TASKS
+from planner.records import Transition
+from planner.state import STATE_DIM
+
+
+class DatasetError(ValueError):
+    """The transitions cannot make a dataset (too few episodes, bad values, ...)."""
+
+
+@dataclass
+class EpisodeTransitions:
+    """One episode's executed transitions, as read back from its recording."""
+
+    episode: str
+    task: str
+    transitions: list[Transition] = field(default_factory=list)
+
+
+def pair_name(skill: str, model: str) -> str:
+    """The file/JSON key of a (skill, model) pair: `<skill>__<model>`."""
+    return f"{skill}__{model}"
+
+
+def split_pair_name(name: str) -> tuple[str, str]:
+    skill, sep, model = name.partition("__")
+    if not sep or skill not in SKILLS or model not in MODELS:
+        raise ValueError(f"not a <skill>__<model> pair name: {name!r}")
+    return skill, model
+
+
+@dataclass
+class PairRows:
+    """Rows of one (skill, model) pair as parallel arrays (state kept so features can be recomputed)."""
+
+    states: np.ndarray  # (N, STATE_DIM) observed state before the skill
+    params: np.ndarray  # (N, n_params)
+    deviation: np.ndarray  # (N,) metres
+    episode: np.ndarray  # (N,) object: source episode id
+    transition: np.ndarray  # (N,) int64: transition index in its episode
+    task: np.ndarray  # (N,) object
+    augmentation: np.ndarray  # (N,) object: none / swap / noise
+
+    def __len__(self) -> int:
+        return int(self.deviation.shape[0])
+
+    def take(self, mask_or_index: np.ndarray) -> "PairRows":
+        return PairRows(
+            self.states[mask_or_index],
+            self.params[mask_or_index],
+            self.deviation[mask_or_index],
+            self.episode[mask_or_index],
+            self.transition[mask_or_index],
+            self.task[mask_or_index],
+            self.augmentation[mask_or_index],
+        )
+
+    @staticmethod
+    def concat(parts: list["PairRows"]) -> "PairRows":
+        return PairRows(*(np.concatenate([getattr(p, f) for p in parts]) for f in _FIELDS))
+
+
+_FIELDS = ("states", "params", "deviation", "episode", "transition", "task", "augmentation")
+
+
+def _check_episode(ep: EpisodeTransitions) -> None:
+    if not isinstance(ep.episode, str) or not ep.episode:
+        raise DatasetError(f"episode id must be a non-empty string, got {ep.episode!r}")
+    if ep.task not in TASKS:
+        raise DatasetError(f"episode {ep.episode}: unknown task {ep.task!r} (expected one of {', '.join(TASKS)})")
+
+
+def _check_transition(ep: str, t: Transition) -> tuple[np.ndarray, np.ndarray]:
+    where = f"episode {ep}, transition {t.index}"
+    if t.skill not in SKILLS:
+        raise DatasetError(f"{where}: unknown skill {t.skill!r}")
+    state = np.asarray(t.state_before, dtype=np.float64).reshape(-1)
+    params = np.asarray(t.params, dtype=np.float64).reshape(-1)
+    if state.shape != (STATE_DIM,):
+        raise DatasetError(f"{where}: state has {state.shape[0]} values, expected {STATE_DIM}")
+    if params.shape != (len(SKILL_PARAMS[t.skill]),):
+        raise DatasetError(f"{where}: {t.skill} needs {len(SKILL_PARAMS[t.skill])} parameters, got {params.shape[0]}")
+    if not (np.all(np.isfinite(state)) and np.all(np.isfinite(params))):
+        raise DatasetError(f"{where}: non-finite state or parameters (NaN/inf); fix or drop episode {ep}")
+    return state, params
+
+
+def collect_rows(episodes: Iterable[EpisodeTransitions]) -> tuple[dict[tuple[str, str], PairRows], dict[str, str]]:
+    """Flatten episodes into rows per (skill, model); also return episode -> task for all episodes.
+
+    Rows are ordered by (episode id, transition index), so the result does not
+    depend on the order the episodes arrive in.
+    """
+    episodes = sorted(episodes, key=lambda e: e.episode)
+    tasks: dict[str, str] = {}
+    buckets: dict[tuple[str, str], list[tuple]] = {}
+    for ep in episodes:
+        _check_episode(ep)
+        if ep.episode in tasks:
+            raise DatasetError(f"episode {ep.episode} appears twice; episode ids must be unique")
+        tasks[ep.episode] = ep.task
+        seen_idx: set[int] = set()
+        for t in sorted(ep.transitions, key=lambda t: t.index):
+            if t.index in seen_idx:
+                raise DatasetError(f"episode {ep.episode}: transition index {t.index} appears twice")
+            seen_idx.add(t.index)
+            state, params = _check_transition(ep.episode, t)
+            seen_models: set[str] = set()
+            for p in t.predictions:
+                if p.model not in MODELS:
+                    raise DatasetError(f"episode {ep.episode}, transition {t.index}: unknown model {p.model!r}")
+                if p.model in seen_models:
+                    raise DatasetError(f"episode {ep.episode}, transition {t.index}: two predictions of {p.model}")
+                seen_models.add(p.model)
+                d = float(p.deviation)
+                if not np.isfinite(d) or d < 0:
+                    raise DatasetError(
+                        f"episode {ep.episode}, transition {t.index}: deviation of {p.model} is {d!r} "
+                        "(must be a finite, non-negative number of metres)"
+                    )
+                buckets.setdefault((t.skill, p.model), []).append((state, params, d, ep.episode, int(t.index), ep.task))
+    rows = {}
+    for pair, items in sorted(buckets.items()):
+        n = len(items)
+        rows[pair] = PairRows(
+            states=np.stack([i[0] for i in items]),
+            params=np.stack([i[1] for i in items]),
+            deviation=np.array([i[2] for i in items], dtype=np.float64),
+            episode=np.array([i[3] for i in items], dtype=object),
+            transition=np.array([i[4] for i in items], dtype=np.int64),
+            task=np.array([i[5] for i in items], dtype=object),
+            augmentation=np.full(n, "none", dtype=object),
+        )
+    return rows, tasks

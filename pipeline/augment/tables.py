@@ -1,0 +1,200 @@
+"""Build the per-(skill, model) training tables and `dataset.json` (the augment stage's output).
+
+Order of operations is the leak guard: split episodes first, then augment the
+train split only; val and test rows are the observed transitions, untouched.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pipeline.augment.augment import AugmentConfig, augment_train
+from pipeline.augment.source import DatasetError, EpisodeTransitions, PairRows, collect_rows, pair_name
+from planner.constants import SCHEMA_VERSION, TEST_FRACTION, VAL_FRACTION
+from planner.features import feature_names, features
+from planner.state import layout
+from pipeline.augment.splits import SPLITS, split_episodes
+
+TABLES_DIR = "tables"
+DATASET_FILE = "dataset.json"
+META_COLUMNS = ("deviation", "split", "source_episode", "transition", "augmentation", "task")
+AUGMENTATIONS = ("none", "swap", "noise")
+
+
+def table_columns(skill: str) -> tuple[str, ...]:
+    return feature_names(skill) + META_COLUMNS
+
+
+def rows_to_frame(rows: PairRows, skill: str, split: np.ndarray) -> pd.DataFrame:
+    feats = features(rows.states, rows.params)
+    if not np.all(np.isfinite(feats)):
+        bad = rows.episode[~np.all(np.isfinite(feats), axis=1)][0]
+        raise DatasetError(f"episode {bad}: non-finite features; fix or drop that episode")
+    data: dict[str, object] = {name: feats[:, i] for i, name in enumerate(feature_names(skill))}
+    data.update(
+        deviation=rows.deviation.astype(np.float64),
+        split=split.astype(str),
+        source_episode=rows.episode.astype(str),
+        transition=rows.transition.astype(np.int64),
+        augmentation=rows.augmentation.astype(str),
+        task=rows.task.astype(str),
+    )
+    return pd.DataFrame(data, columns=list(table_columns(skill)))
+
+
+def frame_hash(df: pd.DataFrame) -> str:
+    """sha256 of a table's content (names, dtypes kinds and values), independent of the parquet writer."""
+    h = hashlib.sha256()
+    for col in df.columns:
+        h.update(col.encode() + b"\0")
+        values = df[col].to_numpy()
+        if values.dtype.kind in "fiu":
+            h.update(values.dtype.str.encode() + np.ascontiguousarray(values).tobytes())
+        else:
+            h.update(b"str" + "\0".join(map(str, values)).encode())
+        h.update(b"\1")
+    return h.hexdigest()
+
+
+def atomic_write_bytes(path: Path, write) -> None:
+    """Write via a temp file in the same dir, fsync, then os.replace, so readers never see half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_parquet(df: pd.DataFrame, path: Path) -> None:
+    atomic_write_bytes(Path(path), lambda f: df.to_parquet(f, index=False))
+
+
+def write_json(obj: dict, path: Path) -> None:
+    text = json.dumps(obj, indent=2, sort_keys=False) + "\n"
+    atomic_write_bytes(Path(path), lambda f: f.write(text.encode()))
+
+
+def pair_table(rows: PairRows, skill: str, model: str, split_of: dict[str, str], config: AugmentConfig) -> pd.DataFrame:
+    """The finished table of one pair: augmented train rows, then val, then test."""
+    split = np.array([split_of[e] for e in rows.episode], dtype=object)
+    parts = []
+    for name in SPLITS:
+        part = rows.take(split == name)
+        if name == "train":
+            part = augment_train(part, skill, model, config)
+        parts.append(rows_to_frame(part, skill, np.full(len(part), name, dtype=object)))
+    return pd.concat(parts, ignore_index=True)
+
+
+def _counts(df: pd.DataFrame) -> dict:
+    by_split = {s: int((df["split"] == s).sum()) for s in SPLITS}
+    train = df[df["split"] == "train"]
+    by_aug = {a: int((train["augmentation"] == a).sum()) for a in AUGMENTATIONS}
+    observed = df[df["augmentation"] == "none"]
+    return {
+        "rows": by_split,
+        "train_by_augmentation": by_aug,
+        "transitions": {s: int((observed["split"] == s).sum()) for s in SPLITS},
+        "episodes": {s: int(observed.loc[observed["split"] == s, "source_episode"].nunique()) for s in SPLITS},
+    }
+
+
+def build_tables(
+    sources: Iterable[EpisodeTransitions],
+    out_dir: str | os.PathLike,
+    *,
+    seed: int,
+    n_noise: int,
+    config: AugmentConfig | None = None,
+) -> dict:
+    """Split, augment and write `out_dir/tables/<skill>__<model>.parquet` and `out_dir/dataset.json`.
+
+    Returns the dataset.json content. `config` overrides the noise sigmas (its seed
+    and n_noise must then agree with the keyword arguments).
+    """
+    config = config or AugmentConfig(seed=seed, n_noise=n_noise)
+    if (config.seed, config.n_noise) != (seed, n_noise):
+        raise ValueError("config.seed / config.n_noise disagree with the seed / n_noise arguments")
+    rows, tasks = collect_rows(sources)
+    with_rows = {e for r in rows.values() for e in r.episode}
+    empty = sorted(set(tasks) - with_rows)  # e.g. no plan found: nothing to learn from
+    split = split_episodes({e: tasks[e] for e in sorted(with_rows)}, seed)
+    split_of = split.of()
+
+    out = Path(out_dir)
+    pairs: dict[str, dict] = {}
+    for (skill, model), r in rows.items():
+        df = pair_table(r, skill, model, split_of, config)
+        name = pair_name(skill, model)
+        rel = f"{TABLES_DIR}/{name}.parquet"
+        write_parquet(df, out / rel)
+        pairs[name] = {
+            "skill": skill,
+            "model": model,
+            "file": rel,
+            "tasks": sorted(set(df["task"])),
+            "features": list(feature_names(skill)),
+            **_counts(df),
+            "sha256": frame_hash(df),
+        }
+    params = {
+        **config.as_dict(),
+        "test_fraction": TEST_FRACTION,
+        "val_fraction": VAL_FRACTION,
+        "split_by": "episode, stratified by task",
+        "augmented_splits": ["train"],
+    }
+    content = hashlib.sha256(
+        json.dumps({"params": params, "pairs": {k: v["sha256"] for k, v in pairs.items()}}, sort_keys=True).encode()
+    ).hexdigest()
+    dataset = {
+        "schema_version": SCHEMA_VERSION,
+        "state_layout": layout(),
+        "parameters": params,
+        "splits": split.as_dict(),
+        "episode_tasks": {e: tasks[e] for e in sorted(tasks)},
+        "empty_episodes": empty,
+        "pairs": pairs,
+        "content_hash": content,
+    }
+    write_json(dataset, out / DATASET_FILE)  # last: its presence means the tables are complete
+    return dataset
+
+
+def read_dataset(data_dir: str | os.PathLike) -> dict:
+    path = Path(data_dir) / DATASET_FILE
+    if not path.is_file():
+        raise DatasetError(f"{path} not found; run `pipe augment` to build the dataset first")
+    dataset = json.loads(path.read_text())
+    if dataset.get("schema_version") != SCHEMA_VERSION:
+        raise DatasetError(
+            f"{path} has schema_version {dataset.get('schema_version')!r}, expected {SCHEMA_VERSION}; rebuild it"
+        )
+    return dataset
+
+
+def load_table(data_dir: str | os.PathLike, name: str, dataset: dict | None = None) -> pd.DataFrame:
+    """Read one pair's table and check it against the hash recorded in dataset.json."""
+    dataset = dataset or read_dataset(data_dir)
+    entry = dataset["pairs"].get(name)
+    if entry is None:
+        raise DatasetError(f"pair {name} is not in {Path(data_dir) / DATASET_FILE}")
+    path = Path(data_dir) / entry["file"]
+    df = pd.read_parquet(path)
+    if frame_hash(df) != entry["sha256"]:
+        raise DatasetError(f"{path} does not match the hash in {DATASET_FILE}; rebuild with `pipe augment`")
+    return df

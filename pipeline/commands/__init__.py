@@ -1,0 +1,3 @@
+"""Sub-commands of `pipe`; importing this package registers them on the app."""
+
+from pipeline.commands import stages, world  # noqa: F401

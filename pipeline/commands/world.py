@@ -1,0 +1,48 @@
+"""`pipe world run`: the hand-written reference plan, executed in the world."""
+
+from __future__ import annotations
+
+import json
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from pipeline.cli import world_app
+from planner.constants import TASKS
+
+
+@world_app.command("run")
+def world_run(
+    task: str = typer.Option(..., "--task", help=f"Task to set up: {', '.join(TASKS)}."),
+    seed: int = typer.Option(..., "--seed", help="Episode seed: fixes the start state, the physics profile "
+                             "and the perception noise."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of a table."),
+) -> None:
+    """Execute the reference plan (RodInBox: Pick, LiftAndDrop; RodInDrawer: OpenDrawer, Pick,
+    LiftAndDrop) with generated parameters and report each skill's outcome and whether the goal was
+    reached (judged on the true state)."""
+    from planner.reference_plan import run_reference_plan
+    from planner.tasks import Task
+    from planner.world.world import PybulletWorld
+
+    t = Task(task)
+    with PybulletWorld(record=False) as world:
+        run = run_reference_plan(world, t, seed)
+    skills = [
+        {"skill": o.skill, "params": [round(float(x), 6) for x in o.params], "terminated": o.terminated,
+         "exec_time_s": round(o.exec_time_s, 4)}
+        for o in run.outcomes
+    ]
+    if as_json:
+        print(json.dumps({"task": run.task, "seed": run.seed, "skills": skills, "goal_reached": run.goal_reached}))
+        return
+    table = Table(title=f"{run.task}, seed {run.seed}")
+    for col in ("skill", "params", "terminated", "sim time (s)", "wall time (s)"):
+        table.add_column(col)
+    for o in run.outcomes:
+        table.add_row(o.skill, " ".join(f"{x:.3f}" for x in o.params), "yes" if o.terminated else "NO",
+                      f"{o.exec_time_s:.2f}", f"{o.wall_time_s:.2f}")
+    console = Console()
+    console.print(table)
+    console.print(f"goal reached: [bold]{'yes' if run.goal_reached else 'no'}[/bold]")

@@ -1,0 +1,367 @@
+"""Train one MDE per (skill, model) table: standardise, Adam, asymmetric loss, early stopping.
+
+Determinism: every pair trains under its own seed derived from (seed, pair name),
+inside a context that fixes torch's global RNG, deterministic algorithms and one
+thread, and restores them afterwards. Same data + same seed -> bit-identical
+weights, whether one pair or all are trained.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+import zlib
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from pipeline.augment.source import split_pair_name
+from pipeline.augment.tables import DatasetError, load_table, read_dataset, write_json
+from pipeline.train.io import LAST_FILE, WEIGHTS_FILE, save_weights, write_meta
+from pipeline.train.loss import asymmetric_loss, error_metrics
+from pipeline.train.model import Scaler, make_mlp
+from pipeline.train.plots import plot_learning_curve
+from planner.constants import (
+    DMAX, LOSS_C1_UNDER, LOSS_C2_OVER, MDE_HIDDEN, MDE_LAYERS, MDE_LR, MDE_WEIGHT_DECAY, SCHEMA_VERSION,
+)
+from planner.features import feature_names
+from planner.mde import META_KIND
+from planner.state import layout
+
+METRICS_FILE = "metrics.json"
+PLOTS_DIR = "plots"
+
+
+class TrainError(ValueError):
+    """A requested MDE cannot be trained (missing pair, empty table, ...)."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    hidden: int = MDE_HIDDEN
+    layers: int = MDE_LAYERS
+    lr: float = MDE_LR
+    weight_decay: float = MDE_WEIGHT_DECAY
+    c1: float = LOSS_C1_UNDER  # underestimates (y > yhat)
+    c2: float = LOSS_C2_OVER  # overestimates
+    batch_size: int = 256
+    max_epochs: int = 300
+    patience: int = 20  # epochs without a val improvement before stopping
+    min_delta: float = 0.0  # an improvement must beat the best val loss by more than this
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("hidden", "layers", "batch_size", "max_epochs", "patience"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        for name in ("lr", "weight_decay", "c1", "c2", "min_delta"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if self.lr == 0 or self.c1 == 0 or self.c2 == 0:
+            raise ValueError("lr, c1 and c2 must be > 0")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+
+
+@dataclass
+class FitResult:
+    best_state: dict[str, torch.Tensor]
+    last_state: dict[str, torch.Tensor]
+    train_loss: list[float]
+    val_loss: list[float]
+    best_epoch: int  # 1-based; with no val rows, the last epoch
+    epochs_run: int
+    stopped_early: bool
+    x_scaler: Scaler
+    y_scaler: Scaler
+    warnings: list[str] = field(default_factory=list)
+
+
+@contextmanager
+def deterministic_torch(seed: int) -> Iterator[None]:
+    """Seeded, single-threaded, deterministic torch for the block; global settings restored after."""
+    threads = torch.get_num_threads()
+    det = torch.are_deterministic_algorithms_enabled()
+    warn_only = torch.is_deterministic_algorithms_warn_only_enabled()
+    with torch.random.fork_rng(devices=[]):
+        torch.set_num_threads(1)
+        torch.use_deterministic_algorithms(True)
+        torch.manual_seed(seed)
+        try:
+            yield
+        finally:
+            torch.use_deterministic_algorithms(det, warn_only=warn_only)
+            torch.set_num_threads(threads)
+
+
+def _clone(net: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in net.state_dict().items()}
+
+
+def fit(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray, y_val: np.ndarray, config: TrainConfig) -> FitResult:
+    """Train an MLP on raw features/targets; scalers are fitted on the train arrays only."""
+    if len(x_train) == 0:
+        raise TrainError("no training rows")
+    x_scaler, y_scaler = Scaler.fit(x_train), Scaler.fit(np.asarray(y_train).reshape(-1, 1))
+    warnings = []
+    with deterministic_torch(config.seed):
+        xt = torch.as_tensor(x_scaler.transform(x_train), dtype=torch.float32)
+        yt = torch.as_tensor(y_scaler.transform(np.asarray(y_train).reshape(-1, 1)).reshape(-1), dtype=torch.float32)
+        has_val = len(x_val) > 0
+        if has_val:
+            xv = torch.as_tensor(x_scaler.transform(x_val), dtype=torch.float32)
+            yv = torch.as_tensor(y_scaler.transform(np.asarray(y_val).reshape(-1, 1)).reshape(-1), dtype=torch.float32)
+        else:
+            warnings.append("no validation rows: trained for max_epochs without early stopping")
+        net = make_mlp(xt.shape[1], config.hidden, config.layers)
+        opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+        gen = torch.Generator().manual_seed(config.seed)
+        n, bs = xt.shape[0], config.batch_size
+        train_hist: list[float] = []
+        val_hist: list[float] = []
+        best_val, best_epoch, best_state, since = math.inf, 0, _clone(net), 0
+        stopped = False
+        for epoch in range(1, config.max_epochs + 1):
+            net.train()
+            perm = torch.randperm(n, generator=gen)
+            total = torch.zeros(())
+            for start in range(0, n, bs):
+                idx = perm[start : start + bs]
+                opt.zero_grad(set_to_none=True)
+                loss = asymmetric_loss(net(xt[idx]), yt[idx], config.c1, config.c2)
+                loss.backward()
+                opt.step()
+                total += loss.detach() * idx.shape[0]
+            train_hist.append(float(total) / n)
+            if not has_val:
+                continue
+            net.eval()
+            with torch.no_grad():
+                v = float(asymmetric_loss(net(xv), yv, config.c1, config.c2))
+            val_hist.append(v)
+            if v < best_val - config.min_delta:
+                best_val, best_epoch, best_state, since = v, epoch, _clone(net), 0
+            else:
+                since += 1
+                if since >= config.patience:
+                    stopped = True
+                    break
+        last_state = _clone(net)
+        if not has_val:
+            best_epoch, best_state = len(train_hist), last_state
+    return FitResult(
+        best_state, last_state, train_hist, val_hist, best_epoch, len(train_hist), stopped, x_scaler, y_scaler, warnings
+    )
+
+
+def predict_state(state: dict[str, torch.Tensor], config: TrainConfig, x_scaler: Scaler, y_scaler: Scaler, x: np.ndarray) -> np.ndarray:
+    """Predictions in metres of a state dict (run in float64, as the planner's numpy inference does)."""
+    net = make_mlp(x.shape[1], config.hidden, config.layers).double()
+    net.load_state_dict({k: v.double() for k, v in state.items()})
+    with torch.no_grad():
+        z = net(torch.as_tensor(x_scaler.transform(x), dtype=torch.float64)).reshape(-1).numpy()
+    return y_scaler.inverse(z.reshape(-1, 1)).reshape(-1)
+
+
+def pair_seed(seed: int, name: str) -> int:
+    """Training seed of one pair: independent of which other pairs are trained."""
+    return int(np.random.SeedSequence([int(seed), zlib.crc32(name.encode())]).generate_state(1)[0])
+
+
+def row_dmax(tasks: Iterable[str], skill: str) -> np.ndarray:
+    return np.array([DMAX.get(t, {}).get(skill, np.nan) for t in tasks], dtype=np.float64)
+
+
+@dataclass
+class PairResult:
+    fit: FitResult
+    metrics: dict
+    tasks: list[str]
+
+
+def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) -> PairResult:
+    """Train on the `train` rows, stop early on `val`, report metrics on `test` (original units)."""
+    name = f"{skill}__{model}"
+    if len(df) == 0:
+        raise TrainError(f"table of {name} is empty; collect episodes that execute {skill}")
+    cols = list(feature_names(skill))
+    missing = [c for c in cols + ["deviation", "split", "task"] if c not in df.columns]
+    if missing:
+        raise TrainError(f"table of {name} lacks columns {missing}; rebuild it with `pipe augment`")
+    parts = {s: df[df["split"] == s] for s in ("train", "val", "test")}
+    if len(parts["train"]) == 0:
+        raise TrainError(f"table of {name} has no train rows")
+    xy = {s: (p[cols].to_numpy(np.float64), p["deviation"].to_numpy(np.float64)) for s, p in parts.items()}
+    if not all(np.all(np.isfinite(a)) and np.all(np.isfinite(b)) for a, b in xy.values()):
+        raise TrainError(f"table of {name} has non-finite values; rebuild it with `pipe augment`")
+    t0 = time.perf_counter()
+    res = fit(*xy["train"], *xy["val"], config)
+    elapsed = time.perf_counter() - t0
+    x_test, y_test = xy["test"]
+    pred = predict_state(res.best_state, config, res.x_scaler, res.y_scaler, x_test) if len(x_test) else np.zeros(0)
+    m = error_metrics(pred, y_test, row_dmax(parts["test"]["task"], skill), config.c1, config.c2)
+    observed = df.loc[df["augmentation"] == "none", "deviation"].to_numpy(np.float64) if "augmentation" in df else xy["train"][1]
+    metrics = {
+        "skill": skill,
+        "model": model,
+        "n_train": len(parts["train"]),
+        "n_val": len(parts["val"]),
+        "n_test": len(parts["test"]),
+        "epochs_run": res.epochs_run,
+        "best_epoch": res.best_epoch,
+        "stopped_early": res.stopped_early,
+        "best_val_loss": min(res.val_loss) if res.val_loss else None,  # standardised units
+        "test_mae_cm": m["test_mae_cm"],
+        "test_asym_loss": m["test_asym_loss"],
+        "frac_under_2cm": m["frac_under_2cm"],
+        "max_under_cm": m["max_under_cm"],
+        "precision": m["precision"],
+        "recall": m["recall"],
+        "n_precondition": m["n_precondition"],
+        "deviation_mean_cm": float(observed.mean() * 100) if observed.size else None,
+        "deviation_std_cm": float(observed.std() * 100) if observed.size else None,
+        "train_time_s": elapsed,
+        "warnings": res.warnings,
+    }
+    return PairResult(res, metrics, sorted(set(df["task"].astype(str))))
+
+
+def _resolve_pairs(requested: Iterable[str | tuple[str, str]] | None, dataset: dict, data_dir: Path) -> list[str]:
+    available = sorted(dataset["pairs"])
+    if requested is None:
+        return available
+    names = []
+    for p in requested:
+        name = p if isinstance(p, str) else f"{p[0]}__{p[1]}"
+        try:
+            split_pair_name(name)
+        except ValueError:
+            raise TrainError(f"{name!r} is not a <skill>__<model> pair") from None
+        if name not in dataset["pairs"]:
+            raise TrainError(
+                f"pair {name} has no table in {data_dir} (available: {', '.join(available) or 'none'}); "
+                "collect episodes with that skill and model, then run `pipe augment`"
+            )
+        names.append(name)
+    return list(dict.fromkeys(names))
+
+
+def _meta(name: str, skill: str, model: str, result: PairResult, config: TrainConfig, dataset: dict, sha: dict,
+          base_seed: int) -> dict:
+    res = result.fit
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "kind": META_KIND,
+        "pair": name,
+        "skill": skill,
+        "model": model,
+        "tasks": result.tasks,
+        "feature_names": list(feature_names(skill)),
+        "scaler": {"features": res.x_scaler.as_dict(), "target": res.y_scaler.as_dict()},
+        "architecture": {"type": "mlp", "in_dim": len(feature_names(skill)), "hidden": config.hidden,
+                         "layers": config.layers, "activation": "relu", "output": "deviation_m"},
+        "dmax": {t: DMAX[t][skill] for t in result.tasks if skill in DMAX.get(t, {})},
+        "hyperparameters": {**asdict(config), "optimizer": "adam", "loss": "asymmetric (c1 under, c2 over)",
+                            "standardised": ["features", "target"], "base_seed": base_seed},
+        "dataset_hash": dataset["content_hash"],
+        "state_layout": layout(),
+        "weights": {"best": WEIGHTS_FILE, "last": LAST_FILE, "sha256": sha},
+        "metrics": result.metrics,
+    }
+
+
+def train_all(
+    data_dir: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    *,
+    pairs: Iterable[str | tuple[str, str]] | None = None,
+    seed: int = 0,
+    config: TrainConfig | None = None,
+    plots: bool = True,
+    progress: Callable[[str, dict], None] | None = None,
+) -> dict:
+    """Train the MDEs of `data_dir` (default: every pair) into `out_dir`; returns metrics.json's content.
+
+    `progress(pair, metrics)` is called after each pair (for a CLI's live output).
+    Metrics of pairs trained earlier on the same dataset are kept in metrics.json.
+    """
+    data_dir, out = Path(data_dir), Path(out_dir)
+    config = replace(config or TrainConfig(), seed=seed)
+    try:
+        dataset = read_dataset(data_dir)
+    except DatasetError as e:
+        raise TrainError(str(e)) from None
+    names = _resolve_pairs(pairs, dataset, data_dir)
+    t_all = time.perf_counter()
+    results: dict[str, dict] = {}
+    for name in names:
+        skill, model = split_pair_name(name)
+        try:
+            df = load_table(data_dir, name, dataset)
+        except (DatasetError, OSError) as e:
+            raise TrainError(f"cannot read the table of {name}: {e}") from None
+        pair_cfg = replace(config, seed=pair_seed(seed, name))
+        result = train_pair(df, skill, model, pair_cfg)
+        pdir = out / name
+        pdir.mkdir(parents=True, exist_ok=True)
+        sha = {
+            WEIGHTS_FILE: save_weights(pdir / WEIGHTS_FILE, result.fit.best_state),
+            LAST_FILE: save_weights(pdir / LAST_FILE, result.fit.last_state),
+        }
+        write_meta(pdir, _meta(name, skill, model, result, pair_cfg, dataset, sha, seed))  # last: marks the dir complete
+        if plots:
+            plot_learning_curve(result.fit.train_loss, result.fit.val_loss,
+                                result.fit.best_epoch if result.fit.val_loss else None,
+                                out / PLOTS_DIR / f"{name}.png", title=name)
+        results[name] = {**result.metrics, "seed": pair_cfg.seed, "tasks": result.tasks}
+        if progress is not None:
+            progress(name, results[name])
+    merged = _previous_pairs(out, dataset["content_hash"], keep_out=set(results))
+    merged.update(results)
+    metrics = {
+        "schema_version": SCHEMA_VERSION,
+        "dataset_hash": dataset["content_hash"],
+        "seed": seed,
+        "hyperparameters": {k: v for k, v in asdict(config).items() if k != "seed"},
+        "pairs": dict(sorted(merged.items())),
+        "total_time_s": time.perf_counter() - t_all,
+    }
+    write_json(metrics, out / METRICS_FILE)
+    return metrics
+
+
+def _previous_pairs(out: Path, dataset_hash: str, keep_out: set[str]) -> dict[str, dict]:
+    """Entries of an existing metrics.json for the same dataset whose MDE dir still exists."""
+    path = out / METRICS_FILE
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    if old.get("dataset_hash") != dataset_hash or old.get("schema_version") != SCHEMA_VERSION:
+        return {}
+    return {k: v for k, v in old.get("pairs", {}).items() if k not in keep_out and (out / k).is_dir()}
+
+
+SUMMARY_KEYS = (
+    "pair", "n_train", "n_val", "n_test", "epochs_run", "best_epoch",
+    "test_mae_cm", "test_asym_loss", "frac_under_2cm", "precision", "recall", "train_time_s",
+)
+
+
+def summary_rows(metrics: dict) -> list[dict]:
+    """One flat row per pair (keys SUMMARY_KEYS), from metrics.json's content or its `pairs` mapping."""
+    pairs = metrics.get("pairs", metrics) if isinstance(metrics, dict) else {}
+    rows = []
+    for name in sorted(pairs):
+        m = pairs[name]
+        rows.append({"pair": name, **{k: m.get(k) for k in SUMMARY_KEYS[1:]}})
+    return rows

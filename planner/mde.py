@@ -1,0 +1,261 @@
+"""MDE inference for the planner: numpy only, no torch in the hot path.
+
+An MDE directory (`MDES/<skill>__<model>/`, written by `pipe train`) holds
+`weights.safetensors` (tensor-only, never a pickle) and `meta.json` (features,
+scalers, architecture, tasks). Loading converts the weights to float64 numpy
+arrays; `predict` is then a few matrix products.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from planner.constants import DMAX, MODELS, SCHEMA_VERSION, SKILLS, TASK_MODELS, TASK_SKILLS, TASKS
+from planner.features import feature_names, features
+
+META_FILE = "meta.json"
+WEIGHTS_FILE = "weights.safetensors"  # best checkpoint (early stopping)
+LAST_FILE = "last.safetensors"
+META_KIND = "mde"
+
+
+class MDELoadError(ValueError):
+    """An MDE file or directory cannot be used; the message says which and what to do."""
+
+
+def pair_dir_name(skill: str, model: str) -> str:
+    return f"{skill}__{model}"
+
+
+def read_meta(mde_dir: str | os.PathLike) -> dict:
+    """Read and check `meta.json` of one MDE dir: schema, names, features, scaler and layer shapes."""
+    path = Path(mde_dir) / META_FILE
+    if not path.is_file():
+        raise MDELoadError(f"{path} not found; train this MDE with `pipe train`")
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise MDELoadError(f"{path} is not valid JSON ({e}); retrain with `pipe train`") from None
+    if not isinstance(meta, dict):
+        raise MDELoadError(f"{path} is not a JSON object; retrain with `pipe train`")
+    if meta.get("schema_version") != SCHEMA_VERSION:
+        raise MDELoadError(
+            f"{path} has schema_version {meta.get('schema_version')!r}, this code reads {SCHEMA_VERSION}; "
+            "retrain with `pipe train`"
+        )
+    skill, model = meta.get("skill"), meta.get("model")
+    if skill not in SKILLS or model not in MODELS:
+        raise MDELoadError(f"{path}: unknown skill/model {skill!r}/{model!r}")
+    expected = list(feature_names(skill))
+    if meta.get("feature_names") != expected:
+        raise MDELoadError(
+            f"{path}: feature names {meta.get('feature_names')!r} differ from this code's {expected!r}; "
+            "retrain with `pipe train`"
+        )
+    tasks = meta.get("tasks")
+    if not isinstance(tasks, list) or not tasks or any(t not in TASKS for t in tasks):
+        raise MDELoadError(f"{path}: 'tasks' must list the tasks of the training data, got {tasks!r}")
+    try:
+        sc = meta["scaler"]
+        arch = meta["architecture"]
+        ok = (
+            len(sc["features"]["mean"]) == len(expected) == len(sc["features"]["std"])
+            and len(sc["target"]["mean"]) == 1 == len(sc["target"]["std"])
+            and arch["in_dim"] == len(expected)
+            and int(arch["hidden"]) >= 1
+            and int(arch["layers"]) >= 1
+            and arch.get("activation") == "relu"
+        )
+    except (KeyError, TypeError):
+        ok = False
+    if not ok:
+        raise MDELoadError(f"{path}: scaler/architecture entries are missing or do not match the features")
+    return meta
+
+
+def load_tensors(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Tensors of a safetensors file as numpy arrays; anything else (a pickle, a zip) is refused unread."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
+
+    path = Path(path)
+    if not path.is_file():
+        raise MDELoadError(f"{path} not found; train this MDE with `pipe train`")
+    try:
+        return load_file(str(path))
+    except (SafetensorError, ValueError, OSError) as e:
+        raise MDELoadError(
+            f"{path} is not a safetensors file ({e}); refusing to load it (pickled checkpoints can run code); "
+            "retrain with `pipe train`"
+        ) from None
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def layers_from_tensors(tensors: Mapping[str, np.ndarray], in_dim: int, hidden: int, n_layers: int, where: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(W^T, b) float64 per Linear layer, checking names and shapes of `make_mlp`'s state dict."""
+    dims = [in_dim] + [hidden] * n_layers + [1]
+    keys = [(f"{2 * i}.weight", f"{2 * i}.bias") for i in range(n_layers + 1)]
+    expected = {k for pair in keys for k in pair}
+    if set(tensors) != expected:
+        raise MDELoadError(f"{where}: tensors {sorted(tensors)} do not match an MLP with {n_layers} hidden layers")
+    layers = []
+    for i, (wk, bk) in enumerate(keys):
+        w = np.asarray(tensors[wk], dtype=np.float64)
+        b = np.asarray(tensors[bk], dtype=np.float64)
+        if w.shape != (dims[i + 1], dims[i]) or b.shape != (dims[i + 1],):
+            raise MDELoadError(f"{where}: layer {wk} has shape {w.shape}, expected {(dims[i + 1], dims[i])}")
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
+            raise MDELoadError(f"{where}: layer {wk} has non-finite weights; retrain with `pipe train`")
+        layers.append((np.ascontiguousarray(w.T), b))
+    return layers
+
+
+@dataclass
+class MDE:
+    """One trained deviation estimator: features (N, F) -> predicted deviation (N,) in metres."""
+
+    skill: str
+    model: str
+    tasks: tuple[str, ...]
+    feature_names: tuple[str, ...]
+    x_mean: np.ndarray
+    x_std: np.ndarray
+    y_mean: float
+    y_std: float
+    layers: list[tuple[np.ndarray, np.ndarray]]  # (W^T (in, out), b (out,)), float64
+    meta: dict = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def load(cls, mde_dir: str | os.PathLike, weights: str = WEIGHTS_FILE) -> "MDE":
+        mde_dir = Path(mde_dir)
+        meta = read_meta(mde_dir)
+        wpath = mde_dir / weights
+        tensors = load_tensors(wpath)
+        recorded = meta.get("weights", {}).get("sha256", {}).get(weights)
+        if recorded is not None and recorded != sha256_file(wpath):
+            raise MDELoadError(f"{wpath} does not match the sha256 in {META_FILE}; retrain with `pipe train`")
+        arch = meta["architecture"]
+        layers = layers_from_tensors(tensors, int(arch["in_dim"]), int(arch["hidden"]), int(arch["layers"]), str(wpath))
+        sc = meta["scaler"]
+        x_std = np.asarray(sc["features"]["std"], dtype=np.float64)
+        y_std = float(sc["target"]["std"][0])
+        if np.any(x_std <= 0) or y_std <= 0:
+            raise MDELoadError(f"{mde_dir / META_FILE}: scaler std must be positive")
+        return cls(
+            skill=meta["skill"],
+            model=meta["model"],
+            tasks=tuple(meta["tasks"]),
+            feature_names=tuple(meta["feature_names"]),
+            x_mean=np.asarray(sc["features"]["mean"], dtype=np.float64),
+            x_std=x_std,
+            y_mean=float(sc["target"]["mean"][0]),
+            y_std=y_std,
+            layers=layers,
+            meta=meta,
+        )
+
+    def __post_init__(self) -> None:
+        self._inv_std = 1.0 / np.asarray(self.x_std, dtype=np.float64)
+
+    def predict(self, feats: np.ndarray) -> np.ndarray:
+        """Predicted deviation in metres for features (N, F) (a single (F,) row gives shape (1,))."""
+        x = np.asarray(feats, dtype=np.float64)
+        if x.ndim == 1:
+            x = x[None, :]
+        if x.ndim != 2 or x.shape[1] != self.x_mean.shape[0]:
+            raise ValueError(f"{self.skill}__{self.model} MDE expects features (N, {self.x_mean.shape[0]}), got {x.shape}")
+        h = (x - self.x_mean) * self._inv_std
+        last = len(self.layers) - 1
+        for i, (wt, b) in enumerate(self.layers):
+            h = h @ wt
+            h += b
+            if i < last:
+                np.maximum(h, 0.0, out=h)
+        return h[:, 0] * self.y_std + self.y_mean
+
+
+@dataclass
+class MDESet:
+    """The MDEs the planner uses for one task, with that task's dmax per skill."""
+
+    task: str
+    mdes: dict[tuple[str, str], MDE]
+    dmax: dict[tuple[str, str], float]  # per (skill, model); pairs without an MDE are absent
+
+    @classmethod
+    def load(cls, mdes_dir: str | os.PathLike, task: str, dmax: Mapping[str, float] | None = None) -> "MDESet":
+        """Load every `<skill>__<model>/` MDE under `mdes_dir` for planning `task`.
+
+        MDEs for a skill/model the task uses must have been trained on that task's
+        data; MDEs for skills/models the task never uses are skipped. `dmax`
+        overrides the appendix values, keyed by skill or by `<skill>__<model>`.
+        """
+        if task not in TASKS:
+            raise MDELoadError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
+        root = Path(mdes_dir)
+        if not root.is_dir():
+            raise MDELoadError(f"MDE directory {root} not found; run `pipe train` or pass the right --mdes dir")
+        dirs = sorted(p for p in root.iterdir() if p.is_dir() and (p / META_FILE).is_file())
+        if not dirs:
+            raise MDELoadError(f"no MDEs (<skill>__<model>/{META_FILE}) in {root}; run `pipe train` first")
+        mdes: dict[tuple[str, str], MDE] = {}
+        for d in dirs:
+            meta = read_meta(d)
+            skill, model = meta["skill"], meta["model"]
+            if d.name != pair_dir_name(skill, model):
+                raise MDELoadError(f"{d}: meta.json is for {pair_dir_name(skill, model)}, not {d.name}; rename or retrain")
+            if task not in meta["tasks"]:
+                if skill in TASK_SKILLS[task] and model in TASK_MODELS[task]:
+                    raise MDELoadError(
+                        f"{d} was trained on {', '.join(meta['tasks'])} data only, not {task}; "
+                        f"train it with {task} episodes or use another MDE dir"
+                    )
+                continue  # an MDE of a skill/model this task never uses
+            mdes[(skill, model)] = MDE.load(d)
+        if not mdes:
+            raise MDELoadError(f"none of the MDEs in {root} covers task {task}; train with {task} episodes")
+        overrides = dict(dmax or {})
+        table = {}
+        for skill, model in mdes:
+            key = pair_dir_name(skill, model)
+            if key in overrides:
+                table[(skill, model)] = float(overrides[key])
+            elif skill in overrides:
+                table[(skill, model)] = float(overrides[skill])
+            elif skill in DMAX[task]:
+                table[(skill, model)] = float(DMAX[task][skill])
+            else:
+                raise MDELoadError(f"no dmax for skill {skill} in task {task}; pass one with dmax=")
+        return cls(task=task, mdes=mdes, dmax=table)
+
+    def __contains__(self, pair: tuple[str, str]) -> bool:
+        return pair in self.mdes
+
+    def get(self, skill: str, model: str) -> MDE | None:
+        return self.mdes.get((skill, model))
+
+    def predict(self, skill: str, model: str, states: np.ndarray, params: np.ndarray) -> np.ndarray | None:
+        """Predicted deviations (N,) in metres, or None when there is no MDE for the pair."""
+        mde = self.mdes.get((skill, model))
+        return None if mde is None else mde.predict(features(states, params))
+
+    def precondition(self, skill: str, model: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
+        """MDE(s, a) < dmax per row (N,) bool; all True when the pair has no MDE (as in the original)."""
+        mde = self.mdes.get((skill, model))
+        if mde is None:
+            return np.ones(np.atleast_2d(np.asarray(states)).shape[0], dtype=bool)
+        return mde.predict(features(states, params)) < self.dmax[(skill, model)]

@@ -1,0 +1,20 @@
+import numpy as np
+import pytest
+
+from planner.state import State
+from planner.tasks import Task
+
+
+@pytest.fixture
+def box_task() -> Task:
+    return Task("rod-in-box")
+
+
+@pytest.fixture
+def drawer_task() -> Task:
+    return Task("rod-in-drawer")
+
+
+def make_state(ee=(0.4, 0.0, 0.25, 0.0), rod0=(0.5, 0.12, 0.0115, 0.0), rod1=(0.3, 0.15, 0.0115, 0.0),
+               width=0.07, drawer=(0.0, 0.0, 0.0)) -> State:
+    return State.from_parts(np.array(ee), np.array(rod0), np.array(rod1), width, np.array(drawer))

@@ -1,0 +1,362 @@
+"""Episode MCAP files: round trip, ROS 2 tool compatibility, damage handling, doctor, salvage."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+from pipeline.collect import episode_io as eio
+from pipeline.collect.episode_io import EpisodeFileError
+from planner.constants import SCHEMA_VERSION
+from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
+from planner.state import STATE_DIM, layout
+
+N_FRAMES = 400  # large enough that a 60% cut leaves whole 32 KiB chunks
+FRAME_DT = 0.02  # 50 Hz
+POSE_NAMES = ("ee", "rod0", "rod1", *(f"panda_link{i}" for i in range(8)))
+JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8)) + ("panda_finger_joint1", "panda_finger_joint2")
+MODELS = ("simulator", "analytical-pick-place", "analytical-drawer")
+
+
+def make_frames(n: int, dt: float, rng: np.random.Generator) -> list[Frame]:
+    frames = []
+    for i in range(n):
+        poses = {}
+        for name in POSE_NAMES:
+            q = rng.normal(size=4)
+            poses[name] = (tuple(rng.uniform(-1, 1, 3)), tuple(q / np.linalg.norm(q)))
+        frames.append(
+            Frame(
+                t=i * dt,
+                poses=poses,
+                joint_names=JOINTS,
+                joint_positions=tuple(rng.uniform(-2, 2, len(JOINTS))),
+                joint_velocities=tuple(rng.uniform(-1, 1, len(JOINTS))),
+            )
+        )
+    return frames
+
+
+def make_transition(
+    index: int, t_start: float, t_end: float, rng: np.random.Generator, truth: bool
+) -> Transition:
+    before, after = rng.normal(size=STATE_DIM), rng.normal(size=STATE_DIM)
+    return Transition(
+        index=index,
+        skill=("pick", "lift-and-drop")[index % 2],
+        params=rng.normal(size=4),
+        state_before=before,
+        state_after=after,
+        terminated=index == 0,
+        exec_time_s=t_end - t_start,
+        t_start=t_start,
+        t_end=t_end,
+        predictions=[
+            ModelPrediction(
+                model=m,
+                predicted=rng.normal(size=STATE_DIM),
+                deviation=float(rng.uniform(0, 0.1)),
+                compute_time_s=float(rng.uniform(0, 2)),
+            )
+            for m in MODELS[: 2 + index % 2]
+        ],
+        true_before=before + 0.001 if truth else None,
+        true_after=after - 0.001 if truth else None,
+    )
+
+
+def make_episode(seed: int = 0, n_frames: int = N_FRAMES, dt: float = FRAME_DT) -> dict:
+    rng = np.random.default_rng(seed)
+    t_mid, t_last = (n_frames // 2) * dt, (n_frames - 1) * dt
+    transitions = [make_transition(0, 0.0, t_mid, rng, True), make_transition(1, t_mid, t_last, rng, False)]
+    plan = PlanRecord(
+        method="ours",
+        plan_found=True,
+        steps=[
+            PlanStep(skill=t.skill, params=t.params, model=MODELS[i], predicted=t.state_after)
+            for i, t in enumerate(transitions)
+        ],
+        stats={"expansions": 42, "planning_time_s": 1.5, "model_evals": {"simulator": 3}},
+    )
+    metadata = {
+        "task": "rod-in-box",
+        "seed": seed,
+        "planner": "ours",
+        "world_profile": {"rod_mass": [0.05, 0.051], "friction": 0.9},
+        "package_version": "0.1.0",
+        "note": "123",  # a string that looks like JSON must come back as a string
+    }
+    return {
+        "metadata": metadata,
+        "frames": make_frames(n_frames, dt, rng),
+        "transitions": transitions,
+        "plan": plan,
+    }
+
+
+@pytest.fixture(scope="module")
+def episode() -> dict:
+    return make_episode()
+
+
+@pytest.fixture(scope="module")
+def good_file(tmp_path_factory: pytest.TempPathFactory, episode: dict) -> Path:
+    path = tmp_path_factory.mktemp("good") / "episode_000000.mcap"
+    eio.write_episode(path, **episode)
+    return path
+
+
+def _cut(src: Path, dst: Path, keep: int) -> Path:
+    dst.write_bytes(src.read_bytes()[:keep])
+    return dst
+
+
+def assert_transitions_equal(a: Transition, b: Transition) -> None:
+    assert (a.index, a.skill, a.terminated) == (b.index, b.skill, b.terminated)
+    assert (
+        np.isclose(a.exec_time_s, b.exec_time_s)
+        and np.isclose(a.t_start, b.t_start)
+        and np.isclose(a.t_end, b.t_end)
+    )
+    for name in ("params", "state_before", "state_after"):
+        assert np.allclose(getattr(a, name), getattr(b, name)), name
+    for name in ("true_before", "true_after"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None) and (x is None or np.allclose(x, y)), name
+    assert [p.model for p in a.predictions] == [p.model for p in b.predictions]
+    for p, q in zip(a.predictions, b.predictions, strict=True):
+        assert np.allclose(p.predicted, q.predicted)
+        assert np.isclose(p.deviation, q.deviation) and np.isclose(p.compute_time_s, q.compute_time_s)
+
+
+# --------------------------------------------------------------------------- round trip
+
+
+def test_round_trip(good_file: Path, episode: dict) -> None:
+    ep = eio.read_episode(good_file)
+    assert ep.n_frames == N_FRAMES
+    assert len(ep.transitions) == len(episode["transitions"])
+    for a, b in zip(ep.transitions, episode["transitions"], strict=True):
+        assert_transitions_equal(a, b)
+    plan = episode["plan"]
+    assert (ep.plan.method, ep.plan.plan_found, ep.plan.stats) == (plan.method, plan.plan_found, plan.stats)
+    for s, t in zip(ep.plan.steps, plan.steps, strict=True):
+        assert (s.skill, s.model) == (t.skill, t.model)
+        assert np.allclose(s.params, t.params) and np.allclose(s.predicted, t.predicted)
+
+
+def test_metadata(good_file: Path, episode: dict) -> None:
+    md = eio.read_episode_metadata(good_file)
+    for key, value in episode["metadata"].items():
+        assert md[key] == value, key
+    assert md["note"] == "123"
+    assert md["schema_version"] == SCHEMA_VERSION
+    assert md["state_layout"] == layout()
+    assert md["n_transitions"] == 2 and md["n_frames"] == N_FRAMES
+
+
+def test_write_returns_sha_and_leaves_no_tmp(tmp_path: Path, episode: dict) -> None:
+    path = tmp_path / "episode_000001.mcap"
+    digest = eio.write_episode(path, **episode)
+    assert digest == eio.sha256_file(path) and len(digest) == 64
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]
+
+
+def test_failed_write_leaves_nothing(tmp_path: Path, episode: dict) -> None:
+    bad = dict(episode, frames=list(reversed(episode["frames"][:3])))  # time goes backwards
+    with pytest.raises(ValueError):
+        eio.write_episode(tmp_path / "e.mcap", **bad)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_read_frames(tmp_path: Path) -> None:
+    ep = make_episode(seed=3, n_frames=5)
+    path = tmp_path / "e.mcap"
+    eio.write_episode(path, **ep)
+    frames = eio.read_frames(path)
+    assert len(frames) == 5
+    for a, b in zip(frames, ep["frames"], strict=True):
+        assert np.isclose(a.t, b.t) and a.joint_names == b.joint_names
+        assert np.allclose(a.joint_positions, b.joint_positions) and np.allclose(
+            a.joint_velocities, b.joint_velocities
+        )
+        assert a.poses.keys() == b.poses.keys()
+        for name in a.poses:
+            assert np.allclose(a.poses[name][0], b.poses[name][0]) and np.allclose(
+                a.poses[name][1], b.poses[name][1]
+            )
+
+
+# --------------------------------------------------------------------------- other tools read it
+
+
+def test_rosbags_anyreader_reads_everything(good_file: Path, episode: dict) -> None:
+    counts: dict[str, int] = {}
+    with AnyReader([good_file]) as reader:  # uses only the definitions embedded in the file
+        for conn, t_ns, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == "/mde/transition":
+                tr = episode["transitions"][msg.index]
+                assert t_ns == round(tr.t_end * 1e9)
+                assert np.allclose(msg.state_after, tr.state_after)
+                assert [p.model for p in msg.predictions] == [p.model for p in tr.predictions]
+            elif conn.topic == "/tf":
+                assert msg.transforms[0].header.frame_id == "world"
+                assert [t.child_frame_id for t in msg.transforms] == list(POSE_NAMES)
+            elif conn.topic == "/mde/plan":
+                assert t_ns == 0 and msg.plan_found
+    assert counts == {"/tf": N_FRAMES, "/joint_states": N_FRAMES, "/mde/transition": 2, "/mde/plan": 1}
+
+
+def test_mcap_reader_profile_encodings_and_chunks(good_file: Path) -> None:
+    with open(good_file, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        summary = reader.get_summary()
+        assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
+        assert {c.message_encoding for c in summary.channels.values()} == {"cdr"}
+        assert len(summary.chunk_indexes) >= 5
+        assert {c.compression for c in summary.chunk_indexes} <= {"zstd", "lz4"}
+        last: dict[str, int] = {}
+        n = 0
+        for _schema, channel, message, decoded in reader.iter_decoded_messages():
+            assert message.log_time >= last.get(channel.topic, 0)  # monotonic per topic
+            last[channel.topic] = message.log_time
+            n += decoded is not None
+    assert n == summary.statistics.message_count == 2 * N_FRAMES + 3
+
+
+# --------------------------------------------------------------------------- damaged files
+
+
+def _wrong_version(path: Path, episode: dict, monkeypatch: pytest.MonkeyPatch) -> None:
+    with monkeypatch.context() as m:
+        m.setattr(eio, "SCHEMA_VERSION", SCHEMA_VERSION + 1)
+        eio.write_episode(path, **episode)
+
+
+DAMAGE = ["truncated-50", "cut-last-10", "zero-byte", "garbage", "magic-then-garbage", "wrong-version"]
+
+
+@pytest.fixture(params=DAMAGE)
+def damaged(
+    request: pytest.FixtureRequest,
+    tmp_path: Path,
+    good_file: Path,
+    episode: dict,
+    monkeypatch: pytest.MonkeyPatch,
+) -> Path:
+    path = tmp_path / f"{request.param}.mcap"
+    data = good_file.read_bytes()
+    rng = np.random.default_rng(1)
+    if request.param == "truncated-50":
+        path.write_bytes(data[: len(data) // 2])
+    elif request.param == "cut-last-10":
+        path.write_bytes(data[:-10])
+    elif request.param == "zero-byte":
+        path.write_bytes(b"")
+    elif request.param == "garbage":
+        path.write_bytes(rng.bytes(5000))
+    elif request.param == "magic-then-garbage":
+        path.write_bytes(data[:8] + rng.bytes(5000))
+    else:
+        _wrong_version(path, episode, monkeypatch)
+    return path
+
+
+def test_damaged_file_raises_episode_file_error(damaged: Path) -> None:
+    for read in (eio.read_episode, eio.read_episode_metadata):
+        with pytest.raises(EpisodeFileError) as info:
+            read(damaged)
+        message = str(info.value)
+        assert str(damaged) in message and "\n" not in message
+    if damaged.stem == "wrong-version":
+        assert "schema version" in message and "re-record" in message
+
+
+def test_damaged_file_gives_error_issues(damaged: Path) -> None:
+    issues = eio.check_episode(damaged)
+    assert any(i.severity == "error" for i in issues), issues
+    assert all(i.code != "internal" for i in issues), issues
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(EpisodeFileError):
+        eio.read_episode(tmp_path / "nope.mcap")
+    assert [i.code for i in eio.check_episode(tmp_path / "nope.mcap")] == ["missing"]
+
+
+def test_flipped_byte_is_detected(tmp_path: Path, good_file: Path) -> None:
+    data = bytearray(good_file.read_bytes())
+    data[len(data) // 3] ^= 0xFF  # inside a compressed chunk
+    path = tmp_path / "flipped.mcap"
+    path.write_bytes(bytes(data))
+    issues = eio.check_episode(path)
+    assert any(i.severity == "error" for i in issues), issues
+    with pytest.raises(EpisodeFileError):
+        eio.read_episode(path)
+
+
+# --------------------------------------------------------------------------- doctor
+
+
+def test_check_good_file_is_clean(good_file: Path) -> None:
+    assert eio.check_episode(good_file) == []
+
+
+def test_nan_deviation_is_an_error(tmp_path: Path) -> None:
+    ep = make_episode(seed=5, n_frames=60)
+    ep["transitions"][1].predictions[0].deviation = float("nan")
+    path = tmp_path / "nan.mcap"
+    eio.write_episode(path, **ep)
+    issues = eio.check_episode(path)
+    assert [i.code for i in issues if i.severity == "error"] == ["non-finite"]
+    assert "deviation" in issues[0].message
+
+
+def test_low_tf_rate_is_a_warning(tmp_path: Path) -> None:
+    path = tmp_path / "slow.mcap"
+    eio.write_episode(path, **make_episode(seed=6, n_frames=20, dt=0.1))  # 10 Hz
+    issues = eio.check_episode(path)
+    assert [(i.severity, i.code) for i in issues] == [("warning", "tf-rate")]
+
+
+# --------------------------------------------------------------------------- salvage
+
+
+def test_salvage_truncated_file(tmp_path: Path, good_file: Path) -> None:
+    cut = _cut(good_file, tmp_path / "cut.mcap", int(good_file.stat().st_size * 0.6))
+    out = tmp_path / "salvaged.mcap"
+    n = eio.salvage_episode(cut, out)
+    assert 0 < n < 2 * N_FRAMES + 3
+    assert not (tmp_path / "salvaged.mcap.tmp").exists()
+    ep = eio.read_episode(out)  # metadata and plan come first in the file, so they survive
+    assert ep.plan.method == "ours" and 0 < ep.n_frames < N_FRAMES
+    with AnyReader([out]) as reader:
+        assert sum(1 for _ in reader.messages()) == n
+    issues = eio.check_episode(out)
+    assert not [i for i in issues if i.severity == "error"], issues
+
+
+def test_salvage_complete_file_keeps_everything(tmp_path: Path, good_file: Path) -> None:
+    assert eio.salvage_episode(good_file, tmp_path / "copy.mcap") == 2 * N_FRAMES + 3
+
+
+def test_salvage_garbage_raises(tmp_path: Path) -> None:
+    src = tmp_path / "junk.mcap"
+    src.write_bytes(b"not an mcap file at all")
+    with pytest.raises(EpisodeFileError):
+        eio.salvage_episode(src, tmp_path / "out.mcap")
+    assert not (tmp_path / "out.mcap").exists() and not (tmp_path / "out.mcap.tmp").exists()
+
+
+def test_salvage_missing_source_raises(tmp_path: Path) -> None:
+    with pytest.raises(EpisodeFileError):
+        eio.salvage_episode(tmp_path / "nope.mcap", tmp_path / "out.mcap")
+    assert list(tmp_path.iterdir()) == []

@@ -1,0 +1,256 @@
+"""Train stage: loss, early stopping, determinism, recovery of a known deviation, checkpoints, errors."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from pipeline.augment.source import EpisodeTransitions
+from pipeline.augment.tables import build_tables
+from pipeline.train.io import CheckpointError, load_mlp, load_weights, save_weights
+from pipeline.train.loss import asymmetric_loss, asymmetric_loss_np, error_metrics
+from pipeline.train.model import make_mlp
+from pipeline.train.trainer import (
+    TrainConfig, TrainError, deterministic_torch, fit, summary_rows, train_all, train_pair,
+)
+from planner.constants import DMAX, SCHEMA_VERSION
+from planner.features import feature_names
+from planner.mde import MDELoadError
+from planner.records import ModelPrediction, Transition
+from planner.state import STATE_DIM
+
+FAR = 0.05  # the known deviation: 0.10 m when the gripper is farther than this from the nearest rod
+
+
+def known_deviation(state: np.ndarray) -> float:
+    # Nearest rod, not rod0: the swap augmentation assumes deviations do not care which rod is rod0.
+    d = min(np.linalg.norm(state[0:2] - state[4:6]), np.linalg.norm(state[0:2] - state[8:10]))
+    return 0.10 if d > FAR else 0.002
+
+
+def synthetic_episode(i: int, n: int = 8) -> EpisodeTransitions:
+    """Pick transitions; the gripper is 0-3.5 cm or 6.5-25 cm from its nearest rod (a band around
+    the 5 cm step is left out so the 1 cm augmentation noise cannot blur test labels)."""
+    rng = np.random.default_rng([i, 99])
+    ts = []
+    for k in range(n):
+        s = np.zeros(STATE_DIM)
+        s[4:8] = [rng.uniform(0.3, 0.6), rng.uniform(-0.3, 0.1), 0.0115, rng.uniform(0, 3)]
+        s[8:12] = s[4:8] + [rng.choice([-1, 1]) * rng.uniform(0.3, 0.4), rng.uniform(-0.1, 0.1), 0, 0]
+        near = rng.random() < 0.5
+        r = rng.uniform(0, 0.035) if near else rng.uniform(0.065, 0.25)
+        ang = rng.uniform(0, 2 * np.pi)
+        s[0:4] = [s[4] + r * np.cos(ang), s[5] + r * np.sin(ang), 0.2, 0]
+        a = np.array([s[4], s[5], 0.0115, s[7] + np.pi / 2])
+        preds = [ModelPrediction("analytical-pick-place", s.copy(), known_deviation(s), 0.0)]
+        ts.append(Transition(k, "pick", a, s, s.copy(), True, 1.0, k, k + 1, preds))
+    return EpisodeTransitions(f"ep{i:03d}", "rod-in-box", ts)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("train")
+    ds = build_tables([synthetic_episode(i) for i in range(40)], root / "DATA", seed=0, n_noise=3)
+    metrics = train_all(root / "DATA", root / "MDES", seed=5)
+    return root, ds, metrics
+
+
+# --- loss ---------------------------------------------------------------------------------
+
+
+def test_asymmetric_loss_weights_underestimates():
+    y = torch.tensor([1.0, 1.0])
+    under = asymmetric_loss(torch.tensor([0.5, 1.0]), y)  # predicted too low by 0.5 once
+    over = asymmetric_loss(torch.tensor([1.5, 1.0]), y)
+    assert under.item() == pytest.approx(3.0 * 0.25 / 2)
+    assert over.item() == pytest.approx(1.0 * 0.25 / 2)
+    assert asymmetric_loss_np([0.5, 1.0], [1.0, 1.0]) == pytest.approx(under.item())
+
+
+def test_error_metrics_precision_recall_with_row_dmax():
+    true = np.array([0.01, 0.01, 0.05, 0.05, 0.05])
+    pred = np.array([0.01, 0.05, 0.01, 0.05, 0.04])
+    dmax = np.array([0.03, 0.03, 0.03, 0.03, 0.08])  # last row from a task with a looser dmax
+    m = error_metrics(pred, true, dmax)
+    # pred < dmax: rows 0, 2, 4; true < dmax: rows 0, 1, 4
+    assert m["precision"] == pytest.approx(2 / 3) and m["recall"] == pytest.approx(2 / 3)
+    assert m["frac_under_2cm"] == pytest.approx(1 / 5)  # row 2: true - pred = 4 cm
+    assert m["test_mae_cm"] == pytest.approx(np.mean(np.abs(true - pred)) * 100)
+    assert error_metrics(np.array([0.5]), np.array([0.5]), np.array([0.03]))["precision"] is None
+
+
+# --- fitting --------------------------------------------------------------------------------
+
+
+def test_early_stopping_when_val_loss_rises():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, size=(24, 3))
+    y = np.sin(3 * x[:, 0]) + x[:, 1] ** 2
+    xv = rng.uniform(-1, 1, size=(40, 3))
+    yv = -(np.sin(3 * xv[:, 0]) + xv[:, 1] ** 2)  # val follows the opposite function
+    cfg = TrainConfig(max_epochs=300, patience=10, batch_size=8, seed=1)
+    res = fit(x, y, xv, yv, cfg)
+    assert res.stopped_early and res.epochs_run < cfg.max_epochs
+    assert res.epochs_run == res.best_epoch + cfg.patience
+    assert res.val_loss[-1] > min(res.val_loss) == res.val_loss[res.best_epoch - 1]
+    assert res.train_loss[-1] < res.train_loss[0]  # it kept fitting train while val got worse
+    # the kept "best" checkpoint is the one of the best epoch, not the last
+    assert not all(torch.equal(res.best_state[k], res.last_state[k]) for k in res.best_state)
+    net = make_mlp(3)
+    net.load_state_dict(res.best_state)
+    xs = torch.as_tensor(res.x_scaler.transform(xv), dtype=torch.float32)
+    ys = torch.as_tensor(res.y_scaler.transform(yv.reshape(-1, 1)).reshape(-1), dtype=torch.float32)
+    with torch.no_grad():
+        assert asymmetric_loss(net(xs), ys).item() == pytest.approx(min(res.val_loss), rel=1e-5)
+
+
+def test_same_seed_same_weights_other_seed_differs():
+    rng = np.random.default_rng(1)
+    x, y = rng.normal(size=(300, 4)), rng.normal(size=300)
+    cfg = TrainConfig(max_epochs=15, patience=100, seed=3)
+    a, b = fit(x, y, x[:20], y[:20], cfg), fit(x, y, x[:20], y[:20], cfg)
+    c = fit(x, y, x[:20], y[:20], TrainConfig(max_epochs=15, patience=100, seed=4))
+    assert all(torch.equal(a.best_state[k], b.best_state[k]) for k in a.best_state)
+    assert all(torch.equal(a.last_state[k], b.last_state[k]) for k in a.last_state)
+    assert not all(torch.equal(a.last_state[k], c.last_state[k]) for k in a.last_state)
+
+
+def test_deterministic_context_restores_torch_settings():
+    threads = torch.get_num_threads()
+    before = torch.random.get_rng_state()
+    with deterministic_torch(0):
+        assert torch.get_num_threads() == 1 and torch.are_deterministic_algorithms_enabled()
+        torch.rand(3)
+    assert torch.get_num_threads() == threads
+    assert not torch.are_deterministic_algorithms_enabled()
+    assert torch.equal(torch.random.get_rng_state(), before)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError):
+        TrainConfig(patience=0)
+    with pytest.raises(ValueError):
+        TrainConfig(lr=-1.0)
+
+
+def test_scalers_use_the_train_split_only():
+    cols = list(feature_names("pick"))
+    rng = np.random.default_rng(2)
+    rows = []
+    for split, shift, n in (("train", 0.0, 60), ("val", 100.0, 10), ("test", -100.0, 10)):
+        f = rng.normal(size=(n, len(cols))) + shift
+        df = pd.DataFrame(f, columns=cols)
+        df["deviation"], df["split"], df["task"], df["augmentation"] = 0.01 + shift, split, "rod-in-box", "none"
+        rows.append(df)
+    df = pd.concat(rows, ignore_index=True)
+    res = train_pair(df, "pick", "simulator", TrainConfig(max_epochs=2))
+    train = df[df["split"] == "train"]
+    assert np.allclose(res.fit.x_scaler.mean, train[cols].mean().to_numpy())
+    assert np.allclose(res.fit.y_scaler.mean, [0.01])
+
+
+# --- train_all on synthetic transitions --------------------------------------------------
+
+
+def test_recovers_a_known_deviation_function(trained):
+    _, _, metrics = trained
+    m = metrics["pairs"]["pick__analytical-pick-place"]
+    assert m["n_test"] > 20
+    assert m["test_mae_cm"] < 1.5, m  # stated bound: under 1.5 cm on held-out episodes
+    # 0.1 m vs 0.002 m, dmax 3 cm: the precondition should separate them
+    assert m["precision"] > 0.9 and m["recall"] > 0.9
+
+
+def test_outputs_meta_and_plots(trained):
+    root, ds, metrics = trained
+    pdir = root / "MDES" / "pick__analytical-pick-place"
+    for f in ("weights.safetensors", "last.safetensors", "meta.json"):
+        assert (pdir / f).is_file()
+    assert (root / "MDES" / "plots" / "pick__analytical-pick-place.png").stat().st_size > 1000
+    meta = json.loads((pdir / "meta.json").read_text())
+    assert meta["schema_version"] == SCHEMA_VERSION
+    assert meta["feature_names"] == list(feature_names("pick"))
+    assert meta["tasks"] == ["rod-in-box"]
+    assert meta["dmax"] == {"rod-in-box": DMAX["rod-in-box"]["pick"]}
+    assert meta["dataset_hash"] == ds["content_hash"] == metrics["dataset_hash"]
+    assert len(meta["scaler"]["features"]["mean"]) == 7 and len(meta["scaler"]["target"]["std"]) == 1
+    assert meta["hyperparameters"]["lr"] == 5e-3 and meta["hyperparameters"]["patience"] == 20
+    on_disk = json.loads((root / "MDES" / "metrics.json").read_text())
+    assert on_disk["pairs"].keys() == metrics["pairs"].keys()
+    for key in ("n_train", "n_val", "n_test", "epochs_run", "best_epoch", "test_mae_cm", "test_asym_loss",
+                "frac_under_2cm", "precision", "recall"):
+        assert key in on_disk["pairs"]["pick__analytical-pick-place"]
+    rows = summary_rows(metrics)
+    assert [r["pair"] for r in rows] == ["pick__analytical-pick-place"]
+    assert rows[0]["n_train"] == metrics["pairs"]["pick__analytical-pick-place"]["n_train"]
+    net, _ = load_mlp(pdir)
+    assert isinstance(net, torch.nn.Module)
+
+
+def test_retraining_gives_identical_weight_files(trained, tmp_path):
+    root, _, _ = trained
+    train_all(root / "DATA", tmp_path, pairs=["pick__analytical-pick-place"], seed=5)
+    for f in ("weights.safetensors", "last.safetensors"):
+        a = (root / "MDES" / "pick__analytical-pick-place" / f).read_bytes()
+        assert (tmp_path / "pick__analytical-pick-place" / f).read_bytes() == a
+
+
+def test_missing_pair_and_empty_table(trained, tmp_path):
+    root, _, _ = trained
+    with pytest.raises(TrainError, match="open-drawer__simulator"):
+        train_all(root / "DATA", tmp_path, pairs=[("open-drawer", "simulator")])
+    with pytest.raises(TrainError, match="not a <skill>__<model>"):
+        train_all(root / "DATA", tmp_path, pairs=["nonsense"])
+    with pytest.raises(TrainError, match="empty"):
+        train_pair(pd.DataFrame(columns=[*feature_names("pick"), "deviation", "split", "task"]), "pick", "simulator", TrainConfig())
+    with pytest.raises(TrainError, match="dataset.json"):
+        train_all(tmp_path / "nowhere", tmp_path / "out")
+
+
+# --- checkpoints ---------------------------------------------------------------------------------
+
+
+class _Payload:
+    """Unpickling this would create a marker file; a safe loader never gets that far."""
+
+    marker = ""
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_pickled_checkpoint_is_refused(trained, tmp_path):
+    root, _, _ = trained
+    marker = tmp_path / "pwned"
+    _Payload.marker = str(marker)
+    evil = tmp_path / "weights.safetensors"
+    torch.save({"0.weight": torch.zeros(2), "x": _Payload()}, evil)
+    with pytest.raises(CheckpointError, match="not a safetensors file"):
+        load_weights(evil)
+    plain = tmp_path / "plain.pkl"
+    plain.write_bytes(pickle.dumps(_Payload()))
+    with pytest.raises(MDELoadError, match="refusing"):
+        load_weights(plain)
+    # the same refusal through a whole MDE dir (meta is valid, weights are a pickle)
+    pdir = tmp_path / "pick__analytical-pick-place"
+    pdir.mkdir()
+    meta = json.loads((root / "MDES" / "pick__analytical-pick-place" / "meta.json").read_text())
+    meta["weights"]["sha256"] = {}
+    (pdir / "meta.json").write_text(json.dumps(meta))
+    torch.save({"x": _Payload()}, pdir / "weights.safetensors")
+    with pytest.raises(CheckpointError):
+        load_mlp(pdir)
+    assert not marker.exists()
+
+
+def test_save_load_roundtrip_and_shape_check(tmp_path):
+    net = make_mlp(7)
+    sha = save_weights(tmp_path / "w.safetensors", net.state_dict())
+    assert len(sha) == 64
+    back = load_weights(tmp_path / "w.safetensors")
+    assert all(torch.equal(back[k], v) for k, v in net.state_dict().items())

@@ -1,0 +1,105 @@
+"""The pybullet world: the reference plan works, terminations are met, the same seed gives the same episode."""
+
+import numpy as np
+import pytest
+
+from planner import constants as C
+from planner.reference_plan import run_reference_plan
+from planner.skills import terminated
+from planner.tasks import Task
+from planner.world.world import PybulletWorld
+
+
+@pytest.fixture(scope="module")
+def world():
+    w = PybulletWorld(record=False)
+    yield w
+    w.close()
+
+
+@pytest.mark.parametrize("task_name, need", [("rod-in-box", 18), ("rod-in-drawer", 16)])
+def test_reference_plan_reaches_goal(world, task_name, need):
+    task = Task(task_name)
+    runs = [run_reference_plan(world, task, seed) for seed in range(20)]
+    reached = sum(r.goal_reached for r in runs)
+    assert reached >= need, f"{task_name}: goal reached in {reached}/20"
+    for r in runs:
+        if r.goal_reached:  # a success ran every skill of the plan to its termination
+            assert [o.skill for o in r.outcomes] == list(task.skills)
+            assert all(o.terminated for o in r.outcomes)
+
+
+def test_terminated_skills_meet_their_conditions(world):
+    task = Task("rod-in-drawer")
+    run = run_reference_plan(world, task, 3)
+    ctl = world.ctl
+    last = run.outcomes[-1]
+    pos, yaw = ctl.ee_pose()
+    assert last.terminated == terminated(last.skill, last.params, pos, yaw, ctl.gripper_width())
+    for o in run.outcomes:
+        s = o.info.true_state
+        if o.terminated and o.skill == "open-drawer":
+            assert s.drawer[1] <= C.DRAWER_OPEN_Y  # the pull really opened the drawer
+        if o.terminated and o.skill == "pick":
+            assert s.gripper_width <= C.ROD_WIDTH + C.GRIPPER_CLOSED_TOL
+
+
+def test_same_seed_same_world_and_outcome():
+    task = Task("rod-in-box")
+    a, b = PybulletWorld(record=False), PybulletWorld(record=False)
+    try:
+        ra, rb = run_reference_plan(a, task, 11), run_reference_plan(b, task, 11)
+        assert a.profile == b.profile
+        np.testing.assert_array_equal(ra.final_true.vec, rb.final_true.vec)
+        assert [o.terminated for o in ra.outcomes] == [o.terminated for o in rb.outcomes]
+        for oa, ob in zip(ra.outcomes, rb.outcomes):
+            np.testing.assert_array_equal(oa.params, ob.params)
+        s12 = a.reset(task, 12)
+        s11 = a.reset(task, 11)
+        assert not np.allclose(s11.vec, s12.vec)
+    finally:
+        a.close()
+        b.close()
+
+
+def test_observed_state_is_noisy_but_close(world):
+    task = Task("rod-in-drawer")
+    obs = world.reset(task, 5)
+    true = world.true_state()
+    diff = np.abs(obs.vec - true.vec)
+    assert diff[:3].max() > 0  # noise is there
+    assert diff[[0, 1, 2, 4, 5, 6, 8, 9, 10, 13, 14, 15]].max() < 0.02  # a few mm
+    assert true.drawer[1] == pytest.approx(C.DRAWER_FRONT_Y_CLOSED, abs=0.005)
+
+
+def test_world_profile_differs_from_model_profile(world):
+    from planner.world.profile import model_profile
+
+    world.reset(Task("rod-in-box"), 1)
+    wp, mp = world.profile, model_profile("rod-in-box")
+    assert wp.time_step < mp.time_step and wp.solver_iterations > mp.solver_iterations
+    assert wp.obs_pos_sigma > 0 and mp.obs_pos_sigma == 0
+    r = world.ranges
+    assert all(r.rod_mass[0] <= m <= r.rod_mass[1] for m in wp.rod_mass)
+    assert all(r.rod_friction[0] <= f <= r.rod_friction[1] for f in wp.rod_friction)
+
+
+def test_frames_are_recorded_at_25_hz():
+    with PybulletWorld(record=True) as w:
+        task = Task("rod-in-box")
+        w.reset(task, 0)
+        from planner.skills import generate
+
+        obs = w.observe()
+        params = generate(task, "pick", obs, np.random.default_rng(0), n=1)[0]
+        _, info = w.execute("pick", params)
+        ts = np.array([f.t for f in info.frames])
+        assert np.all(np.diff(ts) > 0)
+        assert np.diff(ts).max() <= 1 / 20 + 1e-9
+        assert {"ee", "rod0", "rod1", "panda_link0", "box"} <= set(info.frames[0].poses)
+        assert len(info.frames[0].joint_positions) == 9
+
+
+def test_seed_must_be_an_integer(world):
+    with pytest.raises(ValueError):
+        world.reset(Task("rod-in-box"), "3")  # type: ignore[arg-type]
