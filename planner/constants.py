@@ -25,7 +25,7 @@ ROD_HEIGHT = 0.023  # h
 ROD_HALF_EXTENTS = (ROD_WIDTH / 2, ROD_LENGTH / 2, ROD_HEIGHT / 2)
 ROD_NOMINAL_MASS = 0.050  # kg
 # Grasp candidates: the centre and a fixed distance from each end.
-GRASP_END_MARGIN = 0.01
+GRASP_END_MARGIN = 0.025  # leaves room for perception noise in the "rod within l/2" tests
 GRASP_OFFSETS = (0.0, ROD_LENGTH / 2 - GRASP_END_MARGIN, -(ROD_LENGTH / 2 - GRASP_END_MARGIN))
 
 # --- skill hyperparameters (appendix §7.1) ----------------------------------------

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.constants import DMAX, MODELS, SCHEMA_VERSION, SKILLS, TASK_MODELS, TASK_SKILLS, TASKS
+from planner.errors import UserError
 from planner.features import feature_names, features
 
 META_FILE = "meta.json"
@@ -26,7 +27,7 @@ LAST_FILE = "last.safetensors"
 META_KIND = "mde"
 
 
-class MDELoadError(ValueError):
+class MDELoadError(UserError):
     """An MDE file or directory cannot be used; the message says which and what to do."""
 
 

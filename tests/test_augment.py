@@ -260,3 +260,11 @@ def test_random_module_unused():
     a = split_episodes([f"e{i}" for i in range(10)], 0)
     random.seed(2)
     assert split_episodes([f"e{i}" for i in range(10)], 0) == a
+
+
+def test_rebuild_removes_tables_of_pairs_no_longer_present(tmp_path):
+    build_tables(make_episodes(5), tmp_path, seed=0, n_noise=0)
+    assert (tmp_path / "tables" / "pick__analytical-pick-place.parquet").exists()
+    eps = [make_episode(i, models=("simulator",)) for i in range(5)]
+    ds = build_tables(eps, tmp_path, seed=0, n_noise=0)
+    assert sorted(p.stem for p in (tmp_path / "tables").glob("*.parquet")) == sorted(ds["pairs"])

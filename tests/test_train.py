@@ -254,3 +254,11 @@ def test_save_load_roundtrip_and_shape_check(tmp_path):
     assert len(sha) == 64
     back = load_weights(tmp_path / "w.safetensors")
     assert all(torch.equal(back[k], v) for k, v in net.state_dict().items())
+
+
+def test_no_validation_rows_trains_to_max_epochs_with_a_warning():
+    rng = np.random.default_rng(3)
+    x, y = rng.normal(size=(40, 3)), rng.normal(size=40)
+    res = fit(x, y, x[:0], y[:0], TrainConfig(max_epochs=7, seed=0))
+    assert res.epochs_run == 7 == res.best_epoch and not res.stopped_early
+    assert res.warnings and all(torch.equal(res.best_state[k], res.last_state[k]) for k in res.best_state)

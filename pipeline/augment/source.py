@@ -13,11 +13,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.constants import MODELS, SKILL_PARAMS, SKILLS, TASKS
+from planner.errors import UserError
 from planner.records import Transition
 from planner.state import STATE_DIM
 
 
-class DatasetError(ValueError):
+class DatasetError(UserError):
     """The transitions cannot make a dataset (too few episodes, bad values, ...)."""
 
 

@@ -17,11 +17,13 @@ import numpy as np
 import pandas as pd
 
 from pipeline.augment.augment import AugmentConfig, augment_train
-from pipeline.augment.source import DatasetError, EpisodeTransitions, PairRows, collect_rows, pair_name
+from pipeline.augment.source import (
+    DatasetError, EpisodeTransitions, PairRows, collect_rows, pair_name, split_pair_name,
+)
+from pipeline.augment.splits import SPLITS, split_episodes
 from planner.constants import SCHEMA_VERSION, TEST_FRACTION, VAL_FRACTION
 from planner.features import feature_names, features
 from planner.state import layout
-from pipeline.augment.splits import SPLITS, split_episodes
 
 TABLES_DIR = "tables"
 DATASET_FILE = "dataset.json"
@@ -171,8 +173,20 @@ def build_tables(
         "pairs": pairs,
         "content_hash": content,
     }
-    write_json(dataset, out / DATASET_FILE)  # last: its presence means the tables are complete
+    write_json(dataset, out / DATASET_FILE)  # after the tables: it is what readers trust
+    _remove_stale_tables(out / TABLES_DIR, keep=set(pairs))
     return dataset
+
+
+def _remove_stale_tables(tables: Path, keep: set[str]) -> None:
+    """Drop pair tables of an earlier build into the same dir, so the dir matches dataset.json."""
+    for p in tables.glob("*__*.parquet"):
+        try:
+            split_pair_name(p.stem)
+        except ValueError:
+            continue  # not ours
+        if p.stem not in keep:
+            p.unlink(missing_ok=True)
 
 
 def read_dataset(data_dir: str | os.PathLike) -> dict:

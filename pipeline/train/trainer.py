@@ -31,6 +31,7 @@ from pipeline.train.plots import plot_learning_curve
 from planner.constants import (
     DMAX, LOSS_C1_UNDER, LOSS_C2_OVER, MDE_HIDDEN, MDE_LAYERS, MDE_LR, MDE_WEIGHT_DECAY, SCHEMA_VERSION,
 )
+from planner.errors import UserError
 from planner.features import feature_names
 from planner.mde import META_KIND
 from planner.state import layout
@@ -39,7 +40,7 @@ METRICS_FILE = "metrics.json"
 PLOTS_DIR = "plots"
 
 
-class TrainError(ValueError):
+class TrainError(UserError):
     """A requested MDE cannot be trained (missing pair, empty table, ...)."""
 
 

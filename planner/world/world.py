@@ -23,7 +23,8 @@ from planner.state import State
 from planner.tasks import Task
 from planner.world.controller import Controller
 from planner.world.profile import PhysicsProfile, WorldProfileRanges
-from planner.world.scene import JOINT_NAMES, LINK_FRAMES, Scene, build_scene, rod_quat, rod_yaw
+from planner.world.scene import JOINT_NAMES, LINK_FRAMES, Scene, build_scene
+from planner.world.sync import place_rod, read_state
 
 RECORD_HZ = 25.0  # /tf and /joint_states samples per simulated second
 SETTLE_STEPS_S = 0.3  # let the scene come to rest after a reset
@@ -91,9 +92,8 @@ class PybulletWorld:
         self.scene = build_scene(task.name, self.profile)
         self.ctl = Controller(self.scene, self.profile)
         start = task.sample_start(start_rng)
-        cid = self.scene.client
-        for body, (x, y, yaw) in zip(self.scene.rods, start.rods):
-            p.resetBasePositionAndOrientation(body, [x, y, C.ROD_HEIGHT / 2], rod_quat(yaw), physicsClientId=cid)
+        for i, (x, y, yaw) in enumerate(start.rods):
+            place_rod(self.scene, i, x, y, C.ROD_HEIGHT / 2, yaw)
         self.ctl.reset_arm(start.ee[:3], start.ee[3], start.gripper_width)
         self.ctl.step(round(SETTLE_STEPS_S / self.profile.time_step))
         self.ctl.t = 0.0
@@ -115,16 +115,7 @@ class PybulletWorld:
     # --- state -------------------------------------------------------------------------------
     def true_state(self) -> State:
         assert self.scene is not None and self.ctl is not None
-        cid = self.scene.client
-        pos, yaw = self.ctl.ee_pose()
-        rods = []
-        for body in self.scene.rods:
-            rp, rq = p.getBasePositionAndOrientation(body, physicsClientId=cid)
-            rods.append([*rp, rod_yaw(rq)])
-        drawer = (0.0, 0.0, 0.0)
-        if self.scene.chest is not None:
-            drawer = p.getLinkState(self.scene.chest, 0, computeForwardKinematics=1, physicsClientId=cid)[4]
-        return State.from_parts([*pos, yaw], rods[0], rods[1], self.ctl.gripper_width(), drawer)
+        return read_state(self.scene, self.ctl)
 
     def observe(self) -> State:
         """The true state seen through perception noise (positions, yaws, gripper width)."""

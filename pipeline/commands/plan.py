@@ -1,0 +1,90 @@
+"""`pipe plan`: plan with a method, execute the plan in the world, report plan, statistics and outcome."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from pipeline.cli import app
+from planner.constants import METHODS, TASKS
+
+
+def load_preconditions(mdes: Optional[Path], task: str):
+    """Learned MDE preconditions from a `pipe train` directory, or None (every precondition true)."""
+    if mdes is None:
+        return None
+    from planner.mde import MDESet
+
+    return MDESet.load(mdes, task)
+
+
+@app.command("plan")
+def plan_cmd(
+    task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
+    seed: int = typer.Option(..., "--seed", help="Episode seed (start state, world profile, noise) and planner seed."),
+    method: str = typer.Option("ours", "--method", help=f"Planning method: {', '.join(METHODS)}."),
+    mdes: Optional[Path] = typer.Option(None, "--mdes", help="Directory written by `pipe train`; without it every "
+                                        "model precondition is true."),
+    timeout: float = typer.Option(300.0, "--timeout", help="Planning time limit in seconds."),
+    max_expansions: int = typer.Option(10_000, "--max-expansions", help="Limit on node expansions."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of tables."),
+) -> None:
+    """Plan from the world's start state for the seed, execute the plan in the world and report the plan,
+    the planner statistics and whether the goal was reached (on the true state)."""
+    from planner.planning import ModelPool, PlannerSettings, check_method, execute_plan, plan_from
+    from planner.tasks import Task
+    from planner.world.world import PybulletWorld
+
+    t = Task(task)
+    check_method(method)
+    settings = PlannerSettings(timeout_s=timeout, max_expansions=max_expansions)
+    pre = load_preconditions(mdes, task)
+    pool = ModelPool(t)
+    try:
+        with PybulletWorld(record=False) as world:
+            start = world.reset(t, seed)
+            true_start = world.true_state()
+            result = plan_from(t, start, method, pool, pre, settings, seed)
+            execution = execute_plan(world, t, start, result.steps, true_start) if result.plan_found else None
+    finally:
+        pool.close()
+    stats = result.stats
+    goal = bool(execution and execution.goal_reached)
+    out = {
+        "task": task, "seed": seed, "method": method, "plan_found": result.plan_found, "goal_reached": goal,
+        "stop_reason": result.stop_reason, "planning_time_s": round(stats.planning_time_s, 4),
+        "expansions": stats.expansions, "model_evals": stats.model_evals,
+        "time_in_model_s": {k: round(v, 4) for k, v in stats.time_in_model_s.items()},
+        "plan": [{"skill": s.skill, "params": [round(float(x), 6) for x in s.params], "model": s.model}
+                 for s in result.steps],
+        "executed": [] if execution is None else [
+            {"skill": e.step.skill, "terminated": e.info.terminated} for e in execution.steps],
+    }
+    if as_json:
+        print(json.dumps(out))
+        return
+    console = Console()
+    tbl = Table(title=f"plan: {task}, seed {seed}, {method}")
+    for col in ("#", "skill", "params", "model", "terminated"):
+        tbl.add_column(col)
+    for i, s in enumerate(result.steps):
+        term = "-" if execution is None or i >= len(execution.steps) else ("yes" if execution.steps[i].info.terminated else "NO")
+        tbl.add_row(str(i), s.skill, " ".join(f"{x:.3f}" for x in s.params), s.model, term)
+    console.print(tbl)
+    st = Table(title="planner statistics")
+    st.add_column("statistic")
+    st.add_column("value")
+    st.add_row("stop reason", result.stop_reason)
+    st.add_row("planning time (s)", f"{stats.planning_time_s:.2f}")
+    st.add_row("expansions", ", ".join(f"{k} {v}" for k, v in stats.expansions.items()))
+    for skill, per in stats.model_evals.items():
+        st.add_row(f"model evals: {skill}", ", ".join(f"{k} {v}" for k, v in per.items()))
+    st.add_row("time in models (s)", ", ".join(f"{k} {v:.2f}" for k, v in stats.time_in_model_s.items()))
+    console.print(st)
+    console.print(f"plan found: [bold]{'yes' if result.plan_found else 'no'}[/bold]   "
+                  f"goal reached: [bold]{'yes' if goal else 'no'}[/bold]")

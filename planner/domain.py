@@ -1,0 +1,47 @@
+"""The task as a search domain: goal test, heuristic, generated actions, duplicate key and cost."""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+
+import numpy as np
+
+from planner import constants as C
+from planner.search import Action
+from planner.skills import generate
+from planner.state import State
+from planner.tasks import Task
+
+# Resolution of the duplicate-state key: states closer than this are the same search node.
+KEY_POS = 0.01  # m
+KEY_YAW = 0.1  # rad
+KEY_WIDTH = 0.005  # m
+
+
+class TaskDomain:
+    def __init__(self, task: Task, params_per_skill: int = C.PARAMS_PER_SKILL) -> None:
+        self.task = task
+        self.params_per_skill = params_per_skill
+
+    def is_goal(self, state: np.ndarray) -> bool:
+        return self.task.is_goal(State(state))
+
+    def heuristic(self, state: np.ndarray) -> float:
+        return self.task.heuristic(State(state))
+
+    def actions(self, state: np.ndarray, rng: np.random.Generator) -> list[Action]:
+        s = State(state)
+        return [Action(skill, a) for skill in self.task.skills
+                for a in generate(self.task, skill, s, rng, self.params_per_skill)]
+
+    def state_key(self, state: np.ndarray) -> Hashable:
+        v = np.asarray(state, dtype=np.float64)
+        pos_idx = [0, 1, 2, 4, 5, 6, 8, 9, 10, 13, 14, 15]
+        yaw = (v[[3, 7, 11]] + np.pi / 2) % np.pi  # the hand and the rods look alike turned by pi
+        return (tuple(np.round(v[pos_idx] / KEY_POS).astype(int)), tuple(np.round(yaw / KEY_YAW).astype(int)),
+                int(round(v[12] / KEY_WIDTH)))
+
+    def cost(self, state: np.ndarray, action: Action, next_state: np.ndarray) -> float:
+        """Hand travel: horizontal distance plus vertical distance (as the original)."""
+        d = np.asarray(next_state[:3]) - np.asarray(state[:3])
+        return float(np.hypot(d[0], d[1]) + abs(d[2]))

@@ -1,0 +1,64 @@
+"""The simulator model: a pybullet rollout of the same skill controller with the model's physics profile.
+
+One warm DIRECT client per model, built once without visual shapes; each prediction restores the
+saved empty scene, sets it to the observed state and runs the skill. Deterministic for a state and
+parameters.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.skills import holding
+from planner.state import State
+from planner.tasks import Task
+from planner.world.bullet import p
+from planner.world.controller import Controller
+from planner.world.profile import PhysicsProfile, model_profile
+from planner.world.scene import build_scene
+from planner.world.sync import read_state, write_state
+
+SETTLE_S = 0.05  # let contacts of the set-up state settle before the skill starts
+
+
+class SimulatorModel:
+    name = "simulator"
+
+    def __init__(self, task: Task, profile: PhysicsProfile | None = None) -> None:
+        self.task = task
+        self.profile = profile or model_profile(task.name)
+        self.scene = build_scene(task.name, self.profile)
+        self.ctl = Controller(self.scene, self.profile)
+        self._base = p.saveState(physicsClientId=self.scene.client)
+        self.last_terminated: list[bool] = []
+
+    def close(self) -> None:
+        if self.scene is not None:
+            p.disconnect(physicsClientId=self.scene.client)
+            self.scene = None  # type: ignore[assignment]
+
+    def __del__(self) -> None:  # a model is often dropped without close(); free its client
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    def predict(self, skill: str, state: State, params: np.ndarray) -> tuple[State, bool]:
+        """The state after the skill, and whether the skill terminated in the rollout."""
+        p.restoreState(stateId=self._base, physicsClientId=self.scene.client)
+        self.ctl.t = 0.0
+        write_state(self.scene, self.ctl, state, holding(state))
+        self.ctl.step(max(1, round(SETTLE_S / self.profile.time_step)))
+        res = self.ctl.execute(skill, np.asarray(params, dtype=np.float64))
+        return read_state(self.scene, self.ctl), res.terminated
+
+    def predict_batch(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
+        states = np.atleast_2d(states)
+        params = np.atleast_2d(params)
+        out = np.empty_like(states, dtype=np.float64)
+        self.last_terminated = []
+        for i, (s, a) in enumerate(zip(states, params)):
+            nxt, term = self.predict(skill, State(s), a)
+            out[i] = nxt.vec
+            self.last_terminated.append(term)
+        return out

@@ -1,0 +1,151 @@
+"""Planning methods put together: which models each method uses, their preconditions, and running a
+plan in the world."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from planner import constants as C
+from planner.domain import TaskDomain
+from planner.errors import UserError
+from planner.models.base import TransitionModel, make_model
+from planner.records import PlanStep
+from planner.search import SearchResult, plan
+from planner.skills import precondition as skill_precondition
+from planner.state import State
+from planner.tasks import Task
+from planner.world.world import StepInfo, World
+
+
+class Preconditions(Protocol):
+    """Model preconditions, e.g. learned MDEs: a bool per row of a batch."""
+
+    def precondition(self, skill: str, model: str, states: np.ndarray, params: np.ndarray) -> np.ndarray: ...
+
+
+class SearchModel:
+    """A transition model as the search sees it: batched prediction plus its precondition."""
+
+    def __init__(self, model: TransitionModel, preconditions: Preconditions | None = None) -> None:
+        self.model = model
+        self.name = model.name
+        self.preconditions = preconditions
+
+    def predict(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
+        return self.model.predict_batch(skill, states, params)
+
+    def precondition(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
+        if self.preconditions is None:
+            return np.ones(len(states), dtype=bool)
+        return self.preconditions.precondition(skill, self.name, states, params)
+
+
+class PerSkillModel:
+    """The best analytical model for each skill (analytical-only on RodInDrawer: the drawer model opens
+    the drawer, the pick-and-place model moves the rods)."""
+
+    def __init__(self, models: dict[str, TransitionModel], default: TransitionModel) -> None:
+        self.models, self.default = models, default
+        self.name = "+".join(dict.fromkeys([*(m.name for m in models.values()), default.name]))
+
+    def predict_batch(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
+        return self.models.get(skill, self.default).predict_batch(skill, states, params)
+
+
+class ModelPool:
+    """One instance of each model of a task, shared by every plan (the simulator keeps a warm client)."""
+
+    def __init__(self, task: Task) -> None:
+        self.task = task
+        self._models: dict[str, TransitionModel] = {}
+
+    def get(self, name: str) -> TransitionModel:
+        if name not in self._models:
+            self._models[name] = make_model(name, self.task)
+        return self._models[name]
+
+    def close(self) -> None:
+        for m in self._models.values():
+            close = getattr(m, "close", None)
+            if close:
+                close()
+        self._models.clear()
+
+
+def check_method(method: str) -> str:
+    if method not in C.METHODS:
+        raise UserError(f"unknown method {method!r}; choose one of {', '.join(C.METHODS)}")
+    return method
+
+
+def search_models(method: str, pool: ModelPool, preconditions: Preconditions | None) -> tuple[list[SearchModel], tuple[float, ...]]:
+    """The models a method plans with, slowest first, and their queue weights."""
+    task = pool.task
+    names = C.TASK_MODELS[task.name]
+    weights = C.QUEUE_WEIGHTS[task.name]
+    if method == "simulator-only":
+        return [SearchModel(pool.get("simulator"))], weights[:1]
+    if method == "analytical-only":
+        pp = pool.get("analytical-pick-place")
+        if task.has_drawer:
+            composite = PerSkillModel({"open-drawer": pool.get("analytical-drawer")}, pp)
+            return [SearchModel(composite)], weights[:1]
+        return [SearchModel(pp)], weights[:1]
+    pre = preconditions if method in ("ours", "one-queue") else None
+    return [SearchModel(pool.get(n), pre) for n in names], weights
+
+
+@dataclass
+class PlannerSettings:
+    timeout_s: float = C.PLANNER_TIMEOUT_S
+    max_expansions: int = C.PLANNER_MAX_EXPANSIONS
+    params_per_skill: int = C.PARAMS_PER_SKILL
+
+    def __post_init__(self) -> None:
+        if self.timeout_s <= 0:
+            raise UserError(f"planner timeout must be positive, got {self.timeout_s}")
+        if self.max_expansions < 1:
+            raise UserError(f"max expansions must be at least 1, got {self.max_expansions}")
+        if self.params_per_skill < 1:
+            raise UserError(f"parameters per skill must be at least 1, got {self.params_per_skill}")
+
+
+def plan_from(task: Task, start: State, method: str, pool: ModelPool, preconditions: Preconditions | None,
+              settings: PlannerSettings, seed: int) -> SearchResult:
+    models, weights = search_models(check_method(method), pool, preconditions)
+    return plan(TaskDomain(task, settings.params_per_skill), models, start.vec, method, weights=weights,
+                epsilon=C.EPSILON[task.name], timeout_s=settings.timeout_s,
+                max_expansions=settings.max_expansions, seed=seed)
+
+
+@dataclass
+class ExecutedStep:
+    step: PlanStep
+    before: State  # observed
+    after: State  # observed
+    info: StepInfo
+
+
+@dataclass
+class PlanExecution:
+    steps: list[ExecutedStep] = field(default_factory=list)
+    aborted_at: int | None = None  # index of the first step whose skill precondition failed
+    goal_reached: bool = False  # on the true state
+
+
+def execute_plan(world: World, task: Task, start: State, steps: list[PlanStep], true_start: State) -> PlanExecution:
+    """Run the plan's skills open loop; stop where a skill's own precondition fails on the observed state."""
+    out = PlanExecution()
+    obs, true = start, true_start
+    for i, step in enumerate(steps):
+        if not skill_precondition(task, step.skill, obs, step.params):
+            out.aborted_at = i
+            break
+        nxt, info = world.execute(step.skill, step.params)
+        out.steps.append(ExecutedStep(step, obs, nxt, info))
+        obs, true = nxt, info.true_state
+    out.goal_reached = bool(task.is_goal(true))
+    return out
