@@ -47,7 +47,9 @@ Z_FREE = 0.18  # obstacle-free travel height for Pick and LiftAndDrop
 Z_FREE_DRAWER = 0.22  # travel height of OpenDrawer (clears the chest top)
 DROP_HEIGHT = 0.18  # LiftAndDrop releases at this height
 DROP_RECT_HALF = 0.01  # drop targets inside a 2 cm x 2 cm rectangle of the goal point
-DROP_YAW_NOISE = math.radians(3.0)
+# Drop yaws spread around the one that lays the rod along the goal's long side: misaligned drops
+# hit the box walls, which the analytical model cannot know and the simulator can.
+DROP_YAW_SPREAD = math.radians(80.0)
 
 # OpenDrawer parameter generator (appendix §7.1.3)
 DRAWER_GRASP_BEHIND_FRONT = 0.02  # 2 cm behind the front, in +y

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.skills import generate
+from planner import constants as C
+from planner.skills import drop_misalignment, generate
 from planner.state import State
 from planner.tasks import Task
 from planner.world.world import StepInfo, World
@@ -34,18 +35,20 @@ class ReferenceRun:
 def run_reference_plan(world: World, task: Task, seed: int) -> ReferenceRun:
     """RodInBox: Pick, LiftAndDrop. RodInDrawer: OpenDrawer, Pick, LiftAndDrop.
 
-    Each skill's parameters are the first the generator offers for the observed
-    state, so the run is a pure function of the seed.
+    Each skill takes the first parameters the generator offers for the observed state, except
+    LiftAndDrop, which takes the offered drop that best lays the rod along the goal's long side
+    (what a person writing the plan by hand would do). The run is a pure function of the seed.
     """
     obs = world.reset(task, seed)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7]))
     outcomes: list[SkillOutcome] = []
     info = None
     for skill in task.skills:
-        cands = generate(task, skill, obs, rng, n=1)
+        cands = generate(task, skill, obs, rng, n=C.PARAMS_PER_SKILL)
         if not cands:
             break
-        obs, info = world.execute(skill, cands[0])
-        outcomes.append(SkillOutcome(skill, cands[0], info.terminated, info.exec_time_s, info.wall_time_s, info))
+        chosen = min(cands, key=lambda a: drop_misalignment(obs, a)) if skill == "lift-and-drop" else cands[0]
+        obs, info = world.execute(skill, chosen)
+        outcomes.append(SkillOutcome(skill, chosen, info.terminated, info.exec_time_s, info.wall_time_s, info))
     final = info.true_state if info is not None else obs
     return ReferenceRun(task.name, int(seed), outcomes, bool(task.is_goal(final)), final)

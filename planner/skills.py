@@ -55,6 +55,15 @@ def holding(state: State) -> int | None:
     return min(near, key=lambda i: float(np.linalg.norm(state.rod(i)[:2] - state.ee[:2])))
 
 
+def drop_misalignment(state: State, params: np.ndarray) -> float:
+    """How far (rad, 0..pi/2) a drop would leave the held rod from lying along the world x axis."""
+    held = holding(state)
+    if held is None:
+        return math.pi / 2
+    rod_yaw_after = state.rod(held)[3] + (params[3] - state.ee[3])
+    return abs(fold_half_turn(rod_yaw_after - math.pi / 2))
+
+
 def drawer_open(state: State) -> bool:
     return bool(state.drawer[1] <= C.DRAWER_OPEN_Y)
 
@@ -136,16 +145,18 @@ def _drop_candidates(task: Task, state: State, rng, n: int) -> list[np.ndarray]:
     goal = task.drop_point(state)
     out = []
     for _ in range(n):
-        # turn the rod's long axis (local y) onto the world x axis; choose the turn that keeps the hand near yaw 0
+        # the turn that lays the rod's long axis (local y) along the world x axis, keeping the hand
+        # near yaw 0, then spread; a half turn of the hand gives the same rod orientation, so the
+        # hand yaw is folded back into [-pi/2, pi/2) and the offset compensated for that yaw
         options = [wrap_angle(t - rod[3]) for t in (math.pi / 2, -math.pi / 2)]
-        jitter = rng.normal(0.0, C.DROP_YAW_NOISE)
-        hand = min((ee[3] + d + jitter for d in options), key=lambda v: abs(wrap_angle(v)))
+        aligned = min((ee[3] + d for d in options), key=lambda v: abs(wrap_angle(v)))
+        hand = fold_half_turn(aligned + rng.uniform(-C.DROP_YAW_SPREAD, C.DROP_YAW_SPREAD))
         delta = hand - ee[3]
         c, s = math.cos(delta), math.sin(delta)
         r = rod[:2] - ee[:2]
         r_new = np.array([c * r[0] - s * r[1], s * r[0] + c * r[1]])
         target = goal + rng.uniform(-C.DROP_RECT_HALF, C.DROP_RECT_HALF, 2) - r_new
-        out.append(np.array([target[0], target[1], C.DROP_HEIGHT, float(wrap_angle(hand))]))
+        out.append(np.array([target[0], target[1], C.DROP_HEIGHT, hand]))
     return out
 
 

@@ -9,13 +9,14 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from pipeline import atomic
+from pipeline.atomic import atomic_output
 from pipeline.augment.augment import AugmentConfig, augment_train
 from pipeline.augment.source import (
     DatasetError, EpisodeTransitions, PairRows, collect_rows, pair_name, split_pair_name,
@@ -66,28 +67,13 @@ def frame_hash(df: pd.DataFrame) -> str:
     return h.hexdigest()
 
 
-def atomic_write_bytes(path: Path, write) -> None:
-    """Write via a temp file in the same dir, fsync, then os.replace, so readers never see half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_parquet(df: pd.DataFrame, path: Path) -> None:
-    atomic_write_bytes(Path(path), lambda f: df.to_parquet(f, index=False))
+    with atomic_output(Path(path)) as f:
+        df.to_parquet(f, index=False)
 
 
 def write_json(obj: dict, path: Path) -> None:
-    text = json.dumps(obj, indent=2, sort_keys=False) + "\n"
-    atomic_write_bytes(Path(path), lambda f: f.write(text.encode()))
+    atomic.write_json(Path(path), obj)
 
 
 def pair_table(rows: PairRows, skill: str, model: str, split_of: dict[str, str], config: AugmentConfig) -> pd.DataFrame:

@@ -33,7 +33,9 @@ from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
+from pipeline.atomic import atomic_output
 from planner.constants import SCHEMA_VERSION
+from planner.errors import UserError
 from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
 from planner.state import layout
 
@@ -65,7 +67,7 @@ TF_MIN_RATE_HZ = 20.0  # DESIGN.md: /tf at >= 20 Hz of simulated time during exe
 _RATE_TOL_S = 1e-6  # float jitter in sampled stamps
 
 
-class EpisodeFileError(ValueError):
+class EpisodeFileError(UserError):
     """An episode file that cannot be used: damaged, not an episode, or another schema version."""
 
 
@@ -335,37 +337,6 @@ def _frame_from_msgs(tf: Any, joints: Any) -> Frame:
 # --------------------------------------------------------------------------- writing
 
 
-@contextlib.contextmanager
-def _atomic_output(path: Path) -> Iterator[IO[bytes]]:
-    """Write to `<name>.tmp` in the same directory, fsync, rename: the final name means complete."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with open(tmp, "wb") as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
-
-
-def _fsync_dir(directory: Path) -> None:
-    # Makes the rename itself durable; not every platform can open a directory.
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def _require_monotonic(name: str, times: list[float]) -> None:
     if any(b < a for a, b in pairwise(times)):
         raise ValueError(f"{name} times must not decrease (log times are monotonic per topic)")
@@ -414,7 +385,7 @@ def write_episode(
     store = tsm.typestore()
     messages = _episode_messages(frames, transitions, plan)
     encoded_md = _episode_metadata(metadata, frames, transitions)
-    with _atomic_output(path) as f:
+    with atomic_output(path) as f:
         w = _new_writer(f)
         w.add_metadata(METADATA_NAME, encoded_md)  # first, so even a truncated file keeps it
         channels = _register_channels(w)
@@ -847,7 +818,7 @@ def salvage_episode(src: Path, dst: Path) -> int:
     _check_nonempty(src)
     with _file_errors(src, "open for salvage"):
         f = open(src, "rb")  # noqa: SIM115 (closed below; the with-block only converts the error)
-    with f, _atomic_output(dst) as out:
+    with f, atomic_output(dst) as out:
         copier: _Copier | None = None
         stopped_by = "end of data"
         try:

@@ -7,7 +7,6 @@ import typer
 from pipeline.cli import app
 
 _PENDING = {
-    "collect": "Collect planner-driven episodes into ROS 2 MCAP files.",
     "augment": "Build leak-free, augmented training tables from collected runs.",
     "train": "Train model deviation estimators (MDEs) from the tables.",
     "eval": "Evaluate the planner with learned MDEs against the baselines.",

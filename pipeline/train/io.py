@@ -16,7 +16,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save
 
-from pipeline.augment.tables import atomic_write_bytes
+from pipeline.atomic import write_bytes
 from pipeline.train.model import make_mlp
 from planner.mde import LAST_FILE, META_FILE, WEIGHTS_FILE, MDELoadError, read_meta, sha256_file
 
@@ -35,7 +35,7 @@ def save_weights(path: str | os.PathLike, state_dict: dict[str, torch.Tensor]) -
     tensors = {k: v.detach().to("cpu").contiguous() for k, v in state_dict.items()}
     data = save(tensors)
     path = Path(path)
-    atomic_write_bytes(path, lambda f: f.write(data))
+    write_bytes(path, data)
     return sha256_file(path)
 
 
@@ -55,7 +55,7 @@ def load_weights(path: str | os.PathLike) -> dict[str, torch.Tensor]:
 
 def write_meta(mde_dir: str | os.PathLike, meta: dict) -> None:
     text = json.dumps(meta, indent=2) + "\n"
-    atomic_write_bytes(Path(mde_dir) / META_FILE, lambda f: f.write(text.encode()))
+    write_bytes(Path(mde_dir) / META_FILE, text.encode())
 
 
 def load_mlp(mde_dir: str | os.PathLike, which: str = "best") -> tuple[torch.nn.Module, dict]:

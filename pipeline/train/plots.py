@@ -8,7 +8,7 @@ from pathlib import Path
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from pipeline.augment.tables import atomic_write_bytes
+from pipeline.atomic import atomic_output
 
 
 def plot_learning_curve(
@@ -30,4 +30,5 @@ def plot_learning_curve(
     ax.set_title(title)
     ax.legend()
     fig.tight_layout()
-    atomic_write_bytes(Path(path), lambda f: fig.savefig(f, format="png"))
+    with atomic_output(Path(path)) as f:
+        fig.savefig(f, format="png")

@@ -43,9 +43,25 @@ class SimulatorModel:
         except Exception:
             pass
 
+    def _clean_reset(self) -> None:
+        """Back to the saved empty scene with no contact history.
+
+        restoreState alone leaves the previous rollout's contact manifolds (finger-rod, finger-drawer)
+        in the broadphase cache, and they warm-start the next rollout differently. Moving every body
+        apart and stepping once drops them, so every prediction starts from the same solver state.
+        """
+        cid = self.scene.client
+        p.restoreState(stateId=self._base, physicsClientId=cid)
+        sc = self.scene
+        bodies = [sc.panda, *sc.rods, *(b for b in (sc.box, sc.chest) if b is not None)]
+        for k, body in enumerate(bodies):
+            p.resetBasePositionAndOrientation(body, [5.0 * (k + 1), 5.0, 2.0], [0, 0, 0, 1], physicsClientId=cid)
+        p.stepSimulation(physicsClientId=cid)
+        p.restoreState(stateId=self._base, physicsClientId=cid)
+
     def predict(self, skill: str, state: State, params: np.ndarray) -> tuple[State, bool]:
         """The state after the skill, and whether the skill terminated in the rollout."""
-        p.restoreState(stateId=self._base, physicsClientId=self.scene.client)
+        self._clean_reset()
         self.ctl.t = 0.0
         write_state(self.scene, self.ctl, state, holding(state))
         self.ctl.step(max(1, round(SETTLE_S / self.profile.time_step)))

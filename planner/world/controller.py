@@ -24,12 +24,12 @@ from planner.world.scene import (
 )
 
 CONTROL_PERIOD = 0.01  # s between IK updates
-TRAVEL_SPEED = 0.30  # m/s of Cartesian travel
-VERTICAL_SPEED = 0.20
+TRAVEL_SPEED = 0.40  # m/s of Cartesian travel
+VERTICAL_SPEED = 0.30
 PULL_SPEED = 0.12
 MIN_SEGMENT = 0.25  # s
-GRIPPER_TIME = 0.35  # s to open or close
-DROP_WAIT = 0.45  # s for a dropped rod to settle
+GRIPPER_TIME = 0.30  # s to open or close
+DROP_WAIT = 0.35  # s for a dropped rod to settle
 SETTLE_MARGIN = 1.0  # s the controller may hold the final target before giving up
 
 _IK_LOWER = list(ARM_LOWER) + [0.0, 0.0]
@@ -145,7 +145,10 @@ class Controller:
             nonlocal cur, cur_yaw
             to = np.asarray(to, dtype=float)
             dist = float(np.linalg.norm(to - cur))
-            dur = max(MIN_SEGMENT, dist / speed, abs(wrap_angle(yaw - cur_yaw)) / 1.5)
+            turn = abs(wrap_angle(yaw - cur_yaw))
+            if dist < 1e-3 and turn < 1e-3:
+                return  # already there
+            dur = max(MIN_SEGMENT, dist / speed, turn / 1.5)
             segs.append(Segment(dur, to, yaw, width))
             cur, cur_yaw = to, yaw
 

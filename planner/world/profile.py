@@ -93,6 +93,12 @@ class WorldProfileRanges:
         )
 
 
+# Table 3's "8 position iterations" are PhysX's; Bullet's sequential-impulse solver with 8
+# iterations lets a rod grasped near its end swing in the fingers and drag the drawer shut, so the
+# model uses 20 (still a third of the world's 60).
+MODEL_SOLVER_ITERATIONS = 20
+
+
 def model_profile(task: str, rng: np.random.Generator | None = None) -> PhysicsProfile:
     """The simulator model's profile (appendix Table 3, adapted to pybullet)."""
     rng = rng or np.random.default_rng(0)
@@ -100,7 +106,7 @@ def model_profile(task: str, rng: np.random.Generator | None = None) -> PhysicsP
     mass = (ROD_NOMINAL_MASS, ROD_NOMINAL_MASS + 0.001)
     return PhysicsProfile(
         time_step=dt,
-        solver_iterations=8,
+        solver_iterations=MODEL_SOLVER_ITERATIONS,
         contact_offset=1e-3,
         rod_mass=(float(rng.uniform(*mass)), float(rng.uniform(*mass))),
         rod_friction=(float(rng.uniform(0.50, 0.51)), float(rng.uniform(0.50, 0.51))),

@@ -172,6 +172,9 @@ def build_scene(task: str, profile: PhysicsProfile, *, visual: bool = False) -> 
                                 force=profile.drawer_joint_friction, physicsClientId=cid)
     else:
         raise ValueError(f"unknown task {task!r}")
+    # Sleeping bodies break the determinism of save/restore; nothing here should ever sleep.
+    for body in (floor, panda, *rods, *(b for b in (box, chest) if b is not None)):
+        p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=cid)
     return Scene(cid, task, panda, (rods[0], rods[1]), box, chest)
 
 

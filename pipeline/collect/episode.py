@@ -1,0 +1,124 @@
+"""One collection episode: plan with a planning mode, execute in the world, and record what every
+model predicted for every executed transition, into one episode MCAP."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+
+from pipeline.collect.episode_io import write_episode
+from planner.deviation import deviation
+from planner.planning import ModelPool, PlannerSettings, execute_plan, plan_from
+from planner.records import ModelPrediction, PlanRecord, Transition
+from planner.state import State
+from planner.tasks import Task
+from planner.world.world import PybulletWorld
+
+_POOLS: dict[str, ModelPool] = {}  # per worker process: one warm set of models per task
+_MDES: dict[tuple[str, str], object] = {}
+
+
+def package_version() -> str:
+    try:
+        return importlib_metadata.version("mde-pipeline")
+    except importlib_metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def model_pool(task: str) -> ModelPool:
+    if task not in _POOLS:
+        _POOLS[task] = ModelPool(Task(task))
+    return _POOLS[task]
+
+
+def load_mdes(mdes_dir: str | None, task: str):
+    if mdes_dir is None:
+        return None
+    key = (mdes_dir, task)
+    if key not in _MDES:
+        from planner.mde import MDESet
+
+        _MDES[key] = MDESet.load(Path(mdes_dir), task)
+    return _MDES[key]
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything an episode job needs; picklable, so it runs in any worker."""
+
+    run_dir: str
+    index: int
+    task: str
+    seed: int
+    method: str
+    planner: PlannerSettings
+    base_seed: int
+    recipe: str
+    mdes_dir: str | None = None
+
+    @property
+    def file(self) -> str:
+        return f"episodes/episode_{self.index:06d}.mcap"
+
+
+def predict_all(pool: ModelPool, task: Task, skill: str, before: State, params, after: State) -> list[ModelPrediction]:
+    """Every model's prediction from the same observed start state and parameters."""
+    out = []
+    for name in task.models:
+        model = pool.get(name)
+        t0 = time.perf_counter()
+        pred = model.predict_batch(skill, before.vec[None], params[None])[0]
+        dt = time.perf_counter() - t0
+        out.append(ModelPrediction(name, pred, float(deviation(pred, after.vec)), dt))
+    return out
+
+
+def collect_episode(spec: EpisodeSpec) -> dict:
+    """Run one episode and write its file; returns its manifest entry."""
+    task = Task(spec.task)
+    pool = model_pool(spec.task)
+    pre = load_mdes(spec.mdes_dir, spec.task)
+    t_wall = time.perf_counter()
+    with PybulletWorld(record=True) as world:
+        start = world.reset(task, spec.seed)
+        true_start = world.true_state()
+        frames = list(world.start_frames)
+        result = plan_from(task, start, spec.method, pool, pre, spec.planner, spec.seed)
+        execution = execute_plan(world, task, start, result.steps, true_start) if result.plan_found else None
+        transitions: list[Transition] = []
+        true_before = true_start
+        for i, ex in enumerate(execution.steps if execution else []):
+            frames.extend(ex.info.frames)
+            preds = predict_all(pool, task, ex.step.skill, ex.before, ex.step.params, ex.after)
+            transitions.append(Transition(
+                index=i, skill=ex.step.skill, params=ex.step.params, state_before=ex.before.vec,
+                state_after=ex.after.vec, terminated=ex.info.terminated, exec_time_s=ex.info.exec_time_s,
+                t_start=ex.info.t_start, t_end=ex.info.t_end, predictions=preds,
+                true_before=true_before.vec, true_after=ex.info.true_state.vec,
+            ))
+            true_before = ex.info.true_state
+        profile = world.profile_dict()
+    goal = bool(execution and execution.goal_reached)
+    stats = result.to_dict()
+    plan = PlanRecord(spec.method, result.plan_found, result.steps, stats)
+    metadata = {
+        "task": spec.task, "seed": spec.seed, "episode": spec.index, "base_seed": spec.base_seed,
+        "recipe": spec.recipe, "planner": spec.method, "world_profile": profile,
+        "planner_settings": {"timeout_s": spec.planner.timeout_s, "max_expansions": spec.planner.max_expansions,
+                             "params_per_skill": spec.planner.params_per_skill},
+        "package_version": package_version(), "plan_found": result.plan_found, "goal_reached": goal,
+        "stop_reason": result.stop_reason,
+    }
+    path = Path(spec.run_dir) / spec.file
+    path.parent.mkdir(parents=True, exist_ok=True)
+    sha = write_episode(path, metadata=metadata, frames=frames, transitions=transitions, plan=plan)
+    return {
+        "episode": spec.index, "file": spec.file, "task": spec.task, "seed": spec.seed, "planner": spec.method,
+        "n_transitions": len(transitions), "plan_found": result.plan_found, "goal_reached": goal,
+        "sha256": sha, "stop_reason": result.stop_reason,
+        "planning_time_s": round(result.stats.planning_time_s, 4),
+        "wall_time_s": round(time.perf_counter() - t_wall, 3),
+        "skills": [t.skill for t in transitions],
+    }

@@ -1,0 +1,134 @@
+"""`pipe collect`: planner-driven episodes into a run directory, resumable and parallel."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from pipeline.collect.episode import EpisodeSpec, collect_episode
+from pipeline.collect.manifest import (
+    EPISODES, Verification, append_entry, check_identity, check_run_dir, verify_run, write_identity,
+)
+from pipeline.executors import check_executor, run_jobs
+from pipeline.recipe import CollectConfig
+from pipeline.seeds import job_seed
+from planner.errors import UserError
+from planner.planning import PlannerSettings
+from planner.tasks import Task
+
+
+@dataclass
+class CollectRequest:
+    run_dir: Path
+    task: str
+    episodes: int
+    seed: int = 0
+    workers: int = 1
+    executor: str = "local"
+    ray_address: str | None = None
+    config: CollectConfig = field(default_factory=CollectConfig)
+    recipe_name: str = "default"
+    mdes_dir: Path | None = None
+
+    def __post_init__(self) -> None:
+        Task(self.task)  # validates the name
+        if not isinstance(self.episodes, int) or self.episodes < 1:
+            raise UserError(f"--episodes must be at least 1, got {self.episodes}")
+        check_executor(self.executor, self.workers)
+        check_run_dir(self.run_dir)
+        if self.mdes_dir is not None and not Path(self.mdes_dir).is_dir():
+            raise UserError(f"MDE directory {self.mdes_dir} does not exist; give a directory written by `pipe train`")
+
+    @property
+    def methods(self) -> tuple[str, ...]:
+        # with learned MDEs the planner itself joins the rotation, as in iterative data collection
+        return self.config.methods + (("ours",) if self.mdes_dir is not None else ())
+
+    def identity(self) -> dict:
+        """What fixes the episodes: a rerun must agree on all of it to resume."""
+        p = self.config.planner
+        return {
+            "task": self.task, "seed": self.seed, "methods": list(self.methods),
+            "planner": {"timeout_s": p.timeout_s, "max_expansions": p.max_expansions,
+                        "params_per_skill": p.params_per_skill},
+            "mdes": None if self.mdes_dir is None else str(Path(self.mdes_dir).resolve()),
+        }
+
+    def spec(self, index: int) -> EpisodeSpec:
+        p = self.config.planner
+        return EpisodeSpec(
+            run_dir=str(self.run_dir), index=index, task=self.task,
+            seed=job_seed(self.seed, "collect", self.task, index),
+            method=self.methods[index % len(self.methods)],
+            planner=PlannerSettings(p.timeout_s, p.max_expansions, p.params_per_skill),
+            base_seed=self.seed, recipe=self.recipe_name,
+            mdes_dir=None if self.mdes_dir is None else str(Path(self.mdes_dir).resolve()),
+        )
+
+
+@dataclass
+class CollectSummary:
+    run_dir: Path
+    verification: Verification
+    new: list[dict]
+    entries: list[dict]  # every episode of the run after this call
+
+    def rows(self) -> list[tuple[str, str]]:
+        e = self.entries
+        n = len(e)
+        per_skill = Counter(s for x in e for s in x.get("skills", []))
+        modes = Counter(x["planner"] for x in e)
+        return [
+            ("episodes", f"{n} ({len(self.new)} collected now, {len(self.verification.good)} verified)"),
+            ("broken files moved aside", str(len(self.verification.broken))),
+            ("transitions", str(sum(x["n_transitions"] for x in e))),
+            ("transitions per skill", ", ".join(f"{k} {v}" for k, v in sorted(per_skill.items())) or "-"),
+            ("plan found", f"{sum(x['plan_found'] for x in e)}/{n}"),
+            ("goal reached", f"{sum(x['goal_reached'] for x in e)}/{n}"),
+            ("planning modes", ", ".join(f"{k} {v}" for k, v in sorted(modes.items()))),
+        ]
+
+
+def collect(req: CollectRequest, *, show_progress: bool = True) -> CollectSummary:
+    run_dir = req.run_dir
+    new_run = check_identity(run_dir, req.identity()) if run_dir.exists() else True
+    if req.executor == "ray":
+        _check_ray(req.ray_address)
+    (run_dir / EPISODES).mkdir(parents=True, exist_ok=True)
+    if new_run:
+        write_identity(run_dir, req.identity())
+    v = verify_run(run_dir)
+    have = {e["episode"] for e in v.good}
+    todo = [req.spec(i) for i in range(req.episodes) if i not in have]
+    entries = list(v.good)
+    new: list[dict] = []
+    with Progress(TextColumn("[bold]collect {task.fields[task_name]}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=not show_progress) as bar:
+        t = bar.add_task("episodes", total=len(todo), task_name=req.task, info="")
+        for _, entry in run_jobs(collect_episode, todo, workers=req.workers, executor=req.executor,
+                                 ray_address=req.ray_address):
+            append_entry(run_dir, entry)  # only after the episode file is complete under its name
+            new.append(entry)
+            entries.append(entry)
+            n_tr = sum(x["n_transitions"] for x in new)
+            goals = sum(x["goal_reached"] for x in new)
+            bar.update(t, advance=1, info=f"{n_tr} transitions, goal {goals}/{len(new)}")
+    entries.sort(key=lambda e: e["episode"])
+    return CollectSummary(run_dir, v, sorted(new, key=lambda e: e["episode"]), entries)
+
+
+def _check_ray(address: str | None) -> None:
+    """Fail before touching the run when Ray is missing or its cluster unreachable."""
+    try:
+        import ray
+    except ImportError:
+        raise UserError("--executor ray needs the optional extra: pip install -e '.[ray]'") from None
+    if ray.is_initialized():
+        return
+    try:
+        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False, include_dashboard=False)
+    except Exception as e:
+        raise UserError(f"cannot reach the Ray cluster at {address or 'auto'}: {str(e).splitlines()[0]}") from None

@@ -1,0 +1,55 @@
+"""`pipe collect`: planner-driven trajectory collection into ROS 2 MCAP episode files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from pipeline.cli import app
+from planner.constants import TASKS
+
+
+@app.command("collect")
+def collect_cmd(
+    task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
+    episodes: int = typer.Option(..., "--episodes", help="Number of episodes the run should hold; a rerun "
+                                 "collects only the missing or broken ones."),
+    out: Path = typer.Option(..., "--out", help="Run directory (created): episodes/*.mcap, manifest.jsonl, run.json."),
+    seed: int = typer.Option(0, "--seed", help="Base seed; episode seeds come from (seed, task, index)."),
+    workers: int = typer.Option(1, "--workers", help="Episodes run at once (local process pool)."),
+    executor: str = typer.Option("local", "--executor", help="local (serial or process pool) or ray."),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Address of a running Ray cluster "
+                                              "(with --executor ray); without it a local Ray starts."),
+    recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name (small, paper) or TOML file: planning "
+                                         "modes and planner limits."),
+    mdes: Optional[Path] = typer.Option(None, "--mdes", help="MDEs from `pipe train`: the planner with them "
+                                        "(method ours) joins the rotation of planning modes."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
+) -> None:
+    """Collect episodes: each plans from a seeded start with a planning mode from a rotation covering
+    all models, executes the plan in the world, and records every model's prediction, deviation and
+    compute time for every executed transition. Failed plans and missed goals are kept and flagged."""
+    from pipeline.collect.runner import CollectRequest, collect
+    from pipeline.recipe import CollectConfig, load_recipe
+
+    rec = load_recipe(recipe) if recipe else None
+    req = CollectRequest(run_dir=out, task=task, episodes=episodes, seed=seed, workers=workers, executor=executor,
+                         ray_address=ray_address, config=rec.collect if rec else CollectConfig(),
+                         recipe_name=rec.name if rec else "default", mdes_dir=mdes)
+    summary = collect(req, show_progress=not quiet)
+    print_summary(summary)
+
+
+def print_summary(summary) -> None:
+    table = Table(title=f"collected: {summary.run_dir}")
+    table.add_column("")
+    table.add_column("value")
+    for k, v in summary.rows():
+        table.add_row(k, v)
+    Console().print(table)
+    for b in summary.verification.broken:
+        Console(stderr=True).print(f"[yellow]re-collected {b}[/yellow]")

@@ -1,0 +1,72 @@
+"""Running independent jobs: serially, in a local process pool, or on a Ray cluster.
+
+Every job is a picklable top-level function applied to one picklable spec; results come back as
+they finish (with their index), so callers record progress and write outputs in any order.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing as mp
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+from planner.errors import UserError
+
+EXECUTORS = ("local", "ray")
+
+
+def check_executor(executor: str, workers: int) -> None:
+    if executor not in EXECUTORS:
+        raise UserError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
+    if workers < 1:
+        raise UserError(f"--workers must be at least 1, got {workers}")
+
+
+def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1, executor: str = "local",
+             ray_address: str | None = None) -> Iterator[tuple[int, Any]]:
+    """Yield (index into specs, result) as jobs finish."""
+    check_executor(executor, workers)
+    if not specs:
+        return
+    if executor == "ray":
+        yield from _run_ray(fn, specs, ray_address)
+    elif workers == 1:
+        for i, spec in enumerate(specs):
+            yield i, fn(spec)
+    else:
+        # spawn: workers start clean (no inherited pybullet clients or torch threads)
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            futures = {pool.submit(fn, spec): i for i, spec in enumerate(specs)}
+            try:
+                for fut in cf.as_completed(futures):
+                    yield futures[fut], fut.result()
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+
+
+def _run_ray(fn, specs, address: str | None) -> Iterator[tuple[int, Any]]:
+    try:
+        import ray
+    except ImportError:
+        raise UserError("--executor ray needs the optional extra: pip install -e '.[ray]'") from None
+    started_here = False
+    if not ray.is_initialized():
+        try:
+            ray.init(address=address, ignore_reinit_error=True, log_to_driver=False, include_dashboard=False)
+        except Exception as e:  # ray raises ConnectionError, RuntimeError, ValueError... for a bad address
+            raise UserError(f"cannot reach the Ray cluster at {address or 'auto'}: {str(e).splitlines()[0]}") from None
+        started_here = True
+    try:
+        remote = ray.remote(fn)
+        refs = {remote.remote(spec): i for i, spec in enumerate(specs)}
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                yield refs[ref], ray.get(ref)
+    finally:
+        if started_here and address is None:
+            ray.shutdown()

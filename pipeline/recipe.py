@@ -1,0 +1,161 @@
+"""Recipes: one TOML file that sizes every stage of a reproduction (datasets/small.toml, paper.toml)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from planner import constants as C
+from planner.errors import UserError
+
+DATASETS_DIR = Path(__file__).resolve().parents[1] / "datasets"
+COLLECT_METHODS = ("simulator-only", "analytical-only", "random-model")
+
+
+class RecipeError(UserError):
+    """A recipe that is missing or malformed."""
+
+
+def _methods(value, where: str) -> tuple[str, ...]:
+    methods = tuple(value)
+    bad = [m for m in methods if m not in C.METHODS]
+    if bad or not methods:
+        raise RecipeError(f"{where}: unknown or no methods {bad}; choose from {', '.join(C.METHODS)}")
+    return methods
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    timeout_s: float = C.PLANNER_TIMEOUT_S
+    max_expansions: int = C.PLANNER_MAX_EXPANSIONS
+    params_per_skill: int = C.PARAMS_PER_SKILL
+
+    def __post_init__(self) -> None:
+        if self.timeout_s <= 0 or self.max_expansions < 1 or self.params_per_skill < 1:
+            raise RecipeError("planner: timeout_s > 0, max_expansions >= 1 and params_per_skill >= 1 are needed")
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    episodes: dict[str, int] = field(default_factory=lambda: {t: 4 for t in C.TASKS})
+    methods: tuple[str, ...] = COLLECT_METHODS  # rotation of planning modes; "ours" joins it when MDEs are given
+    planner: PlannerConfig = PlannerConfig()
+
+    def __post_init__(self) -> None:
+        for t, n in self.episodes.items():
+            if t not in C.TASKS:
+                raise RecipeError(f"collect.episodes: unknown task {t!r}; choose from {', '.join(C.TASKS)}")
+            if not isinstance(n, int) or n < 1:
+                raise RecipeError(f"collect.episodes.{t} must be an integer >= 1, got {n!r}")
+        object.__setattr__(self, "methods", _methods(self.methods, "collect.methods"))
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    n_noise: int = 20
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n_noise, int) or self.n_noise < 0:
+            raise RecipeError(f"augment.n_noise must be an integer >= 0, got {self.n_noise!r}")
+
+
+@dataclass(frozen=True)
+class TrainRecipe:
+    max_epochs: int = 300
+    patience: int = 20
+
+    def __post_init__(self) -> None:
+        if self.max_epochs < 1 or self.patience < 1:
+            raise RecipeError("train: max_epochs and patience must be >= 1")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    trials: int = 10
+    methods: tuple[str, ...] = C.METHODS
+    planner: PlannerConfig = PlannerConfig()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.trials, int) or self.trials < 1:
+            raise RecipeError(f"eval.trials must be an integer >= 1, got {self.trials!r}")
+        object.__setattr__(self, "methods", _methods(self.methods, "eval.methods"))
+
+
+@dataclass(frozen=True)
+class Recipe:
+    name: str
+    seed: int = 0
+    collect: CollectConfig = CollectConfig()
+    augment: AugmentConfig = AugmentConfig()
+    train: TrainRecipe = TrainRecipe()
+    eval: EvalConfig = EvalConfig()
+    source: str = ""  # where it was read from
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.seed, int):
+            raise RecipeError(f"seed must be an integer, got {self.seed!r}")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("source")
+        return d
+
+    def digest(self) -> str:
+        """Identifies what the recipe makes (its name and source path do not count)."""
+        d = self.to_dict()
+        d.pop("name")
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _section(raw: dict, key: str, where: str) -> dict:
+    value = raw.get(key, {})
+    if not isinstance(value, dict):
+        raise RecipeError(f"{where}: [{key}] must be a table")
+    return value
+
+
+def _build(cls, raw: dict, where: str):
+    try:
+        return cls(**raw)
+    except TypeError as e:
+        raise RecipeError(f"{where}: {e}") from None
+
+
+def parse_recipe(raw: dict, source: str) -> Recipe:
+    known = {"name", "seed", "collect", "augment", "train", "eval"}
+    unknown = set(raw) - known
+    if unknown:
+        raise RecipeError(f"{source}: unknown keys {sorted(unknown)}; expected {sorted(known)}")
+    col = dict(_section(raw, "collect", source))
+    if "planner" in col:
+        col["planner"] = _build(PlannerConfig, col["planner"], f"{source} [collect.planner]")
+    ev = dict(_section(raw, "eval", source))
+    if "planner" in ev:
+        ev["planner"] = _build(PlannerConfig, ev["planner"], f"{source} [eval.planner]")
+    return Recipe(
+        name=str(raw.get("name", Path(source).stem)),
+        seed=raw.get("seed", 0),
+        collect=_build(CollectConfig, col, f"{source} [collect]"),
+        augment=_build(AugmentConfig, _section(raw, "augment", source), f"{source} [augment]"),
+        train=_build(TrainRecipe, _section(raw, "train", source), f"{source} [train]"),
+        eval=_build(EvalConfig, ev, f"{source} [eval]"),
+        source=source,
+    )
+
+
+def load_recipe(spec: str | Path) -> Recipe:
+    """A built-in recipe by name (`small`, `paper`) or a TOML file."""
+    path = Path(spec)
+    if not path.suffix and not path.exists():
+        path = DATASETS_DIR / f"{spec}.toml"
+    if not path.is_file():
+        builtin = ", ".join(sorted(p.stem for p in DATASETS_DIR.glob("*.toml")))
+        raise RecipeError(f"recipe {spec!r} not found: give a TOML file or one of: {builtin}")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise RecipeError(f"recipe {path}: not valid TOML ({e})") from None
+    return parse_recipe(raw, str(path))
