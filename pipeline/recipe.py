@@ -54,7 +54,7 @@ class CollectConfig:
 
 
 @dataclass(frozen=True)
-class AugmentConfig:
+class AugmentRecipe:
     n_noise: int = 20
 
     def __post_init__(self) -> None:
@@ -89,7 +89,7 @@ class Recipe:
     name: str
     seed: int = 0
     collect: CollectConfig = CollectConfig()
-    augment: AugmentConfig = AugmentConfig()
+    augment: AugmentRecipe = AugmentRecipe()
     train: TrainRecipe = TrainRecipe()
     eval: EvalConfig = EvalConfig()
     source: str = ""  # where it was read from
@@ -139,7 +139,7 @@ def parse_recipe(raw: dict, source: str) -> Recipe:
         name=str(raw.get("name", Path(source).stem)),
         seed=raw.get("seed", 0),
         collect=_build(CollectConfig, col, f"{source} [collect]"),
-        augment=_build(AugmentConfig, _section(raw, "augment", source), f"{source} [augment]"),
+        augment=_build(AugmentRecipe, _section(raw, "augment", source), f"{source} [augment]"),
         train=_build(TrainRecipe, _section(raw, "train", source), f"{source} [train]"),
         eval=_build(EvalConfig, ev, f"{source} [eval]"),
         source=source,

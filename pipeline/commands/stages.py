@@ -7,8 +7,6 @@ import typer
 from pipeline.cli import app
 
 _PENDING = {
-    "augment": "Build leak-free, augmented training tables from collected runs.",
-    "train": "Train model deviation estimators (MDEs) from the tables.",
     "eval": "Evaluate the planner with learned MDEs against the baselines.",
     "reproduce": "Run collect, augment, train and eval on a recipe.",
 }

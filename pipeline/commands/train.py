@@ -1,0 +1,111 @@
+"""`pipe augment` and `pipe train`: leak-free, augmented tables from runs, then MDEs from the tables."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from pipeline.cli import app
+
+
+def _bar(label: str, quiet: bool) -> Progress:
+    return Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=quiet)
+
+
+@app.command("augment")
+def augment_cmd(
+    runs: list[Path] = typer.Argument(..., help="Run directories written by `pipe collect` (or `pipe import-bag`)."),
+    out: Path = typer.Option(..., "--out", help="Dataset directory: tables/<skill>__<model>.parquet and dataset.json."),
+    recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: number of noisy copies."),
+    n_noise: Optional[int] = typer.Option(None, "--n-noise", help="Noisy copies of every training row "
+                                          "(overrides the recipe; default 20)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the episode split and of the noise."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
+) -> None:
+    """Build one table per (skill, model): features, deviation label, split by episode (15 % test, then
+    5 % of the rest validation, both before augmentation), and the training split augmented by rod swap
+    and Gaussian noise (1 cm on state, 3 cm on parameter positions)."""
+    from pipeline.augment.runs import count_episodes, load_runs
+    from pipeline.augment.tables import build_tables
+    from pipeline.recipe import load_recipe
+
+    noise = n_noise if n_noise is not None else (load_recipe(recipe).augment.n_noise if recipe else 20)
+    if noise < 0:
+        raise typer.BadParameter("must be >= 0", param_hint="--n-noise")
+    with _bar("read runs", quiet) as bar:
+        t = bar.add_task("read", total=count_episodes(runs), info="")
+        sources = load_runs(runs, on_episode=lambda: bar.update(t, advance=1))
+    dataset = build_tables(sources, out, seed=seed, n_noise=noise)
+    table = Table(title=f"dataset: {out}")
+    for col in ("pair", "train", "val", "test", "episodes train/val/test"):
+        table.add_column(col)
+    for name, info in sorted(dataset["pairs"].items()):
+        rows = info.get("rows", {})
+        eps = info.get("episodes", {})
+        table.add_row(name, str(rows.get("train", 0)), str(rows.get("val", 0)), str(rows.get("test", 0)),
+                      "/".join(str(eps.get(s, 0)) for s in ("train", "val", "test")))
+    Console().print(table)
+
+
+@app.command("train")
+def train_cmd(
+    data: Path = typer.Argument(..., help="Dataset directory written by `pipe augment`."),
+    out: Path = typer.Option(..., "--out", help="MDE directory: <skill>__<model>/ (weights, meta.json), metrics.json, plots/."),
+    pairs: Optional[list[str]] = typer.Option(None, "--pairs", help="Only these pairs, e.g. pick__simulator "
+                                              "(repeat the option); default all."),
+    seed: int = typer.Option(0, "--seed", help="Training seed (weights are identical for a seed)."),
+    recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: epochs and patience."),
+    max_epochs: Optional[int] = typer.Option(None, "--max-epochs", help="Epoch limit (overrides the recipe)."),
+    patience: Optional[int] = typer.Option(None, "--patience", help="Epochs without validation improvement "
+                                           "before stopping (overrides the recipe)."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
+) -> None:
+    """Train one MDE per (skill, model): an MLP (2 x 64 ReLU, Adam lr 5e-3, weight decay 5e-3) on the
+    asymmetric loss (3x on underestimates), early stopping on validation loss; report test metrics and
+    the precision/recall of the precondition at the skill's dmax."""
+    from pipeline.augment.tables import read_dataset
+    from pipeline.recipe import load_recipe
+    from pipeline.train.trainer import TrainConfig, train_all
+
+    rec = load_recipe(recipe).train if recipe else None
+    config = TrainConfig(max_epochs=max_epochs or (rec.max_epochs if rec else 300),
+                         patience=patience or (rec.patience if rec else 20), seed=seed)
+    n_pairs = len(pairs) if pairs else len(read_dataset(data)["pairs"])
+    with _bar("train", quiet) as bar:
+        t = bar.add_task("train", total=n_pairs, info="")
+
+        def done(pair: str, m: dict) -> None:
+            bar.update(t, advance=1, info=f"{pair}: test MAE {m.get('test_mae_cm', float('nan')):.2f} cm")
+
+        metrics = train_all(data, out, pairs=pairs, seed=seed, config=config, progress=done)
+    print_metrics(metrics, f"MDEs: {out}")
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+def print_metrics(metrics: dict, title: str) -> None:
+    from pipeline.train.trainer import summary_rows
+
+    rows = summary_rows(metrics)
+    if not rows:
+        return
+    table = Table(title=title)
+    for col in ("pair", "rows tr/val/test", "epochs (best)", "test MAE cm", "under >2cm", "precision", "recall"):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(r["pair"], f"{r['n_train']}/{r['n_val']}/{r['n_test']}", f"{r['epochs_run']} ({r['best_epoch']})",
+                      _fmt(r["test_mae_cm"]), _fmt(r["frac_under_2cm"]), _fmt(r["precision"]), _fmt(r["recall"]))
+    Console().print(table)
+    Console().print("precision/recall: of the precondition MDE < dmax against the true deviation < dmax, on test")
