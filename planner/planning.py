@@ -75,6 +75,27 @@ class ModelPool:
         self._models.clear()
 
 
+# analytical-only plans each skill with the analytical model made for it
+ANALYTICAL_FOR_SKILL = {"open-drawer": "analytical-drawer"}
+ANALYTICAL_DEFAULT = "analytical-pick-place"
+
+
+def model_used(name: str, skill: str) -> str:
+    """The real model behind a name in the statistics (a per-skill composite names several)."""
+    if "+" not in name:
+        return name
+    return ANALYTICAL_FOR_SKILL.get(skill, ANALYTICAL_DEFAULT)
+
+
+def per_skill_model_evals(model_evals: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
+    out: dict[str, dict[str, int]] = {}
+    for skill, per in model_evals.items():
+        for name, n in per.items():
+            real = model_used(name, skill)
+            out.setdefault(skill, {})[real] = out.get(skill, {}).get(real, 0) + n
+    return out
+
+
 def check_method(method: str) -> str:
     if method not in C.METHODS:
         raise UserError(f"unknown method {method!r}; choose one of {', '.join(C.METHODS)}")
@@ -89,11 +110,10 @@ def search_models(method: str, pool: ModelPool, preconditions: Preconditions | N
     if method == "simulator-only":
         return [SearchModel(pool.get("simulator"))], weights[:1]
     if method == "analytical-only":
-        pp = pool.get("analytical-pick-place")
-        if task.has_drawer:
-            composite = PerSkillModel({"open-drawer": pool.get("analytical-drawer")}, pp)
-            return [SearchModel(composite)], weights[:1]
-        return [SearchModel(pp)], weights[:1]
+        default = pool.get(ANALYTICAL_DEFAULT)
+        per_skill = {s: pool.get(m) for s, m in ANALYTICAL_FOR_SKILL.items() if s in task.skills}
+        model = PerSkillModel(per_skill, default) if per_skill else default
+        return [SearchModel(model)], weights[:1]
     pre = preconditions if method in ("ours", "one-queue") else None
     return [SearchModel(pool.get(n), pre) for n in names], weights
 
@@ -114,11 +134,12 @@ class PlannerSettings:
 
 
 def plan_from(task: Task, start: State, method: str, pool: ModelPool, preconditions: Preconditions | None,
-              settings: PlannerSettings, seed: int) -> SearchResult:
+              settings: PlannerSettings, seed: int, on_expand=None) -> SearchResult:
+    """Plan from an observed start; `on_expand(queue, state)` sees every expansion (for search-tree plots)."""
     models, weights = search_models(check_method(method), pool, preconditions)
     return plan(TaskDomain(task, settings.params_per_skill), models, start.vec, method, weights=weights,
                 epsilon=C.EPSILON[task.name], timeout_s=settings.timeout_s,
-                max_expansions=settings.max_expansions, seed=seed)
+                max_expansions=settings.max_expansions, seed=seed, on_expand=on_expand)
 
 
 @dataclass

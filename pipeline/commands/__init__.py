@@ -1,3 +1,3 @@
 """Sub-commands of `pipe`; importing this package registers them on the app."""
 
-from pipeline.commands import collect, plan, stages, train, world  # noqa: F401
+from pipeline.commands import collect, evaluate, plan, stages, train, world  # noqa: F401

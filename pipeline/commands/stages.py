@@ -7,7 +7,6 @@ import typer
 from pipeline.cli import app
 
 _PENDING = {
-    "eval": "Evaluate the planner with learned MDEs against the baselines.",
     "reproduce": "Run collect, augment, train and eval on a recipe.",
 }
 

@@ -1,0 +1,68 @@
+"""`pipe eval`: the planner with learned MDEs against the baselines."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from pipeline.cli import app
+from planner.constants import METHODS, TASKS
+
+
+@app.command("eval")
+def eval_cmd(
+    task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
+    mdes: Path = typer.Option(..., "--mdes", help="MDE directory written by `pipe train` (for ours and one-queue)."),
+    trials: int = typer.Option(..., "--trials", help="Held-out start states; every method plans from each."),
+    out: Path = typer.Option(..., "--out", help="Evaluation directory: trials.jsonl, results.json, report.md, plots/."),
+    methods: Optional[list[str]] = typer.Option(None, "--methods", help=f"Methods to run (repeat the option); "
+                                                f"default all: {', '.join(METHODS)}."),
+    seed: int = typer.Option(0, "--seed", help="Base seed of the held-out trial seeds."),
+    workers: int = typer.Option(1, "--workers", help="Trials run at once (local process pool)."),
+    executor: str = typer.Option("local", "--executor", help="local or ray."),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster address (with --executor ray)."),
+    recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: planner limits."),
+    timeout: Optional[float] = typer.Option(None, "--timeout", help="Planning time limit per trial in seconds "
+                                            "(overrides the recipe; default 300)."),
+    max_expansions: Optional[int] = typer.Option(None, "--max-expansions", help="Expansion limit per plan."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
+) -> None:
+    """Plan with every method from the same held-out starts (seeds that collection never uses), execute
+    each plan in the world, and record plan found, goal reached (on the true state), planning time, model
+    evaluations and expansions. A rerun resumes: finished trials are kept."""
+    from dataclasses import replace
+
+    from pipeline.evaluate.runner import EvalRequest, evaluate
+    from pipeline.recipe import PlannerConfig, load_recipe
+
+    planner = load_recipe(recipe).eval.planner if recipe else PlannerConfig()
+    if timeout is not None:
+        planner = replace(planner, timeout_s=timeout)
+    if max_expansions is not None:
+        planner = replace(planner, max_expansions=max_expansions)
+    req = EvalRequest(task=task, mdes_dir=mdes, trials=trials, out=out,
+                      methods=tuple(methods) if methods else METHODS, seed=seed, workers=workers,
+                      executor=executor, ray_address=ray_address, planner=planner)
+    results = evaluate(req, show_progress=not quiet)
+    print_results(results, out)
+
+
+def print_results(results: dict, out: Path) -> None:
+    from pipeline.evaluate.results import time_ratio
+
+    console = Console()
+    for task, per in results.items():
+        table = Table(title=f"evaluation: {task}")
+        for col in ("method", "found", "success", "95% CI", "median plan s", "vs sim-only"):
+            table.add_column(col)
+        for method, r in per.items():
+            ratio = time_ratio(results, task, method)
+            table.add_row(method, f"{r['plan_found']}/{r['trials']}", f"{r['success_rate']:.2f}",
+                          f"[{r['success_ci95'][0]:.2f}, {r['success_ci95'][1]:.2f}]",
+                          f"{r['planning_time_s']['median']:.3f}", "-" if ratio is None else f"{ratio:.3f}")
+        console.print(table)
+    console.print(f"report: {out / 'report.md'}")

@@ -1,0 +1,261 @@
+"""`pipe doctor`: run-level checks of a collection run, and repair of truncated episode files.
+
+Checks: run.json present with this schema version; manifest lines parse; every manifest entry's
+file exists, has the recorded sha256 and agrees with its own metadata; check_episode's issues per
+file (summary, CRCs, schema version, NaNs, topics, /tf rate); files on disk that the manifest
+does not list. Errors make the run unusable as it is; warnings do not.
+
+Repair salvages the readable prefix of a truncated (or unfinished) listed file. The steps are
+ordered so a crash at any point leaves a run that `pipe collect` can resume without losing the
+original bytes: salvage into broken/, move the original aside, move the salvage into place, then
+rewrite the manifest (atomically, other lines byte-for-byte unchanged).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pipeline import atomic
+from pipeline.collect.episode_io import (
+    EpisodeFileError, check_episode, read_episode, read_episode_metadata, salvage_episode, sha256_file,
+)
+from pipeline.collect.manifest import BROKEN, EPISODES, MANIFEST, RUN_INFO, read_manifest
+from pipeline.inspect import run_episode_files
+from planner.constants import SCHEMA_VERSION
+from planner.errors import UserError
+
+REPAIRABLE = ("truncated", "no-summary")  # check_episode codes that salvage_episode can fix
+# Manifest keys the episode's own metadata also records: they must agree.
+AGREEING_KEYS = ("episode", "task", "seed", "planner", "plan_found", "goal_reached", "n_transitions")
+ORIG_SUFFIX = ".orig"
+SALVAGE_SUFFIX = ".salvaged"
+
+
+@dataclass(frozen=True)
+class Finding:
+    severity: str  # 'error' | 'warning'
+    code: str
+    file: str  # relative to the run directory; '' for the run itself
+    message: str
+
+
+@dataclass(frozen=True)
+class Repair:
+    file: str
+    moved_to: str  # where the original now lies
+    messages: int  # messages saved
+    n_transitions: int
+
+
+@dataclass
+class DoctorReport:
+    run_dir: str
+    files_checked: int = 0
+    findings: list[Finding] = field(default_factory=list)
+    repairs: list[Repair] = field(default_factory=list)
+    repair_failures: list[Finding] = field(default_factory=list)
+
+    @property
+    def errors(self) -> list[Finding]:
+        return [f for f in self.findings if f.severity == "error"]
+
+    @property
+    def warnings(self) -> list[Finding]:
+        return [f for f in self.findings if f.severity == "warning"]
+
+    @property
+    def ok(self) -> bool:
+        return not self.errors
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "ok": self.ok, "errors": len(self.errors), "warnings": len(self.warnings)}
+
+
+def _error(code: str, file: str, message: str) -> Finding:
+    return Finding("error", code, file, message)
+
+
+def _warning(code: str, file: str, message: str) -> Finding:
+    return Finding("warning", code, file, message)
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def require_run_dir(run_dir: Path) -> None:
+    if not run_dir.exists():
+        raise UserError(f"{run_dir} does not exist; give a run directory written by `pipe collect --out`")
+    if not run_dir.is_dir():
+        raise UserError(f"{run_dir} is a file, not a run directory; give the directory of `pipe collect --out`")
+    if not any((run_dir / n).exists() for n in (RUN_INFO, MANIFEST, EPISODES)):
+        raise UserError(f"{run_dir} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/)")
+
+
+def _check_run_info(run_dir: Path) -> list[Finding]:
+    path = run_dir / RUN_INFO
+    if not path.is_file():
+        return [_error("no-run-info", RUN_INFO, "missing: not written by `pipe collect`, or damaged")]
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        return [_error("run-info", RUN_INFO, f"not valid JSON ({e})")]
+    if not isinstance(info, dict):
+        return [_error("run-info", RUN_INFO, "not a JSON object")]
+    if info.get("schema_version") != SCHEMA_VERSION:
+        return [_error("schema-version", RUN_INFO, f"schema version {info.get('schema_version')!r}, this "
+                       f"pipeline reads {SCHEMA_VERSION}; collect into a new run directory")]
+    return []
+
+
+def _agreement(entry: dict, run_info_task: str | None, path: Path) -> list[Finding]:
+    rel = entry["file"]
+    try:
+        md = read_episode_metadata(path)
+    except EpisodeFileError:
+        return []  # check_episode has already said why
+    keys = [k for k in AGREEING_KEYS if not (k == "n_transitions" and entry.get("salvaged"))]
+    diffs = [f"{k}: manifest {entry.get(k)!r}, file {md.get(k)!r}" for k in keys if k in md and md[k] != entry.get(k)]
+    out = [_error("manifest-mismatch", rel, "; ".join(diffs))] if diffs else []
+    if run_info_task is not None and entry["task"] != run_info_task:
+        out.append(_error("manifest-mismatch", rel, f"task {entry['task']!r}, the run is {run_info_task!r}"))
+    return out
+
+
+def _check_entry(run_dir: Path, entry: dict, task: str | None) -> list[Finding]:
+    rel = entry["file"]
+    path = run_dir / rel
+    if not path.is_file():
+        return [_error("missing", rel, "listed in the manifest but not on disk; rerun `pipe collect` to "
+                       "re-collect it")]
+    findings = [Finding(i.severity, i.code, rel, i.message) for i in check_episode(path)]
+    if sha256_file(path) != entry["sha256"]:
+        findings.append(_error("sha256", rel, "sha256 differs from the manifest (changed after collection)"))
+    if not any(f.severity == "error" for f in findings):
+        findings += _agreement(entry, task, path)
+    return findings
+
+
+def _run_task(run_dir: Path) -> str | None:
+    try:
+        info = json.loads((run_dir / RUN_INFO).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return info.get("task") if isinstance(info, dict) else None
+
+
+def diagnose(run_dir: Path | str) -> DoctorReport:
+    """Every problem of a run directory; raises UserError only when it is not a run at all."""
+    run_dir = Path(run_dir)
+    require_run_dir(run_dir)
+    report = DoctorReport(run_dir=str(run_dir))
+    report.findings += _check_run_info(run_dir)
+    if not (run_dir / MANIFEST).is_file():
+        report.findings.append(_warning("no-manifest", MANIFEST, "missing: no episode has finished yet"))
+    entries, bad_lines = read_manifest(run_dir)
+    if bad_lines:
+        report.findings.append(_warning("manifest-lines", MANIFEST, f"{bad_lines} lines do not parse or lack "
+                                        "required keys (a crash can cut the last one; `pipe collect` re-collects)"))
+    task = _run_task(run_dir)
+    listed: set[str] = set()
+    for entry in entries:
+        rel = entry["file"]
+        if rel in listed:
+            report.findings.append(_warning("duplicate", rel, "listed more than once; the first entry counts"))
+            continue
+        listed.add(rel)
+        report.files_checked += 1
+        report.findings += _check_entry(run_dir, entry, task)
+    for path in run_episode_files(run_dir):
+        rel = path.relative_to(run_dir).as_posix()
+        if rel not in listed:
+            report.findings.append(_warning("unlisted", rel, "on disk but not in the manifest (an unfinished "
+                                            "run? `pipe collect` rewrites it)"))
+    for tmp in sorted((run_dir / EPISODES).glob(f"*{atomic.TMP_SUFFIX}")):
+        report.findings.append(_warning("temporary", tmp.relative_to(run_dir).as_posix(),
+                                        "left by an interrupted write; `pipe collect` removes it"))
+    return report
+
+
+# --------------------------------------------------------------------------- repair
+
+
+def _free_name(path: Path) -> Path:
+    """`path`, or `path.1`, `path.2`, ... so an earlier repair's original is never overwritten."""
+    candidate, n = path, 0
+    while candidate.exists():
+        n += 1
+        candidate = path.with_name(f"{path.name}.{n}")
+    return candidate
+
+
+def _rewrite_manifest(run_dir: Path, updates: dict[str, dict]) -> None:
+    """Replace the lines of the repaired files; every other line (even an unparsable one) stays as is."""
+    path = run_dir / MANIFEST
+    done: set[str] = set()
+    out = []
+    for line in path.read_text(encoding="utf-8", errors="surrogateescape").splitlines():
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError:
+            entry = None
+        rel = entry.get("file") if isinstance(entry, dict) else None
+        if rel in updates and rel not in done:
+            out.append(json.dumps(updates[rel]))
+            done.add(rel)
+        else:
+            out.append(line)
+    text = "".join(x + "\n" for x in out)
+    atomic.write_bytes(path, text.encode("utf-8", errors="surrogateescape"))
+
+
+def _salvage_one(run_dir: Path, entry: dict) -> tuple[Repair, dict]:
+    rel = entry["file"]
+    path = run_dir / rel
+    broken = run_dir / BROKEN
+    broken.mkdir(exist_ok=True)
+    salvaged = broken / (path.name + SALVAGE_SUFFIX)
+    messages = salvage_episode(path, salvaged)  # the original is untouched if this fails
+    try:
+        ep = read_episode(salvaged)
+    except EpisodeFileError:
+        salvaged.unlink(missing_ok=True)
+        raise
+    orig = _free_name(broken / (path.name + ORIG_SUFFIX))
+    os.replace(path, orig)
+    os.replace(salvaged, path)
+    atomic.fsync_dir(broken)
+    atomic.fsync_dir(path.parent)
+    new_entry = {**entry, "sha256": sha256_file(path), "n_transitions": len(ep.transitions),
+                 "skills": [t.skill for t in ep.transitions], "salvaged": True,
+                 "salvaged_from": orig.relative_to(run_dir).as_posix()}
+    repair = Repair(rel, orig.relative_to(run_dir).as_posix(), messages, len(ep.transitions))
+    return repair, new_entry
+
+
+def repair(run_dir: Path | str) -> DoctorReport:
+    """Salvage every listed file with a truncated/no-summary error, then diagnose again."""
+    run_dir = Path(run_dir)
+    before = diagnose(run_dir)
+    targets = {f.file for f in before.errors if f.code in REPAIRABLE}
+    entries, _ = read_manifest(run_dir)
+    repairs, failures, updates = [], [], {}
+    for entry in entries:
+        rel = entry["file"]
+        if rel not in targets or rel in updates:
+            continue
+        try:
+            rep, new_entry = _salvage_one(run_dir, entry)
+        except (EpisodeFileError, OSError) as e:
+            failures.append(_error("repair-failed", rel, " ".join(str(e).split())))
+            continue
+        repairs.append(rep)
+        updates[rel] = new_entry
+        # The manifest after each file: a crash later leaves the earlier repairs recorded.
+        _rewrite_manifest(run_dir, {rel: new_entry})
+    after = diagnose(run_dir)
+    after.repairs, after.repair_failures = repairs, failures
+    return after

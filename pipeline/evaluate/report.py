@@ -1,0 +1,42 @@
+"""report.md: the evaluation tables beside the paper's real-robot numbers."""
+
+from __future__ import annotations
+
+from pipeline.evaluate.paper import PAPER_RESULTS, PAPER_TRIALS
+from pipeline.evaluate.results import time_ratio, wilson_interval
+
+
+def _pct(x: float) -> str:
+    return f"{x:.2f}"
+
+
+def report_markdown(results: dict, meta: dict) -> str:
+    lines = ["# Evaluation report", ""]
+    lines.append(f"MDEs: `{meta.get('mdes')}`; trials per method and task: {meta.get('trials')}; base seed "
+                 f"{meta.get('seed')}. Every method plans from the same held-out starts (seeds), and success "
+                 f"is judged on the world's true state after executing the plan.")
+    lines.append("")
+    for task, per in results.items():
+        lines += [f"## {task}", "",
+                  "| method | plan found | success | 95 % CI | median plan time (s) | p90 (s) | time / simulator-only "
+                  "| model evals per trial | paper: found | paper: success (95 % CI) |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for method, r in per.items():
+            ratio = time_ratio(results, task, method)
+            evals = ", ".join(f"{m} {v:.1f}" for m, v in r["model_evals_per_trial"].items() if v) or "-"
+            paper = PAPER_RESULTS.get(task, {}).get(method)
+            if paper:
+                lo, hi = wilson_interval(paper[1], PAPER_TRIALS)
+                p_found, p_succ = f"{paper[0]}/{PAPER_TRIALS}", f"{paper[1] / PAPER_TRIALS:.2f} [{lo:.2f}, {hi:.2f}]"
+            else:
+                p_found = p_succ = "-"
+            lines.append(
+                f"| {method} | {r['plan_found']}/{r['trials']} | {_pct(r['success_rate'])} | "
+                f"[{r['success_ci95'][0]:.2f}, {r['success_ci95'][1]:.2f}] | {r['planning_time_s']['median']:.3f} | "
+                f"{r['planning_time_s']['p90']:.3f} | {'-' if ratio is None else f'{ratio:.3f}'} | {evals} | "
+                f"{p_found} | {p_succ} |")
+        lines.append("")
+    lines += ["The paper's numbers are real-robot results with 10 trials per method (the authors' public data); "
+              "their intervals are wide, so compare rates with that spread in mind.", "",
+              "Plots: `plots/success.png`, `plots/planning_time.png`, `plots/model_use.png`.", ""]
+    return "\n".join(lines)

@@ -1,0 +1,105 @@
+"""`pipe eval`: every method on the same held-out seeds, resumable, then results, report and plots."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from pipeline import atomic
+from pipeline.evaluate.plots import plot_model_use, plot_planning_time, plot_success
+from pipeline.evaluate.report import report_markdown
+from pipeline.evaluate.results import summarise
+from pipeline.evaluate.trial import TrialSpec, run_trial
+from pipeline.executors import check_executor, run_jobs
+from pipeline.recipe import PlannerConfig
+from pipeline.seeds import job_seed
+from planner.constants import METHODS
+from planner.errors import UserError
+from planner.planning import PlannerSettings, check_method
+from planner.tasks import Task
+
+TRIALS = "trials.jsonl"
+
+
+@dataclass
+class EvalRequest:
+    task: str
+    mdes_dir: Path
+    trials: int
+    out: Path
+    methods: tuple[str, ...] = METHODS
+    seed: int = 0
+    workers: int = 1
+    executor: str = "local"
+    ray_address: str | None = None
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+
+    def __post_init__(self) -> None:
+        Task(self.task)
+        for m in self.methods:
+            check_method(m)
+        if not isinstance(self.trials, int) or self.trials < 1:
+            raise UserError(f"--trials must be at least 1, got {self.trials}")
+        check_executor(self.executor, self.workers)
+        if self.out.exists() and not self.out.is_dir():
+            raise UserError(f"{self.out} is a file, not an evaluation directory; choose another --out")
+        from planner.mde import MDESet
+
+        MDESet.load(Path(self.mdes_dir), self.task)  # wrong task or schema: fail before any trial runs
+
+    def specs(self) -> list[TrialSpec]:
+        p = self.planner
+        settings = PlannerSettings(p.timeout_s, p.max_expansions, p.params_per_skill)
+        return [TrialSpec(self.task, m, i, job_seed(self.seed, "eval", self.task, i), settings,
+                          str(Path(self.mdes_dir).resolve()))
+                for i in range(self.trials) for m in self.methods]
+
+
+def read_trials(out: Path) -> list[dict]:
+    path = out / TRIALS
+    if not path.exists():
+        return []
+    trials = []
+    for line in path.read_text().splitlines():
+        try:
+            trials.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue  # a line cut by a crash; its trial runs again
+    return trials
+
+
+def evaluate(req: EvalRequest, *, show_progress: bool = True) -> dict:
+    out = req.out
+    out.mkdir(parents=True, exist_ok=True)
+    done = {(t["task"], t["method"], t["seed"]) for t in read_trials(out)}
+    todo = [s for s in req.specs() if s.key not in done]
+    with Progress(TextColumn(f"[bold]eval {req.task}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=not show_progress) as bar:
+        t = bar.add_task("trials", total=len(todo), info="")
+        wins = 0
+        for _, trial in run_jobs(run_trial, todo, workers=req.workers, executor=req.executor,
+                                 ray_address=req.ray_address):
+            atomic.append_line(out / TRIALS, json.dumps(trial))
+            wins += trial["goal_reached"]
+            bar.update(t, advance=1, info=f"{trial['method']}: goal {wins} so far")
+    return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed})
+
+
+def write_outputs(out: Path, meta: dict) -> dict:
+    """results.json, report.md and plots from every trial in the directory."""
+    trials = read_trials(out)
+    # one line per (task, method, seed): the last one wins if a trial was recorded twice
+    unique = {(t["task"], t["method"], t["seed"]): t for t in trials}
+    trials = list(unique.values())
+    results = summarise(trials)
+    atomic.write_json(out / "results.json", results)
+    atomic.write_bytes(out / "report.md", report_markdown(results, meta).encode())
+    plots = out / "plots"
+    plots.mkdir(exist_ok=True)
+    plot_success(results, plots / "success.png")
+    plot_planning_time(trials, results, plots / "planning_time.png")
+    plot_model_use(results, plots / "model_use.png")
+    return results

@@ -1,0 +1,62 @@
+"""One evaluation trial: a held-out start, one planning method, the plan executed in the world."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from pipeline.collect.episode import load_mdes, model_pool
+from planner.planning import PlannerSettings, execute_plan, per_skill_model_evals, plan_from
+from planner.tasks import Task
+from planner.world.world import PybulletWorld
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    task: str
+    method: str
+    trial: int
+    seed: int
+    planner: PlannerSettings
+    mdes_dir: str | None
+    record_tree: bool = True
+
+    @property
+    def key(self) -> tuple[str, str, int]:
+        return (self.task, self.method, self.seed)
+
+
+def run_trial(spec: TrialSpec) -> dict:
+    """Plan, execute, and report: one line of trials.jsonl."""
+    task = Task(spec.task)
+    pool = model_pool(spec.task)
+    pre = load_mdes(spec.mdes_dir, spec.task) if spec.method in ("ours", "one-queue") else None
+    tree: list[dict] = []
+
+    def on_expand(queue: str, state) -> None:
+        if spec.record_tree:
+            tree.append({"queue": queue, "state": [round(float(x), 5) for x in state]})
+
+    t0 = time.perf_counter()
+    with PybulletWorld(record=False) as world:
+        start = world.reset(task, spec.seed)
+        true_start = world.true_state()
+        result = plan_from(task, start, spec.method, pool, pre, spec.planner, spec.seed, on_expand=on_expand)
+        execution = execute_plan(world, task, start, result.steps, true_start) if result.plan_found else None
+    st = result.stats
+    return {
+        "task": spec.task, "method": spec.method, "trial": spec.trial, "seed": spec.seed,
+        "plan_found": result.plan_found,
+        "goal_reached": bool(execution and execution.goal_reached),
+        "stop_reason": result.stop_reason,
+        "planning_time_s": st.planning_time_s,
+        "expansions": st.expansions,
+        "model_evals": per_skill_model_evals(st.model_evals),
+        "time_in_model_s": st.time_in_model_s,
+        "plan": [{"skill": s.skill, "model": s.model, "params": [float(x) for x in s.params]} for s in result.steps],
+        "executed": [] if execution is None else [
+            {"skill": e.step.skill, "terminated": e.info.terminated} for e in execution.steps],
+        "aborted_at": None if execution is None else execution.aborted_at,
+        "wall_time_s": time.perf_counter() - t0,
+        "tree": tree,
+    }
