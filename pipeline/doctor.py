@@ -132,11 +132,12 @@ def _check_entry(run_dir: Path, entry: dict, task: str | None) -> list[Finding]:
         return [_error("missing", rel, "listed in the manifest but not on disk; rerun `pipe collect` to "
                        "re-collect it")]
     findings = [Finding(i.severity, i.code, rel, i.message) for i in check_episode(path)]
+    if any(f.severity == "error" for f in findings):
+        return findings  # a damaged file's sha256 differs too; saying so adds nothing
     if sha256_file(path) != entry["sha256"]:
-        findings.append(_error("sha256", rel, "sha256 differs from the manifest (changed after collection)"))
-    if not any(f.severity == "error" for f in findings):
-        findings += _agreement(entry, task, path)
-    return findings
+        findings.append(_error("sha256", rel, "sha256 differs from the manifest (the file changed after "
+                               "collection); rerun `pipe collect` to re-collect it"))
+    return findings + _agreement(entry, task, path)
 
 
 def _run_task(run_dir: Path) -> str | None:

@@ -41,7 +41,9 @@ class PlannerConfig:
 @dataclass(frozen=True)
 class CollectConfig:
     episodes: dict[str, int] = field(default_factory=lambda: {t: 4 for t in C.TASKS})
-    methods: tuple[str, ...] = COLLECT_METHODS  # rotation of planning modes; "ours" joins it when MDEs are given
+    # rotation of planning modes, one list for every task or a table of lists by task;
+    # "ours" joins it when MDEs are given
+    methods: tuple[str, ...] | dict[str, tuple[str, ...]] = COLLECT_METHODS
     planner: PlannerConfig = PlannerConfig()
 
     def __post_init__(self) -> None:
@@ -50,7 +52,18 @@ class CollectConfig:
                 raise RecipeError(f"collect.episodes: unknown task {t!r}; choose from {', '.join(C.TASKS)}")
             if not isinstance(n, int) or n < 1:
                 raise RecipeError(f"collect.episodes.{t} must be an integer >= 1, got {n!r}")
-        object.__setattr__(self, "methods", _methods(self.methods, "collect.methods"))
+        if isinstance(self.methods, dict):
+            bad = set(self.methods) - set(C.TASKS)
+            if bad:
+                raise RecipeError(f"collect.methods: unknown tasks {sorted(bad)}")
+            object.__setattr__(self, "methods", {t: _methods(m, f"collect.methods.{t}") for t, m in self.methods.items()})
+        else:
+            object.__setattr__(self, "methods", _methods(self.methods, "collect.methods"))
+
+    def methods_for(self, task: str) -> tuple[str, ...]:
+        if isinstance(self.methods, dict):
+            return self.methods.get(task, COLLECT_METHODS)
+        return self.methods
 
 
 @dataclass(frozen=True)

@@ -43,18 +43,6 @@ class SearchModel:
         return self.preconditions.precondition(skill, self.name, states, params)
 
 
-class PerSkillModel:
-    """The best analytical model for each skill (analytical-only on RodInDrawer: the drawer model opens
-    the drawer, the pick-and-place model moves the rods)."""
-
-    def __init__(self, models: dict[str, TransitionModel], default: TransitionModel) -> None:
-        self.models, self.default = models, default
-        self.name = "+".join(dict.fromkeys([*(m.name for m in models.values()), default.name]))
-
-    def predict_batch(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
-        return self.models.get(skill, self.default).predict_batch(skill, states, params)
-
-
 class ModelPool:
     """One instance of each model of a task, shared by every plan (the simulator keeps a warm client)."""
 
@@ -75,27 +63,6 @@ class ModelPool:
         self._models.clear()
 
 
-# analytical-only plans each skill with the analytical model made for it
-ANALYTICAL_FOR_SKILL = {"open-drawer": "analytical-drawer"}
-ANALYTICAL_DEFAULT = "analytical-pick-place"
-
-
-def model_used(name: str, skill: str) -> str:
-    """The real model behind a name in the statistics (a per-skill composite names several)."""
-    if "+" not in name:
-        return name
-    return ANALYTICAL_FOR_SKILL.get(skill, ANALYTICAL_DEFAULT)
-
-
-def per_skill_model_evals(model_evals: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
-    out: dict[str, dict[str, int]] = {}
-    for skill, per in model_evals.items():
-        for name, n in per.items():
-            real = model_used(name, skill)
-            out.setdefault(skill, {})[real] = out.get(skill, {}).get(real, 0) + n
-    return out
-
-
 def check_method(method: str) -> str:
     if method not in C.METHODS:
         raise UserError(f"unknown method {method!r}; choose one of {', '.join(C.METHODS)}")
@@ -110,10 +77,8 @@ def search_models(method: str, pool: ModelPool, preconditions: Preconditions | N
     if method == "simulator-only":
         return [SearchModel(pool.get("simulator"))], weights[:1]
     if method == "analytical-only":
-        default = pool.get(ANALYTICAL_DEFAULT)
-        per_skill = {s: pool.get(m) for s, m in ANALYTICAL_FOR_SKILL.items() if s in task.skills}
-        model = PerSkillModel(per_skill, default) if per_skill else default
-        return [SearchModel(model)], weights[:1]
+        # the fastest model for every skill, as the paper's analytical baselines (one model each)
+        return [SearchModel(pool.get(names[-1]))], weights[:1]
     pre = preconditions if method in ("ours", "one-queue") else None
     return [SearchModel(pool.get(n), pre) for n in names], weights
 

@@ -45,7 +45,7 @@ class CollectRequest:
     @property
     def methods(self) -> tuple[str, ...]:
         # with learned MDEs the planner itself joins the rotation, as in iterative data collection
-        return self.config.methods + (("ours",) if self.mdes_dir is not None else ())
+        return self.config.methods_for(self.task) + (("ours",) if self.mdes_dir is not None else ())
 
     def identity(self) -> dict:
         """What fixes the episodes: a rerun must agree on all of it to resume."""

@@ -6,7 +6,7 @@ import time
 from dataclasses import dataclass
 
 from pipeline.collect.episode import load_mdes, model_pool
-from planner.planning import PlannerSettings, execute_plan, per_skill_model_evals, plan_from
+from planner.planning import PlannerSettings, execute_plan, plan_from
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
 
@@ -51,7 +51,7 @@ def run_trial(spec: TrialSpec) -> dict:
         "stop_reason": result.stop_reason,
         "planning_time_s": st.planning_time_s,
         "expansions": st.expansions,
-        "model_evals": per_skill_model_evals(st.model_evals),
+        "model_evals": st.model_evals,
         "time_in_model_s": st.time_in_model_s,
         "plan": [{"skill": s.skill, "model": s.model, "params": [float(x) for x in s.params]} for s in result.steps],
         "executed": [] if execution is None else [

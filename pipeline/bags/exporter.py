@@ -1,0 +1,151 @@
+"""`pipe export-bag`: a run's episodes as one rosbag2 folder (MCAP storage), for `ros2 bag play`.
+
+Messages are copied from the episode files as they are (same types, from
+pipeline/collect/typestore.py); only time moves: the episodes are laid end to end, each starting
+`EPISODE_GAP_S` after the previous one ends, and header stamps move with their log times so tf
+buffers see one monotonic clock. Fields that are episode-relative by definition
+(`Transition.t_start`/`t_end`) keep their meaning. The folder is written under a hidden name and
+renamed when complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.reader import make_reader
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from pipeline import atomic
+from pipeline.collect import typestore as tsm
+from pipeline.collect.episode_io import TOPIC_TYPES, EpisodeFileError, read_episode_metadata
+from pipeline.collect.manifest import EPISODES, read_manifest
+from planner.constants import SCHEMA_VERSION
+from planner.errors import UserError
+
+EPISODE_GAP_S = 1.0
+BAG_VERSION = 9
+CUSTOM_DATA_KEY = "mde_pipeline"
+_NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class ExportRequest:
+    run: Path
+    out: Path
+
+    def __post_init__(self) -> None:
+        run, out = Path(self.run), Path(self.out)
+        if not run.is_dir():
+            raise UserError(f"run directory {run} not found (give a directory written by `pipe collect` or `pipe import-bag`)")
+        if out.exists():
+            raise UserError(f"{out} already exists; export-bag never overwrites, choose a new --out")
+
+
+@dataclass
+class ExportSummary:
+    out: Path
+    episodes: list[dict] = field(default_factory=list)  # episode, file, task, offset_s
+    messages: int = 0
+    duration_s: float = 0.0
+
+
+def run_episode_files(run: Path) -> list[tuple[int, Path]]:
+    """(episode number, file) of a run: from its manifest, or every episodes/*.mcap when it has none."""
+    run = Path(run)
+    entries, _bad = read_manifest(run)
+    if entries:
+        seen: dict[int, Path] = {}
+        for e in sorted(entries, key=lambda e: int(e["episode"])):
+            seen.setdefault(int(e["episode"]), run / e["file"])
+        files = sorted(seen.items())
+    else:
+        files = list(enumerate(sorted((run / EPISODES).glob("*.mcap"))))
+    if not files:
+        raise UserError(f"{run} holds no episodes (no manifest.jsonl entries, no {EPISODES}/*.mcap)")
+    for _, path in files:
+        if not path.is_file():
+            raise UserError(f"{path} is listed in {run}/manifest.jsonl but missing; run `pipe collect` to repair the run")
+    return files
+
+
+def _time(ns: int) -> Any:
+    return tsm.typestore().types["builtin_interfaces/msg/Time"](sec=ns // _NS, nanosec=ns % _NS)
+
+
+def _shift_stamps(msg: Any, offset_ns: int) -> None:
+    """Move every header stamp of a message (and of a TFMessage's transforms) by offset_ns."""
+    headers = [msg.header] if hasattr(msg, "header") else []
+    headers += [t.header for t in getattr(msg, "transforms", [])]
+    for h in headers:
+        h.stamp = _time(h.stamp.sec * _NS + h.stamp.nanosec + offset_ns)
+
+
+def _episode_messages(path: Path):
+    """(log_time_ns, topic, message) of one episode file in log-time order; damage is a UserError."""
+    try:
+        read_episode_metadata(path)  # an episode of this schema version, not just any MCAP
+        with open(path, "rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            for schema, channel, message in reader.iter_messages(log_time_order=True):
+                if channel.topic not in TOPIC_TYPES:
+                    continue
+                msg = tsm.typestore().deserialize_cdr(message.data, schema.name)
+                yield message.log_time, channel.topic, msg
+    except EpisodeFileError as e:
+        raise UserError(str(e)) from None
+    except UserError:
+        raise
+    except Exception as e:  # mcap raises many unrelated types on damaged files
+        raise UserError(f"{path}: cannot read its messages ({type(e).__name__}: {' '.join(str(e).split())}); "
+                        "check it with the episode doctor or re-record it") from None
+
+
+def _write_bag(bag_dir: Path, run: Path, files: list[tuple[int, Path]], summary: ExportSummary,
+               show_progress: bool) -> None:
+    store = tsm.typestore()
+    with Writer(bag_dir, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as w, Progress(
+        TextColumn("[bold]export"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(), disable=not show_progress,
+    ) as bar:
+        conns = {topic: w.add_connection(topic, typ, typestore=store) for topic, typ in TOPIC_TYPES.items()}
+        job = bar.add_task("episodes", total=len(files), info="")
+        offset_ns = 0
+        for number, path in files:
+            last_ns = 0
+            for log_ns, topic, msg in _episode_messages(path):
+                _shift_stamps(msg, offset_ns)
+                w.write(conns[topic], log_ns + offset_ns, bytes(store.serialize_cdr(msg, TOPIC_TYPES[topic])))
+                summary.messages += 1
+                last_ns = max(last_ns, log_ns)
+            task = read_episode_metadata(path).get("task")
+            summary.episodes.append({"episode": number, "file": str(path), "task": task, "offset_s": offset_ns / _NS})
+            summary.duration_s = (offset_ns + last_ns) / _NS
+            offset_ns += last_ns + round(EPISODE_GAP_S * _NS)
+            bar.update(job, advance=1, info=f"{summary.messages} messages")
+        w.set_custom_data(CUSTOM_DATA_KEY, json.dumps({
+            "schema_version": SCHEMA_VERSION, "run": str(run.resolve()), "episodes": summary.episodes,
+        }))
+
+
+def export_run(req: ExportRequest, *, show_progress: bool = True) -> ExportSummary:
+    out = Path(req.out)
+    files = run_episode_files(Path(req.run))
+    summary = ExportSummary(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # The bag's .mcap is named after its folder, so the hidden parent gets the temporary name.
+    staging = out.parent / f".{out.name}.exporting-{os.getpid()}"
+    shutil.rmtree(staging, ignore_errors=True)
+    try:
+        staging.mkdir()
+        _write_bag(staging / out.name, Path(req.run), files, summary, show_progress)
+        os.rename(staging / out.name, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    atomic.fsync_dir(out.parent)
+    return summary

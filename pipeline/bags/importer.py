@@ -1,0 +1,195 @@
+"""`pipe import-bag`: robot recordings -> a run directory, so MDEs can be trained on real transitions.
+
+Each bag becomes one episode: at every skill's start and end the observed state is the latest pose
+of each mapped topic; every model of the task predicts from the start state and the parameters,
+scored against the end state exactly as `pipe collect` does (`predict_all`). Everything is read,
+checked and predicted before anything is written; a new run directory is built under a hidden
+temporary name and renamed into place, so a failure leaves no RUN behind.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from pipeline import atomic
+from pipeline.bags.mapping import Mapping, load_mapping
+from pipeline.bags.reader import read_bag
+from pipeline.bags.spans import skill_spans
+from pipeline.bags.states import frames, state_at
+from pipeline.collect.episode import package_version, predict_all
+from pipeline.collect.episode_io import write_episode
+from pipeline.collect.manifest import (
+    EPISODES, RunError, append_entry, check_identity, read_manifest, write_identity, write_manifest,
+)
+from planner.errors import UserError
+from planner.records import Frame, PlanRecord, PlanStep, Transition
+from planner.skills import terminated
+from planner.state import State
+from planner.tasks import Task
+
+PLANNER = "imported"  # the manifest's planner field: no planner chose these skills
+SOURCE = "import-bag"
+_NS = 1_000_000_000
+
+
+class ModelSource(Protocol):
+    """What predict_all needs: a model by name (planner.planning.ModelPool)."""
+
+    def get(self, name: str): ...
+
+
+@dataclass(frozen=True)
+class ImportRequest:
+    bags: tuple[Path, ...]
+    mapping_path: Path
+    out: Path
+    append: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.bags:
+            raise UserError("give at least one bag to import")
+        for bag in self.bags:
+            if not Path(bag).exists():
+                raise UserError(f"bag {bag} not found")
+        out = Path(self.out)
+        if out.exists() and not out.is_dir():
+            raise RunError(f"{out} is a file, not a run directory; choose another --out")
+        if out.exists() and any(out.iterdir()) and not self.append:
+            raise RunError(f"{out} already exists; choose a new --out, or pass --append to add episodes to it")
+
+    def identity(self, task: str) -> dict:
+        """run.json of an imported run: appending must agree on it (no mixing with collected runs)."""
+        return {"source": SOURCE, "task": task}
+
+
+@dataclass
+class ImportedEpisode:
+    bag: Path
+    metadata: dict
+    frames: list[Frame]
+    transitions: list[Transition]
+    plan: PlanRecord
+    goal_reached: bool
+
+
+@dataclass
+class ImportSummary:
+    run_dir: Path
+    entries: list[dict] = field(default_factory=list)  # the manifest lines written now
+
+
+def build_episode(bag: Path, mapping: Mapping, mapping_path: Path, models: ModelSource, index: int) -> ImportedEpisode:
+    """Read one bag and turn its skills into transitions with every model's prediction (nothing written)."""
+    data = read_bag(bag, mapping)
+    task = Task(mapping.task)
+    transitions: list[Transition] = []
+    for k, span in enumerate(skill_spans(data, mapping)):
+        t0 = data.start_ns + round(span.t_start * _NS)
+        t1 = data.start_ns + round(span.t_end * _NS)
+        before = state_at(data, mapping, t0, f"the {span.skill} start")
+        after = state_at(data, mapping, t1, f"the {span.skill} end")
+        params = np.asarray(span.params, dtype=np.float64)
+        preds = predict_all(models, task, span.skill, before, params, after)
+        transitions.append(Transition(
+            index=k, skill=span.skill, params=params, state_before=before.vec, state_after=after.vec,
+            terminated=terminated(span.skill, params, after.ee[:3], float(after.ee[3]), after.gripper_width),
+            exec_time_s=span.t_end - span.t_start, t_start=span.t_start, t_end=span.t_end, predictions=preds,
+        ))
+    goal = bool(task.is_goal(State(transitions[-1].state_after)))
+    plan = PlanRecord(
+        method=PLANNER, plan_found=True,
+        steps=[PlanStep(t.skill, t.params, PLANNER, t.state_after) for t in transitions],
+        stats={"source": SOURCE, "n_skills": len(transitions)},
+    )
+    metadata = {
+        "task": mapping.task, "seed": index, "episode": index, "planner": PLANNER, "source": SOURCE,
+        "source_bag": str(Path(bag).resolve()), "source_format": data.kind,
+        "mapping": mapping.to_dict(), "mapping_file": str(Path(mapping_path).resolve()),
+        "time_origin_ns": data.start_ns, "package_version": package_version(),
+        "plan_found": True, "goal_reached": goal, "world_profile": None,
+    }
+    return ImportedEpisode(Path(bag), metadata, frames(data, mapping.frame_rate_hz), transitions, plan, goal)
+
+
+def _episode_file(index: int) -> str:
+    return f"{EPISODES}/episode_{index:06d}.mcap"
+
+
+def _write(run_dir: Path, index: int, ep: ImportedEpisode) -> dict:
+    file = _episode_file(index)
+    (run_dir / EPISODES).mkdir(parents=True, exist_ok=True)
+    sha = write_episode(run_dir / file, metadata=ep.metadata, frames=ep.frames, transitions=ep.transitions,
+                        plan=ep.plan)
+    return {
+        "episode": index, "file": file, "task": ep.metadata["task"], "seed": index, "planner": PLANNER,
+        "n_transitions": len(ep.transitions), "plan_found": True, "goal_reached": ep.goal_reached,
+        "sha256": sha, "source_bag": ep.metadata["source_bag"], "skills": [t.skill for t in ep.transitions],
+    }
+
+
+def _write_new_run(out: Path, identity: dict, episodes: list[ImportedEpisode]) -> list[dict]:
+    """Build the whole run under a hidden name, then rename: RUN appears complete or not at all."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.importing-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        tmp.mkdir()
+        entries = [_write(tmp, i, ep) for i, ep in enumerate(episodes)]
+        write_manifest(tmp, entries)
+        write_identity(tmp, identity)
+        if out.exists():
+            out.rmdir()  # checked empty by the request
+        os.rename(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    atomic.fsync_dir(out.parent)
+    return entries
+
+
+def _append(out: Path, identity: dict, episodes: list[ImportedEpisode]) -> list[dict]:
+    check_identity(out, identity)
+    have, _bad = read_manifest(out)
+    start = max((int(e["episode"]) for e in have), default=-1) + 1
+    entries = []
+    for i, ep in enumerate(episodes):
+        entry = _write(out, start + i, ep)  # atomic per file; the manifest line follows the complete file
+        append_entry(out, entry)
+        entries.append(entry)
+    return entries
+
+
+def import_bags(req: ImportRequest, *, models: ModelSource | None = None, show_progress: bool = True) -> ImportSummary:
+    mapping = load_mapping(req.mapping_path)
+    identity = req.identity(mapping.task)
+    if req.append and Path(req.out).is_dir() and any(Path(req.out).iterdir()):
+        check_identity(Path(req.out), identity)  # fail before the slow part
+    own_pool = None
+    if models is None:
+        from planner.planning import ModelPool
+
+        models = own_pool = ModelPool(Task(mapping.task))
+    episodes: list[ImportedEpisode] = []
+    try:
+        with Progress(TextColumn("[bold]import {task.fields[name]}"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=not show_progress) as bar:
+            job = bar.add_task("bags", total=len(req.bags), name="", info="")
+            for i, bag in enumerate(req.bags):
+                bar.update(job, name=Path(bag).name)
+                episodes.append(build_episode(Path(bag), mapping, req.mapping_path, models, i))
+                n = sum(len(e.transitions) for e in episodes)
+                bar.update(job, advance=1, info=f"{n} transitions")
+    finally:
+        if own_pool is not None:
+            own_pool.close()
+    out = Path(req.out)
+    appending = req.append and out.is_dir() and any(out.iterdir())
+    entries = _append(out, identity, episodes) if appending else _write_new_run(out, identity, episodes)
+    return ImportSummary(out, entries)

@@ -1,0 +1,218 @@
+"""Reading the mapped topics of a robot recording (ROS 1 .bag, rosbag2 folder, or .mcap) with AnyReader.
+
+One pass over the mapped topics fills pose series, the gripper series and the raw skill events.
+Every problem (unreadable bag, a mapped topic missing, of the wrong type, without messages, a TF
+child frame never published) is a `BagError` naming the bag and the topic.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rosbags.highlevel import AnyReader
+
+from pipeline.bags.mapping import GRIPPER_KEY, Mapping
+from pipeline.bags.series import GripperSeries, PoseSeries
+from pipeline.collect import typestore as tsm
+from planner.errors import UserError
+from planner.world.scene import JOINT_NAMES
+
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+TRANSFORM_STAMPED = "geometry_msgs/msg/TransformStamped"
+TF_MESSAGE = tsm.TF_MESSAGE
+POSE_TYPES = (POSE_STAMPED, TRANSFORM_STAMPED, TF_MESSAGE)
+JOINT_STATE = tsm.JOINT_STATE
+FLOAT_TYPES = ("std_msgs/msg/Float64", "std_msgs/msg/Float32")
+GRIPPER_TYPES = (JOINT_STATE, *FLOAT_TYPES)
+STRING = "std_msgs/msg/String"
+EVENT_TYPES = (STRING, tsm.TRANSITION)  # JSON skill events, or this project's own transitions
+FINGER_JOINT_NAMES = JOINT_NAMES[-2:]  # the Panda's width is the sum of its two finger joints
+
+
+class BagError(UserError):
+    """A recording that does not match its mapping, or cannot be read."""
+
+
+@dataclass(frozen=True)
+class RawEvent:
+    """A message of the skills topic, decoded but not yet paired into skills."""
+
+    t_ns: int
+    payload: Any  # str (JSON text) for String topics, the message for Transition topics
+    msgtype: str
+
+
+@dataclass
+class BagData:
+    path: Path
+    kind: str  # rosbag1 | rosbag2 | mcap
+    start_ns: int  # time origin of the episode: the earliest message or stamp read
+    poses: dict[str, PoseSeries]
+    gripper: GripperSeries
+    events: list[RawEvent] = field(default_factory=list)
+    skills_label: str = ""
+
+
+def bag_kind(path: Path) -> str:
+    if path.is_dir():
+        return "rosbag2"
+    return {".bag": "rosbag1", ".mcap": "mcap", ".db3": "rosbag2"}.get(path.suffix.lower(), "unknown")
+
+
+def _stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(f"{type(e).__name__}: {e}".split())
+
+
+@dataclass
+class _Wanted:
+    """What the mapping needs from one topic."""
+
+    topic: str
+    msgtype: str
+    pose_keys: list[str] = field(default_factory=list)
+    gripper: bool = False
+    skills: bool = False
+
+
+def _check_topics(path: Path, reader: AnyReader, mapping: Mapping) -> dict[str, _Wanted]:
+    topics = reader.topics
+    wanted: dict[str, _Wanted] = {}
+
+    def need(topic: str, what: str, allowed: tuple[str, ...]) -> _Wanted:
+        if topic not in topics:
+            have = ", ".join(sorted(topics)) or "none"
+            raise BagError(f"{path}: mapped topic {topic} ({what}) is not in the bag (its topics: {have})")
+        msgtype = topics[topic].msgtype
+        if msgtype not in allowed:
+            raise BagError(f"{path}: topic {topic} ({what}) has type {msgtype}; expected {' or '.join(allowed)}")
+        if not topics[topic].msgcount:
+            raise BagError(f"{path}: topic {topic} ({what}) has no messages")
+        return wanted.setdefault(topic, _Wanted(topic, msgtype))
+
+    for p in mapping.poses:
+        w = need(p.topic, p.key, POSE_TYPES)
+        if w.msgtype == TF_MESSAGE and p.child_frame is None:
+            raise BagError(f"{path}: topic {p.topic} ({p.key}) is a {TF_MESSAGE}; give child_frame for "
+                           f"topics.{p.key} in the mapping")
+        w.pose_keys.append(p.key)
+    need(mapping.gripper.topic, GRIPPER_KEY, GRIPPER_TYPES).gripper = True
+    if mapping.skills_topic is not None:
+        need(mapping.skills_topic, "skills", EVENT_TYPES).skills = True
+    return wanted
+
+
+class _Collector:
+    """Dispatches each decoded message to the series that use its topic."""
+
+    def __init__(self, path: Path, mapping: Mapping, wanted: dict[str, _Wanted]) -> None:
+        self.path, self.mapping, self.wanted = path, mapping, wanted
+        self.header_time = mapping.time_source == "header"
+        self.poses: dict[str, list] = {p.key: [] for p in mapping.poses}
+        self.gripper: list = []
+        self.events: list[RawEvent] = []
+        self.joints = mapping.gripper.joints
+
+    def _time(self, log_ns: int, header: Any | None) -> int:
+        return _stamp_ns(header.stamp) if self.header_time and header is not None else log_ns
+
+    def add(self, w: _Wanted, log_ns: int, msg: Any) -> None:
+        for key in w.pose_keys:
+            self._add_pose(w, key, log_ns, msg)
+        if w.gripper:
+            self._add_gripper(w, log_ns, msg)
+        if w.skills:
+            payload = msg.data if w.msgtype == STRING else msg
+            header = getattr(msg, "header", None)
+            self.events.append(RawEvent(self._time(log_ns, header), payload, w.msgtype))
+
+    def _add_pose(self, w: _Wanted, key: str, log_ns: int, msg: Any) -> None:
+        if w.msgtype == POSE_STAMPED:
+            p, q = msg.pose.position, msg.pose.orientation
+            self.poses[key].append((self._time(log_ns, msg.header), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w)))
+            return
+        transforms = [msg] if w.msgtype == TRANSFORM_STAMPED else msg.transforms
+        child = self.mapping.pose(key).child_frame
+        for ts in transforms:
+            if child is not None and ts.child_frame_id.lstrip("/") != child.lstrip("/"):
+                continue
+            p, q = ts.transform.translation, ts.transform.rotation
+            self.poses[key].append((self._time(log_ns, ts.header), (p.x, p.y, p.z), (q.x, q.y, q.z, q.w)))
+
+    def _add_gripper(self, w: _Wanted, log_ns: int, msg: Any) -> None:
+        if w.msgtype in FLOAT_TYPES:
+            width = float(msg.data)
+            self.gripper.append((log_ns, width, FINGER_JOINT_NAMES, (width / 2, width / 2)))
+            return
+        names = tuple(msg.name)
+        positions = tuple(float(x) for x in msg.position)
+        joints = self.joints or FINGER_JOINT_NAMES
+        missing = [j for j in joints if j not in names]
+        if missing or len(positions) != len(names):
+            t = (log_ns) * 1e-9
+            raise BagError(
+                f"{self.path}: topic {w.topic} (gripper) message at t={t:.3f} s lacks the position of joint "
+                f"{(missing or ['?'])[0]} (it has {', '.join(names) or 'no joints'}); set topics.gripper.joints"
+            )
+        width = sum(positions[names.index(j)] for j in joints)
+        self.gripper.append((self._time(log_ns, msg.header), width, names, positions))
+
+
+def read_bag(path: Path, mapping: Mapping) -> BagData:
+    """The mapped topics of one recording as time series, or a BagError naming what is wrong."""
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f"bag {path} not found")
+    try:
+        reader = AnyReader([path], default_typestore=tsm.typestore())
+        reader.open()
+    except Exception as e:  # rosbags raises its own error per format, plus OSError/KeyError
+        raise BagError(f"{path}: cannot read it as a ROS 1 bag, rosbag2 folder or ROS 2 MCAP ({_one_line(e)})") from None
+    try:
+        wanted = _check_topics(path, reader, mapping)
+        col = _Collector(path, mapping, wanted)
+        connections = [c for c in reader.connections if c.topic in wanted]
+        for conn, log_ns, raw in reader.messages(connections=connections):
+            w = wanted[conn.topic]
+            try:
+                msg = reader.deserialize(raw, conn.msgtype)
+            except Exception as e:
+                raise BagError(f"{path}: topic {conn.topic}: a message at {log_ns} ns does not deserialise "
+                               f"({_one_line(e)})") from None
+            col.add(w, log_ns, msg)
+        start_ns = int(reader.start_time)
+    except BagError:
+        raise
+    except Exception as e:  # a damaged chunk surfaces while iterating
+        raise BagError(f"{path}: reading messages failed ({_one_line(e)})") from None
+    finally:
+        reader.close()
+    poses = {}
+    for p in mapping.poses:
+        label = p.topic if p.child_frame is None else f"{p.topic}[{p.child_frame}]"
+        if not col.poses[p.key]:
+            raise BagError(f"{path}: topic {p.topic} ({p.key}) never has a transform with child frame {p.child_frame!r}")
+        poses[p.key] = PoseSeries.from_samples(label, col.poses[p.key])
+    gripper = GripperSeries.from_samples(mapping.gripper.topic, col.gripper)
+    earliest = min([start_ns, *(int(s.times[0]) for s in poses.values()), int(gripper.times[0]),
+                    *(e.t_ns for e in col.events)])
+    return BagData(path, bag_kind(path), earliest, poses, gripper, col.events, mapping.skills_topic or "")
+
+
+def parse_json_event(path: Path, topic: str, ev: RawEvent) -> dict:
+    """A skill event of a String topic: {"event": "start"|"end", "skill": ..., "params": [...]}."""
+    try:
+        d = json.loads(ev.payload)
+    except (TypeError, ValueError):
+        d = None
+    if not isinstance(d, dict) or d.get("event") not in ("start", "end"):
+        text = str(ev.payload)[:60]
+        raise BagError(f"{path}: topic {topic}: message {text!r} is not a skill event "
+                       '(JSON {"event": "start"|"end", "skill": ..., "params": [...]})')
+    return d

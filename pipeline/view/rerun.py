@@ -1,0 +1,139 @@
+"""`pipe view`: builds one rerun recording (rerun-sdk 0.41) of a run, an episode or an evaluation.
+
+The .rrd is written under a temporary name and renamed when complete, so a damaged episode halfway
+through a run leaves no half recording behind. Episodes of a run are laid end to end on
+`sim_time`, `EPISODE_GAP_S` apart; a single episode keeps its own simulated time.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import rerun as rr
+import rerun.blueprint as rrb
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from pipeline.collect.episode_io import EpisodeFileError, read_episode, read_frames
+from pipeline.view.episode import EpisodeLogger, MdeLookup
+from pipeline.view.search import SearchLogger
+from pipeline.view.sources import ViewSource, resolve
+from planner.errors import UserError
+
+APPLICATION_ID = "mde-pipeline"
+EPISODE_GAP_S = 1.0
+TMP_SUFFIX = ".tmp"
+
+
+@dataclass(frozen=True)
+class ViewRequest:
+    path: Path
+    save: Path | None = None
+    spawn: bool = False
+    mdes: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.save is not None:
+            save = Path(self.save)
+            if save.suffix != ".rrd":
+                raise UserError(f"--save {save}: the recording file must end in .rrd")
+            if save.is_dir():
+                raise UserError(f"--save {save} is a directory; give a file name ending in .rrd")
+        if self.mdes is not None and not Path(self.mdes).is_dir():
+            raise UserError(f"--mdes {self.mdes} is not a directory; give the directory written by `pipe train`")
+
+
+@dataclass
+class ViewSummary:
+    saved: Path | None
+    spawned: bool
+    episodes: int = 0
+    transitions: int = 0
+    trials: int = 0
+    trees: int = 0
+    time_steps: int = 0
+
+
+def _blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="world", name="scene"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="plots/deviation", name="deviation per model (m)"),
+                rrb.TimeSeriesView(origin="plots/mde", name="MDE vs true deviation (m)"),
+                rrb.TextLogView(origin="log", name="log"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+def _output(req: ViewRequest, src: ViewSource) -> Path | None:
+    if req.save is not None:
+        return Path(req.save)
+    return None if req.spawn else src.default_output()
+
+
+def _open_stream(src: ViewSource, out: Path | None, spawn: bool) -> rr.RecordingStream:
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"view-{src.path.resolve().name}")
+    rec.set_log_time_enabled(False)  # wall-clock logging time says nothing about the episodes
+    rec.set_log_tick_enabled(False)
+    sinks = []
+    if spawn:
+        try:
+            rec.spawn(connect=False)
+        except Exception as e:  # no display, no viewer binary
+            raise UserError(f"could not start the rerun viewer ({type(e).__name__}: {e}); use --save FILE.rrd") from None
+        sinks.append(rr.GrpcSink())
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        sinks.append(rr.FileSink(str(out.with_name(out.name + TMP_SUFFIX))))
+    rec.set_sinks(*sinks, default_blueprint=_blueprint())
+    return rec
+
+
+def _log_episodes(rec: rr.RecordingStream, src: ViewSource, req: ViewRequest, summary: ViewSummary,
+                  show_progress: bool) -> None:
+    logger = EpisodeLogger(rec, MdeLookup(Path(req.mdes)) if req.mdes is not None else None)
+    t0 = 0.0
+    with Progress(TextColumn("[bold]view"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
+                  TimeElapsedColumn(), disable=not show_progress) as bar:
+        job = bar.add_task("episodes", total=len(src.episodes), info="")
+        for ref in src.episodes:
+            try:
+                ep = read_episode(ref.path)
+                frames = read_frames(ref.path)
+            except EpisodeFileError as e:
+                raise UserError(str(e)) from None
+            end = logger.log_episode(ref.label, ep, frames, t0)
+            t0 = end + EPISODE_GAP_S
+            summary.episodes += 1
+            summary.transitions += len(ep.transitions)
+            bar.update(job, advance=1, info=ref.label)
+    summary.time_steps = logger.time_steps
+
+
+def build_recording(req: ViewRequest, *, show_progress: bool = True) -> ViewSummary:
+    src = resolve(req.path)
+    out = _output(req, src)
+    summary = ViewSummary(saved=out, spawned=req.spawn)
+    rec = _open_stream(src, out, req.spawn)
+    tmp = None if out is None else out.with_name(out.name + TMP_SUFFIX)
+    try:
+        _log_episodes(rec, src, req, summary, show_progress)
+        search = SearchLogger(rec)
+        for k, trial in enumerate(src.trials):
+            search.log_trial(k, trial)
+        summary.trials, summary.trees = len(src.trials), search.trees
+        rec.flush()
+    except BaseException:
+        rec.disconnect()
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
+        raise
+    rec.disconnect()
+    if tmp is not None and out is not None:
+        os.replace(tmp, out)
+    return summary

@@ -1,0 +1,81 @@
+"""What `pipe view PATH` shows: PATH resolved to episode files and, for an evaluation, its trials."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pipeline.collect.manifest import EPISODES, MANIFEST, read_manifest
+from planner.errors import UserError
+
+TRIALS = "trials.jsonl"
+
+
+@dataclass(frozen=True)
+class EpisodeRef:
+    label: str  # entity-safe name, e.g. episode_000003
+    path: Path
+
+
+@dataclass
+class ViewSource:
+    path: Path
+    kind: str  # episode | run | eval
+    episodes: list[EpisodeRef] = field(default_factory=list)
+    trials: list[dict] = field(default_factory=list)
+
+    def default_output(self) -> Path:
+        """The .rrd next to PATH: episode_000001.mcap -> episode_000001.rrd, RUN/ -> RUN.rrd."""
+        p = self.path.resolve()
+        return p.with_suffix(".rrd") if p.is_file() else p.parent / f"{p.name}.rrd"
+
+
+def _run_episodes(run: Path) -> list[EpisodeRef]:
+    entries, _bad = read_manifest(run)
+    if entries:
+        by_number = {int(e["episode"]): run / e["file"] for e in entries}
+        refs = [EpisodeRef(f"episode_{n:06d}", p) for n, p in sorted(by_number.items())]
+    else:
+        refs = [EpisodeRef(p.stem, p) for p in sorted((run / EPISODES).glob("*.mcap"))]
+    for r in refs:
+        if not r.path.is_file():
+            raise UserError(f"{r.path} is listed in {run / MANIFEST} but missing")
+    return refs
+
+
+def read_trials(path: Path) -> list[dict]:
+    """Trial lines of an evaluation; a cut last line (a crash while appending) is skipped."""
+    trials = []
+    for n, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            t = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if not isinstance(t, dict) or "task" not in t or "method" not in t:
+            raise UserError(f"{path}:{n} is not a trial (a JSON object with task and method)")
+        trials.append(t)
+    return trials
+
+
+def resolve(path: Path) -> ViewSource:
+    path = Path(path)
+    if not path.exists():
+        raise UserError(f"{path} not found; give a run directory, an episode .mcap or an evaluation directory")
+    if path.is_file():
+        return ViewSource(path, "episode", [EpisodeRef(path.stem, path)])
+    has_run = (path / MANIFEST).is_file() or (path / EPISODES).is_dir()
+    has_trials = (path / TRIALS).is_file()
+    if not has_run and not has_trials:
+        raise UserError(f"{path} is neither a run directory ({MANIFEST}, {EPISODES}/), an evaluation directory "
+                        f"({TRIALS}) nor an episode .mcap")
+    src = ViewSource(path, "eval" if has_trials else "run")
+    if has_run:
+        src.episodes = _run_episodes(path)
+    if has_trials:
+        src.trials = read_trials(path / TRIALS)
+    if not src.episodes and not src.trials:
+        raise UserError(f"{path} holds no episodes and no trials; nothing to show")
+    return src
