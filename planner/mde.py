@@ -81,18 +81,18 @@ def read_meta(mde_dir: str | os.PathLike) -> dict:
     return meta
 
 
-def load_tensors(path: str | os.PathLike) -> dict[str, np.ndarray]:
+def load_tensors(path: str | os.PathLike, error: type[MDELoadError] = MDELoadError) -> dict[str, np.ndarray]:
     """Tensors of a safetensors file as numpy arrays; anything else (a pickle, a zip) is refused unread."""
     from safetensors import SafetensorError
     from safetensors.numpy import load_file
 
     path = Path(path)
     if not path.is_file():
-        raise MDELoadError(f"{path} not found; train this MDE with `pipe train`")
+        raise error(f"{path} not found; train this MDE with `pipe train`")
     try:
         return load_file(str(path))
     except (SafetensorError, ValueError, OSError) as e:
-        raise MDELoadError(
+        raise error(
             f"{path} is not a safetensors file ({e}); refusing to load it (pickled checkpoints can run code); "
             "retrain with `pipe train`"
         ) from None

@@ -13,12 +13,11 @@ import os
 from pathlib import Path
 
 import torch
-from safetensors import SafetensorError
-from safetensors.torch import load_file, save
+from safetensors.torch import save
 
 from pipeline.atomic import write_bytes
 from pipeline.train.model import make_mlp
-from planner.mde import LAST_FILE, META_FILE, WEIGHTS_FILE, MDELoadError, read_meta, sha256_file
+from planner.mde import LAST_FILE, META_FILE, WEIGHTS_FILE, MDELoadError, load_tensors, read_meta, sha256_file
 
 __all__ = [
     "CheckpointError", "LAST_FILE", "META_FILE", "WEIGHTS_FILE",
@@ -41,16 +40,7 @@ def save_weights(path: str | os.PathLike, state_dict: dict[str, torch.Tensor]) -
 
 def load_weights(path: str | os.PathLike) -> dict[str, torch.Tensor]:
     """Tensors of a safetensors file; a pickle/zip/garbage file raises CheckpointError unread."""
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path} not found; train this MDE with `pipe train`")
-    try:
-        return load_file(str(path))
-    except (SafetensorError, ValueError, OSError) as e:
-        raise CheckpointError(
-            f"{path} is not a safetensors file ({e}); refusing to load it (pickled checkpoints can run code); "
-            "retrain with `pipe train`"
-        ) from None
+    return {k: torch.from_numpy(v.copy()) for k, v in load_tensors(path, CheckpointError).items()}
 
 
 def write_meta(mde_dir: str | os.PathLike, meta: dict) -> None:

@@ -49,29 +49,33 @@ class _Analytical:
     def __init__(self, task: Task) -> None:
         self.task = task
 
-    def _free_space(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
+    def predict_batch(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
+        """The hand moves to the commanded pose; then the model's own effect on the objects."""
+        states = np.atleast_2d(np.asarray(states, dtype=np.float64))
+        params = np.atleast_2d(np.asarray(params, dtype=np.float64))
         out = states.copy()
         pos, yaw = _goal_pose(skill, params)
         out[:, 0:3] = pos
         out[:, 3] = wrap_angle(yaw)
         out[:, GRIPPER] = _width_after(skill, states, params)
+        self._objects(skill, states, params, out)
         return out
+
+    def _objects(self, skill: str, states: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
+        """Move objects in `out` (in place); free space: nothing moves."""
 
 
 class AnalyticalPickPlace(_Analytical):
     name = "analytical-pick-place"
 
-    def predict_batch(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
-        states = np.atleast_2d(np.asarray(states, dtype=np.float64))
-        params = np.atleast_2d(np.asarray(params, dtype=np.float64))
-        out = self._free_space(skill, states, params)
+    def _objects(self, skill: str, states: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
         ee = states[:, EE]
         rods = np.stack([states[:, ROD0], states[:, ROD1]], axis=1)  # (N, 2, 4)
         dist = np.linalg.norm(rods[:, :, :3] - ee[:, None, :3], axis=2)
         nearest = np.argmin(dist, axis=1)
         attached = dist[np.arange(len(states)), nearest] < C.ROD_LENGTH / 2
         if not attached.any():
-            return out
+            return
         idx = np.nonzero(attached)[0]
         rod = rods[idx, nearest[idx]]
         goal_pos, goal_yaw = _goal_pose(skill, params[idx])
@@ -84,7 +88,6 @@ class AnalyticalPickPlace(_Analytical):
         for k, n in enumerate(idx):
             sl = ROD0 if nearest[n] == 0 else ROD1
             out[n, sl] = [new_xy[k, 0], new_xy[k, 1], new_z[k], new_yaw[k]]
-        return out
 
     def _drop_height(self, xy: np.ndarray, states: np.ndarray) -> np.ndarray:
         z = np.full(len(xy), C.ROD_HEIGHT / 2)
@@ -102,16 +105,12 @@ class AnalyticalPickPlace(_Analytical):
 class AnalyticalDrawer(_Analytical):
     name = "analytical-drawer"
 
-    def predict_batch(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
-        states = np.atleast_2d(np.asarray(states, dtype=np.float64))
-        params = np.atleast_2d(np.asarray(params, dtype=np.float64))
-        out = self._free_space(skill, states, params)
+    def _objects(self, skill: str, states: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
         if skill != "open-drawer" or not self.task.has_drawer:
-            return out
+            return  # free space for Pick and LiftAndDrop
         contact = self.in_contact(states, params)
         pull = params[:, 4] - params[:, 1]  # negative: the drawer opens along -y
         out[:, DRAWER.start + 1] = np.where(contact, states[:, DRAWER.start + 1] + pull, states[:, DRAWER.start + 1])
-        return out
 
     @staticmethod
     def in_contact(states: np.ndarray, params: np.ndarray) -> np.ndarray:

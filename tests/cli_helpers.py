@@ -1,0 +1,19 @@
+"""Running the `pipe` command as a user would, in a subprocess."""
+
+import subprocess
+import sys
+
+
+def pipe(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", "from pipeline.cli import main; main()", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def assert_user_error(res: subprocess.CompletedProcess, *words: str) -> None:
+    """Exit code 2, one line on stderr that names the problem, no traceback."""
+    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
+    assert "Traceback" not in res.stderr and "Traceback" not in res.stdout
+    lines = [line for line in res.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, res.stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])

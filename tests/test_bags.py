@@ -1,0 +1,485 @@
+"""`pipe import-bag` / `pipe export-bag`: synthetic ROS 1 and rosbag2 recordings in, rosbag2 out, round trip."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Writer2
+from rosbags.typesys import Stores, get_typestore
+
+from pipeline.bags.mapping import MappingError, mapping_from_dict
+from pipeline.collect.episode_io import check_episode, read_episode, read_frames, write_episode
+from pipeline.collect.manifest import read_manifest
+from planner.constants import TASK_MODELS
+from planner.deviation import deviation
+from planner.errors import UserError
+from planner.models.base import make_model
+from planner.records import Frame, ModelPrediction, PlanRecord, Transition
+from planner.state import State
+from planner.tasks import Task
+from planner.world.scene import JOINT_NAMES, drawer_front_closed, ee_quat, rod_quat
+
+BASE_NS = 1_700_000_000 * 10**9  # a wall-clock epoch, as a real recording has
+RATE_HZ = 25
+FINGERS = JOINT_NAMES[-2:]
+ARM = JOINT_NAMES[:7]
+
+
+# --------------------------------------------------------------------------- synthetic motion
+
+
+def box_keyframes() -> tuple[list[tuple[float, State]], list[tuple[str, list[float], float, float]]]:
+    """RodInBox: Pick rod0, then LiftAndDrop it into the box. States held between skills."""
+    s0 = State.from_parts([0.40, 0.0, 0.25, 0.0], [0.50, 0.12, 0.0115, 0.3], [0.30, 0.15, 0.0115, -0.2], 0.07)
+    pick = [0.50, 0.12, 0.0115, 0.3 - math.pi / 2]
+    s1 = s0.with_vec(slice(0, 4), pick).replace(gripper_width=0.023)
+    drop = [0.43, -0.127, 0.18, 0.0]
+    s2 = s1.with_vec(slice(0, 4), drop).with_vec(slice(4, 8), [0.43, -0.127, 0.0115, 0.0]).replace(gripper_width=0.07)
+    keys = [(0.0, s0), (1.0, s0), (2.0, s1), (2.5, s1), (4.0, s2), (5.0, s2)]
+    skills = [("pick", pick, 1.0, 2.0), ("lift-and-drop", drop, 2.5, 4.0)]
+    return keys, skills
+
+
+def drawer_keyframes():
+    """RodInDrawer: OpenDrawer, then Pick rod0."""
+    front = list(drawer_front_closed())
+    s0 = State.from_parts([0.40, 0.0, 0.25, 0.0], [0.40, -0.25, 0.0115, 0.1], [0.30, -0.22, 0.0115, 0.5], 0.07, front)
+    open_ = [front[0] + 0.01, front[1] + 0.02, 0.045, 0.0, front[1] - 0.13]
+    s1 = s0.with_vec(slice(0, 4), [open_[0], open_[4], open_[2], 0.0]).with_vec(
+        slice(13, 16), [front[0], front[1] - 0.15, front[2]])
+    pick = [0.40, -0.25, 0.0115, 0.1 - math.pi / 2]
+    s2 = s1.with_vec(slice(0, 4), pick).replace(gripper_width=0.023)
+    keys = [(0.0, s0), (0.8, s0), (2.0, s1), (2.4, s1), (3.6, s2), (4.4, s2)]
+    skills = [("open-drawer", open_, 0.8, 2.0), ("pick", pick, 2.4, 3.6)]
+    return keys, skills
+
+
+def state_at(keys: list[tuple[float, State]], t: float) -> np.ndarray:
+    """Piecewise-linear motion through the keyframes (rod yaws never wrap in these scenes)."""
+    times = [k[0] for k in keys]
+    vecs = np.stack([k[1].vec for k in keys])
+    return np.array([np.interp(t, times, vecs[:, j]) for j in range(vecs.shape[1])])
+
+
+def sample_times(keys) -> list[int]:
+    """Sample stamps in ns from the bag's start, exactly on the skill event times."""
+    end_ns = round(keys[-1][0] * 1e9)
+    return list(range(0, end_ns + 1, 10**9 // RATE_HZ))
+
+
+def expected_states(keys, skills) -> list[tuple[np.ndarray, np.ndarray]]:
+    return [(state_at(keys, t0), state_at(keys, t1)) for _, _, t0, t1 in skills]
+
+
+# --------------------------------------------------------------------------- bag writers
+
+
+class Msgs:
+    """Message builders for one typestore (ROS 1 Noetic or ROS 2 Humble)."""
+
+    def __init__(self, store, ros1: bool) -> None:
+        self.ts, self.T, self.ros1 = store, store.types, ros1
+
+    def serialize(self, msg, typ: str) -> bytes:
+        return bytes(self.ts.serialize_ros1(msg, typ) if self.ros1 else self.ts.serialize_cdr(msg, typ))
+
+    def header(self, t_ns: int, frame: str = "world"):
+        stamp = self.T["builtin_interfaces/msg/Time"](sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+        kw = {"seq": 0} if self.ros1 else {}
+        return self.T["std_msgs/msg/Header"](**kw, stamp=stamp, frame_id=frame)
+
+    def pose(self, t_ns: int, xyz, q):
+        T = self.T
+        return T["geometry_msgs/msg/PoseStamped"](header=self.header(t_ns), pose=T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
+
+    def tf(self, t_ns: int, frames: dict[str, tuple]):
+        T = self.T
+        return T["tf2_msgs/msg/TFMessage"](transforms=[T["geometry_msgs/msg/TransformStamped"](
+            header=self.header(t_ns), child_frame_id=name, transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
+            for name, (p, q) in frames.items()])
+
+    def joints(self, t_ns: int, width: float):
+        names = [*ARM, *FINGERS]
+        pos = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.78, width / 2, width / 2])
+        return self.T["sensor_msgs/msg/JointState"](header=self.header(t_ns, ""), name=names, position=pos,
+                                                   velocity=np.zeros(0), effort=np.zeros(0))
+
+    def string(self, text: str):
+        return self.T["std_msgs/msg/String"](data=text)
+
+    def float64(self, x: float):
+        return self.T["std_msgs/msg/Float64"](data=float(x))
+
+
+def events_for(skills, drop_last_end: bool = False) -> list[tuple[int, str]]:
+    out = []
+    for name, params, t0, t1 in skills:
+        out.append((round(t0 * 1e9), json.dumps({"event": "start", "skill": name, "params": params})))
+        out.append((round(t1 * 1e9), json.dumps({"event": "end", "skill": name})))
+    return out[:-1] if drop_last_end else out
+
+
+def box_messages(keys, skills, msgs: Msgs, drop_last_end: bool = False) -> list[tuple[str, str, int, object]]:
+    """(topic, type, t_ns, msg): PoseStamped ee/rods, Float64 width, String skill events."""
+    out = []
+    for t in sample_times(keys):
+        s = State(state_at(keys, t * 1e-9))
+        out.append(("/franka/ee_pose", "geometry_msgs/msg/PoseStamped", t, msgs.pose(BASE_NS + t, s.ee[:3], ee_quat(s.ee[3]))))
+        for i in (0, 1):
+            r = s.rod(i)
+            out.append((f"/mocap/rod{i}", "geometry_msgs/msg/PoseStamped", t, msgs.pose(BASE_NS + t, r[:3], rod_quat(r[3]))))
+        out.append(("/gripper/width", "std_msgs/msg/Float64", t, msgs.float64(s.gripper_width)))
+    for t, text in events_for(skills, drop_last_end):
+        out.append(("/skill_events", "std_msgs/msg/String", t, msgs.string(text)))
+    return out
+
+
+def drawer_messages(keys, skills, msgs: Msgs, drop_last_end: bool = False):
+    """ee from a TFMessage (child frame), rods and drawer PoseStamped, JointState gripper, String events."""
+    out = []
+    for t in sample_times(keys):
+        s = State(state_at(keys, t * 1e-9))
+        out.append(("/tf", "tf2_msgs/msg/TFMessage", t, msgs.tf(BASE_NS + t, {
+            "panda_link0": ((0, 0, 0), (0, 0, 0, 1)), "tcp": (s.ee[:3], ee_quat(s.ee[3]))})))
+        for i in (0, 1):
+            r = s.rod(i)
+            out.append((f"/mocap/rod{i}", "geometry_msgs/msg/PoseStamped", t, msgs.pose(BASE_NS + t, r[:3], rod_quat(r[3]))))
+        out.append(("/mocap/drawer", "geometry_msgs/msg/PoseStamped", t, msgs.pose(BASE_NS + t, s.drawer, (0, 0, 0, 1))))
+        out.append(("/franka/joint_states", "sensor_msgs/msg/JointState", t, msgs.joints(BASE_NS + t, s.gripper_width)))
+    for t, text in events_for(skills, drop_last_end):
+        out.append(("/skill_events", "std_msgs/msg/String", t, msgs.string(text)))
+    return out
+
+
+def write_ros1(path: Path, messages) -> Path:
+    msgs = Msgs(get_typestore(Stores.ROS1_NOETIC), ros1=True)
+    with Writer1(path) as w:
+        conns = {}
+        for topic, typ, t, msg in sorted(messages, key=lambda m: m[2]):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, typ, typestore=msgs.ts)
+            w.write(conns[topic], BASE_NS + t, msgs.serialize(msg, typ))
+    return path
+
+
+def write_ros2(path: Path, messages, storage=StoragePlugin.SQLITE3) -> Path:
+    msgs = Msgs(get_typestore(Stores.ROS2_HUMBLE), ros1=False)
+    with Writer2(path, version=9, storage_plugin=storage) as w:
+        conns = {}
+        for topic, typ, t, msg in sorted(messages, key=lambda m: m[2]):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, typ, typestore=msgs.ts)
+            w.write(conns[topic], BASE_NS + t, msgs.serialize(msg, typ))
+    return path
+
+
+BOX_MAPPING = """
+task = "rod-in-box"
+
+[topics]
+ee = "/franka/ee_pose"
+rod0 = "/mocap/rod0"
+rod1 = "/mocap/rod1"
+gripper = "/gripper/width"
+
+[skills]
+topic = "/skill_events"
+"""
+
+DRAWER_MAPPING = """
+task = "rod-in-drawer"
+time = "header"
+
+[topics]
+ee = { topic = "/tf", child_frame = "tcp" }
+rod0 = "/mocap/rod0"
+rod1 = "/mocap/rod1"
+drawer = "/mocap/drawer"
+gripper = { topic = "/franka/joint_states", joints = ["panda_finger_joint1", "panda_finger_joint2"] }
+
+[skills]
+topic = "/skill_events"
+"""
+
+
+def write_text(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def run_cli(monkeypatch, capsys, *args: str) -> tuple[int, str]:
+    """pipeline.cli.main (the console script's entry): exit code and stdout+stderr."""
+    from pipeline.cli import main
+
+    monkeypatch.setattr(sys, "argv", ["pipe", *args])
+    with pytest.raises(SystemExit) as exc:
+        main()
+    out = capsys.readouterr()
+    return int(exc.value.code or 0), out.out + out.err
+
+
+def import_cli(monkeypatch, capsys, bag: Path, mapping: Path, out: Path) -> tuple[int, str]:
+    return run_cli(monkeypatch, capsys, "import-bag", str(bag), "--mapping", str(mapping), "--out", str(out), "--quiet")
+
+
+def assert_nothing_written(out: Path) -> None:
+    assert not out.exists()
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.")], "temporary dir left behind"
+
+
+# --------------------------------------------------------------------------- fixtures
+
+
+@pytest.fixture(scope="module")
+def box_run(tmp_path_factory) -> tuple[Path, Path]:
+    """A ROS 1 bag of the RodInBox scene imported through the CLI entry point."""
+    from pipeline.bags.importer import ImportRequest, import_bags
+
+    root = tmp_path_factory.mktemp("box")
+    keys, skills = box_keyframes()
+    bag = write_ros1(root / "robot.bag", box_messages(keys, skills, Msgs(get_typestore(Stores.ROS1_NOETIC), True)))
+    mapping = write_text(root / "mapping.toml", BOX_MAPPING)
+    import_bags(ImportRequest((bag,), mapping, root / "RUN"), show_progress=False)
+    return root / "RUN", bag
+
+
+def check_imported(run: Path, task: str, keys, skills) -> None:
+    entries, bad = read_manifest(run)
+    assert bad == 0 and len(entries) == 1
+    e = entries[0]
+    assert (e["task"], e["planner"], e["n_transitions"], e["episode"]) == (task, "imported", len(skills), 0)
+    path = run / e["file"]
+    issues = check_episode(path)
+    assert not [i for i in issues if i.severity == "error"], issues
+    assert not [i for i in issues if i.code == "tf-rate"], issues  # 25 Hz pose topics give 25 Hz /tf
+    ep = read_episode(path)
+    assert ep.metadata["source"] == "import-bag" and ep.metadata["mapping"]["task"] == task
+    assert ep.metadata["schema_version"] >= 1 and "source_bag" in ep.metadata
+    t = Task(task)
+    for tr, (name, params, t0, t1), (before, after) in zip(ep.transitions, skills, expected_states(keys, skills), strict=True):
+        assert tr.skill == name
+        np.testing.assert_allclose(tr.params, params, atol=1e-12)
+        np.testing.assert_allclose(tr.state_before, before, atol=1e-6)
+        np.testing.assert_allclose(tr.state_after, after, atol=1e-6)
+        assert (tr.t_start, tr.t_end) == pytest.approx((t0, t1), abs=1e-9)
+        assert [p.model for p in tr.predictions] == list(TASK_MODELS[task])
+        for p in tr.predictions:
+            assert p.deviation == pytest.approx(float(deviation(p.predicted, tr.state_after)), abs=1e-12)
+            assert p.compute_time_s > 0
+            if p.model != "simulator":  # analytical models: recompute them here
+                pred = make_model(p.model, t).predict_batch(name, tr.state_before[None], tr.params[None])[0]
+                np.testing.assert_allclose(p.predicted, pred, atol=1e-12)
+                assert p.deviation == pytest.approx(float(deviation(pred, after)), abs=1e-6)
+    frames = read_frames(path)
+    assert {"ee", "rod0", "rod1"} <= set(frames[0].poses)
+    assert len(frames) == len(sample_times(keys))
+
+
+# --------------------------------------------------------------------------- tests
+
+
+def test_ros1_bag_imports_into_a_checked_run(box_run):
+    run, _bag = box_run
+    keys, skills = box_keyframes()
+    check_imported(run, "rod-in-box", keys, skills)
+    ep = read_episode(run / "episodes/episode_000000.mcap")
+    sim = next(p for p in ep.transitions[0].predictions if p.model == "simulator")
+    direct = make_model("simulator", Task("rod-in-box")).predict_batch("pick", ep.transitions[0].state_before[None],
+                                                                      ep.transitions[0].params[None])[0]
+    np.testing.assert_allclose(sim.predicted, direct, atol=1e-9)  # the simulator model is deterministic
+    assert ep.transitions[0].terminated and ep.transitions[1].terminated  # the hand reached the commanded poses
+
+
+def test_rosbag2_with_tf_jointstate_and_header_time(tmp_path, monkeypatch, capsys):
+    keys, skills = drawer_keyframes()
+    bag = write_ros2(tmp_path / "robot_bag", drawer_messages(keys, skills, Msgs(get_typestore(Stores.ROS2_HUMBLE), False)))
+    mapping = write_text(tmp_path / "mapping.toml", DRAWER_MAPPING)
+    code, out = import_cli(monkeypatch, capsys, bag, mapping, tmp_path / "RUN")
+    assert code == 0, out
+    assert "1 episode(s), 2 transitions" in out
+    check_imported(tmp_path / "RUN", "rod-in-drawer", keys, skills)
+    frames = read_frames(tmp_path / "RUN/episodes/episode_000000.mcap")
+    assert frames[0].joint_names == (*ARM, *FINGERS)  # the bag's own joint states pass through
+
+
+def test_append_adds_an_episode(box_run, tmp_path):
+    from pipeline.bags.importer import ImportRequest, import_bags
+
+    run, bag = box_run
+    copy = tmp_path / "RUN"
+    import shutil
+
+    shutil.copytree(run, copy)
+    mapping = write_text(tmp_path / "m.toml", BOX_MAPPING)
+    with pytest.raises(UserError, match="already exists"):
+        ImportRequest((bag,), mapping, copy)
+    import_bags(ImportRequest((bag,), mapping, copy, append=True), show_progress=False)
+    entries, _ = read_manifest(copy)
+    assert [e["episode"] for e in entries] == [0, 1]
+    assert not [i for i in check_episode(copy / entries[1]["file"]) if i.severity == "error"]
+
+
+def test_export_then_import_round_trips_transitions(box_run, tmp_path, monkeypatch, capsys):
+    run, _ = box_run
+    out = tmp_path / "exported"
+    code, text = run_cli(monkeypatch, capsys, "export-bag", str(run), "--out", str(out), "--quiet")
+    assert code == 0, text
+    assert (out / "metadata.yaml").is_file() and (out / "exported.mcap").is_file()
+    with AnyReader([out]) as r:
+        assert {"/tf", "/joint_states", "/mde/transition", "/mde/plan"} <= set(r.topics)
+        assert r.topics["/mde/transition"].msgtype == "mde_msgs/msg/Transition"
+        assert r.topics["/mde/transition"].msgcount == 2
+    code, text = run_cli(monkeypatch, capsys, "export-bag", str(run), "--out", str(out), "--quiet")
+    assert code == 2 and "already exists" in text  # never overwrites
+
+    mapping = write_text(tmp_path / "m.toml", """
+task = "rod-in-box"
+[topics]
+ee = { topic = "/tf", child_frame = "ee" }
+rod0 = { topic = "/tf", child_frame = "rod0" }
+rod1 = { topic = "/tf", child_frame = "rod1" }
+gripper = "/joint_states"
+[skills]
+topic = "/mde/transition"
+""")
+    code, text = import_cli(monkeypatch, capsys, out, mapping, tmp_path / "RUN2")
+    assert code == 0, text
+    a = read_episode(run / "episodes/episode_000000.mcap").transitions
+    b = read_episode(tmp_path / "RUN2/episodes/episode_000000.mcap").transitions
+    assert [t.skill for t in a] == [t.skill for t in b]
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_allclose(y.params, x.params, atol=1e-12)
+        np.testing.assert_allclose(y.state_before, x.state_before, atol=1e-9)
+        np.testing.assert_allclose(y.state_after, x.state_after, atol=1e-9)
+        assert (y.t_start, y.t_end) == pytest.approx((x.t_start, x.t_end), abs=1e-6)
+
+
+def test_export_of_a_written_run(tmp_path):
+    """A run built directly with write_episode (two episodes) exports end to end in time."""
+    from pipeline.bags.exporter import ExportRequest, export_run
+
+    run = tmp_path / "RUN"
+    (run / "episodes").mkdir(parents=True)
+    lines = []
+    for i in range(2):
+        s = State.from_parts([0.4, 0, 0.25, 0], [0.5, 0.1, 0.0115, 0], [0.3, 0.15, 0.0115, 0], 0.07).vec
+        frames = [Frame(k * 0.04, {"rod0": ((0.5, 0.1, 0.0115), (0, 0, 0, 1))}, FINGERS, (0.035, 0.035)) for k in range(26)]
+        tr = Transition(0, "pick", np.array([0.5, 0.1, 0.0115, 0.0]), s, s, True, 1.0, 0.0, 1.0,
+                        [ModelPrediction("simulator", s, 0.0, 0.1)])
+        f = f"episodes/episode_{i:06d}.mcap"
+        sha = write_episode(run / f, metadata={"task": "rod-in-box", "seed": i}, frames=frames, transitions=[tr],
+                            plan=PlanRecord("ours", True, [], {}))
+        lines.append(json.dumps({"episode": i, "file": f, "task": "rod-in-box", "seed": i, "planner": "ours",
+                                 "n_transitions": 1, "plan_found": True, "goal_reached": False, "sha256": sha}))
+    (run / "manifest.jsonl").write_text("\n".join(lines) + "\n")
+    s = export_run(ExportRequest(run, tmp_path / "bag"), show_progress=False)
+    assert [e["offset_s"] for e in s.episodes] == pytest.approx([0.0, 2.0])  # 1 s episode + 1 s gap
+    with AnyReader([tmp_path / "bag"]) as r:
+        tf_times = [t for c, t, _ in r.messages() if c.topic == "/tf"]
+        stamps = [r.deserialize(raw, c.msgtype).header.stamp for c, _, raw in r.messages() if c.topic == "/mde/transition"]
+    assert len(tf_times) == 52 and tf_times == sorted(tf_times)
+    assert [st.sec + st.nanosec * 1e-9 for st in stamps] == pytest.approx([1.0, 3.0])  # stamps moved with log time
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.fixture
+def box_bag(tmp_path) -> Path:
+    keys, skills = box_keyframes()
+    return write_ros1(tmp_path / "robot.bag", box_messages(keys, skills, Msgs(get_typestore(Stores.ROS1_NOETIC), True)))
+
+
+def test_missing_topic_is_a_user_error(box_bag, tmp_path, monkeypatch, capsys):
+    mapping = write_text(tmp_path / "m.toml", BOX_MAPPING.replace('rod1 = "/mocap/rod1"', 'rod1 = "/mocap/rod9"'))
+    code, out = import_cli(monkeypatch, capsys, box_bag, mapping, tmp_path / "RUN")
+    assert code == 2
+    assert "/mocap/rod9" in out and "not in the bag" in out and "Traceback" not in out
+    assert_nothing_written(tmp_path / "RUN")
+
+
+def test_topic_of_the_wrong_type_is_a_user_error(box_bag, tmp_path, monkeypatch, capsys):
+    mapping = write_text(tmp_path / "m.toml", BOX_MAPPING.replace('rod1 = "/mocap/rod1"', 'rod1 = "/gripper/width"'))
+    code, out = import_cli(monkeypatch, capsys, box_bag, mapping, tmp_path / "RUN")
+    assert code == 2
+    assert "/gripper/width" in out and "std_msgs/msg/Float64" in out and "PoseStamped" in out
+    assert_nothing_written(tmp_path / "RUN")
+
+
+def test_skill_start_without_end_is_a_user_error(tmp_path, monkeypatch, capsys):
+    keys, skills = box_keyframes()
+    bag = write_ros1(tmp_path / "cut.bag", box_messages(keys, skills, Msgs(get_typestore(Stores.ROS1_NOETIC), True),
+                                                        drop_last_end=True))
+    mapping = write_text(tmp_path / "m.toml", BOX_MAPPING)
+    code, out = import_cli(monkeypatch, capsys, bag, mapping, tmp_path / "RUN")
+    assert code == 2
+    assert "/skill_events" in out and "lift-and-drop" in out and "no end event" in out
+    assert_nothing_written(tmp_path / "RUN")
+
+
+def test_second_bad_bag_leaves_no_run(box_bag, tmp_path, monkeypatch, capsys):
+    """A good bag then a bad one: nothing at all is written (the import is all or nothing)."""
+    (tmp_path / "broken.bag").write_bytes(b"not a bag at all")
+    mapping = write_text(tmp_path / "m.toml", BOX_MAPPING)
+    code, out = run_cli(monkeypatch, capsys, "import-bag", str(box_bag), str(tmp_path / "broken.bag"),
+                        "--mapping", str(mapping), "--out", str(tmp_path / "RUN"), "--quiet")
+    assert code == 2 and "broken.bag" in out
+    assert_nothing_written(tmp_path / "RUN")
+
+
+def test_stale_pose_is_a_user_error(tmp_path, monkeypatch, capsys):
+    keys, skills = box_keyframes()
+    msgs = [m for m in box_messages(keys, skills, Msgs(get_typestore(Stores.ROS1_NOETIC), True))
+            if not (m[0] == "/mocap/rod1" and m[2] > 0)]  # rod1 seen once, at t=0
+    bag = write_ros1(tmp_path / "sparse.bag", msgs)
+    mapping = write_text(tmp_path / "m.toml", BOX_MAPPING)
+    code, out = import_cli(monkeypatch, capsys, bag, mapping, tmp_path / "RUN")
+    assert code == 2 and "/mocap/rod1" in out and "max_pose_age_s" in out
+    assert_nothing_written(tmp_path / "RUN")
+
+
+def test_inline_skills_and_mapping_checks():
+    base = {"task": "rod-in-box", "topics": {"ee": "/a", "rod0": "/b", "rod1": "/c", "gripper": "/w"}}
+    m = mapping_from_dict({**base, "skills": [{"skill": "pick", "params": [0.5, 0.1, 0.01, 0.0],
+                                              "t_start": 1.0, "t_end": 2.0}]})
+    assert m.skills[0].skill == "pick" and m.skills_topic is None
+    with pytest.raises(MappingError, match="unknown key 'rod2'"):
+        mapping_from_dict({**base, "topics": {**base["topics"], "rod2": "/x"}, "skills": {"topic": "/s"}})
+    with pytest.raises(MappingError, match="topics.drawer is required"):
+        mapping_from_dict({**base, "task": "rod-in-drawer", "skills": {"topic": "/s"}})
+    with pytest.raises(MappingError, match="exactly one"):
+        mapping_from_dict(base)
+    with pytest.raises(UserError, match="4 parameters"):
+        mapping_from_dict({**base, "skills": [{"skill": "pick", "params": [1.0], "t_start": 0, "t_end": 1}]})
+    with pytest.raises(UserError, match="must not overlap"):
+        mapping_from_dict({**base, "skills": [
+            {"skill": "pick", "params": [0.5, 0.1, 0.01, 0.0], "t_start": 0, "t_end": 2},
+            {"skill": "lift-and-drop", "params": [0.4, -0.1, 0.18, 0.0], "t_start": 1, "t_end": 3}]})
+
+
+def test_console_script_exit_code(tmp_path):
+    """The installed `pipe` script: a missing mapping file is one line on stderr and exit code 2."""
+    pipe = Path(sys.executable).with_name("pipe")
+    bag = tmp_path / "x.bag"
+    bag.write_bytes(b"")
+    r = subprocess.run([str(pipe), "import-bag", str(bag), "--mapping", str(tmp_path / "nope.toml"),
+                        "--out", str(tmp_path / "RUN")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "nope.toml" in r.stderr
+    assert not (tmp_path / "RUN").exists()

@@ -1,0 +1,94 @@
+"""Bad input to the stages: one line on stderr, exit code 2, no traceback."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from cli_helpers import assert_user_error, pipe
+
+from planner.records import ModelPrediction, Transition
+
+
+def test_world_run_bad_input():
+    assert_user_error(pipe("world", "run", "--task", "rod-in-sock", "--seed", "1"), "rod-in-sock")
+    assert_user_error(pipe("world", "run", "--task", "rod-in-box", "--seed", "one"), "--seed")
+
+
+def test_plan_bad_method_and_mde_dirs(tmp_path):
+    assert_user_error(pipe("plan", "--task", "rod-in-box", "--seed", "1", "--method", "psychic"), "psychic")
+    missing = tmp_path / "nope"
+    assert_user_error(pipe("plan", "--task", "rod-in-box", "--seed", "1", "--mdes", missing), "nope")
+
+
+@pytest.fixture(scope="module")
+def tiny_mdes(tmp_path_factory):
+    """MDEs trained on a handful of synthetic RodInBox transitions (fast, enough to load)."""
+    from pipeline.augment.source import EpisodeTransitions
+    from pipeline.augment.tables import build_tables
+    from pipeline.train.trainer import TrainConfig, train_all
+
+    root = tmp_path_factory.mktemp("mdes")
+    rng = np.random.default_rng(0)
+    eps = []
+    for e in range(6):
+        trs = []
+        for i, skill in enumerate(("pick", "lift-and-drop")):
+            s = np.concatenate([[0.4, 0, 0.25, 0], [0.5, 0.12, 0.0115, 0], [0.3, 0.15, 0.0115, 0], [0.07, 0, 0, 0]])
+            s = s + rng.normal(0, 0.01, 16)
+            a = np.array([0.5, 0.12, 0.0115, 1.5])
+            preds = [ModelPrediction(m, s, float(rng.uniform(0, 0.05)), 0.0)
+                     for m in ("simulator", "analytical-pick-place")]
+            trs.append(Transition(i, skill, a, s, s, True, 1.0, 0.0, 1.0, preds))
+        eps.append(EpisodeTransitions(f"ep{e}", "rod-in-box", trs))
+    build_tables(eps, root / "data", seed=0, n_noise=1)
+    train_all(root / "data", root / "mdes", seed=0, config=TrainConfig(max_epochs=2), plots=False)
+    return root / "mdes"
+
+
+def test_eval_refuses_mdes_of_another_task(tiny_mdes, tmp_path):
+    res = pipe("eval", "--task", "rod-in-drawer", "--mdes", tiny_mdes, "--trials", "1", "--out", tmp_path / "ev")
+    assert_user_error(res, "rod-in-drawer")
+    assert not (tmp_path / "ev").exists()
+
+
+def test_eval_refuses_other_schema_version(tiny_mdes, tmp_path):
+    bad = tmp_path / "mdes"
+    shutil.copytree(tiny_mdes, bad)
+    meta_path = next(bad.glob("*/meta.json"))
+    meta = json.loads(meta_path.read_text())
+    meta["schema_version"] = 99
+    meta_path.write_text(json.dumps(meta))
+    assert_user_error(pipe("eval", "--task", "rod-in-box", "--mdes", bad, "--trials", "1", "--out", tmp_path / "ev"),
+                      "schema")
+
+
+def test_eval_bad_method_and_trials(tiny_mdes, tmp_path):
+    out = tmp_path / "ev"
+    assert_user_error(pipe("eval", "--task", "rod-in-box", "--mdes", tiny_mdes, "--trials", "1", "--out", out,
+                           "--methods", "psychic"), "psychic")
+    assert_user_error(pipe("eval", "--task", "rod-in-box", "--mdes", tiny_mdes, "--trials", "0", "--out", out),
+                      "trials")
+    assert not out.exists()
+
+
+def test_augment_empty_or_missing_run(tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert_user_error(pipe("augment", empty, "--out", tmp_path / "data"), "empty")
+    assert_user_error(pipe("augment", tmp_path / "missing", "--out", tmp_path / "data"), "missing")
+    assert not (tmp_path / "data").exists()
+
+
+def test_train_missing_pair_and_missing_data(tiny_mdes, tmp_path):
+    data = tiny_mdes.parent / "data"
+    assert_user_error(pipe("train", data, "--out", tmp_path / "m", "--pairs", "open-drawer__simulator"),
+                      "open-drawer__simulator")
+    assert_user_error(pipe("train", tmp_path / "nodata", "--out", tmp_path / "m"), "nodata")
+
+
+def test_reproduce_unknown_recipe(tmp_path):
+    assert_user_error(pipe("reproduce", "--recipe", "enormous", "--out", tmp_path / "r"), "enormous")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[collect]\nepisodes = { rod-in-box = 0 }\n")
+    assert_user_error(pipe("reproduce", "--recipe", bad, "--out", tmp_path / "r"), "episodes")

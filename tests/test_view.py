@@ -1,0 +1,237 @@
+"""`pipe view`: rerun recordings of runs, episodes and evaluations, read back with rerun.chunk.RrdReader."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from pipeline.collect.episode_io import write_episode
+from planner.constants import DMAX, SCHEMA_VERSION
+from planner.features import feature_names
+from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
+from planner.state import STATE_DIM, State
+from planner.world.scene import JOINT_NAMES, LINK_FRAMES, drawer_front_closed
+
+N_FRAMES = 40
+DT = 0.04  # 25 Hz, as the world records
+MODELS = {"rod-in-box": ("simulator", "analytical-pick-place"),
+          "rod-in-drawer": ("simulator", "analytical-drawer", "analytical-pick-place")}
+MDE_CONSTANT = 0.042  # what the hand-made MDE below predicts for every input
+
+
+def yaw_q(yaw: float) -> tuple[float, float, float, float]:
+    return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+
+
+def make_episode(path: Path, task: str = "rod-in-box", seed: int = 0) -> str:
+    """Frames with every Panda link, both rods and the fixture; two transitions with all models' predictions."""
+    frames = []
+    for i in range(N_FRAMES):
+        poses = {name: ((0.02 * k, 0.0, 0.1 + 0.005 * i), (0.0, 0.0, 0.0, 1.0)) for k, name in enumerate(LINK_FRAMES)}
+        poses["rod0"] = ((0.5, 0.12 - 0.002 * i, 0.0115), yaw_q(0.3))
+        poses["rod1"] = ((0.3, 0.15, 0.0115), yaw_q(-0.2))
+        if task == "rod-in-drawer":
+            front = drawer_front_closed()
+            poses["drawer"] = ((front[0], front[1] - 0.001 * i, front[2]), (0.0, 0.0, 0.0, 1.0))
+        frames.append(Frame(i * DT, poses, JOINT_NAMES, tuple([0.01] * 9)))
+    drawer = drawer_front_closed() if task == "rod-in-drawer" else (0.0, 0.0, 0.0)
+    s0 = State.from_parts([0.4, 0, 0.25, 0], [0.5, 0.12, 0.0115, 0.3], [0.3, 0.15, 0.0115, -0.2], 0.07, drawer).vec
+    s1 = s0.copy()
+    s1[0:3] = [0.5, 0.12, 0.0115]
+    transitions = []
+    for k, (a, b) in enumerate([(0, 15), (15, N_FRAMES - 1)]):
+        skill = ("pick", "lift-and-drop")[k]
+        preds = [ModelPrediction(m, s1 + 0.01 * (j + 1), 0.01 * (j + 1) + 0.001 * k, 0.002)
+                 for j, m in enumerate(MODELS[task])]
+        transitions.append(Transition(k, skill, np.array([0.5, 0.12, 0.0115, 0.3]), s0, s1, True, (b - a) * DT,
+                                      a * DT, b * DT, preds))
+    plan = PlanRecord("ours", True, [PlanStep(t.skill, t.params, "simulator", t.state_after) for t in transitions], {})
+    return write_episode(path, metadata={"task": task, "seed": seed, "planner": "ours", "goal_reached": False},
+                         frames=frames, transitions=transitions, plan=plan)
+
+
+def make_run(run: Path, n: int = 2, task: str = "rod-in-box") -> Path:
+    (run / "episodes").mkdir(parents=True)
+    lines = []
+    for i in range(n):
+        f = f"episodes/episode_{i:06d}.mcap"
+        sha = make_episode(run / f, task, seed=i)
+        lines.append(json.dumps({"episode": i, "file": f, "task": task, "seed": i, "planner": "ours",
+                                 "n_transitions": 2, "plan_found": True, "goal_reached": False, "sha256": sha}))
+    (run / "manifest.jsonl").write_text("\n".join(lines) + "\n")
+    return run
+
+
+def make_mdes(root: Path, task: str = "rod-in-box") -> Path:
+    """MDE dirs whose network outputs 0, so every prediction is the target mean MDE_CONSTANT."""
+    from safetensors.numpy import save_file
+
+    for skill in ("pick", "lift-and-drop"):
+        d = root / f"{skill}__simulator"
+        d.mkdir(parents=True)
+        names = list(feature_names(skill))
+        n = len(names)
+        save_file({"0.weight": np.zeros((1, n)), "0.bias": np.zeros(1), "2.weight": np.zeros((1, 1)),
+                   "2.bias": np.zeros(1)}, str(d / "weights.safetensors"))
+        meta = {"schema_version": SCHEMA_VERSION, "skill": skill, "model": "simulator", "tasks": [task],
+                "feature_names": names,
+                "scaler": {"features": {"mean": [0.0] * n, "std": [1.0] * n},
+                           "target": {"mean": [MDE_CONSTANT], "std": [1.0]}},
+                "architecture": {"in_dim": n, "hidden": 1, "layers": 1, "activation": "relu"}}
+        (d / "meta.json").write_text(json.dumps(meta))
+    return root
+
+
+def run_cli(monkeypatch, capsys, *args: str) -> tuple[int, str]:
+    from pipeline.cli import main
+
+    monkeypatch.setattr(sys, "argv", ["pipe", *args])
+    with pytest.raises(SystemExit) as exc:
+        main()
+    out = capsys.readouterr()
+    return int(exc.value.code or 0), out.out + out.err
+
+
+class Rrd:
+    """Rows and sim_time values per entity of a saved recording."""
+
+    def __init__(self, path: Path) -> None:
+        reader = RrdReader(str(path))
+        assert len(reader.recordings()) == 1
+        self.static: dict[str, list[str]] = defaultdict(list)
+        self.rows: dict[str, int] = defaultdict(int)
+        self.times: dict[str, list[float]] = defaultdict(list)
+        self.columns: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+        for chunk in reader.stream().collect().stream():
+            batch = chunk.to_record_batch()
+            path = chunk.entity_path
+            if chunk.is_static:
+                self.static[path] += batch.schema.names
+                continue
+            self.rows[path] += chunk.num_rows
+            if "sim_time" in batch.schema.names:
+                self.times[path] += [t.total_seconds() for t in batch.column("sim_time").to_pylist()]
+            for name in batch.schema.names:
+                self.columns[path][name] += batch.column(name).to_pylist()
+
+    def scalars(self, entity: str) -> list[float]:
+        return [v[0] for v in self.columns[entity]["Scalars:scalars"]]
+
+
+def test_run_recording_holds_scene_ghosts_and_deviation(tmp_path, monkeypatch, capsys):
+    run = make_run(tmp_path / "RUN")
+    out = tmp_path / "view.rrd"
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--save", str(out), "--quiet")
+    assert code == 0, text
+    assert out.is_file() and not (tmp_path / "view.rrd.tmp").exists()
+    rrd = Rrd(out)
+    # the scene: links with meshes, rods with boxes, the box
+    assert "Asset3D:blob" in rrd.static["/world/panda/panda_link3/mesh"]
+    assert "Boxes3D:half_sizes" in rrd.static["/world/rod0/box"]
+    assert rrd.rows["/world/fixtures/box/walls"] == 1
+    # one time step per /tf frame; the second episode starts 1 s after the first ends
+    times = sorted(set(rrd.times["/world/rod0"]))
+    assert len(times) == 2 * N_FRAMES == rrd.rows["/world/rod0"]
+    end = (N_FRAMES - 1) * DT
+    assert times[N_FRAMES] == pytest.approx(end + 1.0)
+    assert rrd.rows["/world/panda/panda_hand"] == 2 * N_FRAMES
+    # ghosts: every model's predicted rods, per transition
+    for m in MODELS["rod-in-box"]:
+        assert rrd.rows[f"/world/predicted/{m}/rod0"] == 4
+        assert rrd.rows[f"/world/predicted/{m}/rod1"] == 4
+        assert rrd.scalars(f"/plots/deviation/{m}") == pytest.approx(
+            [d for _ in range(2) for d in (0.01 * (MODELS["rod-in-box"].index(m) + 1),
+                                           0.01 * (MODELS["rod-in-box"].index(m) + 1) + 0.001)])
+    ghost_colors = rrd.columns["/world/predicted/simulator/rod0"]["Boxes3D:colors"][0]
+    assert ghost_colors[0] & 0xFF < 255  # translucent (alpha in the low byte)
+    assert "/plots/mde/simulator/predicted" not in rrd.rows  # no --mdes, no MDE plots
+
+
+def test_episode_default_output_and_drawer(tmp_path, monkeypatch, capsys):
+    ep = tmp_path / "episode_000007.mcap"
+    make_episode(ep, "rod-in-drawer")
+    code, text = run_cli(monkeypatch, capsys, "view", str(ep), "--quiet")
+    assert code == 0, text
+    out = tmp_path / "episode_000007.rrd"
+    assert out.is_file() and str(out) in text  # says where it saved
+    rrd = Rrd(out)
+    assert rrd.rows["/world/drawer"] == N_FRAMES + 1  # the closed start pose, then every frame
+    assert "/world/fixtures/chest/walls" in rrd.rows
+    for m in MODELS["rod-in-drawer"]:
+        assert rrd.rows[f"/world/predicted/{m}/drawer"] == 2
+
+
+def test_mdes_plot_predicted_true_and_dmax(tmp_path, monkeypatch, capsys):
+    run = make_run(tmp_path / "RUN", n=1)
+    mdes = make_mdes(tmp_path / "MDES")
+    out = tmp_path / "v.rrd"
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--save", str(out), "--mdes", str(mdes), "--quiet")
+    assert code == 0, text
+    rrd = Rrd(out)
+    assert rrd.scalars("/plots/mde/simulator/predicted") == pytest.approx([MDE_CONSTANT] * 2)
+    assert rrd.scalars("/plots/mde/simulator/true") == pytest.approx([0.01, 0.011])
+    assert rrd.scalars("/plots/mde/simulator/dmax") == pytest.approx(
+        [DMAX["rod-in-box"]["pick"], DMAX["rod-in-box"]["lift-and-drop"]])
+    assert "/plots/mde/analytical-pick-place/predicted" not in rrd.rows  # no MDE for that model
+
+
+def test_eval_dir_search_tree(tmp_path, monkeypatch, capsys):
+    ev = tmp_path / "EVAL"
+    ev.mkdir()
+    rng = np.random.default_rng(0)
+    tree = [{"queue": q, "model": m, "state": rng.uniform(0, 0.5, STATE_DIM).tolist()}
+            for q, m in [(0, "simulator")] * 5 + [(1, "analytical-pick-place")] * 3]
+    trials = [
+        {"task": "rod-in-box", "method": "ours", "seed": 3, "plan_found": True, "goal_reached": True,
+         "planning_time_s": 1.5, "model_evals": {"simulator": 4, "analytical-pick-place": 9}, "tree": tree},
+        {"task": "rod-in-box", "method": "simulator-only", "seed": 3, "plan_found": False, "goal_reached": False,
+         "planning_time_s": 9.0, "model_evals": {"simulator": 30}},  # no tree recorded
+    ]
+    (ev / "trials.jsonl").write_text("".join(json.dumps(t) + "\n" for t in trials) + '{"task": "cut')
+    out = tmp_path / "e.rrd"
+    code, text = run_cli(monkeypatch, capsys, "view", str(ev), "--save", str(out), "--quiet")
+    assert code == 0, text
+    assert "2 trial(s), 1 search tree(s)" in text
+    rrd = Rrd(out)
+    pts = rrd.static["/search/rod-in-box/ours/seed_3/queue_0/target_rod"]
+    assert "Points3D:positions" in pts and "Points3D:colors" in pts
+    assert "/search/rod-in-box/simulator-only/seed_3/queue_0/target_rod" not in rrd.static
+    assert rrd.scalars("/plots/eval/rod-in-box/simulator-only/planning_time_s") == [9.0]
+    assert rrd.scalars("/plots/eval/rod-in-box/ours/model_evals/analytical-pick-place") == [9.0]
+
+
+@pytest.mark.parametrize("case", ["missing", "not-mcap", "corrupt", "empty-dir", "missing-file-in-run"])
+def test_bad_paths_are_user_errors(case, tmp_path, monkeypatch, capsys):
+    path = tmp_path / "thing.mcap"
+    if case == "not-mcap":
+        path.write_text("hello, I am text\n")
+    elif case == "corrupt":
+        make_episode(path)
+        data = path.read_bytes()
+        path.write_bytes(data[: len(data) // 2])
+    elif case == "empty-dir":
+        path = tmp_path / "empty"
+        path.mkdir()
+    elif case == "missing-file-in-run":
+        path = make_run(tmp_path / "RUN", n=2)
+        (path / "episodes/episode_000001.mcap").unlink()
+    out = tmp_path / "o.rrd"
+    code, text = run_cli(monkeypatch, capsys, "view", str(path), "--save", str(out), "--quiet")
+    assert code == 2, text
+    assert text.startswith("error: ") and text.strip().count("\n") == 0 and "Traceback" not in text
+    assert str(path.name) in text
+    assert not out.exists() and not (tmp_path / "o.rrd.tmp").exists()
+
+
+def test_save_needs_rrd_suffix(tmp_path, monkeypatch, capsys):
+    ep = tmp_path / "e.mcap"
+    make_episode(ep)
+    code, text = run_cli(monkeypatch, capsys, "view", str(ep), "--save", str(tmp_path / "x.png"))
+    assert code == 2 and ".rrd" in text
