@@ -50,6 +50,8 @@ DROP_RECT_HALF = 0.01  # drop targets inside a 2 cm x 2 cm rectangle of the goal
 # Drop yaws spread around the one that lays the rod along the goal's long side: misaligned drops
 # hit the box walls, which the analytical model cannot know and the simulator can.
 DROP_YAW_SPREAD = math.radians(80.0)
+# Hand yaws a drop may command: beyond this the wrist nears its joint limits.
+HAND_YAW_LIMIT = 2.0
 
 # OpenDrawer parameter generator (appendix §7.1.3)
 DRAWER_GRASP_BEHIND_FRONT = 0.02  # 2 cm behind the front, in +y

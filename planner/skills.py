@@ -145,12 +145,14 @@ def _drop_candidates(task: Task, state: State, rng, n: int) -> list[np.ndarray]:
     goal = task.drop_point(state)
     out = []
     for _ in range(n):
-        # the turn that lays the rod's long axis (local y) along the world x axis, keeping the hand
-        # near yaw 0, then spread; a half turn of the hand gives the same rod orientation, so the
-        # hand yaw is folded back into [-pi/2, pi/2) and the offset compensated for that yaw
-        options = [wrap_angle(t - rod[3]) for t in (math.pi / 2, -math.pi / 2)]
-        aligned = min((ee[3] + d for d in options), key=lambda v: abs(wrap_angle(v)))
-        hand = fold_half_turn(aligned + rng.uniform(-C.DROP_YAW_SPREAD, C.DROP_YAW_SPREAD))
+        # the turn that lays the rod's long axis (local y) along the world x axis, then spread; a half
+        # turn of the hand gives the same rod orientation, so of the equivalent hand yaws take the one
+        # that turns the wrist least (within its range) and compensate the rod offset for it
+        aligned = ee[3] + wrap_angle(math.pi / 2 - rod[3])
+        spread = aligned + rng.uniform(-C.DROP_YAW_SPREAD, C.DROP_YAW_SPREAD)
+        options = [spread + k * math.pi for k in range(-3, 4)]
+        reachable = [h for h in options if abs(h) <= C.HAND_YAW_LIMIT] or [fold_half_turn(spread)]
+        hand = min(reachable, key=lambda h: abs(h - ee[3]))
         delta = hand - ee[3]
         c, s = math.cos(delta), math.sin(delta)
         r = rod[:2] - ee[:2]

@@ -85,7 +85,9 @@ def _open_stream(src: ViewSource, out: Path | None, spawn: bool) -> rr.Recording
         try:
             rec.spawn(connect=False)
         except Exception as e:  # no display, no viewer binary
-            raise UserError(f"could not start the rerun viewer ({type(e).__name__}: {e}); use --save FILE.rrd") from None
+            first = (str(e).strip().splitlines() or [""])[0]
+            raise UserError(f"could not start the rerun viewer ({type(e).__name__}: {first}); "
+                            "use --save FILE.rrd instead") from None
         sinks.append(rr.GrpcSink())
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -127,7 +129,11 @@ def build_recording(req: ViewRequest, *, show_progress: bool = True) -> ViewSumm
         for k, trial in enumerate(src.trials):
             search.log_trial(k, trial)
         summary.trials, summary.trees = len(src.trials), search.trees
-        rec.flush()
+        try:
+            rec.flush()
+        except RuntimeError as e:  # the spawned viewer never came up (no display) or went away
+            first = (str(e).strip().splitlines() or [""])[0]
+            raise UserError(f"could not stream to the rerun viewer ({first}); use --save FILE.rrd instead") from None
     except BaseException:
         rec.disconnect()
         if tmp is not None:
