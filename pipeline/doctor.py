@@ -13,6 +13,7 @@ rewrite the manifest (atomically, other lines byte-for-byte unchanged).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from dataclasses import asdict, dataclass, field
@@ -24,7 +25,7 @@ from pipeline.collect.episode_io import (
     EpisodeFileError, check_episode, read_episode, read_episode_metadata, salvage_episode, sha256_file,
 )
 from pipeline.collect.manifest import BROKEN, EPISODES, MANIFEST, RUN_INFO, read_manifest
-from pipeline.inspect import run_episode_files
+from pipeline.inspect import is_run_dir, run_episode_files
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 
@@ -91,7 +92,7 @@ def require_run_dir(run_dir: Path) -> None:
         raise UserError(f"{run_dir} does not exist; give a run directory written by `pipe collect --out`")
     if not run_dir.is_dir():
         raise UserError(f"{run_dir} is a file, not a run directory; give the directory of `pipe collect --out`")
-    if not any((run_dir / n).exists() for n in (RUN_INFO, MANIFEST, EPISODES)):
+    if not is_run_dir(run_dir):
         raise UserError(f"{run_dir} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/)")
 
 
@@ -101,8 +102,8 @@ def _check_run_info(run_dir: Path) -> list[Finding]:
         return [_error("no-run-info", RUN_INFO, "missing: not written by `pipe collect`, or damaged")]
     try:
         info = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        return [_error("run-info", RUN_INFO, f"not valid JSON ({e})")]
+    except (OSError, ValueError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        return [_error("run-info", RUN_INFO, f"unreadable or not valid JSON ({e})")]
     if not isinstance(info, dict):
         return [_error("run-info", RUN_INFO, "not a JSON object")]
     if info.get("schema_version") != SCHEMA_VERSION:
@@ -123,6 +124,13 @@ def _agreement(entry: dict, run_info_task: str | None, path: Path) -> list[Findi
     if run_info_task is not None and entry["task"] != run_info_task:
         out.append(_error("manifest-mismatch", rel, f"task {entry['task']!r}, the run is {run_info_task!r}"))
     return out
+
+
+def _well_typed(entry: dict) -> bool:
+    """A manifest entry this module can follow (read_manifest checks only that the keys exist)."""
+    file, sha = entry.get("file"), entry.get("sha256")
+    return (isinstance(file, str) and isinstance(sha, str) and isinstance(entry.get("episode"), int)
+            and not Path(file).is_absolute() and ".." not in Path(file).parts)
 
 
 def _check_entry(run_dir: Path, entry: dict, task: str | None) -> list[Finding]:
@@ -154,15 +162,20 @@ def diagnose(run_dir: Path | str) -> DoctorReport:
     require_run_dir(run_dir)
     report = DoctorReport(run_dir=str(run_dir))
     report.findings += _check_run_info(run_dir)
-    if not (run_dir / MANIFEST).is_file():
+    if (run_dir / MANIFEST).is_file():
+        entries, bad_lines = read_manifest(run_dir)
+    else:
         report.findings.append(_warning("no-manifest", MANIFEST, "missing: no episode has finished yet"))
-    entries, bad_lines = read_manifest(run_dir)
+        entries, bad_lines = [], 0
     if bad_lines:
         report.findings.append(_warning("manifest-lines", MANIFEST, f"{bad_lines} lines do not parse or lack "
                                         "required keys (a crash can cut the last one; `pipe collect` re-collects)"))
     task = _run_task(run_dir)
     listed: set[str] = set()
     for entry in entries:
+        if not _well_typed(entry):
+            report.findings.append(_error("manifest-entry", MANIFEST, f"malformed entry {json.dumps(entry)[:60]}..."))
+            continue
         rel = entry["file"]
         if rel in listed:
             report.findings.append(_warning("duplicate", rel, "listed more than once; the first entry counts"))
@@ -217,13 +230,17 @@ def _salvage_one(run_dir: Path, entry: dict) -> tuple[Repair, dict]:
     rel = entry["file"]
     path = run_dir / rel
     broken = run_dir / BROKEN
+    made_broken = not broken.exists()
     broken.mkdir(exist_ok=True)
     salvaged = broken / (path.name + SALVAGE_SUFFIX)
-    messages = salvage_episode(path, salvaged)  # the original is untouched if this fails
-    try:
+    try:  # until the first move, a failure leaves the run as it was
+        messages = salvage_episode(path, salvaged)
         ep = read_episode(salvaged)
-    except EpisodeFileError:
+    except (EpisodeFileError, OSError):
         salvaged.unlink(missing_ok=True)
+        if made_broken:
+            with contextlib.suppress(OSError):
+                broken.rmdir()
         raise
     orig = _free_name(broken / (path.name + ORIG_SUFFIX))
     os.replace(path, orig)
@@ -242,16 +259,18 @@ def repair(run_dir: Path | str) -> DoctorReport:
     run_dir = Path(run_dir)
     before = diagnose(run_dir)
     targets = {f.file for f in before.errors if f.code in REPAIRABLE}
-    entries, _ = read_manifest(run_dir)
+    entries = read_manifest(run_dir)[0] if targets else []
     repairs, failures, updates = [], [], {}
     for entry in entries:
-        rel = entry["file"]
+        rel = entry["file"] if _well_typed(entry) else None
         if rel not in targets or rel in updates:
             continue
         try:
             rep, new_entry = _salvage_one(run_dir, entry)
         except (EpisodeFileError, OSError) as e:
-            failures.append(_error("repair-failed", rel, " ".join(str(e).split())))
+            why = " ".join(str(e).split()).split(": ", 1)[-1]  # drop the scratch file's path
+            failures.append(_error("repair-failed", rel, f"nothing usable to salvage ({why}); rerun `pipe collect` "
+                                   "with the same settings to re-collect it"))
             continue
         repairs.append(rep)
         updates[rel] = new_entry

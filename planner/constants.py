@@ -47,9 +47,10 @@ Z_FREE = 0.18  # obstacle-free travel height for Pick and LiftAndDrop
 Z_FREE_DRAWER = 0.22  # travel height of OpenDrawer (clears the chest top)
 DROP_HEIGHT = 0.18  # LiftAndDrop releases at this height
 DROP_RECT_HALF = 0.01  # drop targets inside a 2 cm x 2 cm rectangle of the goal point
-# Drop yaws spread around the one that lays the rod along the goal's long side. Up to 60 degrees off
-# the rod still fits the box (18.5 cm rod, 21 x 17.2 cm inside); further off it lands on the walls.
-DROP_YAW_SPREAD = math.radians(60.0)
+# Drop yaws spread around the one that lays the rod along the goal's long side. 45 degrees off, the
+# 18.5 cm rod spans 14.7 cm in x and y and still fits the box (21 x 17.2 cm inside) with the drop's
+# 1 cm of slack; near 60 degrees it lands on the walls.
+DROP_YAW_SPREAD = math.radians(45.0)
 # Hand yaws a drop may command: beyond this the wrist nears its joint limits.
 HAND_YAW_LIMIT = 2.0
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -323,8 +324,6 @@ def test_append_adds_an_episode(box_run, tmp_path):
 
     run, bag = box_run
     copy = tmp_path / "RUN"
-    import shutil
-
     shutil.copytree(run, copy)
     mapping = write_text(tmp_path / "m.toml", BOX_MAPPING)
     with pytest.raises(UserError, match="already exists"):
@@ -332,6 +331,7 @@ def test_append_adds_an_episode(box_run, tmp_path):
     import_bags(ImportRequest((bag,), mapping, copy, append=True), show_progress=False)
     entries, _ = read_manifest(copy)
     assert [e["episode"] for e in entries] == [0, 1]
+    assert read_episode(copy / entries[1]["file"]).metadata["episode"] == 1
     assert not [i for i in check_episode(copy / entries[1]["file"]) if i.severity == "error"]
 
 

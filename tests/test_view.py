@@ -106,6 +106,7 @@ class Rrd:
         reader = RrdReader(str(path))
         assert len(reader.recordings()) == 1
         self.static: dict[str, list[str]] = defaultdict(list)
+        self.static_values: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
         self.rows: dict[str, int] = defaultdict(int)
         self.times: dict[str, list[float]] = defaultdict(list)
         self.columns: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
@@ -114,6 +115,8 @@ class Rrd:
             path = chunk.entity_path
             if chunk.is_static:
                 self.static[path] += batch.schema.names
+                for name in batch.schema.names:
+                    self.static_values[path][name] += batch.column(name).to_pylist()
                 continue
             self.rows[path] += chunk.num_rows
             if "sim_time" in batch.schema.names:
@@ -188,11 +191,14 @@ def test_eval_dir_search_tree(tmp_path, monkeypatch, capsys):
     rng = np.random.default_rng(0)
     tree = [{"queue": q, "model": m, "state": rng.uniform(0, 0.5, STATE_DIM).tolist()}
             for q, m in [(0, "simulator")] * 5 + [(1, "analytical-pick-place")] * 3]
+    tree += [{"queue": "anchor", "state": rng.uniform(0, 0.5, STATE_DIM).tolist()}] * 2  # as pipe eval writes
+    tree += [{"queue": "anchor", "state": [1.0, 2.0]}]  # malformed: skipped
     trials = [
         {"task": "rod-in-box", "method": "ours", "seed": 3, "plan_found": True, "goal_reached": True,
          "planning_time_s": 1.5, "model_evals": {"simulator": 4, "analytical-pick-place": 9}, "tree": tree},
         {"task": "rod-in-box", "method": "simulator-only", "seed": 3, "plan_found": False, "goal_reached": False,
-         "planning_time_s": 9.0, "model_evals": {"simulator": 30}},  # no tree recorded
+         "planning_time_s": 9.0, "model_evals": {"pick": {"simulator": 30}, "lift-and-drop": {"simulator": 12}}},
+        # ^ no tree recorded; model_evals per skill, as pipe eval writes them
     ]
     (ev / "trials.jsonl").write_text("".join(json.dumps(t) + "\n" for t in trials) + '{"task": "cut')
     out = tmp_path / "e.rrd"
@@ -202,9 +208,12 @@ def test_eval_dir_search_tree(tmp_path, monkeypatch, capsys):
     rrd = Rrd(out)
     pts = rrd.static["/search/rod-in-box/ours/seed_3/queue_0/target_rod"]
     assert "Points3D:positions" in pts and "Points3D:colors" in pts
+    assert len(rrd.static_values["/search/rod-in-box/ours/seed_3/queue_0/target_rod"]["Points3D:positions"][0]) == 5
+    assert len(rrd.static_values["/search/rod-in-box/ours/seed_3/queue_anchor/ee"]["Points3D:positions"][0]) == 2
     assert "/search/rod-in-box/simulator-only/seed_3/queue_0/target_rod" not in rrd.static
     assert rrd.scalars("/plots/eval/rod-in-box/simulator-only/planning_time_s") == [9.0]
     assert rrd.scalars("/plots/eval/rod-in-box/ours/model_evals/analytical-pick-place") == [9.0]
+    assert rrd.scalars("/plots/eval/rod-in-box/simulator-only/model_evals/simulator") == [42.0]
 
 
 @pytest.mark.parametrize("case", ["missing", "not-mcap", "corrupt", "empty-dir", "missing-file-in-run"])

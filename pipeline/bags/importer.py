@@ -141,7 +141,7 @@ def _write_new_run(out: Path, identity: dict, episodes: list[ImportedEpisode]) -
     shutil.rmtree(tmp, ignore_errors=True)
     try:
         tmp.mkdir()
-        entries = [_write(tmp, i, ep) for i, ep in enumerate(episodes)]
+        entries = [_write(tmp, int(ep.metadata["episode"]), ep) for ep in episodes]
         write_manifest(tmp, entries)
         write_identity(tmp, identity)
         if out.exists():
@@ -154,13 +154,17 @@ def _write_new_run(out: Path, identity: dict, episodes: list[ImportedEpisode]) -
     return entries
 
 
-def _append(out: Path, identity: dict, episodes: list[ImportedEpisode]) -> list[dict]:
-    check_identity(out, identity)
+def _next_index(out: Path) -> int:
     have, _bad = read_manifest(out)
-    start = max((int(e["episode"]) for e in have), default=-1) + 1
+    return max((int(e["episode"]) for e in have), default=-1) + 1
+
+
+def _append(out: Path, identity: dict, episodes: list[ImportedEpisode]) -> list[dict]:
+    if check_identity(out, identity):  # a non-empty directory that is no run yet
+        write_identity(out, identity)
     entries = []
-    for i, ep in enumerate(episodes):
-        entry = _write(out, start + i, ep)  # atomic per file; the manifest line follows the complete file
+    for ep in episodes:
+        entry = _write(out, int(ep.metadata["episode"]), ep)  # atomic per file, then its manifest line
         append_entry(out, entry)
         entries.append(entry)
     return entries
@@ -169,8 +173,12 @@ def _append(out: Path, identity: dict, episodes: list[ImportedEpisode]) -> list[
 def import_bags(req: ImportRequest, *, models: ModelSource | None = None, show_progress: bool = True) -> ImportSummary:
     mapping = load_mapping(req.mapping_path)
     identity = req.identity(mapping.task)
-    if req.append and Path(req.out).is_dir() and any(Path(req.out).iterdir()):
-        check_identity(Path(req.out), identity)  # fail before the slow part
+    out = Path(req.out)
+    appending = req.append and out.is_dir() and any(out.iterdir())
+    first = 0
+    if appending:
+        check_identity(out, identity)  # fail before the slow part
+        first = _next_index(out)
     own_pool = None
     if models is None:
         from planner.planning import ModelPool
@@ -183,13 +191,11 @@ def import_bags(req: ImportRequest, *, models: ModelSource | None = None, show_p
             job = bar.add_task("bags", total=len(req.bags), name="", info="")
             for i, bag in enumerate(req.bags):
                 bar.update(job, name=Path(bag).name)
-                episodes.append(build_episode(Path(bag), mapping, req.mapping_path, models, i))
+                episodes.append(build_episode(Path(bag), mapping, req.mapping_path, models, first + i))
                 n = sum(len(e.transitions) for e in episodes)
                 bar.update(job, advance=1, info=f"{n} transitions")
     finally:
         if own_pool is not None:
             own_pool.close()
-    out = Path(req.out)
-    appending = req.append and out.is_dir() and any(out.iterdir())
     entries = _append(out, identity, episodes) if appending else _write_new_run(out, identity, episodes)
     return ImportSummary(out, entries)

@@ -111,8 +111,8 @@ def _check_topics(path: Path, reader: AnyReader, mapping: Mapping) -> dict[str, 
 class _Collector:
     """Dispatches each decoded message to the series that use its topic."""
 
-    def __init__(self, path: Path, mapping: Mapping, wanted: dict[str, _Wanted]) -> None:
-        self.path, self.mapping, self.wanted = path, mapping, wanted
+    def __init__(self, path: Path, mapping: Mapping, wanted: dict[str, _Wanted], start_ns: int) -> None:
+        self.path, self.mapping, self.wanted, self.start_ns = path, mapping, wanted, start_ns
         self.header_time = mapping.time_source == "header"
         self.poses: dict[str, list] = {p.key: [] for p in mapping.poses}
         self.gripper: list = []
@@ -155,7 +155,7 @@ class _Collector:
         joints = self.joints or FINGER_JOINT_NAMES
         missing = [j for j in joints if j not in names]
         if missing or len(positions) != len(names):
-            t = (log_ns) * 1e-9
+            t = (log_ns - self.start_ns) * 1e-9
             raise BagError(
                 f"{self.path}: topic {w.topic} (gripper) message at t={t:.3f} s lacks the position of joint "
                 f"{(missing or ['?'])[0]} (it has {', '.join(names) or 'no joints'}); set topics.gripper.joints"
@@ -176,7 +176,8 @@ def read_bag(path: Path, mapping: Mapping) -> BagData:
         raise BagError(f"{path}: cannot read it as a ROS 1 bag, rosbag2 folder or ROS 2 MCAP ({_one_line(e)})") from None
     try:
         wanted = _check_topics(path, reader, mapping)
-        col = _Collector(path, mapping, wanted)
+        start_ns = int(reader.start_time)
+        col = _Collector(path, mapping, wanted, start_ns)
         connections = [c for c in reader.connections if c.topic in wanted]
         for conn, log_ns, raw in reader.messages(connections=connections):
             w = wanted[conn.topic]
@@ -186,7 +187,6 @@ def read_bag(path: Path, mapping: Mapping) -> BagData:
                 raise BagError(f"{path}: topic {conn.topic}: a message at {log_ns} ns does not deserialise "
                                f"({_one_line(e)})") from None
             col.add(w, log_ns, msg)
-        start_ns = int(reader.start_time)
     except BagError:
         raise
     except Exception as e:  # a damaged chunk surfaces while iterating

@@ -11,7 +11,7 @@ from pipeline.cli import app
 
 @app.command("import-bag")
 def import_bag_cmd(
-    bags: list[Path] = typer.Argument(..., help="Recordings to import, one episode each: ROS 1 .bag files, "
+    bags: list[Path] = typer.Argument(..., metavar="BAG...", help="Recordings to import, one episode each: ROS 1 .bag files, "
                                       "rosbag2 folders or ROS 2 .mcap files."),
     mapping: Path = typer.Option(..., "--mapping", help="TOML file naming the task, the pose/gripper topics and "
                                  "the skills (see docs/import-bag.md)."),
@@ -34,7 +34,7 @@ def import_bag_cmd(
 
 @app.command("export-bag")
 def export_bag_cmd(
-    run: Path = typer.Argument(..., help="Run directory (from `pipe collect` or `pipe import-bag`)."),
+    run: Path = typer.Argument(..., metavar="RUN", help="Run directory (from `pipe collect` or `pipe import-bag`)."),
     out: Path = typer.Option(..., "--out", help="rosbag2 folder to create (MCAP storage); refused if it exists."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:

@@ -37,15 +37,14 @@ def doctor_cmd(
 def _print(report, repaired: bool) -> None:
     console = Console()
     if repaired:
-        rep = Table(title="repaired")
-        for col in ("file", "original moved to"):
-            rep.add_column(col, no_wrap=True)
-        for col in ("messages saved", "transitions"):
-            rep.add_column(col)
+        rep = Table(title="repair")
+        rep.add_column("file", no_wrap=True)
+        rep.add_column("result")
         for r in report.repairs:
-            rep.add_row(r.file, r.moved_to, str(r.messages), str(r.n_transitions))
+            rep.add_row(r.file, f"[green]salvaged[/green] {r.messages} messages, {r.n_transitions} transitions; "
+                        f"the original is now {r.moved_to}")
         for f in report.repair_failures:
-            rep.add_row(f.file, "[red]not repaired[/red]", "-", f.message)
+            rep.add_row(f.file, f"[red]not repaired[/red]: {f.message}")
         if report.repairs or report.repair_failures:
             console.print(rep)
         else:

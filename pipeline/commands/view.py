@@ -12,7 +12,7 @@ from pipeline.cli import app
 
 @app.command("view")
 def view_cmd(
-    path: Path = typer.Argument(..., help="A run directory (manifest.jsonl, episodes/), one episode .mcap, or an "
+    path: Path = typer.Argument(..., metavar="PATH", help="A run directory (manifest.jsonl, episodes/), one episode .mcap, or an "
                                 "evaluation directory (trials.jsonl)."),
     save: Optional[Path] = typer.Option(None, "--save", help="Write the recording to this .rrd file (no viewer "
                                         "needed). Without --save and --spawn it goes next to PATH."),

@@ -72,6 +72,7 @@ class EpisodeLogger:
             self.series_done.add(entity)
 
     def _frame_geometry(self, name: str, entity: str) -> None:
+        """Static shapes under a /tf frame's entity (the drawer's come with the task's fixtures)."""
         meshes = G.panda_meshes_cached()
         if name in meshes:
             path, rotation = meshes[name]
@@ -84,10 +85,6 @@ class EpisodeLogger:
             i = int(name[-1])
             self._static(f"{entity}/box", rr.Boxes3D(half_sizes=[C.ROD_HALF_EXTENTS], colors=[G.ROD_COLORS[i]],
                                                      fill_mode="solid", labels=[name]))
-        elif name == "drawer":
-            half, centre = G.drawer_parts_local()
-            self._static(f"{entity}/parts", rr.Boxes3D(half_sizes=half, centers=centre, colors=[G.DRAWER_COLOR],
-                                                       fill_mode="solid"))
         elif name == "ee" or entity.startswith("world/tf/"):
             self._static(f"{entity}/axes", rr.TransformAxes3D(EE_AXIS_LENGTH))
 

@@ -28,12 +28,19 @@ MODEL_COLORS = {
     "analytical-pick-place": (255, 127, 14),
     "analytical-drawer": (44, 160, 44),
 }
-QUEUE_COLORS = ((214, 39, 40), (148, 103, 189), (23, 190, 207), (188, 189, 34), (227, 119, 194))
 DMAX_COLOR = (120, 120, 120)
+ANCHOR_COLOR = (214, 39, 40)  # the planner's anchor queue (its other queues are named after their model)
 
 
 def model_color(model: str, alpha: int = 255) -> tuple[int, int, int, int]:
     return (*MODEL_COLORS.get(model, (127, 127, 127)), alpha)
+
+
+def queue_color(queue: str, model: str | None = None) -> tuple[int, int, int, int]:
+    """A search node's colour: its model when recorded, else its queue (anchor, or a model's queue)."""
+    if model:
+        return model_color(model)
+    return (*ANCHOR_COLOR, 255) if queue == "anchor" else model_color(queue)
 
 
 def yaw_quat(yaw: float) -> list[float]:

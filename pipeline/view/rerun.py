@@ -55,17 +55,19 @@ class ViewSummary:
     time_steps: int = 0
 
 
-def _blueprint() -> rrb.Blueprint:
+def _blueprint(src: ViewSource) -> rrb.Blueprint:
+    """Scene and plots side by side; an evaluation adds its search trees and statistics as tabs."""
+    scenes: list = [rrb.Spatial3DView(origin="world", name="scene")] if src.episodes else []
+    plots: list = []
+    if src.episodes:
+        plots += [rrb.TimeSeriesView(origin="plots/deviation", name="deviation per model (m)"),
+                  rrb.TimeSeriesView(origin="plots/mde", name="MDE vs true deviation (m)")]
+    if src.trials:
+        scenes.append(rrb.Spatial3DView(origin="search", name="search trees"))
+        plots.append(rrb.TimeSeriesView(origin="plots/eval", name="planner statistics per trial"))
+    plots.append(rrb.TextLogView(origin="log", name="log"))
     return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name="scene"),
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="plots/deviation", name="deviation per model (m)"),
-                rrb.TimeSeriesView(origin="plots/mde", name="MDE vs true deviation (m)"),
-                rrb.TextLogView(origin="log", name="log"),
-            ),
-            column_shares=[3, 2],
-        ),
+        rrb.Horizontal(rrb.Tabs(*scenes), rrb.Vertical(*plots), column_shares=[3, 2]),
         collapse_panels=True,
     )
 
@@ -92,7 +94,7 @@ def _open_stream(src: ViewSource, out: Path | None, spawn: bool) -> rr.Recording
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(str(out.with_name(out.name + TMP_SUFFIX))))
-    rec.set_sinks(*sinks, default_blueprint=_blueprint())
+    rec.set_sinks(*sinks, default_blueprint=_blueprint(src))
     return rec
 
 

@@ -2,9 +2,13 @@
 
 Entities:
   search/<task>/fixtures                                    the task's box or chest, for context
-  search/<task>/<method>/seed_<seed>/<queue>/target_rod|ee  expanded states (Points3D), coloured by model
-  plots/eval/<task>/<method>/planning_time_s|model_evals    on the `trial` timeline (order in trials.jsonl)
-A trial without a `tree`, or nodes that are not {queue, model, state (16 floats)}, are skipped.
+  search/<task>/<method>/seed_<seed>/queue_<queue>/target_rod|ee
+                                                            expanded states (Points3D), coloured by the
+                                                            node's model, or by its queue when no model
+  plots/eval/<task>/<method>/planning_time_s               on the `trial` timeline (order in trials.jsonl)
+  plots/eval/<task>/<method>/model_evals/<model>           summed over skills
+Tree nodes are {queue, state (16 floats), optional model}; a trial without a tree, or malformed
+nodes, are skipped.
 """
 
 from __future__ import annotations
@@ -25,6 +29,22 @@ TIMELINE = "trial"
 def _entity_part(value) -> str:
     """A name usable inside an entity path."""
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in str(value)) or "_"
+
+
+def _evals_per_model(evals) -> dict[str, float]:
+    """Model evaluations per model, from {model: n} or {skill: {model: n}} (summed over skills)."""
+    out: dict[str, float] = defaultdict(float)
+    if isinstance(evals, (int, float)) and not isinstance(evals, bool):
+        out["all"] += float(evals)
+    elif isinstance(evals, dict):
+        for key, value in evals.items():
+            if isinstance(value, (int, float)):
+                out[str(key)] += float(value)
+            elif isinstance(value, dict):
+                for model, n in value.items():
+                    if isinstance(n, (int, float)):
+                        out[str(model)] += float(n)
+    return dict(out)
 
 
 @dataclass
@@ -54,21 +74,22 @@ class SearchLogger:
             target = pose_slice(f"rod{Task(task).target_rod}")
         except ValueError:
             return  # an unknown task name; its statistics are still plotted
-        groups: dict[str, list[tuple[str, np.ndarray]]] = defaultdict(list)
+        groups: dict[str, list[tuple[tuple, np.ndarray]]] = defaultdict(list)
         for node in tree:
             state = node.get("state") if isinstance(node, dict) else None
             v = np.asarray(state, dtype=np.float64) if isinstance(state, list) else None
             if v is None or v.shape != (STATE_DIM,) or not np.all(np.isfinite(v)):
                 self.skipped_nodes += 1
                 continue
-            groups[_entity_part(node.get("queue", "queue"))].append((str(node.get("model", "")), v))
+            queue = str(node.get("queue", "queue"))
+            groups[_entity_part(queue)].append((G.queue_color(queue, node.get("model")), v))
         if not groups:
             return
         self._fixtures(task)
         base = f"search/{task}/{_entity_part(trial['method'])}/seed_{_entity_part(trial.get('seed', 'na'))}"
         for q, nodes in groups.items():
             states = np.stack([v for _, v in nodes])
-            colors = [G.model_color(m) for m, _ in nodes]
+            colors = [c for c, _ in nodes]
             self.rec.log(f"{base}/queue_{q}/target_rod", rr.Points3D(states[:, target][:, :3], colors=colors,
                                                                       radii=0.004), static=True)
             self.rec.log(f"{base}/queue_{q}/ee", rr.Points3D(states[:, EE][:, :3], colors=colors, radii=0.003),
@@ -82,13 +103,8 @@ class SearchLogger:
         plots = f"plots/eval/{_entity_part(task)}/{_entity_part(method)}"
         if isinstance(trial.get("planning_time_s"), (int, float)):
             self.rec.log(f"{plots}/planning_time_s", rr.Scalars(float(trial["planning_time_s"])))
-        evals = trial.get("model_evals")
-        if isinstance(evals, dict):
-            for model, n in evals.items():
-                if isinstance(n, (int, float)):
-                    self.rec.log(f"{plots}/model_evals/{_entity_part(model)}", rr.Scalars(float(n)))
-        elif isinstance(evals, (int, float)):
-            self.rec.log(f"{plots}/model_evals", rr.Scalars(float(evals)))
+        for model, n in _evals_per_model(trial.get("model_evals")).items():
+            self.rec.log(f"{plots}/model_evals/{_entity_part(model)}", rr.Scalars(n))
         self.rec.log("log/trials", rr.TextLog(
             f"trial {k}: {task} {method} seed {trial.get('seed')}: plan found {trial.get('plan_found')}, "
             f"goal reached {trial.get('goal_reached')}", level="INFO"))

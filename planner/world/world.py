@@ -138,8 +138,10 @@ class PybulletWorld:
         cid, panda = self.scene.client, self.scene.panda
         poses = {}
         for name, link in LINK_FRAMES.items():
-            if link < 0:
-                pos, q = p.getBasePositionAndOrientation(panda, physicsClientId=cid)
+            if link < 0:  # the base pose pybullet reports is its centre of mass, not the link frame
+                com_pos, com_q = p.getBasePositionAndOrientation(panda, physicsClientId=cid)
+                local_pos, local_q = p.getDynamicsInfo(panda, -1, physicsClientId=cid)[3:5]
+                pos, q = p.multiplyTransforms(com_pos, com_q, *p.invertTransform(local_pos, local_q))
             else:
                 ls = p.getLinkState(panda, link, computeForwardKinematics=1, physicsClientId=cid)
                 pos, q = ls[4], ls[5]

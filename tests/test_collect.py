@@ -1,0 +1,305 @@
+"""`pipe collect` end to end on tiny runs: ROS 2 tool compatibility, crash-resume, determinism
+across worker counts and executors, and `pipe inspect` / `pipe doctor` on damaged files."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pipeline.collect import episode_io as eio
+from pipeline.collect.manifest import BROKEN, EPISODES, MANIFEST, read_manifest
+from pipeline.inspect import episode_fingerprint
+from planner.constants import SCHEMA_VERSION
+
+PIPE = str(Path(sys.executable).with_name("pipe"))
+TASK = "rod-in-box"
+N_EPISODES = 3
+TIMING_MANIFEST_KEYS = ("sha256", "wall_time_s", "planning_time_s")  # differ between identical episodes
+RECIPE = """\
+name = "tiny"
+[collect]
+methods = ["analytical-only", "random-model"]
+planner = { timeout_s = 60.0, max_expansions = 50, params_per_skill = 3 }
+"""
+
+
+def pipe(*args: str | Path, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([PIPE, *map(str, args)], capture_output=True, text=True, timeout=timeout)
+
+
+def collect_args(run: Path, recipe: Path, *extra: str) -> list[str]:
+    return ["collect", "--task", TASK, "--episodes", str(N_EPISODES), "--out", str(run), "--recipe", str(recipe),
+            "--quiet", *extra]
+
+
+def collect(run: Path, recipe: Path, *extra: str) -> None:
+    r = pipe(*collect_args(run, recipe, *extra), timeout=240)
+    assert r.returncode == 0, r.stderr
+
+
+def fingerprints(run: Path) -> dict[str, str]:
+    return {p.name: episode_fingerprint(p) for p in sorted((run / EPISODES).glob("*.mcap"))}
+
+
+def manifest_content(run: Path) -> list[dict]:
+    entries, bad = read_manifest(run)
+    assert bad == 0
+    return sorted(({k: v for k, v in e.items() if k not in TIMING_MANIFEST_KEYS} for e in entries),
+                  key=lambda e: e["episode"])
+
+
+def assert_same_episodes(run: Path, reference: Path) -> None:
+    have, want = fingerprints(run), fingerprints(reference)
+    assert len(want) == N_EPISODES
+    assert have == want
+    assert manifest_content(run) == manifest_content(reference)
+
+
+def assert_clean_failure(r: subprocess.CompletedProcess, rc: int) -> None:
+    assert r.returncode == rc, (r.stdout, r.stderr)
+    assert "Traceback" not in r.stdout + r.stderr
+
+
+@pytest.fixture(scope="module")
+def recipe(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("recipe") / "tiny.toml"
+    path.write_text(RECIPE)
+    return path
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory, recipe: Path) -> Path:
+    """An uninterrupted serial run: every other run must match it."""
+    run = tmp_path_factory.mktemp("reference") / "run"
+    collect(run, recipe)
+    return run
+
+
+def copy_run(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst)
+    return dst
+
+
+# --------------------------------------------------------------------------- readable by ROS 2 tools
+
+_READER_SCRIPT = """
+import json, sys
+from pathlib import Path
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+out = {}
+for p in sys.argv[1:]:
+    ros, mc, skills = {}, {}, []
+    with AnyReader([Path(p)]) as reader:  # only the message definitions embedded in the file
+        for conn, _t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            ros[conn.topic] = ros.get(conn.topic, 0) + 1
+            if conn.topic == "/mde/transition":
+                skills.append([msg.skill, sorted(m.model for m in msg.predictions)])
+    with open(p, "rb") as f:
+        for _s, channel, _m, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            assert decoded is not None
+            mc[channel.topic] = mc.get(channel.topic, 0) + 1
+    out[Path(p).name] = {"rosbags": ros, "mcap": mc, "skills": skills}
+assert not [m for m in sys.modules if m.split(".")[0] in ("pipeline", "planner")]
+print(json.dumps(out))
+"""
+
+
+def test_episode_files_read_by_rosbags_and_mcap_without_project_code(reference_run: Path) -> None:
+    files = sorted((reference_run / EPISODES).glob("*.mcap"))
+    r = subprocess.run([sys.executable, "-c", _READER_SCRIPT, *map(str, files)], capture_output=True, text=True,
+                       timeout=120, cwd=reference_run)
+    assert r.returncode == 0, r.stderr
+    seen = json.loads(r.stdout)
+    assert set(seen) == {f.name for f in files}
+    for f in files:
+        ep = eio.read_episode(f)
+        counts = seen[f.name]
+        assert counts["rosbags"] == counts["mcap"]
+        assert counts["rosbags"]["/tf"] == ep.n_frames == counts["rosbags"]["/joint_states"]
+        assert counts["rosbags"]["/mde/plan"] == 1
+        assert counts["rosbags"].get("/mde/transition", 0) == len(ep.transitions)
+        assert counts["skills"] == [[t.skill, sorted(p.model for p in t.predictions)] for t in ep.transitions]
+
+
+# --------------------------------------------------------------------------- determinism and resume
+
+
+def test_workers_1_and_2_give_identical_episodes(tmp_path: Path, recipe: Path, reference_run: Path) -> None:
+    run = tmp_path / "run"
+    collect(run, recipe, "--workers", "2")
+    assert_same_episodes(run, reference_run)
+
+
+def _manifest_lines(run: Path) -> int:
+    try:
+        return sum(1 for line in (run / MANIFEST).read_text().splitlines() if line.strip())
+    except FileNotFoundError:
+        return 0
+
+
+def test_sigkill_mid_run_then_rerun_matches_uninterrupted(tmp_path: Path, recipe: Path, reference_run: Path) -> None:
+    run = tmp_path / "run"
+    proc = subprocess.Popen([PIPE, *collect_args(run, recipe)], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while _manifest_lines(run) < 1:
+            assert proc.poll() is None, "collect ended before it could be killed"
+            assert time.monotonic() < deadline, "no episode finished in time"
+            time.sleep(0.02)
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert 1 <= _manifest_lines(run) < N_EPISODES, "the kill did not land mid-run"
+    collect(run, recipe)
+    assert_same_episodes(run, reference_run)
+    assert not list((run / EPISODES).glob("*.tmp"))
+    r = pipe("doctor", run)
+    assert r.returncode == 0, r.stdout
+
+
+def test_ray_executor_gives_same_episodes_as_local(tmp_path: Path, recipe: Path, reference_run: Path) -> None:
+    pytest.importorskip("ray")
+    run = tmp_path / "run"
+    collect(run, recipe, "--executor", "ray")
+    assert_same_episodes(run, reference_run)
+
+
+# --------------------------------------------------------------------------- inspect and doctor
+
+
+def test_inspect_run_and_file_agree_with_manifest(reference_run: Path) -> None:
+    r = pipe("inspect", reference_run, "--json")
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    entries, _ = read_manifest(reference_run)
+    assert report["episodes"] == N_EPISODES and report["unreadable"] == []
+    assert report["transitions"] == sum(e["n_transitions"] for e in entries)
+    assert report["goal_reached"] == sum(e["goal_reached"] for e in entries)
+    skills = {s for e in entries for s in e["skills"]}
+    assert set(report["transitions_per_skill"]) == skills
+    for row in report["deviations"]:
+        assert 0 <= row["mean_deviation"] <= row["max_deviation"]
+    one = pipe("inspect", reference_run / entries[0]["file"])
+    assert one.returncode == 0, one.stderr
+    assert "deviation" in one.stdout
+    doc = pipe("doctor", reference_run, "--json")
+    assert doc.returncode == 0, doc.stdout
+    assert json.loads(doc.stdout)["files_checked"] == N_EPISODES
+
+
+def _truncate(path: Path) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def _zero(path: Path) -> None:
+    path.write_bytes(b"")
+
+
+def _garbage(path: Path) -> None:
+    path.write_bytes(random.Random(0).randbytes(4096))
+
+
+def _other_schema(path: Path) -> None:
+    ep, frames = eio.read_episode(path), eio.read_frames(path)
+    old = eio.SCHEMA_VERSION
+    eio.SCHEMA_VERSION = SCHEMA_VERSION + 1  # as a newer pipeline would write it
+    try:
+        eio.write_episode(path, metadata=ep.metadata, frames=frames, transitions=ep.transitions, plan=ep.plan)
+    finally:
+        eio.SCHEMA_VERSION = old
+
+
+DAMAGE = {  # how, the doctor's error code, words the one-line error must contain
+    "truncated": (_truncate, "truncated", "truncated"),
+    "zero-byte": (_zero, "empty", "empty"),
+    "garbage": (_garbage, "not-mcap", "not an MCAP file"),
+    "schema-version": (_other_schema, "schema-version", "schema version"),
+}
+
+
+@pytest.mark.parametrize("kind", list(DAMAGE))
+def test_inspect_and_doctor_report_damaged_files(tmp_path: Path, reference_run: Path, kind: str) -> None:
+    damage, code, words = DAMAGE[kind]
+    run = copy_run(reference_run, tmp_path / "run")
+    rel = f"{EPISODES}/episode_000001.mcap"
+    damage(run / rel)
+    damaged = (run / rel).read_bytes()
+
+    one = pipe("inspect", run / rel)  # a single bad file: bad input
+    assert_clean_failure(one, 2)
+    lines = one.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and words in lines[0], one.stderr
+
+    whole = pipe("inspect", run, "--json")  # a run: the other episodes, and an error row
+    assert_clean_failure(whole, 1)
+    report = json.loads(whole.stdout)
+    assert report["episodes"] == N_EPISODES - 1
+    assert [u["file"] for u in report["unreadable"]] == [rel]
+    assert words in report["unreadable"][0]["error"]
+
+    doc = pipe("doctor", run, "--json")
+    assert_clean_failure(doc, 1)
+    errors = [f for f in json.loads(doc.stdout)["findings"] if f["severity"] == "error"]
+    assert {f["file"] for f in errors} == {rel}
+    assert code in {f["code"] for f in errors}
+    table = pipe("doctor", run)
+    assert_clean_failure(table, 1)
+    assert code in table.stdout
+
+    fixed = pipe("doctor", run, "--repair", "--json")
+    if kind != "truncated":  # nothing a salvage can do: left exactly as it was
+        assert_clean_failure(fixed, 1)
+        assert (run / rel).read_bytes() == damaged
+        assert not (run / BROKEN).exists()
+        return
+    assert fixed.returncode == 0, fixed.stdout
+    assert [r["file"] for r in json.loads(fixed.stdout)["repairs"]] == [rel]
+    assert (run / BROKEN / "episode_000001.mcap.orig").read_bytes() == damaged
+    entry = next(e for e in read_manifest(run)[0] if e["file"] == rel)
+    assert entry["salvaged"] is True and entry["sha256"] == eio.sha256_file(run / rel)
+    assert entry["n_transitions"] == len(eio.read_episode(run / rel).transitions)
+    again = pipe("doctor", run)
+    assert again.returncode == 0, again.stdout
+    assert pipe("inspect", run).returncode == 0
+
+
+def test_doctor_run_level_findings(tmp_path: Path, reference_run: Path) -> None:
+    from pipeline.doctor import diagnose
+
+    run = copy_run(reference_run, tmp_path / "run")
+    info = json.loads((run / "run.json").read_text())
+    (run / "run.json").write_text(json.dumps({**info, "schema_version": SCHEMA_VERSION + 1}))
+    entries, _ = read_manifest(run)
+    (run / entries[0]["file"]).unlink()
+    shutil.copy(run / entries[1]["file"], run / EPISODES / "episode_000099.mcap")
+    lines = (run / MANIFEST).read_text().splitlines()
+    lines[2] = json.dumps({**json.loads(lines[2]), "sha256": "0" * 64, "goal_reached": "maybe"})
+    (run / MANIFEST).write_text("\n".join(lines) + "\n{cut")
+    report = diagnose(run)
+    found = {(f.severity, f.code, f.file) for f in report.findings}
+    assert found == {
+        ("error", "schema-version", "run.json"),
+        ("error", "missing", entries[0]["file"]),
+        ("error", "sha256", entries[2]["file"]),
+        ("error", "manifest-mismatch", entries[2]["file"]),  # goal_reached disagrees with the file
+        ("warning", "unlisted", f"{EPISODES}/episode_000099.mcap"),
+        ("warning", "manifest-lines", MANIFEST),
+    }
+    assert not report.ok and report.files_checked == N_EPISODES
