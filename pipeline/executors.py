@@ -47,18 +47,42 @@ def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1
                 raise
 
 
-def _run_ray(fn, specs, address: str | None) -> Iterator[tuple[int, Any]]:
+def _reachable(address: str) -> None:
+    """ray.init on an unreachable address retries for minutes; a plain connect fails at once."""
+    import socket
+
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise UserError(f"Ray address {address!r} is not HOST:PORT")
+    try:
+        socket.create_connection((host, int(port)), timeout=3).close()
+    except OSError as e:
+        raise UserError(f"cannot reach the Ray cluster at --ray-address {address}: {e}") from None
+
+
+def ensure_ray(address: str | None) -> bool:
+    """Import Ray and connect (or start a local Ray when no address is given); True if this call
+    started it. Fails with a user error before any job runs."""
     try:
         import ray
     except ImportError:
         raise UserError("--executor ray needs the optional extra: pip install -e '.[ray]'") from None
-    started_here = False
-    if not ray.is_initialized():
-        try:
-            ray.init(address=address, ignore_reinit_error=True, log_to_driver=False, include_dashboard=False)
-        except Exception as e:  # ray raises ConnectionError, RuntimeError, ValueError... for a bad address
-            raise UserError(f"cannot reach the Ray cluster at {address or 'auto'}: {str(e).splitlines()[0]}") from None
-        started_here = True
+    if ray.is_initialized():
+        return False
+    if address:
+        _reachable(address)
+    try:
+        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False, include_dashboard=False)
+    except Exception as e:  # ray raises ConnectionError, RuntimeError, ValueError... for a bad cluster
+        raise UserError(f"cannot reach the Ray cluster at {address or 'auto'}: {str(e).splitlines()[0]}") from None
+    return True
+
+
+def _run_ray(fn, specs, address: str | None) -> Iterator[tuple[int, Any]]:
+    import ray
+
+    started_here = ensure_ray(address)
     try:
         remote = ray.remote(fn)
         refs = {remote.remote(spec): i for i, spec in enumerate(specs)}

@@ -406,7 +406,7 @@ def write_episode(
 def _advice(exc: BaseException) -> str:
     """What to do about a failure `_describe` explains."""
     if isinstance(exc, (EndOfFile, struct.error, RecordLengthLimitExceeded)):
-        return "salvage its readable prefix (salvage_episode) or re-record the episode"
+        return "run `pipe doctor RUN --repair` to salvage its readable prefix, or collect the episode again"
     if isinstance(exc, OSError):
         return "check the path"
     return "re-record the episode"
@@ -584,7 +584,9 @@ def _check_summary(path: Path) -> list[Issue]:
         n = _readable_messages(path)
         return [
             _error(
-                "truncated", f"no readable summary: {_describe(exc)}; {n} messages are readable, salvage them"
+                "truncated", f"no readable summary: {_describe(exc)}; " + (
+                    f"{n} messages are readable: `pipe doctor --repair` salvages them" if n else
+                    "no message is readable: collect the episode again")
             )
         ]
     if summary is None:

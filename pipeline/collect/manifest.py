@@ -16,7 +16,8 @@ MANIFEST = "manifest.jsonl"
 RUN_INFO = "run.json"
 EPISODES = "episodes"
 BROKEN = "broken"
-REQUIRED_KEYS = ("episode", "file", "task", "seed", "planner", "n_transitions", "plan_found", "goal_reached", "sha256")
+REQUIRED_KEYS = {"episode": int, "file": str, "task": str, "seed": int, "planner": str, "n_transitions": int,
+                 "plan_found": bool, "goal_reached": bool, "sha256": str}
 
 
 class RunError(UserError):
@@ -37,7 +38,7 @@ def read_manifest(run_dir: Path) -> tuple[list[dict], int]:
         except json.JSONDecodeError:
             bad += 1
             continue
-        if isinstance(entry, dict) and all(k in entry for k in REQUIRED_KEYS):
+        if isinstance(entry, dict) and all(isinstance(entry.get(k), t) for k, t in REQUIRED_KEYS.items()):
             entries.append(entry)
         else:
             bad += 1
@@ -106,7 +107,9 @@ def verify_run(run_dir: Path) -> Verification:
         reason = None
         if e["episode"] in seen:
             continue
-        if not path.is_file():
+        if e.get("salvaged"):
+            reason = "salvaged prefix of a damaged file; collected again in full"
+        elif not path.is_file():
             reason = "file missing"
         elif sha256_file(path) != e["sha256"]:
             reason = "sha256 differs from the manifest"

@@ -12,7 +12,7 @@ from pipeline.collect.episode import EpisodeSpec, collect_episode
 from pipeline.collect.manifest import (
     EPISODES, Verification, append_entry, check_identity, check_run_dir, verify_run, write_identity,
 )
-from pipeline.executors import check_executor, run_jobs
+from pipeline.executors import check_executor, ensure_ray, run_jobs
 from pipeline.recipe import CollectConfig
 from pipeline.seeds import job_seed
 from planner.errors import UserError
@@ -96,7 +96,7 @@ def collect(req: CollectRequest, *, show_progress: bool = True) -> CollectSummar
     run_dir = req.run_dir
     new_run = check_identity(run_dir, req.identity()) if run_dir.exists() else True
     if req.executor == "ray":
-        _check_ray(req.ray_address)
+        ensure_ray(req.ray_address)  # fail before touching the run
     (run_dir / EPISODES).mkdir(parents=True, exist_ok=True)
     if new_run:
         write_identity(run_dir, req.identity())
@@ -118,17 +118,3 @@ def collect(req: CollectRequest, *, show_progress: bool = True) -> CollectSummar
             bar.update(t, advance=1, info=f"{n_tr} transitions, goal {goals}/{len(new)}")
     entries.sort(key=lambda e: e["episode"])
     return CollectSummary(run_dir, v, sorted(new, key=lambda e: e["episode"]), entries)
-
-
-def _check_ray(address: str | None) -> None:
-    """Fail before touching the run when Ray is missing or its cluster unreachable."""
-    try:
-        import ray
-    except ImportError:
-        raise UserError("--executor ray needs the optional extra: pip install -e '.[ray]'") from None
-    if ray.is_initialized():
-        return
-    try:
-        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False, include_dashboard=False)
-    except Exception as e:
-        raise UserError(f"cannot reach the Ray cluster at {address or 'auto'}: {str(e).splitlines()[0]}") from None

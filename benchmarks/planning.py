@@ -1,6 +1,6 @@
 """Planning time per method on the same seeds, as ratios to simulator-only.
 
-    ./run python benchmarks/planner.py --mdes out/small/mdes [--seeds 5] [--task rod-in-box]
+    ./run python benchmarks/planning.py --mdes out/small/mdes [--seeds 5] [--task rod-in-box]
 
 Without --mdes, ours and one-queue run with every precondition true (they then trust the fastest
 model everywhere), which says little; give the MDEs of a reproduction.
