@@ -9,7 +9,7 @@ import typer
 from pipeline.cli import app
 
 
-@app.command("import-bag")
+@app.command("import-bag", short_help="Turn a robot's recording (ROS 1 bag, rosbag2, MCAP) into a run.")
 def import_bag_cmd(
     bags: list[Path] = typer.Argument(..., metavar="BAG...", help="Recordings to import, one episode each: ROS 1 .bag files, "
                                       "rosbag2 folders or ROS 2 .mcap files."),
@@ -32,7 +32,7 @@ def import_bag_cmd(
     typer.echo(f"imported {len(summary.entries)} episode(s), {n} transitions into {summary.run_dir}")
 
 
-@app.command("export-bag")
+@app.command("export-bag", short_help="Write a run as a rosbag2 folder (MCAP storage) for ROS 2.")
 def export_bag_cmd(
     run: Path = typer.Argument(..., metavar="RUN", help="Run directory (from `pipe collect` or `pipe import-bag`)."),
     out: Path = typer.Option(..., "--out", help="rosbag2 folder to create (MCAP storage); refused if it exists."),

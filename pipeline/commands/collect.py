@@ -13,7 +13,7 @@ from pipeline.cli import app
 from planner.constants import TASKS
 
 
-@app.command("collect")
+@app.command("collect", short_help="Collect planner-driven episodes into ROS 2 MCAP files.")
 def collect_cmd(
     task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
     episodes: int = typer.Option(..., "--episodes", help="Number of episodes the run should hold; a rerun "

@@ -12,7 +12,7 @@ from rich.table import Table
 from pipeline.cli import app
 
 
-@app.command("doctor")
+@app.command("doctor", short_help="Check a run's files and manifest; --repair salvages truncated files.")
 def doctor_cmd(
     run: Path = typer.Argument(..., help="A run directory written by `pipe collect --out`.", show_default=False),
     repair: bool = typer.Option(False, "--repair", help="Salvage the readable prefix of each truncated episode "

@@ -13,7 +13,7 @@ from pipeline.cli import app
 from planner.constants import METHODS, TASKS
 
 
-@app.command("eval")
+@app.command("eval", short_help="Evaluate the planner with MDEs against the baselines.")
 def eval_cmd(
     task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
     mdes: Path = typer.Option(..., "--mdes", help="MDE directory written by `pipe train` (for ours and one-queue)."),

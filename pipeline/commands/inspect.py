@@ -12,7 +12,7 @@ from rich.table import Table
 from pipeline.cli import app
 
 
-@app.command("inspect")
+@app.command("inspect", short_help="Summarise a run or episode: transitions, goal rate, deviations.")
 def inspect_cmd(
     path: Path = typer.Argument(..., help="A run directory (pipe collect --out) or one episode .mcap file.",
                                 show_default=False),

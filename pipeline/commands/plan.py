@@ -23,7 +23,7 @@ def load_preconditions(mdes: Optional[Path], task: str):
     return MDESet.load(mdes, task)
 
 
-@app.command("plan")
+@app.command("plan", short_help="Plan with one method, execute the plan, report statistics.")
 def plan_cmd(
     task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
     seed: int = typer.Option(..., "--seed", help="Episode seed (start state, world profile, noise) and planner seed."),

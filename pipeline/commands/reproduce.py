@@ -12,7 +12,7 @@ from rich.table import Table
 from pipeline.cli import app
 
 
-@app.command("reproduce")
+@app.command("reproduce", short_help="Collect, augment, train and eval on a recipe (the whole loop).")
 def reproduce_cmd(
     recipe: str = typer.Option("small", "--recipe", help="small (CI-sized), paper (26 + 17 trajectories, 50 "
                                "trials per method), or a TOML file."),

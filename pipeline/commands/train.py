@@ -18,7 +18,7 @@ def _bar(label: str, quiet: bool) -> Progress:
                     TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=quiet)
 
 
-@app.command("augment")
+@app.command("augment", short_help="Build leak-free augmented tables from runs.")
 def augment_cmd(
     runs: list[Path] = typer.Argument(..., help="Run directories written by `pipe collect` (or `pipe import-bag`)."),
     out: Path = typer.Option(..., "--out", help="Dataset directory: tables/<skill>__<model>.parquet and dataset.json."),
@@ -53,7 +53,7 @@ def augment_cmd(
     Console().print(table)
 
 
-@app.command("train")
+@app.command("train", short_help="Train the MDEs from the tables.")
 def train_cmd(
     data: Path = typer.Argument(..., help="Dataset directory written by `pipe augment`."),
     out: Path = typer.Option(..., "--out", help="MDE directory: <skill>__<model>/ (weights, meta.json), metrics.json, plots/."),

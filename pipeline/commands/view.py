@@ -10,7 +10,7 @@ import typer
 from pipeline.cli import app
 
 
-@app.command("view")
+@app.command("view", short_help="Record runs, episodes or evaluations for the rerun viewer.")
 def view_cmd(
     path: Path = typer.Argument(..., metavar="PATH", help="A run directory (manifest.jsonl, episodes/), one episode .mcap, or an "
                                 "evaluation directory (trials.jsonl)."),

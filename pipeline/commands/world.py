@@ -12,7 +12,7 @@ from pipeline.cli import world_app
 from planner.constants import TASKS
 
 
-@world_app.command("run")
+@world_app.command("run", short_help="Execute the reference plan in the world.")
 def world_run(
     task: str = typer.Option(..., "--task", help=f"Task to set up: {', '.join(TASKS)}."),
     seed: int = typer.Option(..., "--seed", help="Episode seed: fixes the start state, the physics profile "
