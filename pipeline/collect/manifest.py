@@ -38,11 +38,16 @@ def read_manifest(run_dir: Path) -> tuple[list[dict], int]:
         except json.JSONDecodeError:
             bad += 1
             continue
-        if isinstance(entry, dict) and all(isinstance(entry.get(k), t) for k, t in REQUIRED_KEYS.items()):
+        if isinstance(entry, dict) and all(k in entry for k in REQUIRED_KEYS):
             entries.append(entry)
         else:
             bad += 1
     return entries, bad
+
+
+def well_typed(entry: dict) -> bool:
+    return all(isinstance(entry.get(k), t) and not (t is int and isinstance(entry.get(k), bool))
+               for k, t in REQUIRED_KEYS.items())
 
 
 def write_manifest(run_dir: Path, entries: list[dict]) -> None:
@@ -103,6 +108,9 @@ def verify_run(run_dir: Path) -> Verification:
     entries, v.unparsable_lines = read_manifest(run_dir)
     seen: set[int] = set()
     for e in entries:
+        if not well_typed(e):
+            v.broken.append(f"manifest line {json.dumps(e)[:80]}: fields of the wrong type")
+            continue
         path = run_dir / e["file"]
         reason = None
         if e["episode"] in seen:
