@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import constants as C
-from planner.skills import drop_misalignment, generate
+from planner.skills import SkillError, check_params, drop_misalignment, generate, in_workspace, precondition
 from planner.state import State
 from planner.tasks import Task
 from planner.world.world import StepInfo, World
@@ -52,3 +52,26 @@ def run_reference_plan(world: World, task: Task, seed: int) -> ReferenceRun:
         outcomes.append(SkillOutcome(skill, chosen, info.terminated, info.exec_time_s, info.wall_time_s, info))
     final = info.true_state if info is not None else obs
     return ReferenceRun(task.name, int(seed), outcomes, bool(task.is_goal(final)), final)
+
+
+def run_single_skill(world: World, task: Task, seed: int, skill: str | None, params: str | None) -> ReferenceRun:
+    """One skill with user-given parameters from the seed's start state; the skill's precondition
+    (including the workspace) is checked first, so a bad request fails before anything moves."""
+    if skill is None or params is None:
+        raise SkillError("--skill and --params go together")
+    try:
+        values = [float(x) for x in params.replace(" ", "").split(",") if x]
+    except ValueError:
+        raise SkillError(f"--params must be comma-separated numbers, got {params!r}") from None
+    a = check_params(skill, values)
+    obs = world.reset(task, seed)
+    if skill not in task.skills:
+        raise SkillError(f"{skill} is not a skill of {task.name}; choose one of {', '.join(task.skills)}")
+    if not in_workspace(a[0], a[1], a[2]) or (skill == "open-drawer" and not in_workspace(a[0], a[4], a[2])):
+        raise SkillError(f"{skill} parameters {values} lie outside the workspace "
+                         f"(x {C.WORKSPACE_X}, y {C.WORKSPACE_Y}, z {C.WORKSPACE_Z} m)")
+    if not precondition(task, skill, obs, a):
+        raise SkillError(f"{skill} cannot start from the start state of seed {seed}: its precondition fails")
+    nxt, info = world.execute(skill, a)
+    outcome = SkillOutcome(skill, a, info.terminated, info.exec_time_s, info.wall_time_s, info)
+    return ReferenceRun(task.name, int(seed), [outcome], bool(task.is_goal(info.true_state)), info.true_state)

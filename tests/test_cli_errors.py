@@ -92,3 +92,12 @@ def test_reproduce_unknown_recipe(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[collect]\nepisodes = { rod-in-box = 0 }\n")
     assert_user_error(pipe("reproduce", "--recipe", bad, "--out", tmp_path / "r"), "episodes")
+
+
+def test_world_run_bad_skill_and_parameters():
+    assert_user_error(pipe("world", "run", "--task", "rod-in-box", "--seed", "0", "--skill", "jump", "--params", "1,2"),
+                      "jump")
+    assert_user_error(pipe("world", "run", "--task", "rod-in-box", "--seed", "0", "--skill", "pick",
+                           "--params", "0.9,0.1,0.01,0"), "workspace")
+    assert_user_error(pipe("world", "run", "--task", "rod-in-box", "--seed", "0", "--skill", "open-drawer",
+                           "--params", "0.41,0.13,0.055,1.57,-0.02"), "open-drawer")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from typing import Optional
 
 import typer
 from rich.console import Console
@@ -17,18 +18,25 @@ def world_run(
     task: str = typer.Option(..., "--task", help=f"Task to set up: {', '.join(TASKS)}."),
     seed: int = typer.Option(..., "--seed", help="Episode seed: fixes the start state, the physics profile "
                              "and the perception noise."),
+    skill: Optional[str] = typer.Option(None, "--skill", help="Execute only this skill (pick, lift-and-drop, "
+                                        "open-drawer) from the start state, with --params."),
+    params: Optional[str] = typer.Option(None, "--params", help="Comma-separated parameters of --skill, e.g. "
+                                         "0.5,0.1,0.0115,1.57 for pick (x, y, z, yaw)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of a table."),
 ) -> None:
     """Execute the reference plan (RodInBox: Pick, LiftAndDrop; RodInDrawer: OpenDrawer, Pick,
     LiftAndDrop) with generated parameters and report each skill's outcome and whether the goal was
-    reached (judged on the true state)."""
-    from planner.reference_plan import run_reference_plan
+    reached (judged on the true state). With --skill and --params, execute that one skill instead."""
+    from planner.reference_plan import run_reference_plan, run_single_skill
     from planner.tasks import Task
     from planner.world.world import PybulletWorld
 
     t = Task(task)
     with PybulletWorld(record=False) as world:
-        run = run_reference_plan(world, t, seed)
+        if skill is None and params is None:
+            run = run_reference_plan(world, t, seed)
+        else:
+            run = run_single_skill(world, t, seed, skill, params)
     skills = [
         {"skill": o.skill, "params": [round(float(x), 6) for x in o.params], "terminated": o.terminated,
          "exec_time_s": round(o.exec_time_s, 4)}
