@@ -127,7 +127,7 @@ def main() -> None:
         metrics = train_all(root / "DATA", root / "MDES", seed=args.seed)
         t_train = time.perf_counter() - t1
         print(f"episodes: {len(eps)} (26 rod-in-box + 17 rod-in-drawer), n_noise={args.n_noise}")
-        print(f"split episodes: " + ", ".join(f"{k}={len(v)}" for k, v in ds["splits"].items()))
+        print("split episodes: " + ", ".join(f"{k}={len(v)}" for k, v in ds["splits"].items()))
         print(f"augment (build_tables): {t_aug:.2f} s")
         print(f"{'pair':42s} {'obs':>4s} {'train':>6s} {'val':>4s} {'test':>4s} {'ep':>4s} {'best':>4s} "
               f"{'MAE cm':>7s} {'prec':>5s} {'rec':>5s} {'time s':>7s}")

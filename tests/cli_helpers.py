@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 
 def pipe(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", "from pipeline.cli import main; main()", *map(str, args)],
@@ -17,3 +19,14 @@ def assert_user_error(res: subprocess.CompletedProcess, *words: str) -> None:
     assert len(lines) == 1, res.stderr
     for w in words:
         assert w in lines[0], (w, lines[0])
+
+
+def run_cli(monkeypatch, capsys, *args: str) -> tuple[int, str]:
+    """pipeline.cli.main (the console script's entry) in this process: exit code and stdout+stderr."""
+    from pipeline.cli import main
+
+    monkeypatch.setattr(sys, "argv", ["pipe", *args])
+    with pytest.raises(SystemExit) as exc:
+        main()
+    out = capsys.readouterr()
+    return int(exc.value.code or 0), out.out + out.err

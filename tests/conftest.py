@@ -18,3 +18,10 @@ def drawer_task() -> Task:
 def make_state(ee=(0.4, 0.0, 0.25, 0.0), rod0=(0.5, 0.12, 0.0115, 0.0), rod1=(0.3, 0.15, 0.0115, 0.0),
                width=0.07, drawer=(0.0, 0.0, 0.0)) -> State:
     return State.from_parts(np.array(ee), np.array(rod0), np.array(rod1), width, np.array(drawer))
+
+
+def write_recipe(tmp_path_factory, text: str):
+    """A recipe TOML file in a fresh temporary directory."""
+    path = tmp_path_factory.mktemp("recipe") / "tiny.toml"
+    path.write_text(text)
+    return path

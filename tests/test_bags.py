@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import run_cli
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
@@ -224,15 +225,6 @@ def write_text(path: Path, text: str) -> Path:
 # --------------------------------------------------------------------------- CLI
 
 
-def run_cli(monkeypatch, capsys, *args: str) -> tuple[int, str]:
-    """pipeline.cli.main (the console script's entry): exit code and stdout+stderr."""
-    from pipeline.cli import main
-
-    monkeypatch.setattr(sys, "argv", ["pipe", *args])
-    with pytest.raises(SystemExit) as exc:
-        main()
-    out = capsys.readouterr()
-    return int(exc.value.code or 0), out.out + out.err
 
 
 def import_cli(monkeypatch, capsys, bag: Path, mapping: Path, out: Path) -> tuple[int, str]:

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import write_recipe
 
 from pipeline.collect import episode_io as eio
 from pipeline.collect.manifest import BROKEN, EPISODES, MANIFEST, read_manifest
@@ -71,9 +72,7 @@ def assert_clean_failure(r: subprocess.CompletedProcess, rc: int) -> None:
 
 @pytest.fixture(scope="module")
 def recipe(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("recipe") / "tiny.toml"
-    path.write_text(RECIPE)
-    return path
+    return write_recipe(tmp_path_factory, RECIPE)
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import write_recipe
 
 PIPE = str(Path(sys.executable).with_name("pipe"))
 TASK = "rod-in-box"
@@ -48,9 +49,7 @@ def snapshot(root: Path) -> dict[str, tuple[int, int, str]]:
 
 @pytest.fixture(scope="module")
 def recipe(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("recipe") / "tiny.toml"
-    path.write_text(RECIPE)
-    return path
+    return write_recipe(tmp_path_factory, RECIPE)
 
 
 @pytest.fixture(scope="module")

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import run_cli
 from rerun.chunk import RrdReader
 
 from pipeline.collect.episode_io import write_episode
@@ -89,14 +89,6 @@ def make_mdes(root: Path, task: str = "rod-in-box") -> Path:
     return root
 
 
-def run_cli(monkeypatch, capsys, *args: str) -> tuple[int, str]:
-    from pipeline.cli import main
-
-    monkeypatch.setattr(sys, "argv", ["pipe", *args])
-    with pytest.raises(SystemExit) as exc:
-        main()
-    out = capsys.readouterr()
-    return int(exc.value.code or 0), out.out + out.err
 
 
 class Rrd:

@@ -16,7 +16,6 @@ import contextlib
 import hashlib
 import json
 import math
-import os
 import struct
 from collections import Counter
 from collections.abc import Iterator

@@ -20,7 +20,7 @@ from planner.state import wrap_angle
 from planner.world.profile import PhysicsProfile
 from planner.world.scene import (
     ARM_FORCE, ARM_JOINTS, ARM_LOWER, ARM_MAX_VELOCITY, ARM_REST, ARM_UPPER, EE_LINK, FINGER_FORCE,
-    FINGER_JOINTS, JOINT_NAMES, LINK_FRAMES, Scene, ee_quat, yaw_of_quat,
+    FINGER_JOINTS, LINK_FRAMES, Scene, ee_quat, yaw_of_quat,
 )
 
 CONTROL_PERIOD = 0.01  # s between IK updates

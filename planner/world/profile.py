@@ -93,10 +93,11 @@ class WorldProfileRanges:
         )
 
 
-# Table 3's "8 position iterations" are PhysX's; Bullet's sequential-impulse solver with 8
-# iterations lets a rod grasped near its end swing in the fingers and drag the drawer shut, so the
-# model uses 20 (still a third of the world's 60).
-MODEL_SOLVER_ITERATIONS = 20
+# Table 3's "8 position iterations" are PhysX's; with Bullet's sequential-impulse solver and 8
+# iterations a rod grasped near its end swings out of the fingers (and can drag the drawer shut).
+# 40 halves the simulator's LiftAndDrop error on collected RodInDrawer data against 20 (mean
+# deviation 5.4 vs 9.6 cm) for 15 % more time per rollout; the world uses 60 at a finer step.
+MODEL_SOLVER_ITERATIONS = 40
 
 
 def model_profile(task: str, rng: np.random.Generator | None = None) -> PhysicsProfile:

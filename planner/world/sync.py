@@ -41,7 +41,10 @@ def write_state(scene: Scene, ctl: Controller, state: State, held: int | None) -
     """Set the scene to a state. The state holds no joint angles, so the arm comes from IK
     with an upright elbow; a held rod is put between the fingers, across them, at the hand's
     height, so the grasp is physically consistent despite perception noise."""
-    ee = state.ee
+    ee = state.ee.copy()
+    # perception noise can put the observed hand below a rod's centre height, i.e. its fingertips in
+    # the floor; the simulator would start from an interpenetration and squeeze the rod out
+    ee[2] = max(float(ee[2]), C.ROD_HEIGHT / 2)
     width = float(np.clip(state.gripper_width, 0.0, C.GRIPPER_MAX_WIDTH))
     if held is not None:
         width = max(width, C.ROD_WIDTH)
