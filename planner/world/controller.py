@@ -27,6 +27,7 @@ CONTROL_PERIOD = 0.01  # s between IK updates
 TRAVEL_SPEED = 0.40  # m/s of Cartesian travel
 VERTICAL_SPEED = 0.30
 PULL_SPEED = 0.12
+TURN_SPEED = 0.8  # rad/s of wrist turn: faster turns let a rod held near its end slip in the fingers
 MIN_SEGMENT = 0.25  # s
 GRIPPER_TIME = 0.30  # s to open or close
 DROP_WAIT = 0.35  # s for a dropped rod to settle
@@ -148,7 +149,7 @@ class Controller:
             turn = abs(wrap_angle(yaw - cur_yaw))
             if dist < 1e-3 and turn < 1e-3:
                 return  # already there
-            dur = max(MIN_SEGMENT, dist / speed, turn / 1.5)
+            dur = max(MIN_SEGMENT, dist / speed, turn / TURN_SPEED)
             segs.append(Segment(dur, to, yaw, width))
             cur, cur_yaw = to, yaw
 
