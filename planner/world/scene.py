@@ -26,7 +26,7 @@ ARM_UPPER = (2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671)
 ARM_REST = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, math.pi / 4)
 ARM_FORCE = 200.0
 ARM_MAX_VELOCITY = 2.0
-FINGER_FORCE = 40.0
+FINGER_FORCE = 70.0  # N, the Panda gripper's continuous force; with less a rod held near its end slips on fast turns
 JOINT_NAMES = (
     "panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4",
     "panda_joint5", "panda_joint6", "panda_joint7", "panda_finger_joint1", "panda_finger_joint2",
