@@ -1,7 +1,7 @@
 """Collection speed: transitions per second with 1 and 2 workers on the same episodes, and where a
 serial run's time goes (each model's predictions, the planner's own work, world execution, writing).
 
-    ./run python benchmarks/collect.py [--task rod-in-box] [--episodes 6] [--recipe small]
+    ./run python benchmarks/collect.py [--task rod-in-box] [--episodes 12] [--recipe small]
 
 Both runs are cold `pipe collect` processes, as a user starts them: the 2-worker figure includes
 spawning the workers (each imports torch and pybullet and builds its models). Target: >= 1.7x on
@@ -83,7 +83,7 @@ def time_shares(run: Path, scratch: Path) -> tuple[float, dict[str, float]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="rod-in-box")
-    ap.add_argument("--episodes", type=int, default=6)
+    ap.add_argument("--episodes", type=int, default=12)
     ap.add_argument("--recipe", default="small", help="recipe name or TOML file (planning modes and limits)")
     args = ap.parse_args()
     console = Console()
