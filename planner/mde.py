@@ -98,6 +98,17 @@ def load_tensors(path: str | os.PathLike, error: type[MDELoadError] = MDELoadErr
         ) from None
 
 
+def load_checked(mde_dir: Path, weights: str, error: type[MDELoadError] = MDELoadError) -> tuple[dict, dict[str, np.ndarray]]:
+    """An MDE's checked meta.json and its weights, verified against the sha256 the meta records."""
+    meta = read_meta(mde_dir)
+    path = Path(mde_dir) / weights
+    tensors = load_tensors(path, error)
+    recorded = meta.get("weights", {}).get("sha256", {}).get(weights)
+    if recorded is not None and recorded != sha256_file(path):
+        raise error(f"{path} does not match the sha256 in {META_FILE}; retrain with `pipe train`")
+    return meta, tensors
+
+
 def sha256_file(path: str | os.PathLike) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
@@ -143,12 +154,8 @@ class MDE:
     @classmethod
     def load(cls, mde_dir: str | os.PathLike, weights: str = WEIGHTS_FILE) -> "MDE":
         mde_dir = Path(mde_dir)
-        meta = read_meta(mde_dir)
         wpath = mde_dir / weights
-        tensors = load_tensors(wpath)
-        recorded = meta.get("weights", {}).get("sha256", {}).get(weights)
-        if recorded is not None and recorded != sha256_file(wpath):
-            raise MDELoadError(f"{wpath} does not match the sha256 in {META_FILE}; retrain with `pipe train`")
+        meta, tensors = load_checked(mde_dir, weights)
         arch = meta["architecture"]
         layers = layers_from_tensors(tensors, int(arch["in_dim"]), int(arch["hidden"]), int(arch["layers"]), str(wpath))
         sc = meta["scaler"]

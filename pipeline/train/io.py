@@ -17,7 +17,7 @@ from safetensors.torch import save
 
 from pipeline.atomic import write_bytes
 from pipeline.train.model import make_mlp
-from planner.mde import LAST_FILE, META_FILE, WEIGHTS_FILE, MDELoadError, load_tensors, read_meta, sha256_file
+from planner.mde import LAST_FILE, META_FILE, WEIGHTS_FILE, MDELoadError, load_checked, load_tensors, read_meta, sha256_file
 
 __all__ = [
     "CheckpointError", "LAST_FILE", "META_FILE", "WEIGHTS_FILE",
@@ -53,13 +53,10 @@ def load_mlp(mde_dir: str | os.PathLike, which: str = "best") -> tuple[torch.nn.
     if which not in ("best", "last"):
         raise ValueError(f"which must be 'best' or 'last', got {which!r}")
     mde_dir = Path(mde_dir)
-    meta = read_meta(mde_dir)
     name = WEIGHTS_FILE if which == "best" else LAST_FILE
     path = mde_dir / name
-    tensors = load_weights(path)
-    recorded = meta.get("weights", {}).get("sha256", {}).get(name)
-    if recorded is not None and recorded != sha256_file(path):
-        raise CheckpointError(f"{path} does not match the sha256 in {META_FILE}; retrain with `pipe train`")
+    meta, arrays = load_checked(mde_dir, name, CheckpointError)
+    tensors = {k: torch.from_numpy(v.copy()) for k, v in arrays.items()}
     arch = meta["architecture"]
     net = make_mlp(int(arch["in_dim"]), int(arch["hidden"]), int(arch["layers"]))
     try:
