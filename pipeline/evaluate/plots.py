@@ -9,7 +9,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from pipeline.atomic import atomic_output
-from planner.constants import MODELS
+from planner.constants import MODELS, TASK_SKILLS
 
 MODEL_COLOURS = {"simulator": "#4c72b0", "analytical-pick-place": "#dd8452", "analytical-drawer": "#55a868"}
 
@@ -53,17 +53,23 @@ def plot_planning_time(trials: list[dict], results: dict, path: Path) -> None:
 
 
 def plot_model_use(results: dict, path: Path) -> None:
-    """Stacked bars: mean model evaluations per trial, per skill and method."""
+    """Stacked bars per method and skill: each model's share of the evaluations, with the mean number
+    of evaluations per trial written above the bar (shares keep a 3,000-evaluation failed search and
+    a 5-evaluation plan readable on one axis)."""
     tasks = list(results)
-    fig = Figure(figsize=(5.5 * len(tasks), 3.8))
+    bars = max(sum(len(r["model_evals_per_skill"]) for r in results[t].values()) for t in tasks)
+    fig = Figure(figsize=(max(5.5, 0.5 * bars) * len(tasks), 4.2))
     for i, task in enumerate(tasks):
         ax = fig.add_subplot(1, len(tasks), i + 1)
-        labels, stacks = [], {m: [] for m in MODELS}
+        labels, totals, stacks = [], [], {m: [] for m in MODELS}
         for method, r in results[task].items():
-            for skill, per in r["model_evals_per_skill"].items():
+            for skill in (s for s in TASK_SKILLS.get(task, ()) if s in r["model_evals_per_skill"]):
+                per = r["model_evals_per_skill"][skill]
+                total = sum(per.values())
                 labels.append(f"{method}\n{skill}")
+                totals.append(total / r["trials"])
                 for m in MODELS:
-                    stacks[m].append(per.get(m, 0) / r["trials"])
+                    stacks[m].append(per.get(m, 0) / total if total else 0.0)
         x = np.arange(len(labels))
         bottom = np.zeros(len(labels))
         for m in MODELS:
@@ -71,8 +77,11 @@ def plot_model_use(results: dict, path: Path) -> None:
             if vals.any():
                 ax.bar(x, vals, bottom=bottom, label=m, color=MODEL_COLOURS[m])
                 bottom += vals
+        for xi, total in zip(x, totals):
+            ax.text(xi, 1.01, f"{total:.0f}", ha="center", va="bottom", fontsize=6)
         ax.set_xticks(x, labels, rotation=60, ha="right", fontsize=7)
-        ax.set_ylabel("model evaluations per trial")
-        ax.set_title(f"{task}: model use per skill")
-        ax.legend(fontsize=7)
+        ax.set_ylim(0, 1.12)
+        ax.set_ylabel("share of model evaluations")
+        ax.set_title(f"{task}: model use per skill (evaluations per trial on top)", fontsize=9)
+        ax.legend(fontsize=7, loc="lower right")
     _save(fig, path)
