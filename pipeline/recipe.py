@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from planner import constants as C
+from planner.domain import PlannerSettings
 from planner.errors import UserError
 
 DATASETS_DIR = Path(__file__).resolve().parents[1] / "datasets"
@@ -28,23 +29,12 @@ def _methods(value, where: str) -> tuple[str, ...]:
 
 
 @dataclass(frozen=True)
-class PlannerConfig:
-    timeout_s: float = C.PLANNER_TIMEOUT_S
-    max_expansions: int = C.PLANNER_MAX_EXPANSIONS
-    params_per_skill: int = C.PARAMS_PER_SKILL
-
-    def __post_init__(self) -> None:
-        if self.timeout_s <= 0 or self.max_expansions < 1 or self.params_per_skill < 1:
-            raise RecipeError("planner: timeout_s > 0, max_expansions >= 1 and params_per_skill >= 1 are needed")
-
-
-@dataclass(frozen=True)
 class CollectConfig:
     episodes: dict[str, int] = field(default_factory=lambda: {t: 4 for t in C.TASKS})
     # rotation of planning modes, one list for every task or a table of lists by task;
     # "ours" joins it when MDEs are given
     methods: tuple[str, ...] | dict[str, tuple[str, ...]] = COLLECT_METHODS
-    planner: PlannerConfig = PlannerConfig()
+    planner: PlannerSettings = PlannerSettings()
 
     def __post_init__(self) -> None:
         for t, n in self.episodes.items():
@@ -89,7 +79,7 @@ class TrainRecipe:
 class EvalConfig:
     trials: int = 10
     methods: tuple[str, ...] = C.METHODS
-    planner: PlannerConfig = PlannerConfig()
+    planner: PlannerSettings = PlannerSettings()
 
     def __post_init__(self) -> None:
         if not isinstance(self.trials, int) or self.trials < 1:
@@ -144,10 +134,10 @@ def parse_recipe(raw: dict, source: str) -> Recipe:
         raise RecipeError(f"{source}: unknown keys {sorted(unknown)}; expected {sorted(known)}")
     col = dict(_section(raw, "collect", source))
     if "planner" in col:
-        col["planner"] = _build(PlannerConfig, col["planner"], f"{source} [collect.planner]")
+        col["planner"] = _build(PlannerSettings, col["planner"], f"{source} [collect.planner]")
     ev = dict(_section(raw, "eval", source))
     if "planner" in ev:
-        ev["planner"] = _build(PlannerConfig, ev["planner"], f"{source} [eval.planner]")
+        ev["planner"] = _build(PlannerSettings, ev["planner"], f"{source} [eval.planner]")
     return Recipe(
         name=str(raw.get("name", Path(source).stem)),
         seed=raw.get("seed", 0),

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Hashable
+from dataclasses import dataclass
 
 import numpy as np
 
 from planner import constants as C
+from planner.errors import UserError
 from planner.search import Action
 from planner.skills import generate
 from planner.state import State
@@ -16,6 +18,23 @@ from planner.tasks import Task
 KEY_POS = 0.01  # m
 KEY_YAW = 0.1  # rad
 KEY_WIDTH = 0.005  # m
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Limits of one search, and how many parameters each skill offers per expansion."""
+
+    timeout_s: float = C.PLANNER_TIMEOUT_S
+    max_expansions: int = C.PLANNER_MAX_EXPANSIONS
+    params_per_skill: int = C.PARAMS_PER_SKILL
+
+    def __post_init__(self) -> None:
+        if not self.timeout_s > 0:
+            raise UserError(f"planner timeout must be positive, got {self.timeout_s}")
+        if not isinstance(self.max_expansions, int) or self.max_expansions < 1:
+            raise UserError(f"max expansions must be an integer >= 1, got {self.max_expansions}")
+        if not isinstance(self.params_per_skill, int) or self.params_per_skill < 1:
+            raise UserError(f"parameters per skill must be an integer >= 1, got {self.params_per_skill}")
 
 
 class TaskDomain:

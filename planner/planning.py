@@ -9,7 +9,7 @@ from typing import Protocol
 import numpy as np
 
 from planner import constants as C
-from planner.domain import TaskDomain
+from planner.domain import PlannerSettings, TaskDomain
 from planner.errors import UserError
 from planner.models.base import TransitionModel, make_model
 from planner.records import PlanStep
@@ -81,21 +81,6 @@ def search_models(method: str, pool: ModelPool, preconditions: Preconditions | N
         return [SearchModel(pool.get(names[-1]))], weights[:1]
     pre = preconditions if method in ("ours", "one-queue") else None
     return [SearchModel(pool.get(n), pre) for n in names], weights
-
-
-@dataclass
-class PlannerSettings:
-    timeout_s: float = C.PLANNER_TIMEOUT_S
-    max_expansions: int = C.PLANNER_MAX_EXPANSIONS
-    params_per_skill: int = C.PARAMS_PER_SKILL
-
-    def __post_init__(self) -> None:
-        if self.timeout_s <= 0:
-            raise UserError(f"planner timeout must be positive, got {self.timeout_s}")
-        if self.max_expansions < 1:
-            raise UserError(f"max expansions must be at least 1, got {self.max_expansions}")
-        if self.params_per_skill < 1:
-            raise UserError(f"parameters per skill must be at least 1, got {self.params_per_skill}")
 
 
 def plan_from(task: Task, start: State, method: str, pool: ModelPool, preconditions: Preconditions | None,

@@ -108,7 +108,3 @@ class Task:
             return float(np.linalg.norm(rod[:3] - goal))
         d_rod = float(np.linalg.norm(rod[:2] - self.drop_point(state)))
         return d_rod + max(0.0, float(state.drawer[1]) - C.DRAWER_OPEN_Y)
-
-
-def get_task(name: str) -> Task:
-    return Task(name)

@@ -16,7 +16,6 @@ from pipeline.executors import check_executor, ensure_ray, run_jobs
 from pipeline.recipe import CollectConfig
 from pipeline.seeds import job_seed
 from planner.errors import UserError
-from planner.planning import PlannerSettings
 from planner.tasks import Task
 
 
@@ -58,12 +57,11 @@ class CollectRequest:
         }
 
     def spec(self, index: int) -> EpisodeSpec:
-        p = self.config.planner
         return EpisodeSpec(
             run_dir=str(self.run_dir), index=index, task=self.task,
             seed=job_seed(self.seed, "collect", self.task, index),
             method=self.methods[index % len(self.methods)],
-            planner=PlannerSettings(p.timeout_s, p.max_expansions, p.params_per_skill),
+            planner=self.config.planner,
             base_seed=self.seed, recipe=self.recipe_name,
             mdes_dir=None if self.mdes_dir is None else str(Path(self.mdes_dir).resolve()),
         )

@@ -37,9 +37,10 @@ def eval_cmd(
     from dataclasses import replace
 
     from pipeline.evaluate.runner import EvalRequest, evaluate
-    from pipeline.recipe import PlannerConfig, load_recipe
+    from pipeline.recipe import load_recipe
+    from planner.domain import PlannerSettings
 
-    planner = load_recipe(recipe).eval.planner if recipe else PlannerConfig()
+    planner = load_recipe(recipe).eval.planner if recipe else PlannerSettings()
     if timeout is not None:
         planner = replace(planner, timeout_s=timeout)
     if max_expansions is not None:

@@ -14,7 +14,6 @@ from pipeline.evaluate.report import report_markdown
 from pipeline.evaluate.results import summarise
 from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import check_executor, run_jobs
-from pipeline.recipe import PlannerConfig
 from pipeline.seeds import job_seed
 from planner.constants import METHODS
 from planner.errors import UserError
@@ -35,7 +34,7 @@ class EvalRequest:
     workers: int = 1
     executor: str = "local"
     ray_address: str | None = None
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    planner: PlannerSettings = field(default_factory=PlannerSettings)
 
     def __post_init__(self) -> None:
         Task(self.task)
@@ -51,9 +50,7 @@ class EvalRequest:
         MDESet.load(Path(self.mdes_dir), self.task)  # wrong task or schema: fail before any trial runs
 
     def specs(self) -> list[TrialSpec]:
-        p = self.planner
-        settings = PlannerSettings(p.timeout_s, p.max_expansions, p.params_per_skill)
-        return [TrialSpec(self.task, m, i, job_seed(self.seed, "eval", self.task, i), settings,
+        return [TrialSpec(self.task, m, i, job_seed(self.seed, "eval", self.task, i), self.planner,
                           str(Path(self.mdes_dir).resolve()))
                 for i in range(self.trials) for m in self.methods]
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from typing import Protocol
 
 import numpy as np
@@ -16,23 +15,6 @@ class TransitionModel(Protocol):
     def predict_batch(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
         """Next states (N, D) for states (N, D) and parameters (N, P)."""
         ...
-
-
-class TimedModel:
-    """Wraps a model and keeps its wall time per prediction (one row of a batch = one prediction)."""
-
-    def __init__(self, model: TransitionModel) -> None:
-        self.model = model
-        self.name = model.name
-        self.calls = 0
-        self.seconds = 0.0
-
-    def predict_batch(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        out = self.model.predict_batch(skill, states, params)
-        self.seconds += time.perf_counter() - t0
-        self.calls += len(states)
-        return out
 
 
 def make_model(name: str, task: Task, **kwargs) -> TransitionModel:

@@ -20,7 +20,7 @@ from planner.state import wrap_angle
 from planner.world.profile import PhysicsProfile
 from planner.world.scene import (
     ARM_FORCE, ARM_JOINTS, ARM_LOWER, ARM_MAX_VELOCITY, ARM_REST, ARM_UPPER, EE_LINK, FINGER_FORCE,
-    FINGER_JOINTS, LINK_FRAMES, Scene, ee_quat, yaw_of_quat,
+    FINGER_JOINTS, Scene, ee_quat, yaw_of_quat,
 )
 
 CONTROL_PERIOD = 0.01  # s between IK updates
@@ -222,8 +222,3 @@ class Controller:
         if frame_fn and record_every and (not frames or frames[-1].t < self.t - 1e-9):
             frames.append(frame_fn(self.t))
         return ExecResult(done, self.t - t_start, frames)
-
-
-def frame_names() -> tuple[str, ...]:
-    return tuple(LINK_FRAMES) + ("rod0", "rod1")
-

@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 from planner.world.bullet import p
 import pybullet_data
 
@@ -197,7 +196,3 @@ def rod_yaw(q) -> float:
 
 def rod_quat(yaw: float):
     return p.getQuaternionFromEuler([0.0, 0.0, yaw])
-
-
-def rest_pose_array() -> np.ndarray:
-    return np.array(ARM_REST)
