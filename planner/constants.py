@@ -24,9 +24,11 @@ ROD_LENGTH = 0.185  # l: extent along the rod's local y
 ROD_HEIGHT = 0.023  # h
 ROD_HALF_EXTENTS = (ROD_WIDTH / 2, ROD_LENGTH / 2, ROD_HEIGHT / 2)
 ROD_NOMINAL_MASS = 0.050  # kg
-# Grasp candidates: the centre and a fixed distance from each end.
-GRASP_END_MARGIN = 0.025  # leaves room for perception noise in the "rod within l/2" tests
+# Grasp candidates (the original's): the centre and 1 cm from each end, i.e. 0 and +-8.25 cm.
+GRASP_END_MARGIN = 0.01
 GRASP_OFFSETS = (0.0, ROD_LENGTH / 2 - GRASP_END_MARGIN, -(ROD_LENGTH / 2 - GRASP_END_MARGIN))
+# Pick needs the rod nearest the grasp to lie on a surface (the original's z check).
+PICK_MAX_ROD_Z = 0.03
 
 # --- skill hyperparameters (appendix §7.1) ----------------------------------------
 EPS_GRIPPER = 0.005  # commanded closing width is w - EPS_GRIPPER
@@ -46,11 +48,14 @@ WORKSPACE_Z = (0.0, 0.35)
 Z_FREE = 0.18  # obstacle-free travel height for Pick and LiftAndDrop
 Z_FREE_DRAWER = 0.22  # travel height of OpenDrawer (clears the chest top)
 DROP_HEIGHT = 0.18  # LiftAndDrop releases at this height
-DROP_RECT_HALF = 0.01  # drop targets inside a 2 cm x 2 cm rectangle of the goal point
-# Drop yaws spread around the one that lays the rod along the goal's long side. 45 degrees off, the
-# 18.5 cm rod spans 14.7 cm in x and y and still fits the box (21 x 17.2 cm inside) with the drop's
-# 1 cm of slack; near 60 degrees it lands on the walls.
-DROP_YAW_SPREAD = math.radians(45.0)
+# LiftAndDrop's generator (appendix 7.1.2, the original's): the *hand* is sampled around the goal
+# point, uniform in radius up to 10 % of the box's smaller inner side (1.72 cm), with no knowledge
+# of where the held rod sits in the hand or where it will land.
+DROP_RADIUS = 0.1 * 0.172
+# The drop's hand yaw: the goal's long side (world x) plus a uniform spread. The original's range
+# is 0.2 rad wide (+-0.1); a recipe may widen it for a harder regime.
+DROP_YAW_CENTRE = 0.0
+DROP_YAW_SPREAD = 0.1
 # Hand yaws a drop may command: beyond this the wrist nears its joint limits.
 HAND_YAW_LIMIT = 2.0
 
@@ -65,8 +70,15 @@ BOX_CENTER = (0.43, -0.127)
 BOX_INNER = (0.21, 0.172)  # inner size in x and y
 BOX_DEPTH = 0.116
 BOX_WALL = 0.014
-BOX_GOAL_MAX_Z = 0.09  # rod centre must be below this (inside, not on a wall)
+BOX_FLOOR_THICK = 0.006  # the box bottom; its upper face is the box floor
 BOX_HEURISTIC_Z = 0.008
+BOX_MASS = 0.6  # kg: the box stands free on the table, so a push or a dropped rod can move it
+BOX_TABLE_FRICTION = 0.5
+# "Lying flat": a rod's centre at most this far above where it would lie flat on its support.
+FLAT_Z_TOL = 0.02
+# Judge of success on the world's true poses: the rod's top corners at most this far above the
+# height of a rod lying flat, and its footprint this far inside the walls (none: the walls are hard).
+FLAT_CORNER_TOL = 0.02
 
 # --- chest and drawer (RodInDrawer); the drawer opens along -y ---------------------------
 CHEST_CENTER_X = 0.40
@@ -84,7 +96,6 @@ DRAWER_WALL = 0.01
 DRAWER_FRONT_Y_CLOSED = 0.11  # the state's drawer position is the front panel's centre
 DRAWER_TRAVEL = 0.21  # prismatic joint range [0, travel]
 DRAWER_OPEN_Y = 0.08  # the drawer is "open" when its front y <= this
-DRAWER_GOAL_Z = (0.015, 0.09)
 DRAWER_FLOOR_Z = DRAWER_BOTTOM_Z + DRAWER_BOTTOM_THICK  # upper face of the drawer bottom
 
 # --- start-state distributions ----------------------------------------------------------------
@@ -109,11 +120,21 @@ PARAMS_PER_SKILL = 5
 PLANNER_TIMEOUT_S = 300.0
 PLANNER_MAX_EXPANSIONS = 10_000
 
-# dmax per task and skill (appendix Table 5), metres.
+# dmax per task and skill (appendix Table 5), metres. They are also the task's tolerance: a model
+# whose deviation reaches it was wrong (the judge of trusted-and-wrong and of data-chosen dmax).
 DMAX = {
     "rod-in-box": {"pick": 0.03, "lift-and-drop": 0.08},
     "rod-in-drawer": {"open-drawer": 0.06, "pick": 0.03, "lift-and-drop": 0.05},
 }
+
+# Contact-aware deviation: a rod predicted on the wrong support (box floor, rim, drawer, chest top,
+# floor, in hand) adds this many metres; more than any task's tolerance, so a wrong contact mode is
+# always "wrong".
+CONTACT_PENALTY = 0.10
+DEVIATIONS = ("paper", "contact")
+# Precision target of data-chosen dmax: MDE < dmax must mean deviation < tolerance this often on
+# the validation split.
+DMAX_PRECISION = 0.95
 
 TASK_SKILLS = {
     "rod-in-box": ("pick", "lift-and-drop"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Hashable
 from dataclasses import dataclass
 
@@ -27,6 +28,8 @@ class PlannerSettings:
     timeout_s: float = C.PLANNER_TIMEOUT_S
     max_expansions: int = C.PLANNER_MAX_EXPANSIONS
     params_per_skill: int = C.PARAMS_PER_SKILL
+    # half-width (rad) of LiftAndDrop's hand-yaw spread; the original's is 0.1, wider is harder
+    drop_yaw_spread: float = C.DROP_YAW_SPREAD
 
     def __post_init__(self) -> None:
         if not self.timeout_s > 0:
@@ -35,12 +38,16 @@ class PlannerSettings:
             raise UserError(f"max expansions must be an integer >= 1, got {self.max_expansions}")
         if not isinstance(self.params_per_skill, int) or self.params_per_skill < 1:
             raise UserError(f"parameters per skill must be an integer >= 1, got {self.params_per_skill}")
+        if not isinstance(self.drop_yaw_spread, (int, float)) or not 0 <= self.drop_yaw_spread <= math.pi / 2:
+            raise UserError(f"drop_yaw_spread must be between 0 and pi/2 rad, got {self.drop_yaw_spread!r}")
 
 
 class TaskDomain:
-    def __init__(self, task: Task, params_per_skill: int = C.PARAMS_PER_SKILL) -> None:
+    def __init__(self, task: Task, params_per_skill: int = C.PARAMS_PER_SKILL,
+                 drop_yaw_spread: float = C.DROP_YAW_SPREAD) -> None:
         self.task = task
         self.params_per_skill = params_per_skill
+        self.drop_yaw_spread = drop_yaw_spread
 
     def is_goal(self, state: np.ndarray) -> bool:
         return self.task.is_goal(State(state))
@@ -51,7 +58,7 @@ class TaskDomain:
     def actions(self, state: np.ndarray, rng: np.random.Generator) -> list[Action]:
         s = State(state)
         return [Action(skill, a) for skill in self.task.skills
-                for a in generate(self.task, skill, s, rng, self.params_per_skill)]
+                for a in generate(self.task, skill, s, rng, self.params_per_skill, self.drop_yaw_spread)]
 
     def state_key(self, state: np.ndarray) -> Hashable:
         v = np.asarray(state, dtype=np.float64)

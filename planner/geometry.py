@@ -39,7 +39,7 @@ class Rect:
     def contains(self, x: float, y: float) -> bool:
         ux, uy = self.axes()
         d = np.array([x - self.cx, y - self.cy])
-        return abs(d @ ux) <= self.hx and abs(d @ uy) <= self.hy
+        return bool(abs(d @ ux) <= self.hx + 1e-12 and abs(d @ uy) <= self.hy + 1e-12)
 
 
 def overlap(a: Rect, b: Rect) -> bool:
@@ -50,6 +50,11 @@ def overlap(a: Rect, b: Rect) -> bool:
         if pa.max() < pb.min() or pb.max() < pa.min():
             return False
     return True
+
+
+def inside(a: Rect, region: Rect) -> bool:
+    """Whether every corner of `a` lies in `region`."""
+    return all(region.contains(float(x), float(y)) for x, y in a.corners())
 
 
 def rod_rect(x: float, y: float, yaw: float, margin: float = 0.0) -> Rect:

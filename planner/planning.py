@@ -87,7 +87,7 @@ def plan_from(task: Task, start: State, method: str, pool: ModelPool, preconditi
               settings: PlannerSettings, seed: int, on_expand=None) -> SearchResult:
     """Plan from an observed start; `on_expand(queue, state)` sees every expansion (for search-tree plots)."""
     models, weights = search_models(check_method(method), pool, preconditions)
-    return plan(TaskDomain(task, settings.params_per_skill), models, start.vec, method, weights=weights,
+    return plan(TaskDomain(task, settings.params_per_skill, settings.drop_yaw_spread), models, start.vec, method, weights=weights,
                 epsilon=C.EPSILON[task.name], timeout_s=settings.timeout_s,
                 max_expansions=settings.max_expansions, seed=seed, on_expand=on_expand)
 
@@ -104,19 +104,19 @@ class ExecutedStep:
 class PlanExecution:
     steps: list[ExecutedStep] = field(default_factory=list)
     aborted_at: int | None = None  # index of the first step whose skill precondition failed
-    goal_reached: bool = False  # on the true state
+    goal_reached: bool = False  # judged by the world on its true poses
 
 
-def execute_plan(world: World, task: Task, start: State, steps: list[PlanStep], true_start: State) -> PlanExecution:
+def execute_plan(world: World, task: Task, start: State, steps: list[PlanStep]) -> PlanExecution:
     """Run the plan's skills open loop; stop where a skill's own precondition fails on the observed state."""
     out = PlanExecution()
-    obs, true = start, true_start
+    obs = start
     for i, step in enumerate(steps):
         if not skill_precondition(task, step.skill, obs, step.params):
             out.aborted_at = i
             break
         nxt, info = world.execute(step.skill, step.params)
         out.steps.append(ExecutedStep(step, obs, nxt, info))
-        obs, true = nxt, info.true_state
-    out.goal_reached = bool(task.is_goal(true))
+        obs = nxt
+    out.goal_reached = bool(world.goal_reached())
     return out

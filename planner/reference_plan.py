@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import constants as C
-from planner.skills import SkillError, check_params, drop_misalignment, generate, in_workspace, precondition
+from planner.skills import SkillError, check_params, drop_misalignment, generate, holding, in_workspace, precondition
 from planner.state import State
 from planner.tasks import Task
 from planner.world.world import StepInfo, World
@@ -35,9 +35,10 @@ class ReferenceRun:
 def run_reference_plan(world: World, task: Task, seed: int) -> ReferenceRun:
     """RodInBox: Pick, LiftAndDrop. RodInDrawer: OpenDrawer, Pick, LiftAndDrop.
 
-    Each skill takes the first parameters the generator offers for the observed state, except
-    LiftAndDrop, which takes the offered drop that best lays the rod along the goal's long side
-    (what a person writing the plan by hand would do). The run is a pure function of the seed.
+    Each skill takes the first parameters the generator offers for the observed state, except Pick,
+    which takes the centre grasp, and LiftAndDrop, which takes the offered drop that best lays the rod
+    along the goal's long side and nearest the goal point (what a person writing the plan by hand
+    would do). The run is a pure function of the seed.
     """
     obs = world.reset(task, seed)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7]))
@@ -47,11 +48,25 @@ def run_reference_plan(world: World, task: Task, seed: int) -> ReferenceRun:
         cands = generate(task, skill, obs, rng, n=C.PARAMS_PER_SKILL)
         if not cands:
             break
-        chosen = min(cands, key=lambda a: drop_misalignment(obs, a)) if skill == "lift-and-drop" else cands[0]
+        chosen = min(cands, key=lambda a: _preference(task, skill, obs, a))
         obs, info = world.execute(skill, chosen)
         outcomes.append(SkillOutcome(skill, chosen, info.terminated, info.exec_time_s, info.wall_time_s, info))
     final = info.true_state if info is not None else obs
-    return ReferenceRun(task.name, int(seed), outcomes, bool(task.is_goal(final)), final)
+    return ReferenceRun(task.name, int(seed), outcomes, bool(world.goal_reached()), final)
+
+
+def _preference(task: Task, skill: str, obs: State, a: np.ndarray) -> float:
+    """Lower is better: the grasp nearest the rod's centre; the drop that lays the rod along the
+    goal's long side with its centre nearest the goal point; otherwise the generator's order."""
+    if skill == "pick":
+        return float(np.linalg.norm(a[:2] - obs.rod(task.target_rod)[:2]))
+    if skill == "lift-and-drop":
+        held = holding(obs)
+        r = obs.rod(held)[:2] - obs.ee[:2] if held is not None else np.zeros(2)
+        d = a[3] - obs.ee[3]
+        landing = a[:2] + np.array([np.cos(d) * r[0] - np.sin(d) * r[1], np.sin(d) * r[0] + np.cos(d) * r[1]])
+        return drop_misalignment(obs, a) * 0.05 + float(np.linalg.norm(landing - task.drop_point(obs)))
+    return 0.0
 
 
 def run_single_skill(world: World, task: Task, seed: int, skill: str | None, params: str | None) -> ReferenceRun:
@@ -74,4 +89,4 @@ def run_single_skill(world: World, task: Task, seed: int, skill: str | None, par
         raise SkillError(f"{skill} cannot start from the start state of seed {seed}: its precondition fails")
     nxt, info = world.execute(skill, a)
     outcome = SkillOutcome(skill, a, info.terminated, info.exec_time_s, info.wall_time_s, info)
-    return ReferenceRun(task.name, int(seed), [outcome], bool(task.is_goal(info.true_state)), info.true_state)
+    return ReferenceRun(task.name, int(seed), [outcome], bool(world.goal_reached()), info.true_state)

@@ -79,9 +79,12 @@ def precondition(task: Task, skill: str, state: State, params) -> bool:
     if skill == "pick":
         if rods_near_gripper(state):
             return False
+        target = nearest_rod(state, a[0], a[1])
+        # the rod to be grasped must lie on a surface, not lean on a wall or a rim (the original's z check)
+        if state.rod(target)[2] > C.PICK_MAX_ROD_Z:
+            return False
         # the open fingers at the target must not land on another rod
         fingers = finger_rects(a[0], a[1], a[3], C.GRIPPER_OPEN_WIDTH)
-        target = nearest_rod(state, a[0], a[1])
         for i in (0, 1):
             if i == target:
                 continue
@@ -110,14 +113,14 @@ def nearest_rod(state: State, x: float, y: float) -> int:
 
 
 # --- parameter generators ---------------------------------------------------------------------
-def generate(task: Task, skill: str, state: State, rng: np.random.Generator, n: int = C.PARAMS_PER_SKILL
-             ) -> list[np.ndarray]:
+def generate(task: Task, skill: str, state: State, rng: np.random.Generator, n: int = C.PARAMS_PER_SKILL,
+             drop_yaw_spread: float = C.DROP_YAW_SPREAD) -> list[np.ndarray]:
     """Up to n parameter vectors for the skill that satisfy its precondition."""
     m = 2 * n + 2  # oversample: some candidates fail the precondition
     if skill == "pick":
-        cands = _pick_candidates(task, state, rng, m)
+        cands = _pick_candidates(task, state, rng)
     elif skill == "lift-and-drop":
-        cands = _drop_candidates(task, state, rng, m)
+        cands = _drop_candidates(task, state, rng, m, drop_yaw_spread)
     elif skill == "open-drawer":
         cands = _drawer_candidates(state, rng, m)
     else:
@@ -125,40 +128,41 @@ def generate(task: Task, skill: str, state: State, rng: np.random.Generator, n: 
     return [c for c in cands if precondition(task, skill, state, c)][:n]
 
 
-def _pick_candidates(task: Task, state: State, rng, n: int) -> list[np.ndarray]:
-    """Grasps across the target rod's narrow axis: centre, a fixed distance from each end, then random."""
+def reachable_hand_yaw(yaw: float, current: float) -> float | None:
+    """Of the hand yaws equivalent to `yaw` under a half turn, the one nearest the current yaw within
+    the wrist's range (None if there is none)."""
+    options = [yaw + k * math.pi for k in range(-3, 4)]
+    reachable = [h for h in options if abs(h) <= C.HAND_YAW_LIMIT]
+    return min(reachable, key=lambda h: abs(h - current)) if reachable else None
+
+
+def _pick_candidates(task: Task, state: State, rng) -> list[np.ndarray]:
+    """The original's grasps: the target rod's centre and 1 cm from each end, across its narrow axis,
+    each with the two hand yaws a half turn apart where the wrist reaches them; in random order."""
     x, y, z, yaw = state.rod(task.target_rod)
     axis = np.array([-math.sin(yaw), math.cos(yaw)])  # the rod's long axis
-    span = C.ROD_LENGTH / 2 - C.GRASP_END_MARGIN
-    offsets = list(C.GRASP_OFFSETS) + list(rng.uniform(-span, span, max(0, n - len(C.GRASP_OFFSETS))))
-    hand_yaw = fold_half_turn(yaw + math.pi / 2)
+    across = fold_half_turn(yaw + math.pi / 2)
+    yaws = [across] + [h for h in (across + math.pi, across - math.pi) if abs(h) <= C.HAND_YAW_LIMIT][:1]
     zg = max(float(z), C.ROD_HEIGHT / 2)
-    return [np.array([x + o * axis[0], y + o * axis[1], zg, hand_yaw]) for o in offsets]
+    cands = [np.array([x + o * axis[0], y + o * axis[1], zg, h]) for o in C.GRASP_OFFSETS for h in yaws]
+    order = rng.permutation(len(cands))
+    return [cands[i] for i in order]
 
 
-def _drop_candidates(task: Task, state: State, rng, n: int) -> list[np.ndarray]:
-    """Drops that put the held rod's centre in a 2 cm square around the goal point, its long side along x."""
-    held = holding(state)
-    if held is None:
+def _drop_candidates(task: Task, state: State, rng, n: int, yaw_spread: float) -> list[np.ndarray]:
+    """The hand over the goal point: uniform in radius up to DROP_RADIUS at the drop height, its yaw
+    along the goal's long side plus a spread; no compensation of where the rod sits in the hand."""
+    if holding(state) is None:
         return []
-    ee, rod = state.ee, state.rod(held)
     goal = task.drop_point(state)
     out = []
     for _ in range(n):
-        # the turn that lays the rod's long axis (local y) along the world x axis, then spread; a half
-        # turn of the hand gives the same rod orientation, so of the equivalent hand yaws take the one
-        # that turns the wrist least (within its range) and compensate the rod offset for it
-        aligned = ee[3] + wrap_angle(math.pi / 2 - rod[3])
-        spread = aligned + rng.uniform(-C.DROP_YAW_SPREAD, C.DROP_YAW_SPREAD)
-        options = [spread + k * math.pi for k in range(-3, 4)]
-        reachable = [h for h in options if abs(h) <= C.HAND_YAW_LIMIT] or [fold_half_turn(spread)]
-        hand = min(reachable, key=lambda h: abs(h - ee[3]))
-        delta = hand - ee[3]
-        c, s = math.cos(delta), math.sin(delta)
-        r = rod[:2] - ee[:2]
-        r_new = np.array([c * r[0] - s * r[1], s * r[0] + c * r[1]])
-        target = goal + rng.uniform(-C.DROP_RECT_HALF, C.DROP_RECT_HALF, 2) - r_new
-        out.append(np.array([target[0], target[1], C.DROP_HEIGHT, hand]))
+        r, th = rng.uniform(0.0, C.DROP_RADIUS), rng.uniform(-math.pi, math.pi)
+        yaw = C.DROP_YAW_CENTRE + rng.uniform(-yaw_spread, yaw_spread)
+        hand = reachable_hand_yaw(yaw, float(state.ee[3]))
+        if hand is None:
+            continue
+        out.append(np.array([goal[0] + r * math.cos(th), goal[1] + r * math.sin(th), C.DROP_HEIGHT, hand]))
     return out
 
 

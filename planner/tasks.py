@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import constants as C
-from planner.geometry import box_rect, drawer_sweep_rect, overlap, rod_rect
+from planner.geometry import Rect, box_rect, drawer_sweep_rect, inside, overlap, rod_rect
 from planner.errors import UserError
 from planner.state import State
 
@@ -85,15 +85,21 @@ class Task:
         fy_eff = min(fy, C.DRAWER_OPEN_Y)  # as if the drawer were opened as far as it must be
         return np.array([fx, (fy_eff + C.DRAWER_WALL + C.CHEST_FRONT_Y) / 2])
 
-    def rod_in_goal(self, state: State, rod: int) -> bool:
-        x, y, z = state.rod(rod)[:3]
+    def goal_region(self, state: State) -> tuple[Rect, float]:
+        """Where a rod must lie to be in the goal: the inner footprint of the box or of the drawer,
+        and the height of a rod's centre lying flat on its floor."""
         if not self.has_drawer:
-            inside = abs(x - C.BOX_CENTER[0]) <= C.BOX_INNER[0] / 2 and abs(y - C.BOX_CENTER[1]) <= C.BOX_INNER[1] / 2
-            return bool(inside and z <= C.BOX_GOAL_MAX_Z)
+            return Rect(*C.BOX_CENTER, C.BOX_INNER[0] / 2, C.BOX_INNER[1] / 2, 0.0), C.BOX_FLOOR_THICK + C.ROD_HEIGHT / 2
         fx, fy, _ = state.drawer
-        inside_x = abs(x - fx) <= C.DRAWER_INNER_X / 2
-        inside_y = fy + C.DRAWER_WALL / 2 <= y <= fy + C.DRAWER_WALL / 2 + C.DRAWER_LENGTH - C.DRAWER_WALL
-        return bool(inside_x and inside_y and C.DRAWER_GOAL_Z[0] <= z <= C.DRAWER_GOAL_Z[1])
+        y0, y1 = fy + C.DRAWER_WALL / 2, fy + C.DRAWER_LENGTH - C.DRAWER_WALL / 2
+        return Rect(fx, (y0 + y1) / 2, C.DRAWER_INNER_X / 2, (y1 - y0) / 2, 0.0), C.DRAWER_FLOOR_Z + C.ROD_HEIGHT / 2
+
+    def rod_in_goal(self, state: State, rod: int) -> bool:
+        """The rod rests on the goal's floor: its whole footprint inside the inner walls and its centre
+        within FLAT_Z_TOL of lying flat there (a rod leaning on a rim or an edge is not in)."""
+        x, y, z, yaw = state.rod(rod)
+        region, flat_z = self.goal_region(state)
+        return bool(inside(rod_rect(x, y, yaw), region) and z <= flat_z + C.FLAT_Z_TOL)
 
     def is_goal(self, state: State) -> bool:
         if self.has_drawer and state.drawer[1] > C.DRAWER_OPEN_Y:

@@ -83,12 +83,11 @@ def collect_episode(spec: EpisodeSpec) -> dict:
     t_wall = time.perf_counter()
     with PybulletWorld(record=True) as world:
         start = world.reset(task, spec.seed)
-        true_start = world.true_state()
+        true_before = world.true_state()
         frames = list(world.start_frames)
         result = plan_from(task, start, spec.method, pool, pre, spec.planner, spec.seed)
-        execution = execute_plan(world, task, start, result.steps, true_start) if result.plan_found else None
+        execution = execute_plan(world, task, start, result.steps) if result.plan_found else None
         transitions: list[Transition] = []
-        true_before = true_start
         for i, ex in enumerate(execution.steps if execution else []):
             frames.extend(ex.info.frames)
             preds = predict_all(pool, task, ex.step.skill, ex.before, ex.step.params, ex.after)

@@ -48,9 +48,8 @@ def plan_cmd(
     try:
         with PybulletWorld(record=False) as world:
             start = world.reset(t, seed)
-            true_start = world.true_state()
             result = plan_from(t, start, method, pool, pre, settings, seed)
-            execution = execute_plan(world, t, start, result.steps, true_start) if result.plan_found else None
+            execution = execute_plan(world, t, start, result.steps) if result.plan_found else None
     finally:
         pool.close()
     stats = result.stats

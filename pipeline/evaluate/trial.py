@@ -40,9 +40,8 @@ def run_trial(spec: TrialSpec) -> dict:
     t0 = time.perf_counter()
     with PybulletWorld(record=False) as world:
         start = world.reset(task, spec.seed)
-        true_start = world.true_state()
         result = plan_from(task, start, spec.method, pool, pre, spec.planner, spec.seed, on_expand=on_expand)
-        execution = execute_plan(world, task, start, result.steps, true_start) if result.plan_found else None
+        execution = execute_plan(world, task, start, result.steps) if result.plan_found else None
     st = result.stats
     return {
         "task": spec.task, "method": spec.method, "trial": spec.trial, "seed": spec.seed,

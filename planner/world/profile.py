@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from planner.constants import ROD_NOMINAL_MASS
+from planner.constants import BOX_MASS, ROD_NOMINAL_MASS
 
 
 @dataclass(frozen=True)
@@ -30,6 +30,7 @@ class PhysicsProfile:
     finger_friction: float
     drawer_joint_friction: float  # N, a velocity motor with this max force
     drawer_damping: float
+    box_mass: float  # kg; the box stands free on the table
     # controller imperfections (zero for the model)
     ee_bias: tuple[float, float, float]  # m, constant offset of the commanded position
     yaw_bias: float  # rad
@@ -44,8 +45,8 @@ class PhysicsProfile:
             raise ValueError(f"time_step must be in (0, 0.02] s, got {self.time_step}")
         if self.solver_iterations < 1:
             raise ValueError("solver_iterations must be >= 1")
-        if min(self.rod_mass) <= 0:
-            raise ValueError("rod masses must be positive")
+        if min(self.rod_mass) <= 0 or self.box_mass <= 0:
+            raise ValueError("rod and box masses must be positive")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -64,6 +65,7 @@ class WorldProfileRanges:
     finger_friction: float = 1.5
     drawer_joint_friction: tuple[float, float] = (0.5, 2.5)
     drawer_damping: tuple[float, float] = (2.0, 8.0)
+    box_mass: tuple[float, float] = (0.4, 0.8)
     ee_bias_sigma: float = 0.002
     yaw_bias_sigma: float = 0.01
     joint_force_scale: tuple[float, float] = (0.8, 1.0)
@@ -84,6 +86,7 @@ class WorldProfileRanges:
             finger_friction=self.finger_friction,
             drawer_joint_friction=u(self.drawer_joint_friction),
             drawer_damping=u(self.drawer_damping),
+            box_mass=u(self.box_mass),
             ee_bias=tuple(float(x) for x in rng.normal(0.0, self.ee_bias_sigma, 3)),
             yaw_bias=float(rng.normal(0.0, self.yaw_bias_sigma)),
             joint_force_scale=u(self.joint_force_scale),
@@ -116,6 +119,7 @@ def model_profile(task: str, rng: np.random.Generator | None = None) -> PhysicsP
         finger_friction=1.5,
         drawer_joint_friction=0.0,
         drawer_damping=1.0,
+        box_mass=BOX_MASS,
         ee_bias=(0.0, 0.0, 0.0),
         yaw_bias=0.0,
         joint_force_scale=1.0,

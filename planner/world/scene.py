@@ -36,6 +36,9 @@ LINK_FRAMES = {  # /tf frame name -> panda link index (-1 = base)
 }
 
 
+BOX_COM_Z = 0.04  # height of the box's centre of mass above its bottom
+
+
 @dataclass
 class Scene:
     """Body ids of a built scene in one pybullet client."""
@@ -76,7 +79,7 @@ def box_walls() -> list[tuple[tuple[float, float, float], tuple[float, float, fl
     t, d = C.BOX_WALL, C.BOX_DEPTH
     ox, oy = ix + t, iy + t
     return [
-        ((ox, oy, 0.003), (0, 0, 0.003)),
+        ((ox, oy, C.BOX_FLOOR_THICK / 2), (0, 0, C.BOX_FLOOR_THICK / 2)),
         ((t / 2, oy, d / 2), (ix + t / 2, 0, d / 2)),
         ((t / 2, oy, d / 2), (-ix - t / 2, 0, d / 2)),
         ((ix, t / 2, d / 2), (0, iy + t / 2, d / 2)),
@@ -150,8 +153,11 @@ def build_scene(task: str, profile: PhysicsProfile, *, visual: bool = False) -> 
 
     box = chest = None
     if task == "rod-in-box":
+        # free on the table, as on the real robot (a side grasp pushed it over there); its centre of
+        # mass sits low, where the bottom and the lower walls are
         col = _compound(cid, box_walls())
-        box = p.createMultiBody(0, col, -1, [C.BOX_CENTER[0], C.BOX_CENTER[1], 0], physicsClientId=cid)
+        box = p.createMultiBody(profile.box_mass, col, -1, [C.BOX_CENTER[0], C.BOX_CENTER[1], 0],
+                                baseInertialFramePosition=[0, 0, BOX_COM_Z], physicsClientId=cid)
         p.changeDynamics(box, -1, lateralFriction=0.7, restitution=0.05, physicsClientId=cid)
     elif task == "rod-in-drawer":
         chest_col = _compound(cid, chest_walls())
@@ -175,6 +181,14 @@ def build_scene(task: str, profile: PhysicsProfile, *, visual: bool = False) -> 
     for body in (floor, panda, *rods, *(b for b in (box, chest) if b is not None)):
         p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=cid)
     return Scene(cid, task, panda, (rods[0], rods[1]), box, chest)
+
+
+def base_link_pose(cid: int, body: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """A body's base link frame in the world: pybullet reports the base's centre of mass instead."""
+    com_pos, com_q = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+    local_pos, local_q = p.getDynamicsInfo(body, -1, physicsClientId=cid)[3:5]
+    pos, q = p.multiplyTransforms(com_pos, com_q, *p.invertTransform(local_pos, local_q))
+    return tuple(pos), tuple(q)
 
 
 def yaw_of_quat(q) -> float:

@@ -23,7 +23,8 @@ from planner.state import State
 from planner.tasks import Task
 from planner.world.controller import Controller
 from planner.world.profile import PhysicsProfile, WorldProfileRanges
-from planner.world.scene import JOINT_NAMES, LINK_FRAMES, Scene, build_scene
+from planner.world.judge import rod_in_goal_true
+from planner.world.scene import JOINT_NAMES, LINK_FRAMES, Scene, base_link_pose, build_scene
 from planner.world.sync import place_rod, read_state
 
 RECORD_HZ = 25.0  # /tf and /joint_states samples per simulated second
@@ -47,6 +48,8 @@ class World(Protocol):
     def reset(self, task: Task, seed: int) -> State: ...
 
     def execute(self, skill: str, params: np.ndarray) -> tuple[State, StepInfo]: ...
+
+    def goal_reached(self) -> bool: ...
 
 
 def seed_rngs(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
@@ -117,6 +120,11 @@ class PybulletWorld:
         assert self.scene is not None and self.ctl is not None
         return read_state(self.scene, self.ctl)
 
+    def goal_reached(self) -> bool:
+        """Success judged on the world's full true poses (the rod's eight corners, the box's real pose)."""
+        assert self.scene is not None and self.task is not None
+        return rod_in_goal_true(self.scene, self.task)
+
     def observe(self) -> State:
         """The true state seen through perception noise (positions, yaws, gripper width)."""
         assert self.profile is not None and self._obs_rng is not None
@@ -138,10 +146,8 @@ class PybulletWorld:
         cid, panda = self.scene.client, self.scene.panda
         poses = {}
         for name, link in LINK_FRAMES.items():
-            if link < 0:  # the base pose pybullet reports is its centre of mass, not the link frame
-                com_pos, com_q = p.getBasePositionAndOrientation(panda, physicsClientId=cid)
-                local_pos, local_q = p.getDynamicsInfo(panda, -1, physicsClientId=cid)[3:5]
-                pos, q = p.multiplyTransforms(com_pos, com_q, *p.invertTransform(local_pos, local_q))
+            if link < 0:
+                pos, q = base_link_pose(cid, panda)
             else:
                 ls = p.getLinkState(panda, link, computeForwardKinematics=1, physicsClientId=cid)
                 pos, q = ls[4], ls[5]
@@ -150,8 +156,7 @@ class PybulletWorld:
             pos, q = p.getBasePositionAndOrientation(body, physicsClientId=cid)
             poses[f"rod{i}"] = (tuple(pos), tuple(q))
         if self.scene.box is not None:
-            pos, q = p.getBasePositionAndOrientation(self.scene.box, physicsClientId=cid)
-            poses["box"] = (tuple(pos), tuple(q))
+            poses["box"] = base_link_pose(cid, self.scene.box)
         if self.scene.chest is not None:
             ls = p.getLinkState(self.scene.chest, 0, computeForwardKinematics=1, physicsClientId=cid)
             poses["chest"] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
