@@ -11,6 +11,7 @@ from pathlib import Path
 from planner import constants as C
 from planner.domain import PlannerSettings
 from planner.errors import UserError
+from pipeline.train.dmax import check_dmax_settings
 
 DATASETS_DIR = Path(__file__).resolve().parents[1] / "datasets"
 COLLECT_METHODS = ("simulator-only", "analytical-only", "random-model")
@@ -59,20 +60,31 @@ class CollectConfig:
 @dataclass(frozen=True)
 class AugmentRecipe:
     n_noise: int = 20
+    deviation: str = "contact"  # the label's measure: planner.constants.DEVIATIONS
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_noise, int) or self.n_noise < 0:
             raise RecipeError(f"augment.n_noise must be an integer >= 0, got {self.n_noise!r}")
+        if self.deviation not in C.DEVIATIONS:
+            raise RecipeError(f"augment.deviation: unknown deviation {self.deviation!r}; "
+                              f"choose one of {', '.join(C.DEVIATIONS)}")
 
 
 @dataclass(frozen=True)
 class TrainRecipe:
     max_epochs: int = 300
     patience: int = 20
+    dmax: str = "data"  # "data": chosen on the validation split; "paper": appendix Table 5
+    dmax_precision: float = C.DMAX_PRECISION
 
     def __post_init__(self) -> None:
-        if self.max_epochs < 1 or self.patience < 1:
-            raise RecipeError("train: max_epochs and patience must be >= 1")
+        if not isinstance(self.max_epochs, int) or not isinstance(self.patience, int) or (
+                self.max_epochs < 1 or self.patience < 1):
+            raise RecipeError("train: max_epochs and patience must be integers >= 1")
+        try:
+            check_dmax_settings(self.dmax, self.dmax_precision)
+        except UserError as e:
+            raise RecipeError(f"train: {e}") from None
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pipeline.augment.augment import AugmentConfig
 from pipeline.augment.runs import load_runs
 from pipeline.augment.tables import build_tables
 from pipeline.collect.runner import CollectRequest, CollectSummary, collect
@@ -62,12 +63,14 @@ def reproduce(recipe: Recipe, out: Path, *, workers: int = 1, show_progress: boo
     t0 = time.perf_counter()
     say("augment")
     sources = load_runs([lay.run(t) for t in tasks])
-    res.dataset = build_tables(sources, lay.data, seed=recipe.seed, n_noise=recipe.augment.n_noise)
+    aug = AugmentConfig(seed=recipe.seed, n_noise=recipe.augment.n_noise, deviation=recipe.augment.deviation)
+    res.dataset = build_tables(sources, lay.data, seed=recipe.seed, n_noise=recipe.augment.n_noise, config=aug)
     res.stage_seconds["augment"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     say("train")
-    cfg = TrainConfig(max_epochs=recipe.train.max_epochs, patience=recipe.train.patience, seed=recipe.seed)
+    cfg = TrainConfig(max_epochs=recipe.train.max_epochs, patience=recipe.train.patience, seed=recipe.seed,
+                      dmax=recipe.train.dmax, dmax_precision=recipe.train.dmax_precision)
     res.metrics = train_all(lay.data, lay.mdes, seed=recipe.seed, config=cfg)
     res.stage_seconds["train"] = time.perf_counter() - t0
 

@@ -209,8 +209,9 @@ class MDESet:
         """Load every `<skill>__<model>/` MDE under `mdes_dir` for planning `task`.
 
         MDEs for a skill/model the task uses must have been trained on that task's
-        data; MDEs for skills/models the task never uses are skipped. `dmax`
-        overrides the appendix values, keyed by skill or by `<skill>__<model>`.
+        data; MDEs for skills/models the task never uses are skipped. Each pair's dmax
+        is the one its meta.json records for the task (chosen by `pipe train`), else
+        the appendix value; `dmax` overrides both, keyed by skill or `<skill>__<model>`.
         """
         if task not in TASKS:
             raise MDELoadError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
@@ -238,12 +239,19 @@ class MDESet:
             raise MDELoadError(f"none of the MDEs in {root} covers task {task}; train with {task} episodes")
         overrides = dict(dmax or {})
         table = {}
-        for skill, model in mdes:
+        for (skill, model), mde in mdes.items():
             key = pair_dir_name(skill, model)
+            chosen = mde.meta.get("dmax", {})
             if key in overrides:
                 table[(skill, model)] = float(overrides[key])
             elif skill in overrides:
                 table[(skill, model)] = float(overrides[skill])
+            elif isinstance(chosen, dict) and task in chosen:
+                value = chosen[task]
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+                    raise MDELoadError(f"{root / key / META_FILE}: dmax of {task} must be a finite number, "
+                                       f"got {value!r}; retrain with `pipe train`")
+                table[(skill, model)] = float(value)  # chosen by `pipe train` (data or Table 5)
             elif skill in DMAX[task]:
                 table[(skill, model)] = float(DMAX[task][skill])
             else:

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.augment.source import PairRows
-from planner.constants import NOISE_PARAM_SIGMA, NOISE_STATE_SIGMA, SKILL_PARAMS
+from planner.constants import DEVIATIONS, NOISE_PARAM_SIGMA, NOISE_STATE_SIGMA, SKILL_PARAMS
+from planner.errors import UserError
 from planner.state import INDEX, OBJECTS, ROD0, ROD1
 
 # Yaw parameters get angular noise, not the 3 cm of positions: 2 degrees, about twice the
@@ -35,8 +36,11 @@ class AugmentConfig:
     state_sigma: float = NOISE_STATE_SIGMA
     param_sigma: float = NOISE_PARAM_SIGMA
     yaw_sigma: float = NOISE_YAW_SIGMA
+    deviation: str = "contact"  # the label's measure, one of planner.constants.DEVIATIONS
 
     def __post_init__(self) -> None:
+        if self.deviation not in DEVIATIONS:
+            raise UserError(f"unknown deviation {self.deviation!r}; choose one of {', '.join(DEVIATIONS)}")
         if isinstance(self.n_noise, bool) or not isinstance(self.n_noise, (int, np.integer)) or self.n_noise < 0:
             raise ValueError(f"n_noise must be an integer >= 0, got {self.n_noise!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
@@ -53,6 +57,7 @@ class AugmentConfig:
             "state_sigma": float(self.state_sigma),
             "param_sigma": float(self.param_sigma),
             "yaw_sigma": float(self.yaw_sigma),
+            "deviation": self.deviation,
         }
 
 

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.constants import MODELS, SKILL_PARAMS, SKILLS, TASKS
+from planner.deviation import DEVIATIONS
+from planner.deviation import wrong as judge_wrong
 from planner.errors import UserError
 from planner.records import Transition
 from planner.state import STATE_DIM
@@ -49,7 +51,8 @@ class PairRows:
 
     states: np.ndarray  # (N, STATE_DIM) observed state before the skill
     params: np.ndarray  # (N, n_params)
-    deviation: np.ndarray  # (N,) metres
+    deviation: np.ndarray  # (N,) metres, of the dataset's deviation measure
+    wrong: np.ndarray  # (N,) bool: the judge's verdict on the prediction (planner.deviation.wrong)
     episode: np.ndarray  # (N,) object: source episode id
     transition: np.ndarray  # (N,) int64: transition index in its episode
     task: np.ndarray  # (N,) object
@@ -63,6 +66,7 @@ class PairRows:
             self.states[mask_or_index],
             self.params[mask_or_index],
             self.deviation[mask_or_index],
+            self.wrong[mask_or_index],
             self.episode[mask_or_index],
             self.transition[mask_or_index],
             self.task[mask_or_index],
@@ -74,7 +78,7 @@ class PairRows:
         return PairRows(*(np.concatenate([getattr(p, f) for p in parts]) for f in _FIELDS))
 
 
-_FIELDS = ("states", "params", "deviation", "episode", "transition", "task", "augmentation")
+_FIELDS = ("states", "params", "deviation", "wrong", "episode", "transition", "task", "augmentation")
 
 
 def _check_episode(ep: EpisodeTransitions) -> None:
@@ -99,12 +103,16 @@ def _check_transition(ep: str, t: Transition) -> tuple[np.ndarray, np.ndarray]:
     return state, params
 
 
-def collect_rows(episodes: Iterable[EpisodeTransitions]) -> tuple[dict[tuple[str, str], PairRows], dict[str, str]]:
+def collect_rows(episodes: Iterable[EpisodeTransitions], deviation: str = "paper"
+                 ) -> tuple[dict[tuple[str, str], PairRows], dict[str, str]]:
     """Flatten episodes into rows per (skill, model); also return episode -> task for all episodes.
 
-    Rows are ordered by (episode id, transition index), so the result does not
-    depend on the order the episodes arrive in.
+    Each row is labelled with the named deviation measure (`planner.deviation.DEVIATIONS`) of the
+    model's recorded prediction against the observed next state, and with the judge's verdict.
+    Rows are ordered by (episode id, transition index), so the result does not depend on the order
+    the episodes arrive in.
     """
+    measure = DEVIATIONS[deviation]
     episodes = sorted(episodes, key=lambda e: e.episode)
     tasks: dict[str, str] = {}
     buckets: dict[tuple[str, str], list[tuple]] = {}
@@ -132,7 +140,16 @@ def collect_rows(episodes: Iterable[EpisodeTransitions]) -> tuple[dict[tuple[str
                         f"episode {ep.episode}, transition {t.index}: deviation of {p.model} is {d!r} "
                         "(must be a finite, non-negative number of metres)"
                     )
-                buckets.setdefault((t.skill, p.model), []).append((state, params, d, ep.episode, int(t.index), ep.task))
+                pred = np.asarray(p.predicted, dtype=np.float64).reshape(-1)
+                after = np.asarray(t.state_after, dtype=np.float64).reshape(-1)
+                if pred.shape != (STATE_DIM,) or after.shape != (STATE_DIM,) or not (
+                        np.all(np.isfinite(pred)) and np.all(np.isfinite(after))):
+                    raise DatasetError(f"episode {ep.episode}, transition {t.index}: predicted or observed next "
+                                       f"state of {p.model} is not {STATE_DIM} finite values; fix or drop the episode")
+                label = float(measure(pred, after, ep.task))
+                bad = bool(judge_wrong(pred, after, ep.task, t.skill))
+                buckets.setdefault((t.skill, p.model), []).append(
+                    (state, params, label, bad, ep.episode, int(t.index), ep.task))
     rows = {}
     for pair, items in sorted(buckets.items()):
         n = len(items)
@@ -140,9 +157,10 @@ def collect_rows(episodes: Iterable[EpisodeTransitions]) -> tuple[dict[tuple[str
             states=np.stack([i[0] for i in items]),
             params=np.stack([i[1] for i in items]),
             deviation=np.array([i[2] for i in items], dtype=np.float64),
-            episode=np.array([i[3] for i in items], dtype=object),
-            transition=np.array([i[4] for i in items], dtype=np.int64),
-            task=np.array([i[5] for i in items], dtype=object),
+            wrong=np.array([i[3] for i in items], dtype=bool),
+            episode=np.array([i[4] for i in items], dtype=object),
+            transition=np.array([i[5] for i in items], dtype=np.int64),
+            task=np.array([i[6] for i in items], dtype=object),
             augmentation=np.full(n, "none", dtype=object),
         )
     return rows, tasks

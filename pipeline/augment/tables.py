@@ -28,7 +28,7 @@ from planner.state import layout
 
 TABLES_DIR = "tables"
 DATASET_FILE = "dataset.json"
-META_COLUMNS = ("deviation", "split", "source_episode", "transition", "augmentation", "task")
+META_COLUMNS = ("deviation", "wrong", "split", "source_episode", "transition", "augmentation", "task")
 AUGMENTATIONS = ("none", "swap", "noise")
 
 
@@ -44,6 +44,7 @@ def rows_to_frame(rows: PairRows, skill: str, split: np.ndarray) -> pd.DataFrame
     data: dict[str, object] = {name: feats[:, i] for i, name in enumerate(feature_names(skill))}
     data.update(
         deviation=rows.deviation.astype(np.float64),
+        wrong=rows.wrong.astype(bool),
         split=split.astype(str),
         source_episode=rows.episode.astype(str),
         transition=rows.transition.astype(np.int64),
@@ -117,7 +118,7 @@ def build_tables(
     config = config or AugmentConfig(seed=seed, n_noise=n_noise)
     if (config.seed, config.n_noise) != (seed, n_noise):
         raise ValueError("config.seed / config.n_noise disagree with the seed / n_noise arguments")
-    rows, tasks = collect_rows(sources)
+    rows, tasks = collect_rows(sources, config.deviation)
     with_rows = {e for r in rows.values() for e in r.episode}
     empty = sorted(set(tasks) - with_rows)  # e.g. no plan found: nothing to learn from
     split = split_episodes({e: tasks[e] for e in sorted(with_rows)}, seed)
@@ -136,6 +137,7 @@ def build_tables(
             "file": rel,
             "tasks": sorted(set(df["task"])),
             "features": list(feature_names(skill)),
+            "deviation": config.deviation,
             **_counts(df),
             "sha256": frame_hash(df),
         }

@@ -26,6 +26,9 @@ def augment_cmd(
     n_noise: Optional[int] = typer.Option(None, "--n-noise", help="Noisy copies of every training row "
                                           "(overrides the recipe; default 20)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the episode split and of the noise."),
+    deviation: Optional[str] = typer.Option(None, "--deviation", help="Deviation measure of the labels: "
+                                            "'contact' (paper + a penalty per rod on the wrong support) or "
+                                            "'paper' (overrides the recipe; default contact)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Build one table per (skill, model): features, deviation label, split by episode (15 % test, then
@@ -35,14 +38,19 @@ def augment_cmd(
     from pipeline.augment.tables import build_tables
     from pipeline.recipe import load_recipe
 
-    noise = n_noise if n_noise is not None else (load_recipe(recipe).augment.n_noise if recipe else 20)
+    from pipeline.augment.augment import AugmentConfig
+
+    rec = load_recipe(recipe).augment if recipe else None
+    noise = n_noise if n_noise is not None else (rec.n_noise if rec else 20)
     if noise < 0:
         raise typer.BadParameter("must be >= 0", param_hint="--n-noise")
+    config = AugmentConfig(seed=seed, n_noise=noise,
+                           deviation=deviation if deviation is not None else (rec.deviation if rec else "contact"))
     with _bar("read runs", quiet) as bar:
         t = bar.add_task("read", total=count_episodes(runs), info="")
         sources = load_runs(runs, on_episode=lambda: bar.update(t, advance=1))
-    dataset = build_tables(sources, out, seed=seed, n_noise=noise)
-    table = Table(title=f"dataset: {out}")
+    dataset = build_tables(sources, out, seed=seed, n_noise=noise, config=config)
+    table = Table(title=f"dataset: {out} (deviation: {config.deviation})")
     for col in ("pair", "train", "val", "test", "episodes train/val/test"):
         table.add_column(col)
     for name, info in sorted(dataset["pairs"].items()):
@@ -64,18 +72,25 @@ def train_cmd(
     max_epochs: Optional[int] = typer.Option(None, "--max-epochs", help="Epoch limit (overrides the recipe)."),
     patience: Optional[int] = typer.Option(None, "--patience", help="Epochs without validation improvement "
                                            "before stopping (overrides the recipe)."),
+    dmax: Optional[str] = typer.Option(None, "--dmax", help="'data': each precondition's threshold chosen on the "
+                                       "validation split to reach --dmax-precision; 'paper': appendix Table 5 "
+                                       "(overrides the recipe; default data)."),
+    dmax_precision: Optional[float] = typer.Option(None, "--dmax-precision", help="Precision target in (0, 1] of "
+                                                   "data-chosen dmax: MDE < dmax must mean deviation < the "
+                                                   "task's tolerance this often (default 0.95)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Train one MDE per (skill, model): an MLP (2 x 64 ReLU, Adam lr 5e-3, weight decay 5e-3) on the
     asymmetric loss (3x on underestimates), early stopping on validation loss; report test metrics and
     the precision/recall of the precondition at the skill's dmax."""
     from pipeline.augment.tables import read_dataset
-    from pipeline.recipe import load_recipe
+    from pipeline.recipe import TrainRecipe, load_recipe
     from pipeline.train.trainer import TrainConfig, train_all
 
-    rec = load_recipe(recipe).train if recipe else None
-    config = TrainConfig(max_epochs=max_epochs or (rec.max_epochs if rec else 300),
-                         patience=patience or (rec.patience if rec else 20), seed=seed)
+    rec = load_recipe(recipe).train if recipe else TrainRecipe()
+    config = TrainConfig(max_epochs=max_epochs or rec.max_epochs, patience=patience or rec.patience, seed=seed,
+                         dmax=dmax if dmax is not None else rec.dmax,
+                         dmax_precision=dmax_precision if dmax_precision is not None else rec.dmax_precision)
     n_pairs = len(pairs) if pairs else len(read_dataset(data)["pairs"])
     with _bar("train", quiet) as bar:
         t = bar.add_task("train", total=n_pairs, info="")
@@ -102,10 +117,12 @@ def print_metrics(metrics: dict, title: str) -> None:
     if not rows:
         return
     table = Table(title=title)
-    for col in ("pair", "rows tr/val/test", "epochs (best)", "test MAE cm", "under >2cm", "precision", "recall"):
+    for col in ("pair", "rows tr/val/test", "epochs (best)", "test MAE cm", "under >2cm", "precision", "recall", "dmax"):
         table.add_column(col)
     for r in rows:
+        dmax = ", ".join(f"{t.split('-')[-1]} {v:.3f}" for t, v in (r.get("dmax") or {}).items())
         table.add_row(r["pair"], f"{r['n_train']}/{r['n_val']}/{r['n_test']}", f"{r['epochs_run']} ({r['best_epoch']})",
-                      _fmt(r["test_mae_cm"]), _fmt(r["frac_under_2cm"]), _fmt(r["precision"]), _fmt(r["recall"]))
+                      _fmt(r["test_mae_cm"]), _fmt(r["frac_under_2cm"]), _fmt(r["precision"]), _fmt(r["recall"]), dmax)
     Console().print(table)
-    Console().print("precision/recall: of the precondition MDE < dmax against the true deviation < dmax, on test")
+    Console().print("precision/recall: of the precondition MDE < dmax against the true deviation < the task's "
+                    "tolerance (Table 5), on test")

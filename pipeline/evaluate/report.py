@@ -36,6 +36,23 @@ def report_markdown(results: dict, meta: dict) -> str:
                 f"{r['planning_time_s']['p90']:.3f} | {'-' if ratio is None else f'{ratio:.3f}'} | {evals} | "
                 f"{p_found} | {p_succ} |")
         lines.append("")
+        lines += ["Model use and the models' verdicts on the executed steps (a model is wrong when its prediction "
+                  "from the observed state before a step puts a rod on another support than observed after it, "
+                  "or misses by the task's tolerance):", "",
+                  "| method | steps planned per model, by skill | executed steps | planned-with model wrong "
+                  "(trusted and wrong) | faster models right (distrusted and right) |",
+                  "|---|---|---|---|---|"]
+        for method, r in per.items():
+            use = "; ".join(f"{skill}: " + ", ".join(f"{m} {v:.0%}" for m, v in shares.items())
+                            for skill, shares in r.get("model_use_per_skill", {}).items()) or "-"
+            j = r.get("judged", {})
+            tw = "-" if j.get("trusted_and_wrong_rate") is None else (
+                f"{j['trusted_and_wrong']}/{j['executed_steps']} = {j['trusted_and_wrong_rate']:.3f} "
+                f"[{j['trusted_and_wrong_ci95'][0]:.3f}, {j['trusted_and_wrong_ci95'][1]:.3f}]")
+            dr = "-" if j.get("distrusted_and_right_rate") is None else (
+                f"{j['distrusted_and_right']}/{j['distrusted_faster']} = {j['distrusted_and_right_rate']:.3f}")
+            lines.append(f"| {method} | {use} | {j.get('executed_steps', 0)} | {tw} | {dr} |")
+        lines.append("")
     lines += ["The paper's numbers are real-robot results with 10 trials per method (the authors' public data); "
               "their intervals are wide, so compare rates with that spread in mind.", "",
               "Plots: `plots/success.png`, `plots/planning_time.png`, `plots/model_use.png`.", ""]

@@ -8,7 +8,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from planner.constants import METHODS, TASKS
+from planner.constants import METHODS, TASK_MODELS, TASKS
 
 
 def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -54,9 +54,45 @@ def summarise(trials: list[dict]) -> dict:
                 "model_evals": {m: evals[m] for m in sorted(evals)},
                 "model_evals_per_trial": {m: evals[m] / n for m in sorted(evals)},
                 "model_evals_per_skill": {s: dict(v) for s, v in per_skill.items()},
+                "model_use_per_skill": model_use(ts),
+                "judged": judged_steps(ts, task),
                 "seeds": [t["seed"] for t in ts],
             }
     return out
+
+
+def model_use(trials: list[dict]) -> dict[str, dict[str, float]]:
+    """Per skill, the share of the found plans' steps planned with each model."""
+    counts: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for t in trials:
+        for step in t["plan"]:
+            counts[step["skill"]][step["model"]] += 1
+    return {skill: {m: c / sum(per.values()) for m, c in sorted(per.items())} for skill, per in sorted(counts.items())}
+
+
+def judged_steps(trials: list[dict], task: str) -> dict:
+    """On the executed steps: how often the model a step was planned with was wrong (for ours and
+    one-queue: trusted and wrong), and how often the faster models it was not planned with would
+    have been right (distrusted and right). Models run slowest to fastest in TASK_MODELS."""
+    order = TASK_MODELS[task]
+    steps = [s for t in trials for s in t.get("executed", []) if "models" in s]
+    used_wrong = sum(bool(s["models"][s["model"]]["wrong"]) for s in steps if s["model"] in s["models"])
+    faster = [(s, m) for s in steps for m in order[order.index(s["model"]) + 1:]] if steps else []
+    right_faster = sum(not s["models"][m]["wrong"] for s, m in faster if m in s["models"])
+    per_model: dict[str, dict[str, int]] = defaultdict(lambda: {"steps": 0, "wrong": 0})
+    for s in steps:
+        per_model[s["model"]]["steps"] += 1
+        per_model[s["model"]]["wrong"] += bool(s["models"][s["model"]]["wrong"])
+    return {
+        "executed_steps": len(steps),
+        "trusted_and_wrong": used_wrong,
+        "trusted_and_wrong_rate": used_wrong / len(steps) if steps else None,
+        "trusted_and_wrong_ci95": [round(x, 4) for x in wilson_interval(used_wrong, len(steps))],
+        "distrusted_faster": len(faster),
+        "distrusted_and_right": right_faster,
+        "distrusted_and_right_rate": right_faster / len(faster) if faster else None,
+        "per_model": {m: dict(v) for m, v in sorted(per_model.items())},
+    }
 
 
 def time_ratio(results: dict, task: str, method: str, baseline: str = "simulator-only") -> float | None:

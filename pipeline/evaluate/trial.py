@@ -6,6 +6,7 @@ import time
 from dataclasses import dataclass
 
 from pipeline.collect.episode import load_mdes, model_pool
+from planner.deviation import contact_mismatches, paper_deviation, wrong
 from planner.planning import PlannerSettings, execute_plan, plan_from
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
@@ -26,6 +27,26 @@ class TrialSpec:
         return (self.task, self.method, self.seed)
 
 
+def judge_steps(pool, task: Task, execution) -> list[dict]:
+    """Every executed step: the model it was planned with, and for every model of the task whether
+    its prediction from the observed state before the step missed what was observed after it
+    (planner.deviation.wrong), with its paper deviation and contact mismatches."""
+    out = []
+    for e in execution.steps:
+        verdict = {}
+        for name in task.models:
+            pred = pool.get(name).predict_batch(e.step.skill, e.before.vec[None], e.step.params[None])[0]
+            after = e.after.vec
+            verdict[name] = {
+                "wrong": bool(wrong(pred, after, task.name, e.step.skill)),
+                "deviation": round(float(paper_deviation(pred, after)), 5),
+                "contact_mismatches": int(contact_mismatches(pred, after, task.name)),
+            }
+        out.append({"skill": e.step.skill, "model": e.step.model, "terminated": e.info.terminated,
+                    "models": verdict})
+    return out
+
+
 def run_trial(spec: TrialSpec) -> dict:
     """Plan, execute, and report: one line of trials.jsonl."""
     task = Task(spec.task)
@@ -42,6 +63,7 @@ def run_trial(spec: TrialSpec) -> dict:
         start = world.reset(task, spec.seed)
         result = plan_from(task, start, spec.method, pool, pre, spec.planner, spec.seed, on_expand=on_expand)
         execution = execute_plan(world, task, start, result.steps) if result.plan_found else None
+        judged = judge_steps(pool, task, execution) if execution is not None else []
     st = result.stats
     return {
         "task": spec.task, "method": spec.method, "trial": spec.trial, "seed": spec.seed,
@@ -53,8 +75,7 @@ def run_trial(spec: TrialSpec) -> dict:
         "model_evals": st.model_evals,
         "time_in_model_s": st.time_in_model_s,
         "plan": [{"skill": s.skill, "model": s.model, "params": [float(x) for x in s.params]} for s in result.steps],
-        "executed": [] if execution is None else [
-            {"skill": e.step.skill, "terminated": e.info.terminated} for e in execution.steps],
+        "executed": judged,
         "aborted_at": None if execution is None else execution.aborted_at,
         "wall_time_s": time.perf_counter() - t0,
         "tree": tree,

@@ -33,24 +33,27 @@ def _ratio(num: int, den: int) -> float | None:
     return None if den == 0 else num / den
 
 
-def error_metrics(pred: np.ndarray, true: np.ndarray, dmax: np.ndarray, c1: float = LOSS_C1_UNDER, c2: float = LOSS_C2_OVER) -> dict:
+def error_metrics(pred: np.ndarray, true: np.ndarray, dmax: np.ndarray, tol: np.ndarray | None = None,
+                  c1: float = LOSS_C1_UNDER, c2: float = LOSS_C2_OVER) -> dict:
     """Test metrics in original units (metres in, cm / fractions out).
 
-    Precision / recall are of the precondition "pred < dmax" against "true < dmax",
-    with a per-row dmax (rows whose task has no dmax for the skill are NaN and left out).
+    Precision / recall are of the precondition "pred < dmax" against "true < tol" (the task's
+    tolerance; dmax itself when not given), with per-row values (rows whose task has no dmax for
+    the skill are NaN and left out).
     Undefined ratios (no positives) are None, not 0, so a summary cannot mistake them for failures.
     """
     pred = np.asarray(pred, dtype=np.float64).reshape(-1)
     true = np.asarray(true, dtype=np.float64).reshape(-1)
     dmax = np.asarray(dmax, dtype=np.float64).reshape(-1)
+    tol = dmax if tol is None else np.asarray(tol, dtype=np.float64).reshape(-1)
     n = int(pred.size)
     if n == 0:
         return {"n": 0, "test_mae_cm": None, "test_asym_loss": None, "frac_under_2cm": None,
                 "precision": None, "recall": None, "n_precondition": 0, "max_under_cm": None}
     err = true - pred
-    ok = np.isfinite(dmax)
+    ok = np.isfinite(dmax) & np.isfinite(tol)
     pred_ok = pred[ok] < dmax[ok]
-    true_ok = true[ok] < dmax[ok]
+    true_ok = true[ok] < tol[ok]
     tp = int(np.sum(pred_ok & true_ok))
     return {
         "n": n,

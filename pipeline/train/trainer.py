@@ -24,12 +24,13 @@ import torch
 
 from pipeline.augment.source import split_pair_name
 from pipeline.augment.tables import DatasetError, load_table, read_dataset, write_json
+from pipeline.train.dmax import check_dmax_settings, dmax_per_task
 from pipeline.train.io import LAST_FILE, WEIGHTS_FILE, save_weights, write_meta
 from pipeline.train.loss import asymmetric_loss, error_metrics
 from pipeline.train.model import Scaler, make_mlp
 from pipeline.train.plots import plot_learning_curve
 from planner.constants import (
-    DMAX, LOSS_C1_UNDER, LOSS_C2_OVER, MDE_HIDDEN, MDE_LAYERS, MDE_LR, MDE_WEIGHT_DECAY, SCHEMA_VERSION,
+    DMAX, DMAX_PRECISION, LOSS_C1_UNDER, LOSS_C2_OVER, MDE_HIDDEN, MDE_LAYERS, MDE_LR, MDE_WEIGHT_DECAY, SCHEMA_VERSION,
 )
 from planner.errors import UserError
 from planner.features import feature_names
@@ -57,20 +58,23 @@ class TrainConfig:
     patience: int = 20  # epochs without a val improvement before stopping
     min_delta: float = 0.0  # an improvement must beat the best val loss by more than this
     seed: int = 0
+    dmax: str = "data"  # "data": chosen on the validation split (pipeline.train.dmax); "paper": Table 5
+    dmax_precision: float = DMAX_PRECISION
 
     def __post_init__(self) -> None:
+        check_dmax_settings(self.dmax, self.dmax_precision)
         for name in ("hidden", "layers", "batch_size", "max_epochs", "patience"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+                raise TrainError(f"{name} must be an integer >= 1, got {v!r}")
         for name in ("lr", "weight_decay", "c1", "c2", "min_delta"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+                raise TrainError(f"{name} must be a finite number >= 0, got {v!r}")
         if self.lr == 0 or self.c1 == 0 or self.c2 == 0:
-            raise ValueError("lr, c1 and c2 must be > 0")
+            raise TrainError("lr, c1 and c2 must be > 0")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+            raise TrainError(f"seed must be an integer >= 0, got {self.seed!r}")
 
 
 @dataclass
@@ -187,6 +191,25 @@ class PairResult:
     fit: FitResult
     metrics: dict
     tasks: list[str]
+    dmax: dict[str, float] = field(default_factory=dict)
+    dmax_source: dict[str, str] = field(default_factory=dict)
+
+
+def precondition_rates(pred: np.ndarray, wrong: np.ndarray, dmax: np.ndarray) -> dict:
+    """On held-out rows: how often the precondition trusted a model that was wrong, and how often it
+    distrusted one that was right (the judge's verdict, planner.deviation.wrong)."""
+    ok = np.isfinite(dmax)
+    trusted = pred[ok] < dmax[ok]
+    bad = np.asarray(wrong, dtype=bool)[ok]
+    n = int(ok.sum())
+    return {
+        "n_judged": n,
+        "trusted": int(trusted.sum()),
+        "trusted_and_wrong": int((trusted & bad).sum()),
+        "distrusted_and_right": int((~trusted & ~bad).sum()),
+        "trusted_and_wrong_rate": None if trusted.sum() == 0 else float((trusted & bad).sum() / trusted.sum()),
+        "distrusted_and_right_rate": None if (~trusted).sum() == 0 else float((~trusted & ~bad).sum() / (~trusted).sum()),
+    }
 
 
 def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) -> PairResult:
@@ -207,9 +230,16 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
     t0 = time.perf_counter()
     res = fit(*xy["train"], *xy["val"], config)
     elapsed = time.perf_counter() - t0
+    x_val, y_val = xy["val"]
+    pred_val = predict_state(res.best_state, config, res.x_scaler, res.y_scaler, x_val) if len(x_val) else np.zeros(0)
+    dmax, dmax_source = dmax_per_task(skill, parts["val"]["task"].astype(str).to_numpy(), pred_val, y_val,
+                                      config.dmax, config.dmax_precision)
     x_test, y_test = xy["test"]
     pred = predict_state(res.best_state, config, res.x_scaler, res.y_scaler, x_test) if len(x_test) else np.zeros(0)
-    m = error_metrics(pred, y_test, row_dmax(parts["test"]["task"], skill), config.c1, config.c2)
+    test_tasks = parts["test"]["task"].astype(str)
+    test_dmax = np.array([dmax.get(t, np.nan) for t in test_tasks], dtype=np.float64)
+    m = error_metrics(pred, y_test, test_dmax, row_dmax(test_tasks, skill), config.c1, config.c2)
+    rates = precondition_rates(pred, parts["test"]["wrong"].to_numpy(bool), test_dmax) if "wrong" in df else {}
     observed = df.loc[df["augmentation"] == "none", "deviation"].to_numpy(np.float64) if "augmentation" in df else xy["train"][1]
     metrics = {
         "skill": skill,
@@ -228,12 +258,14 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
         "precision": m["precision"],
         "recall": m["recall"],
         "n_precondition": m["n_precondition"],
+        "test_preconditions": rates,
+        "dmax": dmax,
         "deviation_mean_cm": float(observed.mean() * 100) if observed.size else None,
         "deviation_std_cm": float(observed.std() * 100) if observed.size else None,
         "train_time_s": elapsed,
         "warnings": res.warnings,
     }
-    return PairResult(res, metrics, sorted(set(df["task"].astype(str))))
+    return PairResult(res, metrics, sorted(set(df["task"].astype(str))), dmax, dmax_source)
 
 
 def _resolve_pairs(requested: Iterable[str | tuple[str, str]] | None, dataset: dict, data_dir: Path) -> list[str]:
@@ -270,7 +302,9 @@ def _meta(name: str, skill: str, model: str, result: PairResult, config: TrainCo
         "scaler": {"features": res.x_scaler.as_dict(), "target": res.y_scaler.as_dict()},
         "architecture": {"type": "mlp", "in_dim": len(feature_names(skill)), "hidden": config.hidden,
                          "layers": config.layers, "activation": "relu", "output": "deviation_m"},
-        "dmax": {t: DMAX[t][skill] for t in result.tasks if skill in DMAX.get(t, {})},
+        "dmax": {t: v for t, v in result.dmax.items() if t in result.tasks},
+        "dmax_source": {t: v for t, v in result.dmax_source.items() if t in result.tasks},
+        "deviation": dataset.get("parameters", {}).get("deviation", "paper"),
         "hyperparameters": {**asdict(config), "optimizer": "adam", "loss": "asymmetric (c1 under, c2 over)",
                             "standardised": ["features", "target"], "base_seed": base_seed},
         "dataset_hash": dataset["content_hash"],
@@ -354,7 +388,7 @@ def _previous_pairs(out: Path, dataset_hash: str, keep_out: set[str]) -> dict[st
 
 SUMMARY_KEYS = (
     "pair", "n_train", "n_val", "n_test", "epochs_run", "best_epoch",
-    "test_mae_cm", "test_asym_loss", "frac_under_2cm", "precision", "recall", "train_time_s",
+    "test_mae_cm", "test_asym_loss", "frac_under_2cm", "precision", "recall", "dmax", "train_time_s",
 )
 
 

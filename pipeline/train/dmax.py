@@ -1,0 +1,65 @@
+"""dmax chosen from data: the largest threshold whose precondition keeps its promise on held-out rows.
+
+The precondition "MDE(s, a) < dmax" promises that the model's deviation stays under the task's
+tolerance (planner.deviation.tolerance). On the validation split, rows sorted by predicted
+deviation, accepting the k lowest has precision = (rows among them under the tolerance) / k. dmax is
+placed just above the largest k whose precision reaches the target: halfway to the next prediction,
+or, when every validation row can be accepted, at the paper's tolerance if that is higher (the data
+give no reason to be stricter than the MDE's own calibration). When not even the lowest row keeps
+the promise, dmax sits at the lowest prediction: nothing like what was seen is trusted.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.constants import DMAX
+from planner.errors import UserError
+
+DMAX_MODES = ("data", "paper")
+
+
+def check_dmax_settings(mode: str, precision: float) -> None:
+    if mode not in DMAX_MODES:
+        raise UserError(f"unknown dmax mode {mode!r}; choose one of {', '.join(DMAX_MODES)}")
+    if isinstance(precision, bool) or not isinstance(precision, (int, float)) or not (
+            math.isfinite(precision) and 0 < precision <= 1):
+        raise UserError(f"dmax precision target must be in (0, 1], got {precision!r}")
+
+
+def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: float) -> float:
+    """The threshold for one task's rows (see the module docstring); needs at least one row."""
+    pred = np.asarray(pred, dtype=np.float64).reshape(-1)
+    right = np.asarray(deviation, dtype=np.float64).reshape(-1) < tol
+    if pred.size == 0:
+        raise ValueError("choose_dmax needs at least one row")
+    order = np.argsort(pred, kind="stable")
+    p, r = pred[order], right[order]
+    precision = np.cumsum(r) / np.arange(1, len(p) + 1)
+    ok = np.nonzero(precision >= target)[0]
+    if ok.size == 0:
+        return float(p[0])
+    k = int(ok[-1])
+    if k == len(p) - 1:
+        return float(max(p[-1] + 1e-6, tol))
+    return float((p[k] + p[k + 1]) / 2)
+
+
+def dmax_per_task(skill: str, tasks: np.ndarray, pred: np.ndarray, deviation: np.ndarray, mode: str,
+                  precision: float) -> tuple[dict[str, float], dict[str, str]]:
+    """dmax for every task of the rows that has one for the skill, and where each value came from."""
+    out, source = {}, {}
+    for task in sorted(DMAX):
+        if skill not in DMAX[task]:
+            continue
+        mask = np.asarray(tasks) == task
+        if mode == "paper":
+            out[task], source[task] = float(DMAX[task][skill]), "paper (Table 5)"
+        elif not mask.any():
+            out[task], source[task] = float(DMAX[task][skill]), "paper (Table 5): no validation rows of this task"
+        else:
+            out[task] = choose_dmax(pred[mask], deviation[mask], DMAX[task][skill], precision)
+            source[task] = f"data: precision >= {precision} on {int(mask.sum())} validation rows"
+    return out, source
