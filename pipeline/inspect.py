@@ -20,6 +20,9 @@ import numpy as np
 from pipeline.collect.episode_io import Episode, EpisodeFileError, read_episode, read_frames
 from pipeline.collect.manifest import EPISODES, MANIFEST, RUN_INFO
 from planner.errors import UserError
+from planner.constants import TASKS
+from planner.deviation import contact_deviation, contact_mismatches
+from planner.deviation import wrong as judge_wrong
 
 EPISODE_SUFFIX = ".mcap"
 # Wall-clock measurements: they differ between any two runs of the same episode.
@@ -36,6 +39,9 @@ class DeviationRow:
     mean_deviation: float
     max_deviation: float
     mean_compute_s: float  # per prediction, during collection
+    mean_contact_deviation: float = 0.0  # planner.deviation.contact_deviation
+    contact_mismatch_rate: float = 0.0  # share of predictions with a rod on the wrong support
+    wrong_rate: float = 0.0  # share the judge calls wrong (planner.deviation.wrong)
 
 
 @dataclass(frozen=True)
@@ -100,6 +106,9 @@ def _resolve(path: Path) -> tuple[str, list[Path]]:
 class _Acc:
     deviations: list[float] = field(default_factory=list)
     compute: list[float] = field(default_factory=list)
+    contact: list[float] = field(default_factory=list)
+    mismatch: list[bool] = field(default_factory=list)
+    wrong: list[bool] = field(default_factory=list)
 
 
 def _add_episode(report: InspectReport, acc: dict[tuple[str, str], _Acc], ep: Episode) -> None:
@@ -108,16 +117,25 @@ def _add_episode(report: InspectReport, acc: dict[tuple[str, str], _Acc], ep: Ep
     report.goal_reached += bool(ep.metadata.get("goal_reached"))
     for tr in ep.transitions:
         report.transitions_per_skill[tr.skill] = report.transitions_per_skill.get(tr.skill, 0) + 1
+        task = ep.metadata.get("task")
         for p in tr.predictions:
             a = acc[(tr.skill, p.model)]
             a.deviations.append(p.deviation)
             a.compute.append(p.compute_time_s)
+            if task in TASKS:
+                a.contact.append(float(contact_deviation(p.predicted, tr.state_after, task)))
+                a.mismatch.append(bool(contact_mismatches(p.predicted, tr.state_after, task)))
+                a.wrong.append(bool(judge_wrong(p.predicted, tr.state_after, task, tr.skill)))
+
+
+def _mean(values: list) -> float:
+    return float(np.mean(values)) if values else 0.0
 
 
 def _rows(acc: dict[tuple[str, str], _Acc]) -> list[DeviationRow]:
     return [
         DeviationRow(skill, model, len(a.deviations), float(np.mean(a.deviations)), float(np.max(a.deviations)),
-                     float(np.mean(a.compute)))
+                     float(np.mean(a.compute)), _mean(a.contact), _mean(a.mismatch), _mean(a.wrong))
         for (skill, model), a in sorted(acc.items())
     ]
 

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from pipeline.augment.augment import AugmentConfig
 from pipeline.augment.runs import load_runs
+from pipeline.augment.source import EpisodeTransitions
 from pipeline.augment.tables import build_tables
 from pipeline.collect.runner import CollectRequest, CollectSummary, collect
 from pipeline.evaluate.runner import EvalRequest, evaluate
@@ -46,40 +48,67 @@ class ReproduceResult:
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
 
+def collect_stage(recipe: Recipe, lay: ReproduceLayout, *, workers: int = 1, show_progress: bool = True,
+                  say=lambda msg: None) -> dict[str, CollectSummary]:
+    out = {}
+    for task in recipe_tasks(recipe):
+        say(f"collect {task}: {recipe.collect.episodes[task]} episodes")
+        req = CollectRequest(run_dir=lay.run(task), task=task, episodes=recipe.collect.episodes[task],
+                             seed=recipe.seed, workers=workers, config=recipe.collect, recipe_name=recipe.name)
+        out[task] = collect(req, show_progress=show_progress)
+    return out
+
+
+def augment_stage(recipe: Recipe, run_dirs: list[Path], data: Path,
+                  keep: Callable[[EpisodeTransitions], bool] | None = None) -> dict:
+    """Tables from the runs' episodes (those `keep` accepts), labelled with the recipe's deviation."""
+    sources = [e for e in load_runs(run_dirs) if keep is None or keep(e)]
+    aug = AugmentConfig(seed=recipe.seed, n_noise=recipe.augment.n_noise, deviation=recipe.augment.deviation)
+    return build_tables(sources, data, seed=recipe.seed, n_noise=recipe.augment.n_noise, config=aug)
+
+
+def train_stage(recipe: Recipe, data: Path, mdes: Path) -> dict:
+    cfg = TrainConfig(max_epochs=recipe.train.max_epochs, patience=recipe.train.patience, seed=recipe.seed,
+                      dmax=recipe.train.dmax, dmax_precision=recipe.train.dmax_precision)
+    return train_all(data, mdes, seed=recipe.seed, config=cfg)
+
+
+def eval_stage(recipe: Recipe, mdes: Path, out: Path, *, methods: tuple[str, ...] | None = None, workers: int = 1,
+               show_progress: bool = True, say=lambda msg: None) -> dict:
+    results: dict = {}
+    methods = methods or recipe.eval.methods
+    for task in recipe_tasks(recipe):
+        say(f"eval {task}: {recipe.eval.trials} trials x {len(methods)} methods")
+        req = EvalRequest(task=task, mdes_dir=mdes, trials=recipe.eval.trials, out=out, methods=methods,
+                          seed=recipe.seed, workers=workers, planner=recipe.eval.planner)
+        results = evaluate(req, show_progress=show_progress)
+    return results
+
+
+def recipe_tasks(recipe: Recipe) -> list[str]:
+    return [t for t in TASKS if t in recipe.collect.episodes]
+
+
 def reproduce(recipe: Recipe, out: Path, *, workers: int = 1, show_progress: bool = True,
               say=lambda msg: None) -> ReproduceResult:
     lay = ReproduceLayout(out)
     res = ReproduceResult(lay)
-    tasks = [t for t in TASKS if t in recipe.collect.episodes]
 
     t0 = time.perf_counter()
-    for task in tasks:
-        say(f"collect {task}: {recipe.collect.episodes[task]} episodes")
-        req = CollectRequest(run_dir=lay.run(task), task=task, episodes=recipe.collect.episodes[task],
-                             seed=recipe.seed, workers=workers, config=recipe.collect, recipe_name=recipe.name)
-        res.collected[task] = collect(req, show_progress=show_progress)
+    res.collected = collect_stage(recipe, lay, workers=workers, show_progress=show_progress, say=say)
     res.stage_seconds["collect"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     say("augment")
-    sources = load_runs([lay.run(t) for t in tasks])
-    aug = AugmentConfig(seed=recipe.seed, n_noise=recipe.augment.n_noise, deviation=recipe.augment.deviation)
-    res.dataset = build_tables(sources, lay.data, seed=recipe.seed, n_noise=recipe.augment.n_noise, config=aug)
+    res.dataset = augment_stage(recipe, [lay.run(t) for t in recipe_tasks(recipe)], lay.data)
     res.stage_seconds["augment"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     say("train")
-    cfg = TrainConfig(max_epochs=recipe.train.max_epochs, patience=recipe.train.patience, seed=recipe.seed,
-                      dmax=recipe.train.dmax, dmax_precision=recipe.train.dmax_precision)
-    res.metrics = train_all(lay.data, lay.mdes, seed=recipe.seed, config=cfg)
+    res.metrics = train_stage(recipe, lay.data, lay.mdes)
     res.stage_seconds["train"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    for task in tasks:
-        say(f"eval {task}: {recipe.eval.trials} trials x {len(recipe.eval.methods)} methods")
-        req = EvalRequest(task=task, mdes_dir=lay.mdes, trials=recipe.eval.trials, out=lay.eval,
-                          methods=recipe.eval.methods, seed=recipe.seed, workers=workers,
-                          planner=recipe.eval.planner)
-        res.results = evaluate(req, show_progress=show_progress)
+    res.results = eval_stage(recipe, lay.mdes, lay.eval, workers=workers, show_progress=show_progress, say=say)
     res.stage_seconds["eval"] = time.perf_counter() - t0
     return res

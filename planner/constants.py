@@ -149,7 +149,9 @@ MDE_WEIGHT_DECAY = 5e-3
 LOSS_C1_UNDER = 3.0
 LOSS_C2_OVER = 1.0
 TEST_FRACTION = 0.15
-VAL_FRACTION = 0.05
+# Validation: early stopping and the choice of dmax. 15 %, not the original's 5 %: at the paper's
+# size 5 % is 1-2 episodes, too few to choose a threshold on.
+VAL_FRACTION = 0.15
 NOISE_STATE_SIGMA = 0.01
 NOISE_PARAM_SIGMA = 0.03
 

@@ -85,7 +85,7 @@ def test_stratified_split_disjoint_and_stable(n_box, n_drawer, seed, rnd):
 
 
 def test_split_counts_and_seed_dependence():
-    assert split_counts(43) == (35, 2, 6)
+    assert split_counts(43) == (31, 6, 6)  # test round(0.15 * 43), val round(0.15 * 37)
     assert split_counts(3) == (1, 1, 1)
     assert split_counts(20)[2] == round(TEST_FRACTION * 20)
     ids = [f"e{i}" for i in range(40)]

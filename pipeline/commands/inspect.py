@@ -20,7 +20,9 @@ def inspect_cmd(
 ) -> None:
     """Summarise a run or an episode file: episodes, transitions per skill, plan-found and goal-reached
     rates, and per skill and model the mean and max deviation of the model's prediction from the
-    observed outcome. Unreadable files of a run are listed and make the exit code 1."""
+    observed outcome (the paper's measure and the contact-aware one), how often it put a rod on the
+    wrong support, and how often it was wrong (wrong support, or off by the task's tolerance).
+    Unreadable files of a run are listed and make the exit code 1."""
     from pipeline.inspect import inspect_path
 
     report = inspect_path(path)
@@ -47,14 +49,18 @@ def _print(report) -> None:
     summary.add_row("goal reached", f"{report.goal_reached}/{n} ({rate})")
     console.print(summary)
     if report.deviations:
-        dev = Table(title="deviation of each model's prediction from the observed next state (m)")
+        dev = Table(title="deviation of each model's prediction from the observed next state (m)",
+                    caption="paper: the paper's measure (mean, max); contact: + 0.1 m per rod on the wrong support; "
+                            "support: predictions with a rod on the wrong support; wrong: wrong support or off by "
+                            "the task's tolerance; ms: per prediction")
         for col in ("skill", "model"):
-            dev.add_column(col, no_wrap=True)
-        for col in ("n", "mean", "max", "ms per prediction"):
-            dev.add_column(col, justify="right")
+            dev.add_column(col, overflow="fold")
+        for col in ("n", "paper", "max", "contact", "support", "wrong", "ms"):
+            dev.add_column(col, justify="right", no_wrap=True, min_width=len(col))
         for r in report.deviations:
-            dev.add_row(r.skill, r.model, str(r.n), f"{r.mean_deviation:.4f}", f"{r.max_deviation:.4f}",
-                        f"{r.mean_compute_s * 1e3:.2f}")
+            dev.add_row(r.skill, r.model, str(r.n), f"{r.mean_deviation:.3f}", f"{r.max_deviation:.3f}",
+                        f"{r.mean_contact_deviation:.3f}", f"{r.contact_mismatch_rate:.0%}", f"{r.wrong_rate:.0%}",
+                        f"{r.mean_compute_s * 1e3:.1f}")
         console.print(dev)
     if report.unreadable:
         bad = Table(title="unreadable files", title_style="bold red")

@@ -32,7 +32,7 @@ def augment_cmd(
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Build one table per (skill, model): features, deviation label, split by episode (15 % test, then
-    5 % of the rest validation, both before augmentation), and the training split augmented by rod swap
+    15 % of the rest validation, both before augmentation), and the training split augmented by rod swap
     and Gaussian noise (1 cm on state, 3 cm on parameter positions)."""
     from pipeline.augment.runs import count_episodes, load_runs
     from pipeline.augment.tables import build_tables

@@ -14,7 +14,7 @@ from planner.constants import MODELS, TASK_SKILLS
 MODEL_COLOURS = {"simulator": "#4c72b0", "analytical-pick-place": "#dd8452", "analytical-drawer": "#55a868"}
 
 
-def _save(fig: Figure, path: Path) -> None:
+def save_figure(fig: Figure, path: Path) -> None:
     FigureCanvasAgg(fig)
     with atomic_output(path) as f:
         fig.savefig(f, format="png", dpi=110, bbox_inches="tight")
@@ -34,7 +34,7 @@ def plot_success(results: dict, path: Path) -> None:
         ax.set_ylim(0, 1.05)
         ax.set_title(f"{task}: success (95 % Wilson)")
         ax.set_ylabel("success rate")
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_planning_time(trials: list[dict], results: dict, path: Path) -> None:
@@ -49,7 +49,7 @@ def plot_planning_time(trials: list[dict], results: dict, path: Path) -> None:
         ax.set_yscale("log")
         ax.set_title(f"{task}: planning time")
         ax.set_ylabel("seconds (log)")
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_model_use(results: dict, path: Path) -> None:
@@ -84,4 +84,4 @@ def plot_model_use(results: dict, path: Path) -> None:
         ax.set_ylabel("share of model evaluations")
         ax.set_title(f"{task}: model use per skill (evaluations per trial on top)", fontsize=9)
         ax.legend(fontsize=7, loc="lower right")
-    _save(fig, path)
+    save_figure(fig, path)

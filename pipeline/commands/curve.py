@@ -1,0 +1,55 @@
+"""`pipe learning-curve`: success of planning with MDEs against the number of training episodes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from pipeline.cli import app
+
+
+@app.command("learning-curve", short_help="Success against the number of training episodes.")
+def learning_curve_cmd(
+    recipe: str = typer.Option("large", "--recipe", help="Recipe whose collection is the largest point "
+                               "(default large: three times the paper's episodes)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default: out/curve-<recipe>): "
+                                       "runs/, size_*/ (data, mdes, eval), curve.json, curve.png."),
+    fractions: str = typer.Option("0.167,0.333,0.667,1", "--fractions", help="Comma-separated shares of the "
+                                  "recipe's episodes per task, one point each (the first episodes of each run)."),
+    methods: str = typer.Option("ours", "--methods", help="Comma-separated planning methods to evaluate at "
+                                "every point."),
+    workers: int = typer.Option(1, "--workers", help="Episodes and trials run at once (local process pool)."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress bars."),
+) -> None:
+    """Collect the recipe's runs once, then for each fraction train MDEs on the first episodes of every
+    run and evaluate the methods on the recipe's held-out seeds (the same at every point); writes
+    curve.json and curve.png. Rerunning resumes."""
+    from pipeline.curve import learning_curve
+    from pipeline.recipe import load_recipe
+    from planner.errors import UserError
+    from planner.planning import check_method
+
+    rec = load_recipe(recipe)
+    try:
+        shares = [float(x) for x in fractions.split(",") if x.strip()]
+    except ValueError:
+        raise UserError(f"--fractions must be comma-separated numbers, got {fractions!r}") from None
+    chosen = tuple(check_method(m.strip()) for m in methods.split(",") if m.strip())
+    out = out or Path("out") / f"curve-{rec.name}"
+    console = Console()
+    curve = learning_curve(rec, out, shares, chosen, workers=workers, show_progress=not quiet,
+                           say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
+    table = Table(title=f"learning curve {rec.name}: {out}")
+    for col in ("episodes", "task", "method", "success", "95 % CI", "trusted and wrong", "median plan s"):
+        table.add_column(col)
+    for r in curve["points"]:
+        tw = r["trusted_and_wrong_rate"]
+        table.add_row("+".join(str(n) for n in r["episodes"].values()), r["task"], r["method"],
+                      f"{r['successes']}/{r['trials']}", f"[{r['success_ci95'][0]:.2f}, {r['success_ci95'][1]:.2f}]",
+                      "-" if tw is None else f"{tw:.3f}", f"{r['planning_time_s_median']:.3f}")
+    console.print(table)
+    console.print(f"plot: {out / 'curve.png'}")
