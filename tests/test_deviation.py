@@ -72,8 +72,9 @@ def test_dmax_reaches_its_precision_target_on_a_constructed_dataset():
 def test_dmax_edge_cases():
     # every row right: no reason to be stricter than the tolerance
     assert choose_dmax(np.array([0.01, 0.02]), np.array([0.0, 0.01]), 0.05, 0.95) == 0.05
-    # the lowest-predicted row already wrong: trust nothing that was seen
+    # the lowest-predicted row already wrong: trust nothing that was seen, nor beyond the tolerance
     assert choose_dmax(np.array([0.01, 0.02]), np.array([0.2, 0.0]), 0.05, 0.95) == 0.01
+    assert choose_dmax(np.array([0.28]), np.array([0.3]), 0.05, 0.95) == 0.05
     # a task without validation rows falls back on Table 5, and says so
     dmax, source = dmax_per_task("pick", np.array(["rod-in-box"]), np.array([0.0]), np.array([0.0]), "data", 0.95)
     assert dmax["rod-in-drawer"] == C.DMAX["rod-in-drawer"]["pick"] and "no validation rows" in source["rod-in-drawer"]

@@ -6,7 +6,8 @@ deviation, accepting the k lowest has precision = (rows among them under the tol
 placed just above the largest k whose precision reaches the target: halfway to the next prediction,
 or, when every validation row can be accepted, at the paper's tolerance if that is higher (the data
 give no reason to be stricter than the MDE's own calibration). When not even the lowest row keeps
-the promise, dmax sits at the lowest prediction: nothing like what was seen is trusted.
+the promise, dmax sits at the lowest prediction or the tolerance, whichever is lower: nothing like
+what was seen is trusted, and nothing the MDE itself predicts to miss.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: flo
     precision = np.cumsum(r) / np.arange(1, len(p) + 1)
     ok = np.nonzero(precision >= target)[0]
     if ok.size == 0:
-        return float(p[0])
+        return float(min(p[0], tol))
     k = int(ok[-1])
     if k == len(p) - 1:
         return float(max(p[-1] + 1e-6, tol))
