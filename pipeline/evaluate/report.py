@@ -10,11 +10,34 @@ def _pct(x: float) -> str:
     return f"{x:.2f}"
 
 
+def _test_split_section(pairs: dict) -> list[str]:
+    """The learned preconditions on the held-out test episodes (from MDES/metrics.json)."""
+    rows = [(name, m) for name, m in sorted(pairs.items()) if m.get("test_preconditions")]
+    if not rows:
+        return []
+    out = ["## Learned preconditions on the held-out test episodes", "",
+           "| pair | dmax per task | test rows | trusted | trusted and wrong | distrusted and right |",
+           "|---|---|---|---|---|---|"]
+    for name, m in rows:
+        t = m["test_preconditions"]
+        dmax = ", ".join(f"{task} {v:.3f}" for task, v in (m.get("dmax") or {}).items())
+        out.append(f"| {name} | {dmax} | {t['n_judged']} | {t['trusted']} | {t['trusted_and_wrong']} | "
+                   f"{t['distrusted_and_right']} |")
+    return out + ["", "Test splits hold a few episodes each at the paper's size; the executed steps above "
+                  "are the larger sample.", ""]
+
+
 def report_markdown(results: dict, meta: dict) -> str:
     lines = ["# Evaluation report", ""]
-    lines.append(f"MDEs: `{meta.get('mdes')}`; trials per method and task: {meta.get('trials')}; base seed "
+    trained = ""
+    if meta.get("deviation"):
+        rule = "chosen on validation data for precision " + str(meta.get("dmax_precision")) \
+            if meta.get("dmax") == "data" else "appendix Table 5"
+        trained = f" (labels: the `{meta['deviation']}` deviation; dmax {rule})"
+    lines.append(f"MDEs: `{meta.get('mdes')}`{trained}; trials per method and task: {meta.get('trials')}; base seed "
                  f"{meta.get('seed')}. Every method plans from the same held-out starts (seeds), and success "
-                 f"is judged on the world's true state after executing the plan.")
+                 f"is judged on the world's true poses after executing the plan (the target rod lying flat "
+                 f"inside the box or the open drawer).")
     lines.append("")
     for task, per in results.items():
         lines += [f"## {task}", "",
@@ -53,6 +76,7 @@ def report_markdown(results: dict, meta: dict) -> str:
                 f"{j['distrusted_and_right']}/{j['distrusted_faster']} = {j['distrusted_and_right_rate']:.3f}")
             lines.append(f"| {method} | {use} | {j.get('executed_steps', 0)} | {tw} | {dr} |")
         lines.append("")
+    lines += _test_split_section(meta.get("mde_metrics") or {})
     lines += ["The paper's numbers are real-robot results with 10 trials per method (the authors' public data); "
               "their intervals are wide, so compare rates with that spread in mind.", "",
               "Plots: `plots/success.png`, `plots/planning_time.png`, `plots/model_use.png`.", ""]

@@ -82,7 +82,24 @@ def evaluate(req: EvalRequest, *, show_progress: bool = True) -> dict:
             atomic.append_line(out / TRIALS, json.dumps(trial))
             wins += trial["goal_reached"]
             bar.update(t, advance=1, info=f"{trial['method']}: goal {wins} so far")
-    return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed})
+    return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed,
+                               **mde_settings(Path(req.mdes_dir))})
+
+
+def mde_settings(mdes_dir: Path) -> dict:
+    """The deviation measure and dmax rule the MDEs were trained with (from any pair's meta.json)."""
+    from planner.mde import META_FILE
+
+    for meta_path in sorted(mdes_dir.glob(f"*/{META_FILE}")):
+        try:
+            meta = json.loads(meta_path.read_text())
+            hp = meta.get("hyperparameters", {})
+            metrics = json.loads((mdes_dir / "metrics.json").read_text()) if (mdes_dir / "metrics.json").is_file() else {}
+            return {"deviation": meta.get("deviation", "paper"), "dmax": hp.get("dmax", "paper"),
+                    "dmax_precision": hp.get("dmax_precision"), "mde_metrics": metrics.get("pairs", {})}
+        except (OSError, json.JSONDecodeError, AttributeError):
+            continue
+    return {}
 
 
 def write_outputs(out: Path, meta: dict) -> dict:
