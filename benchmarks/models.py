@@ -1,10 +1,21 @@
-"""Model speed: median wall time per prediction for each model and skill, and an MDE precondition
-on a batch of 64.
+"""Model speed: median time per prediction for each model and skill, beside the simulator's physics
+floor, and an MDE precondition on a batch of 64.
 
-    ./run python benchmarks/models.py [--states 8]
+    ./run python benchmarks/models.py [--states 6] [--repeat 2]
 
-Targets on one core: analytical <= 50 us, simulator <= 0.15 s per skill rollout, a precondition on
-a batch of 64 <= 0.2 ms.
+Times are CPU seconds of this process (time.process_time), so that other work on a shared machine
+does not inflate them; pybullet in DIRECT mode and these models are single-threaded. The MDE
+precondition is timed in wall seconds (torch may use several threads).
+
+For the simulator, beside the median time per prediction:
+  floor      the same scene, set to the prediction's start state with the motors holding it, stepped
+             bare (stepSimulation alone) for the same number of steps as the rollout;
+  physics    the time the rollout itself spends inside stepSimulation (contacts of the grasp and
+             the drop make its steps dearer than the resting scene's floor);
+  x floor, x physics   the time per prediction divided by each.
+
+Targets on one core: analytical <= 50 us, simulator <= 0.15 s per skill rollout and within 1.5x of its
+physics, a precondition on a batch of 64 <= 0.2 ms.
 """
 
 from __future__ import annotations
@@ -17,7 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
+import planner.world.controller as controller_module
 from planner.models.base import make_model
+from planner.models.simulator import SimulatorModel
+from planner.skills import holding
+from planner.state import State
+from planner.world.bullet import p
+from planner.world.sync import write_state
 from planner.skills import generate
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
@@ -43,10 +60,53 @@ def time_model(model, skill, pairs, repeat: int) -> float:
     ts = []
     for _ in range(repeat):
         for s, a in pairs:
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             model.predict_batch(skill, s[None], a[None])
-            ts.append(time.perf_counter() - t0)
+            ts.append(time.process_time() - t0)
     return statistics.median(ts)
+
+
+class _TimedBullet:
+    """pybullet as the controller sees it, with the time inside stepSimulation summed up."""
+
+    def __init__(self) -> None:
+        self.inside = 0.0
+
+    def __getattr__(self, name):
+        return getattr(p, name)
+
+    def stepSimulation(self, *args, **kw):
+        t0 = time.process_time()
+        p.stepSimulation(*args, **kw)
+        self.inside += time.process_time() - t0
+
+
+def simulator_floor(model: SimulatorModel, skill, pairs, repeat: int) -> tuple[float, float, float]:
+    """Median (time per prediction, floor, physics inside the rollout) over the pairs; see the module
+    docstring."""
+    totals, floors, physics = [], [], []
+    for _ in range(repeat):
+        for s, a in pairs:
+            n0 = model.ctl.total_steps
+            t0 = time.process_time()
+            model.predict_batch(skill, s[None], a[None])
+            totals.append(time.process_time() - t0)
+            n = model.ctl.total_steps - n0
+            timed = _TimedBullet()  # the same rollout again, timing its physics
+            controller_module.p = timed
+            try:
+                model.predict_batch(skill, s[None], a[None])
+            finally:
+                controller_module.p = p
+            physics.append(timed.inside)
+            model._clean_reset()  # the start state again, motors holding it, then bare steps
+            write_state(model.scene, model.ctl, State(s), holding(State(s)))
+            cid = model.scene.client
+            t0 = time.process_time()
+            for _ in range(n):
+                p.stepSimulation(physicsClientId=cid)
+            floors.append(time.process_time() - t0)
+    return statistics.median(totals), statistics.median(floors), statistics.median(physics)
 
 
 def precondition_time(task: Task, pairs) -> float | None:
@@ -76,33 +136,42 @@ def precondition_time(task: Task, pairs) -> float | None:
         params = np.stack([pairs[i % len(pairs)][1] for i in range(64)])
         ts = []
         for _ in range(2000):
-            t0 = time.perf_counter()
+            t0 = time.perf_counter()  # wall time: torch may use more than one thread
             mdes.precondition(skill, task.models[-1], states, params)
             ts.append(time.perf_counter() - t0)
         return statistics.median(ts)
 
 
+def _t(t: float) -> str:
+    return f"{t * 1e6:.1f} us" if t < 1e-3 else f"{t:.3f} s"
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--states", type=int, default=6, help="seeds whose reference-plan states are used")
+    ap.add_argument("--repeat", type=int, default=1, help="passes over the simulator's states")
     args = ap.parse_args()
-    print(f"{'task':<14} {'skill':<14} {'model':<22} {'median per prediction':>22}")
+    print(f"{'task':<14} {'skill':<14} {'model':<22} {'per prediction':>15} {'floor':>9} {'x floor':>8} "
+          f"{'physics':>9} {'x physics':>10}")
     for name in ("rod-in-box", "rod-in-drawer"):
         task = Task(name)
         pairs = states_per_skill(task, args.states)
         for model_name in task.models:
             model = make_model(model_name, task)
-            repeat = 1 if model_name == "simulator" else 200
             for skill in task.skills:
-                t = time_model(model, skill, pairs[skill], repeat)
-                unit = f"{t * 1e6:.1f} us" if t < 1e-3 else f"{t:.3f} s"
-                print(f"{name:<14} {skill:<14} {model_name:<22} {unit:>22}")
+                if isinstance(model, SimulatorModel):
+                    t, floor, phys = simulator_floor(model, skill, pairs[skill], args.repeat)
+                    extra = f"{_t(floor):>9} {t / floor:>7.2f}x {_t(phys):>9} {t / phys:>9.2f}x"
+                else:
+                    t = time_model(model, skill, pairs[skill], 200)
+                    extra = f"{'-':>9} {'-':>8} {'-':>9} {'-':>10}"
+                print(f"{name:<14} {skill:<14} {model_name:<22} {_t(t):>15} {extra}")
             close = getattr(model, "close", None)
             if close:
                 close()
         pre = precondition_time(task, pairs[task.skills[0]])
         if pre is not None:
-            print(f"{name:<14} {'(precondition)':<14} {'MDE, batch of 64':<22} {pre * 1e3:>19.3f} ms")
+            print(f"{name:<14} {'(precondition)':<14} {'MDE, batch of 64':<22} {pre * 1e3:>12.3f} ms")
 
 
 if __name__ == "__main__":
