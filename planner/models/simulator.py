@@ -58,6 +58,7 @@ class SimulatorModel:
             p.resetBasePositionAndOrientation(body, [5.0 * (k + 1), 5.0, 2.0], [0, 0, 0, 1], physicsClientId=cid)
         p.stepSimulation(physicsClientId=cid)
         p.restoreState(stateId=self._base, physicsClientId=cid)
+        self.ctl.forget_commands()
 
     def predict(self, skill: str, state: State, params: np.ndarray) -> tuple[State, bool]:
         """The state after the skill, and whether the skill terminated in the rollout."""

@@ -71,6 +71,12 @@ class Controller:
         self.steps_per_tick = max(1, round(CONTROL_PERIOD / profile.time_step))
         self.t = 0.0  # simulated time since the scene was reset
         self.total_steps = 0
+        # per-tick constants of command(): the biased force and target offsets of the profile
+        self._arm_force = ARM_FORCE * profile.joint_force_scale
+        self._ee_bias = tuple(float(b) for b in profile.ee_bias)
+        # the finger motors' last command (target, force): the fingers' target changes only between
+        # segments, and setting a motor to the target it already has is a no-op for the physics
+        self._finger_cmd: tuple[float, float] | None = None
 
     # --- reading the scene ---------------------------------------------------------------
     def ee_pose(self) -> tuple[np.ndarray, float]:
@@ -95,17 +101,27 @@ class Controller:
         return list(sol[:7])
 
     def command(self, pos, yaw: float, width: float) -> None:
-        pr = self.profile
-        target = np.asarray(pos) + np.asarray(pr.ee_bias)
-        q = self.solve_ik(target, yaw + pr.yaw_bias)
-        force = ARM_FORCE * pr.joint_force_scale
+        """Joint position targets for the hand at `pos`/`yaw` (through the profile's bias), fingers at `width`."""
+        b = self._ee_bias
+        target = [float(pos[0]) + b[0], float(pos[1]) + b[1], float(pos[2]) + b[2]]
+        q = self.solve_ik(target, yaw + self.profile.yaw_bias)
+        set_motor, panda, cid, force = p.setJointMotorControl2, self.scene.panda, self.cid, self._arm_force
         for j in ARM_JOINTS:  # velocity cap keeps big IK jumps smooth
-            p.setJointMotorControl2(self.scene.panda, j, p.POSITION_CONTROL, targetPosition=q[j], force=force,
-                                    maxVelocity=ARM_MAX_VELOCITY, physicsClientId=self.cid)
-        half = min(max(width / 2, 0.0), 0.04)
+            set_motor(panda, j, p.POSITION_CONTROL, targetPosition=q[j], force=force,
+                      maxVelocity=ARM_MAX_VELOCITY, physicsClientId=cid)
+        self._command_fingers(min(max(width / 2, 0.0), 0.04))
+
+    def _command_fingers(self, half: float) -> None:
+        if self._finger_cmd == (half, FINGER_FORCE):
+            return
         for j in FINGER_JOINTS:
             p.setJointMotorControl2(self.scene.panda, j, p.POSITION_CONTROL, targetPosition=half,
                                     force=FINGER_FORCE, physicsClientId=self.cid)
+        self._finger_cmd = (half, FINGER_FORCE)
+
+    def forget_commands(self) -> None:
+        """The motors were set from outside (e.g. a restored pybullet state): command them afresh."""
+        self._finger_cmd = None
 
     def reset_arm(self, pos, yaw: float, width: float) -> None:
         """Put the arm at a pose at once (IK from the rest pose), motors holding it."""
@@ -124,13 +140,13 @@ class Controller:
         for j in ARM_JOINTS:
             p.setJointMotorControl2(self.scene.panda, j, p.POSITION_CONTROL, targetPosition=q[j], force=ARM_FORCE,
                                     maxVelocity=ARM_MAX_VELOCITY, physicsClientId=self.cid)
-        for j in FINGER_JOINTS:
-            p.setJointMotorControl2(self.scene.panda, j, p.POSITION_CONTROL, targetPosition=width / 2,
-                                    force=FINGER_FORCE, physicsClientId=self.cid)
+        self._finger_cmd = None
+        self._command_fingers(width / 2)
 
     def step(self, n: int) -> None:
+        step, cid = p.stepSimulation, self.cid
         for _ in range(n):
-            p.stepSimulation(physicsClientId=self.cid)
+            step(physicsClientId=cid)
         self.total_steps += n
         self.t += n * self.profile.time_step
 

@@ -23,11 +23,13 @@ from planner.state import State
 from planner.tasks import Task
 from planner.world.controller import Controller
 from planner.world.profile import PhysicsProfile, WorldProfileRanges
-from planner.world.scene import JOINT_NAMES, LINK_FRAMES, Scene, build_scene
+from planner.world.scene import ARM_JOINTS, FINGER_JOINTS, JOINT_NAMES, LINK_FRAMES, Scene, build_scene
 from planner.world.sync import place_rod, read_state
 
 RECORD_HZ = 25.0  # /tf and /joint_states samples per simulated second
 SETTLE_STEPS_S = 0.3  # let the scene come to rest after a reset
+_LINKS = sorted({link for link in LINK_FRAMES.values() if link >= 0})  # the Panda links a frame holds
+_JOINTS = [*ARM_JOINTS, *FINGER_JOINTS]  # in JOINT_NAMES order
 
 
 @dataclass
@@ -68,6 +70,7 @@ class PybulletWorld:
         self.profile: PhysicsProfile | None = None
         self._obs_rng: np.random.Generator | None = None
         self.start_frames: list[Frame] = []
+        self._base_frame: tuple | None = None  # the Panda base's link frame in the current scene
 
     def close(self) -> None:
         if self.scene is not None:
@@ -90,6 +93,7 @@ class PybulletWorld:
         self.profile = self.ranges.draw(profile_rng)
         self._obs_rng = obs_rng
         self.scene = build_scene(task.name, self.profile)
+        self._base_frame = None
         self.ctl = Controller(self.scene, self.profile)
         start = task.sample_start(start_rng)
         for i, (x, y, yaw) in enumerate(start.rods):
@@ -136,16 +140,17 @@ class PybulletWorld:
         """Poses of the Panda links and the objects, and the joint states, for /tf and /joint_states."""
         assert self.scene is not None and self.ctl is not None
         cid, panda = self.scene.client, self.scene.panda
-        poses = {}
-        for name, link in LINK_FRAMES.items():
-            if link < 0:  # the base pose pybullet reports is its centre of mass, not the link frame
-                com_pos, com_q = p.getBasePositionAndOrientation(panda, physicsClientId=cid)
-                local_pos, local_q = p.getDynamicsInfo(panda, -1, physicsClientId=cid)[3:5]
-                pos, q = p.multiplyTransforms(com_pos, com_q, *p.invertTransform(local_pos, local_q))
-            else:
-                ls = p.getLinkState(panda, link, computeForwardKinematics=1, physicsClientId=cid)
-                pos, q = ls[4], ls[5]
-            poses[name] = (tuple(pos), tuple(q))
+        if self._base_frame is None:
+            # the base pose pybullet reports is its centre of mass, not the link frame; the base is
+            # fixed, so its link frame is worked out once per scene
+            com_pos, com_q = p.getBasePositionAndOrientation(panda, physicsClientId=cid)
+            local_pos, local_q = p.getDynamicsInfo(panda, -1, physicsClientId=cid)[3:5]
+            pos, q = p.multiplyTransforms(com_pos, com_q, *p.invertTransform(local_pos, local_q))
+            self._base_frame = (tuple(pos), tuple(q))
+        # all links in one call, with one forward-kinematics pass
+        states = p.getLinkStates(panda, _LINKS, computeForwardKinematics=1, physicsClientId=cid)
+        by_link = {link: (tuple(ls[4]), tuple(ls[5])) for link, ls in zip(_LINKS, states)}
+        poses = {name: (self._base_frame if link < 0 else by_link[link]) for name, link in LINK_FRAMES.items()}
         for i, body in enumerate(self.scene.rods):
             pos, q = p.getBasePositionAndOrientation(body, physicsClientId=cid)
             poses[f"rod{i}"] = (tuple(pos), tuple(q))
@@ -156,9 +161,8 @@ class PybulletWorld:
             ls = p.getLinkState(self.scene.chest, 0, computeForwardKinematics=1, physicsClientId=cid)
             poses["chest"] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
             poses["drawer"] = (tuple(ls[4]), tuple(ls[5]))
-        q = self.ctl.joint_positions()
-        js = p.getJointStates(panda, list(range(7)) + [9, 10], physicsClientId=cid)
-        return Frame(t, poses, JOINT_NAMES, tuple(q), tuple(s[1] for s in js))
+        js = p.getJointStates(panda, _JOINTS, physicsClientId=cid)
+        return Frame(t, poses, JOINT_NAMES, tuple(s[0] for s in js), tuple(s[1] for s in js))
 
     def profile_dict(self) -> dict:
         assert self.profile is not None
