@@ -3,11 +3,14 @@
 The precondition "MDE(s, a) < dmax" promises that the model's deviation stays under the task's
 tolerance (planner.deviation.tolerance). On the validation split, rows sorted by predicted
 deviation, accepting the k lowest has precision = (rows among them under the tolerance) / k. dmax is
-placed just above the largest k whose precision reaches the target: halfway to the next prediction,
-or, when every validation row can be accepted, at the paper's tolerance if that is higher (the data
-give no reason to be stricter than the MDE's own calibration). When not even the lowest row keeps
-the promise, dmax sits at the lowest prediction or the tolerance, whichever is lower: nothing like
-what was seen is trusted, and nothing the MDE itself predicts to miss.
+placed just above the largest k whose precision reaches the target, halfway to the next
+prediction, and never above the tolerance: the data may make the paper's rule "MDE < tolerance"
+stricter where the MDE underestimates, but a few validation transitions cannot show that an MDE
+overestimates safely. (Measured on the paper recipe: with the cap lifted, one right drop predicted
+at 0.138 m among four RodInBox validation rows set LiftAndDrop's dmax to 0.138 and trusted the
+pick-and-place model for drops after end grasps, which it predicts at 0.134-0.167 and gets wrong.)
+When not even the lowest row keeps the promise, dmax sits at the lowest prediction: nothing like
+what was seen is trusted.
 """
 
 from __future__ import annotations
@@ -44,8 +47,8 @@ def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: flo
         return float(min(p[0], tol))
     k = int(ok[-1])
     if k == len(p) - 1:
-        return float(max(p[-1] + 1e-6, tol))
-    return float((p[k] + p[k + 1]) / 2)
+        return float(tol)
+    return float(min((p[k] + p[k + 1]) / 2, tol))
 
 
 def dmax_per_task(skill: str, tasks: np.ndarray, pred: np.ndarray, deviation: np.ndarray, mode: str,
