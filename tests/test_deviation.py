@@ -75,7 +75,7 @@ def test_dmax_edge_cases():
     assert choose_dmax(np.array([0.01, 0.14]), np.array([0.0, 0.06]), 0.08, 0.95) == 0.08
     # a wrong row above a right one: halfway between them, unless that is above the tolerance
     assert choose_dmax(np.array([0.01, 0.03]), np.array([0.0, 0.2]), 0.05, 0.95) == pytest.approx(0.02)
-    assert choose_dmax(np.array([0.01, 0.13]), np.array([0.0, 0.2]), 0.08, 0.95) == 0.08
+    assert choose_dmax(np.array([0.01, 0.2]), np.array([0.0, 0.2]), 0.08, 0.95) == 0.08
     # the lowest-predicted row already wrong: trust nothing that was seen, nor beyond the tolerance
     assert choose_dmax(np.array([0.01, 0.02]), np.array([0.2, 0.0]), 0.05, 0.95) == 0.01
     assert choose_dmax(np.array([0.28]), np.array([0.3]), 0.05, 0.95) == 0.05
