@@ -73,9 +73,10 @@ def test_dmax_edge_cases():
     # every row right: no reason to be stricter than the tolerance, none to be looser
     assert choose_dmax(np.array([0.01, 0.02]), np.array([0.0, 0.01]), 0.05, 0.95) == 0.05
     assert choose_dmax(np.array([0.01, 0.14]), np.array([0.0, 0.06]), 0.08, 0.95) == 0.08
-    # a wrong row above a right one: halfway between them, unless that is above the tolerance
+    # a wrong row above right ones brackets the threshold: halfway, above the tolerance if need be
     assert choose_dmax(np.array([0.01, 0.03]), np.array([0.0, 0.2]), 0.05, 0.95) == pytest.approx(0.02)
-    assert choose_dmax(np.array([0.01, 0.2]), np.array([0.0, 0.2]), 0.08, 0.95) == 0.08
+    assert choose_dmax(np.array([0.036, 0.042, 0.045, 0.108, 0.115]), np.array([0.007, 0.012, 0.015, 0.088, 0.012]),
+                       0.03, 0.95) == pytest.approx((0.045 + 0.108) / 2)
     # the lowest-predicted row already wrong: trust nothing that was seen, nor beyond the tolerance
     assert choose_dmax(np.array([0.01, 0.02]), np.array([0.2, 0.0]), 0.05, 0.95) == 0.01
     assert choose_dmax(np.array([0.28]), np.array([0.3]), 0.05, 0.95) == 0.05

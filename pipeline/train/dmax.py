@@ -4,13 +4,14 @@ The precondition "MDE(s, a) < dmax" promises that the model's deviation stays un
 tolerance (planner.deviation.tolerance). On the validation split, rows sorted by predicted
 deviation, accepting the k lowest has precision = (rows among them under the tolerance) / k. dmax is
 placed just above the largest k whose precision reaches the target, halfway to the next
-prediction, and never above the tolerance: the data may make the paper's rule "MDE < tolerance"
-stricter where the MDE underestimates, but a few validation transitions cannot show that an MDE
-overestimates safely. (Measured on the paper recipe: with the cap lifted, one right drop predicted
-at 0.138 m among four RodInBox validation rows set LiftAndDrop's dmax to 0.138 and trusted the
-pick-and-place model for drops after end grasps, which it predicts at 0.134-0.167 and gets wrong.)
-When not even the lowest row keeps the promise, dmax sits at the lowest prediction: nothing like
-what was seen is trusted.
+prediction, which is a row where the model was wrong: the data bracket the threshold from both
+sides, and it may lie above the tolerance where the MDE overestimates (the asymmetric loss makes
+it do so). When every validation row can be accepted nothing brackets it from above, so dmax stays
+at the tolerance: a few right rows cannot show how far the MDE may be trusted beyond it. (Measured
+on the paper recipe: taking the largest prediction of four right RodInBox validation rows instead,
+0.138 m, trusted the pick-and-place model for drops after end grasps, which it predicts at
+0.134-0.167 m and gets wrong.) When not even the lowest row keeps the promise, dmax sits at the
+lowest prediction or the tolerance, whichever is lower: nothing like what was seen is trusted.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: flo
     k = int(ok[-1])
     if k == len(p) - 1:
         return float(tol)
-    return float(min((p[k] + p[k + 1]) / 2, tol))
+    return float((p[k] + p[k + 1]) / 2)
 
 
 def dmax_per_task(skill: str, tasks: np.ndarray, pred: np.ndarray, deviation: np.ndarray, mode: str,
