@@ -4,7 +4,7 @@ model predicted for every executed transition, into one episode MCAP."""
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
@@ -105,8 +105,7 @@ def collect_episode(spec: EpisodeSpec) -> dict:
     metadata = {
         "task": spec.task, "seed": spec.seed, "episode": spec.index, "base_seed": spec.base_seed,
         "recipe": spec.recipe, "planner": spec.method, "world_profile": profile,
-        "planner_settings": {"timeout_s": spec.planner.timeout_s, "max_expansions": spec.planner.max_expansions,
-                             "params_per_skill": spec.planner.params_per_skill},
+        "planner_settings": asdict(spec.planner),
         "package_version": package_version(), "plan_found": result.plan_found, "goal_reached": goal,
         "stop_reason": result.stop_reason,
     }

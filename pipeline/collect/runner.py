@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -48,11 +48,9 @@ class CollectRequest:
 
     def identity(self) -> dict:
         """What fixes the episodes: a rerun must agree on all of it to resume."""
-        p = self.config.planner
         return {
             "task": self.task, "seed": self.seed, "methods": list(self.methods),
-            "planner": {"timeout_s": p.timeout_s, "max_expansions": p.max_expansions,
-                        "params_per_skill": p.params_per_skill},
+            "planner": asdict(self.config.planner),  # every setting, the drop-yaw spread among them
             "mdes": None if self.mdes_dir is None else str(Path(self.mdes_dir).resolve()),
         }
 
