@@ -138,7 +138,7 @@ class SearchStats:
     model_evals: dict[str, dict[str, int]]  # [skill][model] -> actions predicted by that model
     precondition_calls: int = 0  # batched calls
     precondition_evals: int = 0  # actions passed to those calls
-    rejected: int = 0  # actions no model's precondition accepted (dropped)
+    fallbacks: int = 0  # actions no faster model's precondition accepted, given to the slowest
     deferred: int = 0  # actions put into some node's A_inc
     time_in_model_s: dict[str, float] = field(default_factory=dict)
     time_in_precondition_s: float = 0.0
@@ -319,19 +319,28 @@ class _Search:
         return out
 
     def _choose_full(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
-        """Model index per action under full expansion, -1 where no precondition holds."""
+        """Model index per action under full expansion: the fastest whose precondition holds, and the
+        slowest (model 0, the simulator) where none holds.
+
+        Algorithm 2 computes every successor "using the highest i such that (s, a) is in pre(M_i)",
+        which makes M_0 the model of last resort; the original code dropped such actions instead.
+        Measured on the paper recipe with data-chosen dmax: dropping them left 20 of 67 RodInDrawer
+        starts without a plan, every Pick refused by all three models' MDEs."""
         n = len(states)
         if self.spec.choice == "random":
             return self.choice_rng.integers(0, len(self.models), size=n)
         chosen = np.full(n, -1)
         remaining = np.arange(n)
-        # Fastest first; each slower model only sees the actions no faster model accepted.
-        for m in reversed(range(len(self.models))):
+        # Fastest first; each slower model only sees the actions no faster model accepted, and the
+        # slowest takes what is left without being asked.
+        for m in reversed(range(1, len(self.models))):
             if not len(remaining):
                 break
             ok = self._precondition(m, skill, states[remaining], params[remaining])
             chosen[remaining[ok]] = m
             remaining = remaining[~ok]
+        chosen[remaining] = 0
+        self.stats.fallbacks += len(remaining)
         return chosen
 
     # expansion ---------------------------------------------------------------------------------
@@ -349,7 +358,6 @@ class _Search:
             params = np.stack([a.params for a in group])
             if q == 0:
                 chosen = self._choose_full(skill, states, params)
-                self.stats.rejected += int(np.sum(chosen < 0))
             else:
                 chosen = np.where(self._precondition(q, skill, states, params), q, -1)
                 node.deferred += [group[k] for k in np.flatnonzero(chosen < 0)]

@@ -140,12 +140,12 @@ def test_ours_expansion_order_deferral_and_plan():
     st_ = result.stats
     assert st_.expansions == {"anchor": 1, "fast": 4}
     assert st_.model_evals == {"step": {"sim": 1, "fast": 6}}
-    assert (st_.deferred, st_.rejected) == (1, 0)
+    assert (st_.deferred, st_.fallbacks) == (1, 1)  # the deferred step went to the simulator
     assert (st_.nodes_generated, st_.duplicates, st_.reconnections) == (5, 3, 0)
     # One batched precondition call per (expansion, skill, model): batch sizes are the action counts.
     assert fast.pre_calls == [("step", 1), ("step", 2), ("step", 1), ("step", 2), ("step", 2)]
-    assert sim.pre_calls == [("step", 1)]
-    assert (st_.precondition_calls, st_.precondition_evals) == (6, 9)
+    assert sim.pre_calls == []  # the slowest model is the last resort: never asked
+    assert (st_.precondition_calls, st_.precondition_evals) == (5, 8)  # the five of the fast model
 
 
 def test_ours_three_queues_deferred_actions_go_to_the_next_cheap_queue():
@@ -191,7 +191,8 @@ def test_queue_keys_are_the_original_implementations():
 def test_full_expansion_gives_each_action_the_fastest_valid_model():
     # From x = 2 on a line 0..5 with step and jump: actions step +1 -> 3, step -1 -> 1, jump +2 -> 4.
     # fast: only targets 2..3; mid and sim: targets != 1. So step +1 -> fast, jump -> mid,
-    # step -1 -> rejected. Each model's precondition only sees what faster ones refused.
+    # step -1 -> sim, the model of last resort, which is not asked. Each model's precondition only
+    # sees what faster ones refused.
     grid = Grid(size=(6,), goal=(5,), jump_cost=5.0)
     sim = FakeModel("sim", pre=lambda s, p: s[0] + p[0] != 1)
     mid = FakeModel("mid", pre=lambda s, p: s[0] + p[0] != 1)
@@ -200,16 +201,16 @@ def test_full_expansion_gives_each_action_the_fastest_valid_model():
 
     assert trace == [("anchor", (2,))] and result.stop_reason == "max-expansions"
     assert result.stats.model_evals == {
-        "step": {"sim": 0, "mid": 0, "fast": 1},
+        "step": {"sim": 1, "mid": 0, "fast": 1},
         "jump": {"sim": 0, "mid": 1, "fast": 0},
     }
     assert [p.tolist() for _, _, p in fast.predict_calls] == [[[1.0]]]
     assert [p.tolist() for _, _, p in mid.predict_calls] == [[[2.0]]]
-    assert sim.predict_calls == []
-    assert result.stats.rejected == 1
+    assert [p.tolist() for _, _, p in sim.predict_calls] == [[[-1.0]]]
+    assert result.stats.fallbacks == 1
     assert fast.pre_calls == [("step", 2), ("jump", 1)]
     assert mid.pre_calls == [("step", 1), ("jump", 1)]
-    assert sim.pre_calls == [("step", 1)]
+    assert sim.pre_calls == []
     assert result.stats.expansions == {"anchor": 1}
 
 
