@@ -1,0 +1,263 @@
+"""Mutation check of the core modules: flip one operator or constant at a time and see whether the
+module's fast unit tests notice.
+
+    ./run nice -n 10 python benchmarks/mutation.py                 # every module below
+    ./run python benchmarks/mutation.py --module planner/search.py --list   # the mutants only
+    ./run python benchmarks/mutation.py --json mutation.json        # also write the outcomes
+
+Each mutant is written into a private copy of the project (the checkout is never touched) and the
+module's test files run there with `pytest -x` under a timeout. A mutant is *killed* when the tests
+fail (or time out), *survives* when they pass. Mutations, applied to the module's AST:
+
+- arithmetic  + <-> -, * <-> /, // -> /, % -> //, ** -> *  (also in augmented assignments)
+- comparison  < <-> <=, > <-> >=, == <-> !=, in <-> not in, is <-> is not
+- boolean     and <-> or, `not x` -> x, `-x` -> x
+- constants   an int n -> n + 1, a float x -> x + 1 (0.5 -> 1.5), True <-> False
+- calls       min <-> max
+
+Docstrings, strings, annotations and `raise` statements (their messages) are left alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import copy
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# module -> its fast unit tests (files that do not exist yet are skipped)
+MODULES: dict[str, tuple[str, ...]] = {
+    "planner/search.py": ("tests/test_search.py", "tests/test_search_keys.py"),
+    "planner/mde.py": ("tests/test_mde.py",),
+    "planner/deviation.py": ("tests/test_deviation.py", "tests/test_models.py"),
+    "pipeline/evaluate/results.py": ("tests/test_results.py",),
+    "pipeline/augment/splits.py": ("tests/test_augment.py", "tests/test_splits.py"),
+}
+
+BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,
+          ast.Mod: ast.FloorDiv, ast.Pow: ast.Mult}
+CMPOPS = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq,
+          ast.NotEq: ast.Eq, ast.In: ast.NotIn, ast.NotIn: ast.In, ast.Is: ast.IsNot, ast.IsNot: ast.Is}
+SYMBOL = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.FloorDiv: "//", ast.Mod: "%", ast.Pow: "**",
+          ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!=", ast.In: "in",
+          ast.NotIn: "not in", ast.Is: "is", ast.IsNot: "is not", ast.And: "and", ast.Or: "or"}
+
+
+@dataclass
+class Mutant:
+    module: str
+    index: int
+    line: int
+    description: str
+    outcome: str = ""  # killed | survived | timeout | error
+    seconds: float = 0.0
+
+
+def _skipped_nodes(tree: ast.Module) -> set[int]:
+    """ids of nodes (and their subtrees) that are never mutated."""
+    skip: set[int] = set()
+
+    def drop(node: ast.AST | None) -> None:
+        if node is not None:
+            skip.update(id(n) for n in ast.walk(node))
+
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body:
+            first = body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+                drop(first)
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            drop(node.returns)
+            for a in node.args.args + node.args.kwonlyargs + node.args.posonlyargs:
+                drop(a.annotation)
+        if isinstance(node, ast.AnnAssign):
+            drop(node.annotation)
+        if isinstance(node, (ast.Raise, ast.JoinedStr, ast.ImportFrom, ast.Import)):
+            drop(node)
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets):
+            drop(node)
+    return skip
+
+
+def _sites(tree: ast.Module) -> list[tuple[ast.AST, str, object]]:
+    """(node, description, how) for every mutation point, in source order."""
+    skip = _skipped_nodes(tree)
+    out: list[tuple[ast.AST, str, object]] = []
+    for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
+        if isinstance(node, (ast.BinOp, ast.AugAssign)) and type(node.op) in BINOPS:
+            new = BINOPS[type(node.op)]
+            out.append((node, f"{SYMBOL[type(node.op)]} -> {SYMBOL[new]}", ("op", new)))
+        elif isinstance(node, ast.Compare):
+            for i, op in enumerate(node.ops):
+                new = CMPOPS[type(op)]
+                out.append((node, f"{SYMBOL[type(op)]} -> {SYMBOL[new]}", ("cmp", i, new)))
+        elif isinstance(node, ast.BoolOp):
+            new = ast.Or if isinstance(node.op, ast.And) else ast.And
+            out.append((node, f"{SYMBOL[type(node.op)]} -> {SYMBOL[new]}", ("op", new)))
+        elif isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.Not, ast.USub)):
+            out.append((node, "drop `not`" if isinstance(node.op, ast.Not) else "drop unary -", ("unary",)))
+        elif isinstance(node, ast.Constant) and type(node.value) in (bool, int, float):
+            v = node.value
+            new = (not v) if isinstance(v, bool) else v + 1
+            out.append((node, f"{v!r} -> {new!r}", ("const", new)))
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("min", "max"):
+            new = "max" if node.func.id == "min" else "min"
+            out.append((node, f"{node.func.id} -> {new}", ("call", new)))
+    out.sort(key=lambda s: (getattr(s[0], "lineno", 0), getattr(s[0], "col_offset", 0), s[1]))
+    return out
+
+
+class _Apply(ast.NodeTransformer):
+    def __init__(self, target: ast.AST, how: tuple) -> None:
+        self.target, self.how = target, how
+
+    def generic_visit(self, node: ast.AST) -> ast.AST:
+        node = super().generic_visit(node)
+        if node is not self.target:
+            return node
+        kind = self.how[0]
+        if kind == "op":
+            node.op = self.how[1]()
+        elif kind == "cmp":
+            node.ops[self.how[1]] = self.how[2]()
+        elif kind == "unary":
+            return node.operand
+        elif kind == "const":
+            node.value = self.how[1]
+        elif kind == "call":
+            node.func = ast.Name(id=self.how[1], ctx=ast.Load())
+        return node
+
+
+def mutants(module: str) -> list[tuple[Mutant, str]]:
+    """Every mutant of a module with its source text."""
+    source = (ROOT / module).read_text()
+    out = []
+    base = ast.parse(source)
+    for i, (node, desc, how) in enumerate(_sites(base)):
+        tree = ast.parse(source)
+        target, _, _ = _sites(tree)[i]
+        _Apply(target, how).visit(tree)
+        ast.fix_missing_locations(tree)
+        out.append((Mutant(module, i, getattr(node, "lineno", 0), desc), ast.unparse(tree)))
+    return out
+
+
+def _copy_project(dst: Path) -> None:
+    ignore = shutil.ignore_patterns(".venv", ".git", "__pycache__", ".pytest_cache", ".hypothesis", "*.egg-info",
+                                    "runs", "out", "OUT*")
+    for name in ("planner", "pipeline", "tests", "pyproject.toml", "benchmarks"):
+        src = ROOT / name
+        if src.is_dir():
+            shutil.copytree(src, dst / name, ignore=ignore)
+        elif src.is_file():
+            shutil.copy2(src, dst / name)
+
+
+def _pytest(copy_root: Path, tests: list[str], timeout: float) -> tuple[str, float]:
+    env = dict(os.environ, PYTHONPATH=str(copy_root), PYTHONDONTWRITEBYTECODE="1")
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "--no-header", *tests]
+    t0 = time.perf_counter()
+    try:
+        r = subprocess.run(cmd, cwd=copy_root, env=env, capture_output=True, text=True, timeout=timeout,
+                           start_new_session=True)
+    except subprocess.TimeoutExpired:
+        return "timeout", time.perf_counter() - t0
+    dt = time.perf_counter() - t0
+    if r.returncode == 0:
+        return "survived", dt
+    if r.returncode == 1:
+        return "killed", dt
+    return "error", dt  # collection/import error (also a kill: the tests refused the mutant)
+
+
+def run(modules: list[str], timeout: float, verbose: bool, only: set[int] | None = None) -> list[Mutant]:
+    results: list[Mutant] = []
+    with tempfile.TemporaryDirectory(prefix="mutation-") as d:
+        copy_root = Path(d)
+        _copy_project(copy_root)
+        for module in modules:
+            tests = [t for t in MODULES[module] if (ROOT / t).is_file()]
+            if not tests:  # nothing tests this module: every mutant survives
+                print(f"{module}: no test files", flush=True)
+                results += [m for m, _ in mutants(module) if only is None or m.index in only]
+                for m in results:
+                    m.outcome = m.outcome or "survived"
+                continue
+            original = (ROOT / module).read_text()
+            baseline, secs = _pytest(copy_root, tests, timeout * 3)
+            if baseline != "survived":
+                raise SystemExit(f"{module}: its tests {tests} fail without any mutation ({baseline})")
+            print(f"{module}: tests {' '.join(tests)} pass unmutated in {secs:.1f} s", flush=True)
+            try:
+                for m, text in mutants(module):
+                    if only is not None and m.index not in only:
+                        continue
+                    (copy_root / module).write_text(text)
+                    m.outcome, m.seconds = _pytest(copy_root, tests, timeout)
+                    results.append(m)
+                    if verbose or m.outcome == "survived":
+                        print(f"  {m.outcome:<8} {module}:{m.line} #{m.index} {m.description} ({m.seconds:.1f} s)",
+                              flush=True)
+            finally:
+                (copy_root / module).write_text(original)
+    return results
+
+
+def summary(results: list[Mutant]) -> list[dict]:
+    rows = []
+    for module in dict.fromkeys(m.module for m in results):
+        ms = [m for m in results if m.module == module]
+        killed = sum(m.outcome != "survived" for m in ms)
+        rows.append({"module": module, "mutants": len(ms), "killed": killed,
+                     "kill_rate": killed / len(ms) if ms else None,
+                     "survivors": [f"line {m.line} #{m.index}: {m.description}" for m in ms if m.outcome == "survived"]})
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--module", action="append", choices=list(MODULES), help="only this module (repeatable)")
+    ap.add_argument("--timeout", type=float, default=120.0, help="seconds per mutant's test run")
+    ap.add_argument("--list", action="store_true", help="list the mutants, run nothing")
+    ap.add_argument("--json", type=Path, help="write every mutant's outcome here")
+    ap.add_argument("--only", type=str, help="comma-separated mutant indices (with one --module)")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    args = ap.parse_args()
+    modules = args.module or list(MODULES)
+    if args.list:
+        for module in modules:
+            for m, _ in mutants(module):
+                print(f"{module}:{m.line} #{m.index} {m.description}")
+        return
+    only = {int(i) for i in args.only.split(",")} if args.only else None
+    if only is not None and len(modules) != 1:
+        raise SystemExit("--only needs exactly one --module")
+    results = run(modules, args.timeout, args.verbose, only)
+    rows = summary(results)
+    print(f"\n{'module':<32} {'mutants':>7} {'killed':>7} {'kill rate':>9}")
+    for r in rows:
+        print(f"{r['module']:<32} {r['mutants']:>7} {r['killed']:>7} {r['kill_rate']:>9.1%}")
+    total = sum(r["mutants"] for r in rows)
+    killed = sum(r["killed"] for r in rows)
+    if total:
+        print(f"{'all':<32} {total:>7} {killed:>7} {killed / total:>9.1%}")
+    if args.json:
+        args.json.write_text(json.dumps({"summary": rows, "mutants": [asdict(m) for m in results]}, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
