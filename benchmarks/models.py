@@ -22,6 +22,8 @@ from planner.skills import generate
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
 
+PRECONDITION_TARGET_S = 0.2e-3  # median of MDESet.precondition on a batch of 64 (was a test, now measured here)
+
 
 def states_per_skill(task: Task, n: int) -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
     """Real (state, params) pairs met along the reference plan of n seeds."""
@@ -74,6 +76,8 @@ def precondition_time(task: Task, pairs) -> float | None:
         mdes = MDESet.load(Path(d) / "mdes", task.name)
         states = np.stack([pairs[i % len(pairs)][0] for i in range(64)])
         params = np.stack([pairs[i % len(pairs)][1] for i in range(64)])
+        for _ in range(50):  # warm-up
+            mdes.precondition(skill, task.models[-1], states, params)
         ts = []
         for _ in range(2000):
             t0 = time.perf_counter()
@@ -102,7 +106,8 @@ def main() -> None:
                 close()
         pre = precondition_time(task, pairs[task.skills[0]])
         if pre is not None:
-            print(f"{name:<14} {'(precondition)':<14} {'MDE, batch of 64':<22} {pre * 1e3:>19.3f} ms")
+            verdict = "ok" if pre <= PRECONDITION_TARGET_S else "SLOWER than the 0.2 ms target"
+            print(f"{name:<14} {'(precondition)':<14} {'MDE, batch of 64':<22} {pre * 1e3:>19.3f} ms  {verdict}")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""Planner-side MDE inference: numpy equals torch, loading checks, precondition, speed."""
+"""Planner-side MDE inference: numpy equals torch, loading checks, precondition (its speed is measured by
+benchmarks/models.py)."""
 
 from __future__ import annotations
 
@@ -6,18 +7,18 @@ import json
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from mde_helpers import write_hand_mde
+
 from pipeline.augment.source import EpisodeTransitions
 from pipeline.augment.tables import build_tables
 from pipeline.train.io import load_mlp
 from pipeline.train.trainer import TrainConfig, train_all
-from planner.constants import DMAX
 from planner.features import features
 from planner.mde import MDE, MDELoadError, MDESet
 from planner.records import ModelPrediction, Transition
@@ -84,34 +85,60 @@ def test_predict_checks_feature_width(mdes_dir):
     assert mde.predict(np.zeros(7)).shape == (1,)
 
 
-def test_precondition_matches_prediction_and_defaults_to_true(mdes_dir):
-    ms = MDESet.load(mdes_dir, "rod-in-box")
-    assert set(ms.mdes) == {(s, m) for s in ("pick", "lift-and-drop") for m in MODELS}
-    states, params = rand_batch(64)
-    pred = ms.get("pick", "simulator").predict(features(states, params))
-    ok = ms.precondition("pick", "simulator", states, params)
-    assert ok.dtype == bool and ok.shape == (64,)
-    assert np.array_equal(ok, pred < DMAX["rod-in-box"]["pick"])
-    # no MDE for this pair: the precondition holds everywhere (as in the original)
-    assert ms.precondition("pick", "analytical-drawer", states, params).all()
-    assert ms.predict("pick", "analytical-drawer", states, params) is None
-    # dmax overrides, per skill or per pair
-    loose = MDESet.load(mdes_dir, "rod-in-box", dmax={"pick": 10.0, "lift-and-drop__simulator": -1.0})
-    assert loose.precondition("pick", "simulator", states, params).all()
-    assert not loose.precondition("lift-and-drop", "simulator", states, params).any()
+def hand_states() -> tuple[np.ndarray, np.ndarray]:
+    """Five states with rod0 at (0.5, 0); their MDE values by hand (see mde_helpers):
+    A d0 0.125, d2 0.25 -> 0.01;  B d0 0.25, d2 0.25 -> 0.01 + 0.025 = 0.035;
+    C d0 0.0625, d2 0.375 -> 0.01 + 0.00625 + 0.025 = 0.04125;  D d0 0.0625, d2 0.3125 -> 0.02875;
+    E d0 0.1875, d2 0.25 -> 0.0225;  F d0 0.5, d2 0.25 -> 0.085.
+    The heights and yaws differ from row to row: the features are xy distances only."""
+    rows = [((0.375, 0.0), (0.5, 0.25)), ((0.25, 0.0), (0.5, 0.25)), ((0.5, 0.0625), (0.5, 0.375)),
+            ((0.4375, 0.0), (0.5, 0.3125)), ((0.3125, 0.0), (0.5, 0.25)), ((0.0, 0.0), (0.5, 0.25))]
+    states = np.zeros((len(rows), STATE_DIM))
+    for i, (ee, rod1) in enumerate(rows):
+        states[i, 0:4] = [*ee, 0.1 + 0.05 * i, 0.3 * i]
+        states[i, 4:8] = [0.5, 0.0, 0.0115, -0.2 * i]
+        states[i, 8:12] = [*rod1, 0.0115 + 0.01 * i, 1.0]
+    params = np.tile([0.5, 0.0, 0.0115, 0.7], (len(rows), 1))
+    return states, params
 
 
-def test_precondition_batch_of_64_is_fast(mdes_dir):
-    ms = MDESet.load(mdes_dir, "rod-in-box")
-    states, params = rand_batch(64)
-    for _ in range(50):
-        ms.precondition("pick", "simulator", states, params)
-    times = []
-    for _ in range(1000):
-        t0 = time.perf_counter()
-        ms.precondition("pick", "simulator", states, params)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) <= 0.2e-3, f"median {np.median(times) * 1e3:.3f} ms"
+HAND_VALUES = [0.01, 0.035, 0.04125, 0.02875, 0.0225, 0.085]
+
+
+def test_precondition_is_mde_below_dmax_with_hand_worked_values(tmp_path):
+    for skill in ("pick", "lift-and-drop"):
+        write_hand_mde(tmp_path, skill, "simulator", ["rod-in-box"])
+    states, params = hand_states()
+    ms = MDESet.load(tmp_path, "rod-in-box")
+    np.testing.assert_allclose(ms.predict("pick", "simulator", states, params), HAND_VALUES, rtol=0, atol=1e-12)
+    # rod-in-box dmax: pick 3 cm, lift-and-drop 8 cm
+    assert ms.precondition("pick", "simulator", states, params).tolist() == [True, False, False, True, True, False]
+    assert ms.precondition("lift-and-drop", "simulator", states, params).tolist() == [True] * 5 + [False]
+    # rod-in-drawer dmax: pick 3 cm, lift-and-drop 5 cm
+    drawer = tmp_path / "drawer"
+    for skill in ("pick", "lift-and-drop"):
+        write_hand_mde(drawer, skill, "simulator", ["rod-in-drawer"])
+    md = MDESet.load(drawer, "rod-in-drawer")
+    assert md.precondition("lift-and-drop", "simulator", states, params).tolist() == [True, True, True, True, True,
+                                                                                      False]
+    assert md.dmax == {("pick", "simulator"): 0.03, ("lift-and-drop", "simulator"): 0.05}
+    # a pair without an MDE: the precondition holds everywhere (as in the original) and there is no estimate
+    ok = ms.precondition("pick", "analytical-pick-place", states, params)
+    assert ok.dtype == bool and ok.tolist() == [True] * 6
+    assert ms.predict("pick", "analytical-pick-place", states, params) is None
+    # overrides: per skill (4 cm: B at 3.5 cm passes, C at 4.125 cm does not), and per pair, which wins
+    by_skill = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": 0.04})
+    assert by_skill.precondition("pick", "simulator", states, params).tolist() == [True, True, False, True, True,
+                                                                                   False]
+    assert by_skill.precondition("lift-and-drop", "simulator", states, params).tolist() == [True] * 5 + [False]
+    by_pair = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": 0.5, "pick__simulator": 0.023})
+    assert by_pair.precondition("pick", "simulator", states, params).tolist() == [True, False, False, False, True,
+                                                                                  False]
+    # strictly below: A predicts exactly 0.01 (every ReLU is 0), so dmax 0.01 refuses it
+    at_a = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": 0.01})
+    assert at_a.precondition("pick", "simulator", states[:1], params[:1]).tolist() == [False]
+    # one state as a 1-D vector
+    assert ms.precondition("pick", "simulator", states[3], params[3]).tolist() == [True]
 
 
 def test_refuses_missing_dir_and_empty_dir(tmp_path):
