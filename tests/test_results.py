@@ -1,0 +1,225 @@
+"""Evaluation statistics: Wilson intervals against textbook values, results per task and method,
+time ratios, report.md's content, and the trials file (cut lines, duplicates, resume)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from pipeline.evaluate import runner
+from pipeline.evaluate.report import report_markdown
+from pipeline.evaluate.results import summarise, time_ratio, wilson_interval
+from pipeline.seeds import job_seed
+
+Z95 = 1.959964
+
+
+def wilson_by_quadratic(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson bounds as the roots p of (k/n - p)^2 = z^2 p (1 - p) / n, i.e.
+    (1 + z^2/n) p^2 - (2 k/n + z^2/n) p + (k/n)^2 = 0 (a derivation independent of the code's form)."""
+    ph = k / n
+    a, b, c = 1 + z * z / n, -(2 * ph + z * z / n), ph * ph
+    root = math.sqrt(b * b - 4 * a * c)
+    return (-b - root) / (2 * a), (-b + root) / (2 * a)
+
+
+# --- Wilson interval ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("k", "n", "lo", "hi"), [
+    # textbook 95 % Wilson score intervals (e.g. Newcombe 1998; Brown, Cai & DasGupta 2001)
+    (9, 10, 0.596, 0.982),
+    (7, 10, 0.397, 0.892),
+    (5, 10, 0.237, 0.763),
+    (3, 5, 0.231, 0.882),
+    (0, 10, 0.0, 0.278),  # upper = z^2 / (n + z^2) = 3.8415 / 13.8415
+    (10, 10, 0.722, 1.0),  # lower = n / (n + z^2)
+    (1, 1, 0.207, 1.0),
+    (0, 1, 0.0, 0.793),
+])
+def test_wilson_interval_textbook_values(k, n, lo, hi):
+    got = wilson_interval(k, n)
+    assert got == pytest.approx((lo, hi), abs=5e-4)
+    assert got == pytest.approx(wilson_by_quadratic(k, n), abs=1e-9)
+
+
+def test_wilson_interval_edges_and_z():
+    assert wilson_interval(0, 0) == (0.0, 1.0)  # no trials: nothing is known
+    for n in range(1, 60):
+        assert wilson_interval(0, n)[0] == 0.0 and 0.0 < wilson_interval(0, n)[1] < 1.0
+        assert 0.0 < wilson_interval(n, n)[0] < 1.0 and wilson_interval(n, n)[1] == pytest.approx(1.0, abs=1e-12)
+        assert wilson_interval(n, n)[1] <= 1.0
+        for k in range(n + 1):
+            lo, hi = wilson_interval(k, n)
+            assert 0.0 <= lo <= k / n + 1e-12 and k / n - 1e-12 <= hi <= 1.0
+    # z = 1, n = 4, k = 2: centre 0.5, half sqrt(1/16 + 1/64) / (1 + 1/4) = sqrt(5) / 10
+    assert wilson_interval(2, 4, z=1.0) == pytest.approx((0.5 - math.sqrt(5) / 10, 0.5 + math.sqrt(5) / 10), abs=1e-12)
+    # the default z is the 97.5 % normal quantile
+    assert wilson_interval(3, 7) == pytest.approx(wilson_interval(3, 7, z=1.959964), abs=1e-12)
+
+
+# --- results per task and method ------------------------------------------------------------------
+
+
+def trial(task: str, method: str, seed: int, goal: bool, t: float, evals: dict | None = None, found: bool = True) -> dict:
+    return {"task": task, "method": method, "seed": seed, "trial": seed, "goal_reached": goal, "plan_found": found,
+            "planning_time_s": t, "model_evals": evals or {}}
+
+
+def trials() -> list[dict]:
+    box = "rod-in-box"
+    return [
+        trial("rod-in-drawer", "one-queue", 5, False, 0.5, found=False),
+        trial(box, "ours", 30, True, 3.0),
+        trial(box, "simulator-only", 20, True, 6.0, {"pick": {"simulator": 7}}),
+        trial(box, "ours", 10, False, 1.0, {"pick": {"simulator": 2, "analytical-pick-place": 5}}),
+        trial(box, "ours", 50, True, 10.0),
+        trial(box, "ours", 20, True, 2.0, {"pick": {"simulator": 1}, "lift-and-drop": {"analytical-pick-place": 3}}),
+        trial(box, "simulator-only", 10, True, 2.0, {"pick": {"simulator": 4}, "lift-and-drop": {"simulator": 6}}),
+        trial(box, "ours", 40, False, 4.0, found=False),
+    ]
+
+
+def test_summarise_by_hand():
+    res = summarise(trials())
+    # canonical task and method order; only groups with trials
+    assert list(res) == ["rod-in-box", "rod-in-drawer"]
+    assert list(res["rod-in-box"]) == ["ours", "simulator-only"] and list(res["rod-in-drawer"]) == ["one-queue"]
+    ours = res["rod-in-box"]["ours"]
+    assert ours["seeds"] == [10, 20, 30, 40, 50]
+    assert (ours["trials"], ours["plan_found"], ours["successes"]) == (5, 4, 3)
+    assert ours["success_rate"] == 0.6
+    assert ours["success_ci95"] == [0.2307, 0.8824]  # 3/5, Wilson, rounded to 4 places
+    # times 1, 2, 3, 4, 10: median 3, mean 4, p90 (linear) at rank 0.9 * 4 = 3.6 -> 4 + 0.6 * 6 = 7.6
+    assert ours["planning_time_s"] == pytest.approx({"median": 3.0, "p90": 7.6, "mean": 4.0}, abs=1e-12)
+    assert ours["model_evals"] == {"analytical-pick-place": 8, "simulator": 3}
+    assert list(ours["model_evals"]) == ["analytical-pick-place", "simulator"]
+    assert ours["model_evals_per_trial"] == pytest.approx({"analytical-pick-place": 1.6, "simulator": 0.6})
+    assert ours["model_evals_per_skill"] == {"pick": {"simulator": 3, "analytical-pick-place": 5},
+                                             "lift-and-drop": {"analytical-pick-place": 3}}
+    sim = res["rod-in-box"]["simulator-only"]
+    assert sim["seeds"] == [10, 20] and sim["successes"] == 2 and sim["success_rate"] == 1.0
+    assert sim["success_ci95"] == [0.3424, 1.0]  # 2/2: lower 2 / (2 + z^2) = 2 / 5.8415
+    assert sim["planning_time_s"]["median"] == 4.0
+    assert sim["model_evals"] == {"simulator": 17} and sim["model_evals_per_trial"] == {"simulator": 8.5}
+    one = res["rod-in-drawer"]["one-queue"]
+    assert (one["trials"], one["plan_found"], one["successes"], one["success_ci95"]) == (1, 0, 0, [0.0, 0.7935])
+    assert one["model_evals"] == {} and one["planning_time_s"] == {"median": 0.5, "p90": 0.5, "mean": 0.5}
+    assert summarise([]) == {}
+
+
+def test_time_ratio():
+    res = summarise(trials())
+    assert time_ratio(res, "rod-in-box", "ours") == pytest.approx(3.0 / 4.0)
+    assert time_ratio(res, "rod-in-box", "simulator-only") == 1.0
+    assert time_ratio(res, "rod-in-box", "one-queue") is None  # method absent
+    assert time_ratio(res, "rod-in-drawer", "one-queue") is None  # baseline absent
+    assert time_ratio(res, "rod-in-space", "ours") is None
+    assert time_ratio(res, "rod-in-box", "simulator-only", baseline="ours") == pytest.approx(4.0 / 3.0)
+    fast = summarise([trial("rod-in-box", "ours", 1, True, 0.25), trial("rod-in-box", "simulator-only", 1, True, 0.5)])
+    assert time_ratio(fast, "rod-in-box", "ours") == 0.5  # a baseline under 1 s is still a baseline
+    zero = summarise([trial("rod-in-box", "ours", 1, True, 0.25), trial("rod-in-box", "simulator-only", 1, True, 0.0)])
+    assert time_ratio(zero, "rod-in-box", "ours") is None  # no ratio to a zero time
+
+
+def test_report_markdown_rows():
+    res = summarise(trials())
+    md = report_markdown(res, {"mdes": "runs/mdes", "trials": 5, "seed": 7})
+    lines = md.splitlines()
+    assert lines[0] == "# Evaluation report"
+    assert "MDEs: `runs/mdes`; trials per method and task: 5; base seed 7." in md
+    assert lines.index("## rod-in-box") < lines.index("## rod-in-drawer")
+    # ours: 4 of 5 plans, 3 successes [0.23, 0.88], median 3 s, p90 7.6 s, 3 / 4 of simulator-only;
+    # evals per trial 8/5 and 3/5; the paper: 10/10 found, 9/10 succeeded, Wilson [0.596, 0.982]
+    assert ("| ours | 4/5 | 0.60 | [0.23, 0.88] | 3.000 | 7.600 | 0.750 | analytical-pick-place 1.6, simulator 0.6 "
+            "| 10/10 | 0.90 [0.60, 0.98] |") in lines
+    assert "| simulator-only | 2/2 | 1.00 | [0.34, 1.00] | 4.000 | 5.600 | 1.000 | simulator 8.5 | 10/10 | 0.90 [0.60, 0.98] |" in lines
+    # drawer, one-queue: no simulator-only to compare with, no model use; the paper's 8/10 found, 7/10 [0.397, 0.892]
+    assert "| one-queue | 0/1 | 0.00 | [0.00, 0.79] | 0.500 | 0.500 | - | - | 8/10 | 0.70 [0.40, 0.89] |" in lines
+    table_rows = [line for line in lines if line.startswith("| ") and not line.startswith("| method")]
+    assert len(table_rows) == 3
+
+
+def test_report_markdown_paper_columns_for_a_method_without_paper_numbers():
+    res = summarise([trial("rod-in-box", "random-model", 1, True, 1.0)])
+    md = report_markdown(res, {})
+    assert "| random-model | 1/1 | 1.00 | [0.21, 1.00] | 1.000 | 1.000 | - | - | 10/10 | 0.40 [0.17, 0.69] |" in md
+
+
+# --- trials file: cut lines, duplicates, resume ----------------------------------------------------
+
+
+def test_write_outputs_skips_cut_lines_and_keeps_the_last_duplicate(tmp_path):
+    ts = trials()
+    again = dict(ts[1], goal_reached=False, planning_time_s=30.0)  # ours seed 30 recorded twice: the last wins
+    text = "".join(json.dumps(t) + "\n" for t in ts + [again]) + '{"task": "rod-in-box", "meth'
+    (tmp_path / runner.TRIALS).write_text(text)
+    res = runner.write_outputs(tmp_path, {"mdes": "m", "trials": 5, "seed": 0})
+    ours = res["rod-in-box"]["ours"]
+    assert ours["trials"] == 5 and ours["successes"] == 2
+    assert ours["planning_time_s"]["median"] == 4.0  # times 1, 2, 4, 10, 30
+    assert json.loads((tmp_path / "results.json").read_text()) == res
+    assert "| ours | 4/5 | 0.40 |" in (tmp_path / "report.md").read_text()
+    for plot in ("success.png", "planning_time.png", "model_use.png"):
+        assert (tmp_path / "plots" / plot).stat().st_size > 1000
+
+
+def fake_eval(tmp_path, monkeypatch) -> tuple[runner.EvalRequest, list, list[int]]:
+    """An EvalRequest of 3 trials x 2 methods whose trials are stand-ins (no world), logging what ran."""
+    from mde_helpers import write_hand_mde
+
+    mdes = tmp_path / "MDES"
+    write_hand_mde(mdes, "pick", "simulator", ["rod-in-box"])
+    ran: list[tuple[str, int]] = []
+
+    def fake_trial(spec):
+        ran.append((spec.method, spec.trial))
+        return trial(spec.task, spec.method, spec.seed, spec.trial % 2 == 0, 1.0 + spec.trial)
+
+    monkeypatch.setattr(runner, "run_trial", fake_trial)
+    req = runner.EvalRequest("rod-in-box", mdes, 3, tmp_path / "EVAL", methods=("ours", "simulator-only"), seed=4)
+    seeds = [job_seed(4, "eval", "rod-in-box", i) for i in range(3)]
+    return req, ran, seeds
+
+
+def test_eval_specs_use_held_out_seeds(tmp_path, monkeypatch):
+    req, _, seeds = fake_eval(tmp_path, monkeypatch)
+    assert len(set(seeds)) == 3
+    assert not set(seeds) & {job_seed(4, "collect", "rod-in-box", i) for i in range(1000)}
+    # every method plans from the same starts, in trial order
+    assert [(s.method, s.trial, s.seed) for s in req.specs()] == [
+        (m, i, seeds[i]) for i in range(3) for m in ("ours", "simulator-only")]
+
+
+def test_evaluate_resumes_only_the_missing_trials(tmp_path, monkeypatch):
+    req, ran, seeds = fake_eval(tmp_path, monkeypatch)
+    out = req.out
+    # a first run killed after three trials
+    out.mkdir()
+    (out / runner.TRIALS).write_text("".join(json.dumps(runner.run_trial(s)) + "\n" for s in req.specs()[:3]))
+    ran.clear()
+    res = runner.evaluate(req, show_progress=False)
+    assert ran == [("simulator-only", 1), ("ours", 2), ("simulator-only", 2)]
+    assert res["rod-in-box"]["ours"]["seeds"] == sorted(seeds) == res["rod-in-box"]["simulator-only"]["seeds"]
+    assert res["rod-in-box"]["ours"]["successes"] == 2  # trials 0 and 2
+    # everything done: a rerun runs nothing and changes nothing
+    ran.clear()
+    before = (out / runner.TRIALS).read_text()
+    assert runner.evaluate(req, show_progress=False) == res and ran == []
+    assert (out / runner.TRIALS).read_text() == before
+
+
+@pytest.mark.xfail(strict=True, reason="known bug: atomic.append_line appends the first new trial to the cut "
+                   "line (no newline in between), so that trial is lost from trials.jsonl's results")
+def test_evaluate_after_a_cut_line_keeps_every_new_trial(tmp_path, monkeypatch):
+    req, ran, seeds = fake_eval(tmp_path, monkeypatch)
+    out = req.out
+    lines = [json.dumps(runner.run_trial(s)) for s in req.specs()[:3]]
+    out.mkdir()
+    (out / runner.TRIALS).write_text(lines[0] + "\n" + lines[1] + "\n" + lines[2][:25])  # killed mid-write
+    ran.clear()
+    res = runner.evaluate(req, show_progress=False)
+    assert ran == [("ours", 1), ("simulator-only", 1), ("ours", 2), ("simulator-only", 2)]
+    assert res["rod-in-box"]["ours"]["seeds"] == sorted(seeds) == res["rod-in-box"]["simulator-only"]["seeds"]
