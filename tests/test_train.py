@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -11,16 +12,16 @@ import pytest
 import torch
 
 from pipeline.augment.source import EpisodeTransitions
-from pipeline.augment.tables import build_tables
+from pipeline.augment.tables import build_tables, load_table
 from pipeline.train.io import CheckpointError, load_mlp, load_weights, save_weights
 from pipeline.train.loss import asymmetric_loss, asymmetric_loss_np, error_metrics
 from pipeline.train.model import make_mlp
 from pipeline.train.trainer import (
-    TrainConfig, TrainError, deterministic_torch, fit, summary_rows, train_all, train_pair,
+    TrainConfig, TrainError, deterministic_torch, fit, pair_seed, summary_rows, train_all, train_pair,
 )
 from planner.constants import DMAX, SCHEMA_VERSION
 from planner.features import feature_names
-from planner.mde import MDELoadError
+from planner.mde import MDE, MDELoadError
 from planner.records import ModelPrediction, Transition
 from planner.state import STATE_DIM
 
@@ -248,12 +249,122 @@ def test_pickled_checkpoint_is_refused(trained, tmp_path):
     assert not marker.exists()
 
 
-def test_save_load_roundtrip_and_shape_check(tmp_path):
+def test_save_load_roundtrip_and_shape_check(trained, tmp_path):
     net = make_mlp(7)
     sha = save_weights(tmp_path / "w.safetensors", net.state_dict())
     assert len(sha) == 64
     back = load_weights(tmp_path / "w.safetensors")
     assert all(torch.equal(back[k], v) for k, v in net.state_dict().items())
+    assert set(back) == set(net.state_dict())
+    # weights whose shapes do not fit the meta's architecture (7 inputs, MDE_HIDDEN wide) are refused,
+    # by the training-side loader and by the planner's, even with a matching sha256
+    root, _, _ = trained
+    src = root / "MDES" / "pick__analytical-pick-place"
+    for i, wrong in enumerate((make_mlp(7, hidden=8), make_mlp(6), make_mlp(7, layers=3))):
+        pdir = tmp_path / f"case{i}" / "pick__analytical-pick-place"
+        pdir.mkdir(parents=True)
+        meta = json.loads((src / "meta.json").read_text())
+        meta["weights"]["sha256"]["weights.safetensors"] = save_weights(pdir / "weights.safetensors",
+                                                                        wrong.state_dict())
+        (pdir / "meta.json").write_text(json.dumps(meta))
+        with pytest.raises(CheckpointError, match="does not fit the architecture"):
+            load_mlp(pdir)
+        with pytest.raises(MDELoadError, match="shape|do not match"):
+            MDE.load(pdir)
+
+
+def test_weights_file_holds_the_best_epoch_not_the_last(trained):
+    root, ds, metrics = trained
+    name = "pick__analytical-pick-place"
+    m = metrics["pairs"][name]
+    assert m["stopped_early"] and m["epochs_run"] == m["best_epoch"] + 20 > m["best_epoch"]
+    pdir = root / "MDES" / name
+    best, meta = load_mlp(pdir, "best")
+    last, _ = load_mlp(pdir, "last")
+    # the standardised validation loss of each file, computed here from the table and the meta's scalers
+    val = load_table(root / "DATA", name)
+    val = val[val["split"] == "val"]
+    sc = meta["scaler"]
+    x = (val[list(feature_names("pick"))].to_numpy() - np.array(sc["features"]["mean"])) / np.array(sc["features"]["std"])
+    y = (val["deviation"].to_numpy() - sc["target"]["mean"][0]) / sc["target"]["std"][0]
+    xt, yt = torch.as_tensor(x, dtype=torch.float32), torch.as_tensor(y, dtype=torch.float32)
+    with torch.no_grad():
+        best_loss = asymmetric_loss(best(xt).reshape(-1), yt).item()
+        last_loss = asymmetric_loss(last(xt).reshape(-1), yt).item()
+    assert best_loss == pytest.approx(m["best_val_loss"], rel=1e-4)
+    assert last_loss > best_loss * (1 + 1e-4)
+
+
+# --- several pairs: seeds and metrics.json ------------------------------------------------------------
+
+
+def two_model_episode(i: int) -> EpisodeTransitions:
+    """The synthetic pick episode, with a second model whose deviation is twice the first's."""
+    ep = synthetic_episode(i, n=6)
+    for t in ep.transitions:
+        d = t.predictions[0].deviation
+        t.predictions.append(ModelPrediction("simulator", t.state_before.copy(), 2 * d, 0.0))
+    return ep
+
+
+PAIRS = ("pick__analytical-pick-place", "pick__simulator")
+QUICK = TrainConfig(max_epochs=4)
+
+
+@pytest.fixture(scope="module")
+def two_pairs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("two")
+    build_tables([two_model_episode(i) for i in range(12)], root / "DATA", seed=0, n_noise=1)
+    return root / "DATA"
+
+
+def weight_bytes(out, name: str) -> tuple[bytes, bytes]:
+    return tuple((out / name / f).read_bytes() for f in ("weights.safetensors", "last.safetensors"))
+
+
+def test_each_pair_trains_under_its_own_seed(two_pairs, tmp_path):
+    both = train_all(two_pairs, tmp_path / "both", seed=11, config=QUICK, plots=False)
+    alone = train_all(two_pairs, tmp_path / "alone", pairs=[PAIRS[1]], seed=11, config=QUICK, plots=False)
+    rev = train_all(two_pairs, tmp_path / "rev", pairs=list(PAIRS[::-1]), seed=11, config=QUICK, plots=False)
+    assert list(both["pairs"]) == list(PAIRS) and list(alone["pairs"]) == [PAIRS[1]]
+    # a pair's weights do not depend on which other pairs are trained, or in which order
+    for out in ("alone", "rev"):
+        assert weight_bytes(tmp_path / out, PAIRS[1]) == weight_bytes(tmp_path / "both", PAIRS[1])
+    assert weight_bytes(tmp_path / "rev", PAIRS[0]) == weight_bytes(tmp_path / "both", PAIRS[0])
+    seeds = [both["pairs"][p]["seed"] for p in PAIRS]
+    assert seeds == [pair_seed(11, p) for p in PAIRS] and seeds[0] != seeds[1]
+    assert alone["pairs"][PAIRS[1]]["seed"] == seeds[1] == rev["pairs"][PAIRS[1]]["seed"]
+    assert len({pair_seed(s, p) for s in (0, 1, 11) for p in PAIRS}) == 6
+    # another base seed, other weights
+    other = train_all(two_pairs, tmp_path / "other", pairs=[PAIRS[1]], seed=12, config=QUICK, plots=False)
+    assert other["pairs"][PAIRS[1]]["seed"] != seeds[1]
+    assert weight_bytes(tmp_path / "other", PAIRS[1]) != weight_bytes(tmp_path / "both", PAIRS[1])
+
+
+def test_metrics_of_earlier_pairs_are_merged(two_pairs, tmp_path):
+    out = tmp_path / "MDES"
+    first = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=1, config=QUICK, plots=False)
+    second = train_all(two_pairs, out, pairs=[PAIRS[1]], seed=1, config=QUICK, plots=False)
+    on_disk = json.loads((out / "metrics.json").read_text())
+    assert list(second["pairs"]) == list(PAIRS) and on_disk["pairs"] == second["pairs"]
+    assert second["pairs"][PAIRS[0]] == first["pairs"][PAIRS[0]]  # kept as it was
+    # retraining a pair replaces its entry (one entry per pair)
+    third = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=2, config=QUICK, plots=False)
+    assert list(third["pairs"]) == list(PAIRS)
+    assert third["pairs"][PAIRS[0]]["seed"] == pair_seed(2, PAIRS[0])
+    assert third["pairs"][PAIRS[1]] == second["pairs"][PAIRS[1]]
+    # an entry whose MDE dir is gone is dropped
+    shutil.rmtree(out / PAIRS[1])
+    fourth = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=2, config=QUICK, plots=False)
+    assert list(fourth["pairs"]) == [PAIRS[0]]
+    # entries of another dataset (or schema) are not merged
+    train_all(two_pairs, out, pairs=[PAIRS[1]], seed=2, config=QUICK, plots=False)
+    for key, value in (("dataset_hash", "0" * 64), ("schema_version", SCHEMA_VERSION + 1)):
+        path = out / "metrics.json"
+        path.write_text(json.dumps({**json.loads(path.read_text()), key: value}))
+        again = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=2, config=QUICK, plots=False)
+        assert list(again["pairs"]) == [PAIRS[0]], key
+        train_all(two_pairs, out, pairs=[PAIRS[1]], seed=2, config=QUICK, plots=False)
 
 
 def test_no_validation_rows_trains_to_max_epochs_with_a_warning():
