@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cli_helpers import run_cli
+from mde_helpers import write_hand_mde
 from rerun.chunk import RrdReader
 
 from pipeline.collect.episode_io import write_episode
-from planner.constants import DMAX, SCHEMA_VERSION
-from planner.features import feature_names
+from planner.constants import DMAX
 from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
 from planner.state import STATE_DIM, State
 from planner.world.scene import JOINT_NAMES, LINK_FRAMES, drawer_front_closed
@@ -23,7 +23,6 @@ N_FRAMES = 40
 DT = 0.04  # 25 Hz, as the world records
 MODELS = {"rod-in-box": ("simulator", "analytical-pick-place"),
           "rod-in-drawer": ("simulator", "analytical-drawer", "analytical-pick-place")}
-MDE_CONSTANT = 0.042  # what the hand-made MDE below predicts for every input
 
 
 def yaw_q(yaw: float) -> tuple[float, float, float, float]:
@@ -50,7 +49,8 @@ def make_episode(path: Path, task: str = "rod-in-box", seed: int = 0) -> str:
         skill = ("pick", "lift-and-drop")[k]
         preds = [ModelPrediction(m, s1 + 0.01 * (j + 1), 0.01 * (j + 1) + 0.001 * k, 0.002)
                  for j, m in enumerate(MODELS[task])]
-        transitions.append(Transition(k, skill, np.array([0.5, 0.12, 0.0115, 0.3]), s0, s1, True, (b - a) * DT,
+        before = (s0, s1)[k]  # lift-and-drop starts with the hand at rod0
+        transitions.append(Transition(k, skill, np.array([0.5, 0.12, 0.0115, 0.3]), before, s1, True, (b - a) * DT,
                                       a * DT, b * DT, preds))
     plan = PlanRecord("ours", True, [PlanStep(t.skill, t.params, "simulator", t.state_after) for t in transitions], {})
     return write_episode(path, metadata={"task": task, "seed": seed, "planner": "ours", "goal_reached": False},
@@ -70,25 +70,10 @@ def make_run(run: Path, n: int = 2, task: str = "rod-in-box") -> Path:
 
 
 def make_mdes(root: Path, task: str = "rod-in-box") -> Path:
-    """MDE dirs whose network outputs 0, so every prediction is the target mean MDE_CONSTANT."""
-    from safetensors.numpy import save_file
-
+    """Hand-made MDEs (mde_helpers) for both skills with the simulator, sha256 recorded in meta.json."""
     for skill in ("pick", "lift-and-drop"):
-        d = root / f"{skill}__simulator"
-        d.mkdir(parents=True)
-        names = list(feature_names(skill))
-        n = len(names)
-        save_file({"0.weight": np.zeros((1, n)), "0.bias": np.zeros(1), "2.weight": np.zeros((1, 1)),
-                   "2.bias": np.zeros(1)}, str(d / "weights.safetensors"))
-        meta = {"schema_version": SCHEMA_VERSION, "skill": skill, "model": "simulator", "tasks": [task],
-                "feature_names": names,
-                "scaler": {"features": {"mean": [0.0] * n, "std": [1.0] * n},
-                           "target": {"mean": [MDE_CONSTANT], "std": [1.0]}},
-                "architecture": {"in_dim": n, "hidden": 1, "layers": 1, "activation": "relu"}}
-        (d / "meta.json").write_text(json.dumps(meta))
+        write_hand_mde(root, skill, "simulator", [task])
     return root
-
-
 
 
 class Rrd:
@@ -170,7 +155,11 @@ def test_mdes_plot_predicted_true_and_dmax(tmp_path, monkeypatch, capsys):
     code, text = run_cli(monkeypatch, capsys, "view", str(run), "--save", str(out), "--mdes", str(mdes), "--quiet")
     assert code == 0, text
     rrd = Rrd(out)
-    assert rrd.scalars("/plots/mde/simulator/predicted") == pytest.approx([MDE_CONSTANT] * 2)
+    # by hand (mde_helpers): pick from s0, d0 = |(0.4, 0) - (0.5, 0.12)| = sqrt(0.0244) > 0.125 and
+    # d2 = |(0.5, 0.12) - (0.3, 0.15)| = sqrt(0.0409) < 0.25, so 0.01 + 0.2 (sqrt(0.0244) - 0.125);
+    # lift-and-drop from s1, hand on rod0: d0 = 0, so 0.01 + 0.1 * 0.125
+    assert rrd.scalars("/plots/mde/simulator/predicted") == pytest.approx(
+        [0.01 + 0.2 * (math.sqrt(0.0244) - 0.125), 0.0225], abs=1e-6)
     assert rrd.scalars("/plots/mde/simulator/true") == pytest.approx([0.01, 0.011])
     assert rrd.scalars("/plots/mde/simulator/dmax") == pytest.approx(
         [DMAX["rod-in-box"]["pick"], DMAX["rod-in-box"]["lift-and-drop"]])
