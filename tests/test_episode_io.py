@@ -116,22 +116,41 @@ def _cut(src: Path, dst: Path, keep: int) -> Path:
     return dst
 
 
+def assert_exact(x, y, name: str) -> None:
+    """Bit-equal float64 values (a float32 round trip would lose digits)."""
+    x, y = np.asarray(x), np.asarray(y)
+    assert x.dtype == np.float64, (name, x.dtype)
+    assert x.shape == y.shape and np.array_equal(x, y), name
+
+
 def assert_transitions_equal(a: Transition, b: Transition) -> None:
     assert (a.index, a.skill, a.terminated) == (b.index, b.skill, b.terminated)
-    assert (
-        np.isclose(a.exec_time_s, b.exec_time_s)
-        and np.isclose(a.t_start, b.t_start)
-        and np.isclose(a.t_end, b.t_end)
-    )
+    assert a.exec_time_s == b.exec_time_s
+    # start and end are message stamps: whole nanoseconds
+    assert abs(a.t_start - b.t_start) < 1e-9 and abs(a.t_end - b.t_end) < 1e-9
     for name in ("params", "state_before", "state_after"):
-        assert np.allclose(getattr(a, name), getattr(b, name)), name
+        assert_exact(getattr(a, name), getattr(b, name), name)
     for name in ("true_before", "true_after"):
         x, y = getattr(a, name), getattr(b, name)
-        assert (x is None) == (y is None) and (x is None or np.allclose(x, y)), name
+        assert (x is None) == (y is None), name
+        if x is not None:
+            assert_exact(x, y, name)
     assert [p.model for p in a.predictions] == [p.model for p in b.predictions]
     for p, q in zip(a.predictions, b.predictions, strict=True):
-        assert np.allclose(p.predicted, q.predicted)
-        assert np.isclose(p.deviation, q.deviation) and np.isclose(p.compute_time_s, q.compute_time_s)
+        assert_exact(p.predicted, q.predicted, "predicted")
+        assert (p.deviation, p.compute_time_s) == (q.deviation, q.compute_time_s)
+
+
+def assert_frames_equal(a: list[Frame], b: list[Frame]) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert abs(x.t - y.t) < 1e-9 and x.joint_names == y.joint_names
+        assert_exact(x.joint_positions, y.joint_positions, "joint_positions")
+        assert_exact(x.joint_velocities, y.joint_velocities, "joint_velocities")
+        assert x.poses.keys() == y.poses.keys()
+        for name in x.poses:
+            assert_exact(x.poses[name][0], y.poses[name][0], name)
+            assert_exact(x.poses[name][1], y.poses[name][1], name)
 
 
 # --------------------------------------------------------------------------- round trip
@@ -147,7 +166,8 @@ def test_round_trip(good_file: Path, episode: dict) -> None:
     assert (ep.plan.method, ep.plan.plan_found, ep.plan.stats) == (plan.method, plan.plan_found, plan.stats)
     for s, t in zip(ep.plan.steps, plan.steps, strict=True):
         assert (s.skill, s.model) == (t.skill, t.model)
-        assert np.allclose(s.params, t.params) and np.allclose(s.predicted, t.predicted)
+        assert_exact(s.params, t.params, "params")
+        assert_exact(s.predicted, t.predicted, "predicted")
 
 
 def test_metadata(good_file: Path, episode: dict) -> None:
@@ -178,18 +198,7 @@ def test_read_frames(tmp_path: Path) -> None:
     ep = make_episode(seed=3, n_frames=5)
     path = tmp_path / "e.mcap"
     eio.write_episode(path, **ep)
-    frames = eio.read_frames(path)
-    assert len(frames) == 5
-    for a, b in zip(frames, ep["frames"], strict=True):
-        assert np.isclose(a.t, b.t) and a.joint_names == b.joint_names
-        assert np.allclose(a.joint_positions, b.joint_positions) and np.allclose(
-            a.joint_velocities, b.joint_velocities
-        )
-        assert a.poses.keys() == b.poses.keys()
-        for name in a.poses:
-            assert np.allclose(a.poses[name][0], b.poses[name][0]) and np.allclose(
-                a.poses[name][1], b.poses[name][1]
-            )
+    assert_frames_equal(eio.read_frames(path), ep["frames"])
 
 
 # --------------------------------------------------------------------------- other tools read it
@@ -344,8 +353,28 @@ def test_salvage_truncated_file(tmp_path: Path, good_file: Path) -> None:
     assert not [i for i in issues if i.severity == "error"], issues
 
 
-def test_salvage_complete_file_keeps_everything(tmp_path: Path, good_file: Path) -> None:
-    assert eio.salvage_episode(good_file, tmp_path / "copy.mcap") == 2 * N_FRAMES + 3
+def test_salvage_complete_file_keeps_everything(tmp_path: Path, good_file: Path, episode: dict) -> None:
+    out = tmp_path / "copy.mcap"
+    assert eio.salvage_episode(good_file, out) == 2 * N_FRAMES + 3
+    assert eio.check_episode(out) == []
+    ep = eio.read_episode(out)
+    for key, value in episode["metadata"].items():
+        assert ep.metadata[key] == value, key
+    assert ep.n_frames == N_FRAMES
+    for a, b in zip(ep.transitions, episode["transitions"], strict=True):
+        assert_transitions_equal(a, b)
+    assert (ep.plan.method, ep.plan.plan_found, ep.plan.stats) == ("ours", True, episode["plan"].stats)
+    for s, t in zip(ep.plan.steps, episode["plan"].steps, strict=True):
+        assert (s.skill, s.model) == (t.skill, t.model)
+        assert_exact(s.params, t.params, "params")
+        assert_exact(s.predicted, t.predicted, "predicted")
+    assert_frames_equal(eio.read_frames(out), episode["frames"])
+    # message for message the same payloads, on the same topics at the same times
+    def messages(path: Path) -> list[tuple[str, int, bytes]]:
+        with open(path, "rb") as f:
+            return [(c.topic, m.log_time, m.data) for _s, c, m in make_reader(f).iter_messages(log_time_order=True)]
+
+    assert messages(out) == messages(good_file)
 
 
 def test_salvage_garbage_raises(tmp_path: Path) -> None:
