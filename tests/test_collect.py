@@ -61,6 +61,11 @@ def manifest_content(run: Path) -> list[dict]:
 def assert_same_episodes(run: Path, reference: Path) -> None:
     have, want = fingerprints(run), fingerprints(reference)
     assert len(want) == N_EPISODES
+    # the comparison means something only if the reference executed skills: transitions in the files
+    # and in the manifest, in more than one episode
+    ref_transitions = [len(eio.read_episode(p).transitions) for p in sorted((reference / EPISODES).glob("*.mcap"))]
+    assert sum(t > 0 for t in ref_transitions) >= 2, ref_transitions
+    assert [e["n_transitions"] for e in manifest_content(reference)] == ref_transitions
     assert have == want
     assert manifest_content(run) == manifest_content(reference)
 
@@ -173,7 +178,8 @@ def test_sigkill_mid_run_then_rerun_matches_uninterrupted(tmp_path: Path, recipe
 
 
 def test_ray_executor_gives_same_episodes_as_local(tmp_path: Path, recipe: Path, reference_run: Path) -> None:
-    pytest.importorskip("ray")
+    # Ray is in the test extra: without it this test fails rather than skips
+    import ray  # noqa: F401
     run = tmp_path / "run"
     collect(run, recipe, "--executor", "ray")
     assert_same_episodes(run, reference_run)

@@ -3,8 +3,10 @@
 import json
 import math
 
+import numpy as np
 import pytest
 
+from pipeline.augment.tables import load_table
 from pipeline.doctor import diagnose
 from pipeline.recipe import load_recipe
 from pipeline.reproduce import reproduce
@@ -42,8 +44,18 @@ def test_mdes_learn_something(small):
     _, out, _ = small
     metrics = json.loads((out / "mdes" / "metrics.json").read_text())["pairs"]
     assert len(metrics) == 9  # 2 skills x 2 models (box) and 3 x 3 (drawer), shared pairs merged
+    worse = {}
     for pair, m in metrics.items():
         assert math.isfinite(m["test_mae_cm"]) and m["test_mae_cm"] < MAE_BOUND_CM, (pair, m["test_mae_cm"])
+        # the MDE must beat the constant predictor "training mean" on the same test rows
+        table = load_table(out / "data", pair)
+        train = table.loc[table["split"] == "train", "deviation"].to_numpy()
+        test = table.loc[table["split"] == "test", "deviation"].to_numpy()
+        assert len(test) == m["n_test"] > 0, pair
+        baseline_cm = float(np.mean(np.abs(test - train.mean())) * 100)
+        if not m["test_mae_cm"] < baseline_cm:
+            worse[pair] = (round(m["test_mae_cm"], 3), round(baseline_cm, 3))
+    assert not worse, f"MDE test MAE (cm) not below the train-mean predictor's: {worse}"
 
 
 def test_ours_against_the_baselines(small):
