@@ -5,9 +5,9 @@ The network (one hidden layer of three ReLUs) on the features of `planner.featur
 (d0 = |ee - rod0|_xy, d1 = |ee - rod1|_xy, d2 = |rod0 - rod1|_xy, then the parameters):
 
     z0 = (d0 - 0.125) / 0.5,   z2 = (d2 - 0.25) / 0.125
-    out = 0.5 relu(z0) + 0.25 relu(-z0) + 0.125 relu(z2)
-    MDE = Y_MEAN + 0.2 out
-        = Y_MEAN + 0.2 (d0 - 0.125)+ + 0.1 (0.125 - d0)+ + 0.2 (d2 - 0.25)+        (metres)
+    out = 0.5 relu(z0) + 0.25 relu(-z0) + 0.125 relu(z2) - 0.0625       (negative where every ReLU is 0)
+    MDE = Y_MEAN + 0.2 out      with Y_MEAN = 0.0225
+        = 0.01 + 0.2 (d0 - 0.125)+ + 0.1 (0.125 - d0)+ + 0.2 (d2 - 0.25)+        (metres)
 """
 
 from __future__ import annotations
@@ -21,13 +21,10 @@ import numpy as np
 from planner.constants import SCHEMA_VERSION
 from planner.features import feature_names
 
-Y_MEAN = 0.01
+Y_MEAN = 0.0225
 Y_STD = 0.2
-
-
-def hand_mde_value(d0: float, d2: float, y_mean: float = Y_MEAN) -> float:
-    """The closed form above, for expected values."""
-    return y_mean + 0.2 * max(d0 - 0.125, 0.0) + 0.1 * max(0.125 - d0, 0.0) + 0.2 * max(d2 - 0.25, 0.0)
+B_OUT = -0.0625  # output bias (exact in float32)
+FLOOR = B_OUT * Y_STD + Y_MEAN  # the MDE where every ReLU is 0 (= 0.01), computed as the network does
 
 
 def write_hand_mde(root: Path, skill: str, model: str, tasks: list[str], y_mean: float = Y_MEAN) -> Path:
@@ -38,7 +35,7 @@ def write_hand_mde(root: Path, skill: str, model: str, tasks: list[str], y_mean:
     w0 = np.zeros((3, n))
     w0[0, 0], w0[1, 0], w0[2, 2] = 1.0, -1.0, 1.0
     tensors = {"0.weight": w0.astype(np.float32), "0.bias": np.zeros(3, np.float32),
-               "2.weight": np.array([[0.5, 0.25, 0.125]], np.float32), "2.bias": np.zeros(1, np.float32)}
+               "2.weight": np.array([[0.5, 0.25, 0.125]], np.float32), "2.bias": np.array([B_OUT], np.float32)}
     d = root / f"{skill}__{model}"
     d.mkdir(parents=True)
     save_file(tensors, str(d / "weights.safetensors"))

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 
-from mde_helpers import write_hand_mde
+from mde_helpers import FLOOR, write_hand_mde
 
 from pipeline.augment.source import EpisodeTransitions
 from pipeline.augment.tables import build_tables
@@ -134,8 +134,8 @@ def test_precondition_is_mde_below_dmax_with_hand_worked_values(tmp_path):
     by_pair = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": 0.5, "pick__simulator": 0.023})
     assert by_pair.precondition("pick", "simulator", states, params).tolist() == [True, False, False, False, True,
                                                                                   False]
-    # strictly below: A predicts exactly 0.01 (every ReLU is 0), so dmax 0.01 refuses it
-    at_a = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": 0.01})
+    # strictly below: at A every ReLU is 0, so it predicts exactly FLOOR (0.01), and dmax FLOOR refuses it
+    at_a = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": FLOOR})
     assert at_a.precondition("pick", "simulator", states[:1], params[:1]).tolist() == [False]
     # one state as a 1-D vector
     assert ms.precondition("pick", "simulator", states[3], params[3]).tolist() == [True]

@@ -163,3 +163,52 @@ def test_plan_states_are_read_only_copies():
             s[0] = 7.0
     start[0] = 1.0  # the caller's start stays the caller's
     assert seen[0].tolist() == [0.0]
+
+
+def test_an_equal_cost_path_does_not_reconnect():
+    # 2x2 grid, goal (1, 1), one queue, f = h + g = 2 everywhere on the way. Expand (0,0): (1,0) then
+    # (0,1). Expand (1,0): (1,1) with g 2. Expand (0,1): (1,1) again with g 2, not better: it keeps its
+    # parent (1,0), so the plan is +x then +y.
+    result, trace = _run(Grid(size=(2, 2), goal=(1, 1)), [FakeModel("sim")], (0, 0), "one-queue", weights=(1.0,))
+    assert [c for _, c in trace] == [(0, 0), (1, 0), (0, 1)]
+    assert [s.params.tolist() for s in result.steps] == [[1.0, 0.0], [0.0, 1.0]]
+    assert (result.stats.duplicates, result.stats.reconnections) == (3, 0)
+
+
+def test_a_cheap_queue_that_deferred_a_node_stays_closed_for_it_after_a_reconnection():
+    # Line 0..4, goal 9 (unreachable, h = 9 - x), eps 10, w = (10, 1); step costs 1, jump (+2) costs 5;
+    # fast has no precondition at x = 2. Fast keys 10 h + g; anchor keys 100 h + g.
+    # fast pops 0 (90): 1 (g 1, key 81), 2 by jump (g 5, key 75). fast pops 2 (75): defers all three
+    # actions, 2 is closed for fast only. fast pops 1 (81): 2 again with g 2, a reconnection, pushed to
+    # the anchor only; 3 by jump (g 6, key 66). fast pops 3 (66) and 4 (57), then is empty. The anchor
+    # pops 2 (702) and expands its three deferred actions with the simulator. Then nothing is open.
+    grid = Grid(size=(5,), goal=(9,), jump_cost=5.0)
+    sim = FakeModel("sim")
+    fast = FakeModel("fast", pre=lambda s, p: s[0] != 2)
+    result, trace = _run(grid, [sim, fast], (0,), weights=(10.0, 1.0), epsilon=10.0)
+    assert trace == [("fast", (0,)), ("fast", (2,)), ("fast", (1,)), ("fast", (3,)), ("fast", (4,)),
+                     ("anchor", (2,))]
+    assert result.stop_reason == "exhausted" and result.stats.reconnections >= 1
+    assert [p.tolist() for _, _, p in sim.predict_calls] == [[[1.0], [-1.0]], [[2.0]]]  # steps, then the jump
+
+
+def test_timeout_is_reached_when_the_elapsed_time_equals_it_and_times_are_relative():
+    # As test_search's timeout test, with the clock starting at 100 s: 1 s for expanding 0, 2 s for 1;
+    # at the third pop exactly 3 s have passed, which is the timeout.
+    clock = [100.0]
+    models = [FakeModel("sim", clock=clock), FakeModel("fast")]
+    result, trace = _run(Grid(size=(20,), goal=(19,)), models, (0,), "simulator-only", timeout_s=3.0,
+                         clock=lambda: clock[0])
+    assert result.stop_reason == "timeout" and trace == [("anchor", (0,)), ("anchor", (1,))]
+    assert result.stats.planning_time_s == 3.0
+    assert result.stats.time_in_model_s == {"sim": 3.0, "fast": 0.0}
+
+
+def test_the_default_seed_is_zero():
+    grid = Grid(size=(6, 6), goal=(5, 5))
+    models = [FakeModel("sim"), FakeModel("mid"), FakeModel("fast")]
+    a = plan(grid, models, np.zeros(2), "random-model", weights=(1.0, 1.0, 1.0), epsilon=1.0)
+    b = plan(grid, models, np.zeros(2), "random-model", weights=(1.0, 1.0, 1.0), epsilon=1.0, seed=0)
+    c = plan(grid, models, np.zeros(2), "random-model", weights=(1.0, 1.0, 1.0), epsilon=1.0, seed=1)
+    assert a.stats.model_evals == b.stats.model_evals
+    assert [s.model for s in a.steps] == [s.model for s in b.steps] != [s.model for s in c.steps]
