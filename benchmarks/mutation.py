@@ -39,9 +39,9 @@ ROOT = Path(__file__).resolve().parents[1]
 MODULES: dict[str, tuple[str, ...]] = {
     "planner/search.py": ("tests/test_search.py", "tests/test_search_keys.py"),
     "planner/mde.py": ("tests/test_mde.py",),
-    "planner/deviation.py": ("tests/test_deviation.py", "tests/test_models.py"),
+    "planner/deviation.py": ("tests/test_deviation_hand.py", "tests/test_deviation.py", "tests/test_models.py"),
     "pipeline/evaluate/results.py": ("tests/test_results.py",),
-    "pipeline/augment/splits.py": ("tests/test_augment.py", "tests/test_splits.py"),
+    "pipeline/augment/splits.py": ("tests/test_augment.py",),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,
