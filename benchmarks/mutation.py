@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # module -> its fast unit tests (files that do not exist yet are skipped)
 MODULES: dict[str, tuple[str, ...]] = {
     "planner/search.py": ("tests/test_search.py", "tests/test_search_keys.py"),
-    "planner/mde.py": ("tests/test_mde.py",),
+    "planner/mde.py": ("tests/test_mde.py", "tests/test_mde_checks.py"),
     "planner/deviation.py": ("tests/test_deviation_hand.py", "tests/test_deviation.py", "tests/test_models.py"),
     "pipeline/evaluate/results.py": ("tests/test_results.py",),
     "pipeline/augment/splits.py": ("tests/test_augment.py",),

@@ -1,0 +1,192 @@
+"""What MDE loading accepts and refuses, on hand-made MDE dirs (no training): meta fields, tensor names,
+shapes and values, scalers, directory names, tasks and dmax."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mde_helpers import FLOOR, write_hand_mde
+
+from planner.constants import SCHEMA_VERSION
+from planner.mde import MDE, MDELoadError, MDESet, read_meta
+
+
+def edit_meta(d: Path, change) -> None:
+    meta = json.loads((d / "meta.json").read_text())
+    change(meta)
+    (d / "meta.json").write_text(json.dumps(meta))
+
+
+def write_tensors(d: Path, tensors: dict[str, np.ndarray]) -> None:
+    from safetensors.numpy import save_file
+
+    save_file(tensors, str(d / "weights.safetensors"))
+    sha = hashlib.sha256((d / "weights.safetensors").read_bytes()).hexdigest()
+    edit_meta(d, lambda m: m["weights"]["sha256"].update({"weights.safetensors": sha}))
+
+
+def set_path(meta: dict, path: str, value) -> None:
+    *head, last = path.split(".")
+    for k in head:
+        meta = meta[k]
+    if value is KeyError:
+        del meta[last]
+    else:
+        meta[last] = value
+
+
+N = 7  # pick: 3 distances and 4 parameters
+
+BAD_META = {
+    "unknown model": ("model", "teleporter"),
+    "unknown skill": ("skill", "juggle"),
+    "tasks not a list": ("tasks", "rod-in-box"),
+    "no tasks": ("tasks", []),
+    "unknown task": ("tasks", ["rod-in-box", "rod-in-space"]),
+    "feature mean too short": ("scaler.features.mean", [0.0] * (N - 1)),
+    "feature std too long": ("scaler.features.std", [1.0] * (N + 1)),
+    "two target means": ("scaler.target.mean", [0.0, 0.0]),
+    "two target stds": ("scaler.target.std", [1.0, 1.0]),
+    "in_dim": ("architecture.in_dim", N + 1),
+    "no hidden units": ("architecture.hidden", 0),
+    "no layers": ("architecture.layers", 0),
+    "tanh": ("architecture.activation", "tanh"),
+    "no scaler": ("scaler", KeyError),
+    "no architecture": ("architecture", KeyError),
+    "no target scaler": ("scaler.target", KeyError),
+    "no schema": ("schema_version", KeyError),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_META))
+def test_meta_fields_are_checked(tmp_path, case):
+    d = write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    MDE.load(d)  # fine before the change
+    path, value = BAD_META[case]
+    edit_meta(d, lambda m: set_path(m, path, value))
+    with pytest.raises(MDELoadError):
+        read_meta(d)
+    with pytest.raises(MDELoadError):
+        MDE.load(d)
+
+
+def test_meta_that_is_not_an_object_or_not_json(tmp_path):
+    d = write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    (d / "meta.json").write_text("[1, 2]")
+    with pytest.raises(MDELoadError, match="not a JSON object"):
+        read_meta(d)
+    (d / "meta.json").write_text("{cut")
+    with pytest.raises(MDELoadError, match="not valid JSON"):
+        read_meta(d)
+    (d / "meta.json").unlink()
+    with pytest.raises(MDELoadError, match="not found"):
+        read_meta(d)
+
+
+def test_smallest_network_loads_and_predicts_by_hand(tmp_path):
+    # one hidden layer of one unit: MDE = 0.0225 + 0.2 (relu(z0) - 0.0625) with z0 = (d0 - 0.125) / 0.5
+    d = write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    edit_meta(d, lambda m: m["architecture"].update(hidden=1))
+    w0 = np.zeros((1, N), np.float32)
+    w0[0, 0] = 1.0
+    write_tensors(d, {"0.weight": w0, "0.bias": np.zeros(1, np.float32), "2.weight": np.ones((1, 1), np.float32),
+                      "2.bias": np.array([-0.0625], np.float32)})
+    mde = MDE.load(d)
+    f = np.zeros((2, N))
+    f[:, 0] = [0.125, 0.625]  # z0 = 0 and 1
+    np.testing.assert_allclose(mde.predict(f), [FLOOR, 0.0225 + 0.2 * (1 - 0.0625)], rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="expects features"):
+        mde.predict(np.zeros((1, 2, N)))
+
+
+@pytest.mark.parametrize("case", ["missing tensor", "extra tensor", "wrong shape", "wrong bias shape", "nan",
+                                  "inf bias"])
+def test_tensors_are_checked(tmp_path, case):
+    d = write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    t = {"0.weight": np.zeros((3, N), np.float32), "0.bias": np.zeros(3, np.float32),
+         "2.weight": np.zeros((1, 3), np.float32), "2.bias": np.zeros(1, np.float32)}
+    if case == "missing tensor":
+        del t["2.bias"]
+    elif case == "extra tensor":
+        t["4.weight"] = np.zeros((1, 1), np.float32)
+    elif case == "wrong shape":
+        t["2.weight"] = np.zeros((3, 1), np.float32)
+    elif case == "wrong bias shape":
+        t["0.bias"] = np.zeros(4, np.float32)
+    elif case == "nan":
+        t["0.weight"][1, 2] = np.nan
+    else:
+        t["2.bias"][0] = np.inf
+    write_tensors(d, t)
+    with pytest.raises(MDELoadError):
+        MDE.load(d)
+
+
+@pytest.mark.parametrize(("path", "value"), [("scaler.features.std", [1.0] * 6 + [0.0]),
+                                             ("scaler.features.std", [1.0] * 6 + [-1.0]),
+                                             ("scaler.target.std", [0.0]), ("scaler.target.std", [-0.5])])
+def test_scaler_std_must_be_positive(tmp_path, path, value):
+    d = write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    edit_meta(d, lambda m: set_path(m, path, value))
+    with pytest.raises(MDELoadError, match="std must be positive"):
+        MDE.load(d)
+
+
+def test_weights_without_a_recorded_sha_still_load_and_a_wrong_one_is_refused(tmp_path):
+    d = write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    edit_meta(d, lambda m: m["weights"]["sha256"].update({"weights.safetensors": "0" * 64}))
+    with pytest.raises(MDELoadError, match="sha256"):
+        MDE.load(d)
+    edit_meta(d, lambda m: m["weights"]["sha256"].pop("weights.safetensors"))
+    assert MDE.load(d).skill == "pick"
+    (d / "weights.safetensors").unlink()
+    with pytest.raises(MDELoadError, match="not found"):
+        MDE.load(d)
+
+
+def test_set_for_a_task_skips_what_the_task_never_uses(tmp_path):
+    write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    # open-drawer and analytical-drawer belong to rod-in-drawer only: skipped when planning rod-in-box
+    write_hand_mde(tmp_path, "open-drawer", "simulator", ["rod-in-drawer"])
+    write_hand_mde(tmp_path, "pick", "analytical-drawer", ["rod-in-drawer"])
+    (tmp_path / "plots").mkdir()  # not an MDE dir
+    ms = MDESet.load(tmp_path, "rod-in-box")
+    assert set(ms.mdes) == {("pick", "simulator")} and ("pick", "simulator") in ms
+    assert ("open-drawer", "simulator") not in ms and ms.get("open-drawer", "simulator") is None
+    assert ms.task == "rod-in-box" and ms.dmax == {("pick", "simulator"): 0.03}
+    # ... but a pair rod-in-drawer uses and that was trained on rod-in-box only is refused for it
+    with pytest.raises(MDELoadError, match="rod-in-box data only, not rod-in-drawer"):
+        MDESet.load(tmp_path, "rod-in-drawer")
+
+
+def test_set_refusals(tmp_path):
+    with pytest.raises(MDELoadError, match="unknown task"):
+        MDESet.load(tmp_path, "rod-in-space")
+    drawer_only = tmp_path / "a"
+    write_hand_mde(drawer_only, "open-drawer", "simulator", ["rod-in-drawer"])
+    with pytest.raises(MDELoadError, match="none of the MDEs"):
+        MDESet.load(drawer_only, "rod-in-box")
+    renamed = tmp_path / "b"
+    d = write_hand_mde(renamed, "pick", "simulator", ["rod-in-box"])
+    d.rename(renamed / "pick__analytical-pick-place")
+    with pytest.raises(MDELoadError, match="meta.json is for pick__simulator"):
+        MDESet.load(renamed, "rod-in-box")
+    # an MDE for a skill the task has no dmax for: needs one passed in
+    nodmax = tmp_path / "c"
+    write_hand_mde(nodmax, "open-drawer", "simulator", ["rod-in-box"])
+    with pytest.raises(MDELoadError, match="no dmax for skill open-drawer"):
+        MDESet.load(nodmax, "rod-in-box")
+    assert MDESet.load(nodmax, "rod-in-box", dmax={"open-drawer": 0.5}).dmax == {("open-drawer", "simulator"): 0.5}
+    assert MDESet.load(nodmax, "rod-in-box", dmax={"open-drawer__simulator": 0.25}).dmax == {
+        ("open-drawer", "simulator"): 0.25}
+
+
+def test_schema_version_must_match(tmp_path):
+    d = write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    edit_meta(d, lambda m: m.update(schema_version=SCHEMA_VERSION + 1))
+    with pytest.raises(MDELoadError, match="schema_version"):
+        MDE.load(d)
