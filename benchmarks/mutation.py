@@ -41,7 +41,7 @@ MODULES: dict[str, tuple[str, ...]] = {
     "planner/mde.py": ("tests/test_mde.py", "tests/test_mde_checks.py"),
     "planner/deviation.py": ("tests/test_deviation_hand.py", "tests/test_deviation.py", "tests/test_models.py"),
     "pipeline/evaluate/results.py": ("tests/test_results.py",),
-    "pipeline/augment/splits.py": ("tests/test_augment.py",),
+    "pipeline/augment/splits.py": ("tests/test_augment.py", "tests/test_splits.py"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,
