@@ -36,12 +36,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 # module -> its fast unit tests (files that do not exist yet are skipped)
-MODULES: dict[str, tuple[str, ...]] = {
-    "planner/search.py": ("tests/test_search.py", "tests/test_search_keys.py"),
-    "planner/mde.py": ("tests/test_mde.py", "tests/test_mde_checks.py"),
+MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: most mutants die there
+    "planner/search.py": ("tests/test_search_keys.py", "tests/test_search.py"),
+    "planner/mde.py": ("tests/test_mde_checks.py", "tests/test_mde.py"),
     "planner/deviation.py": ("tests/test_deviation_hand.py", "tests/test_deviation.py", "tests/test_models.py"),
     "pipeline/evaluate/results.py": ("tests/test_results.py",),
-    "pipeline/augment/splits.py": ("tests/test_augment.py", "tests/test_splits.py"),
+    "pipeline/augment/splits.py": ("tests/test_splits.py", "tests/test_augment.py"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,
