@@ -190,7 +190,7 @@ def run(modules: list[str], timeout: float, verbose: bool, only: set[int] | None
         copy_root = Path(d)
         _copy_project(copy_root)
         for module in modules:
-            tests = [t for t in MODULES[module] if (ROOT / t).is_file()]
+            tests = [t for t in MODULES[module] if (copy_root / t).is_file()]  # as copied at the start
             if not tests:  # nothing tests this module: every mutant survives
                 print(f"{module}: no test files", flush=True)
                 results += [m for m, _ in mutants(module) if only is None or m.index in only]
