@@ -109,16 +109,20 @@ def state_at(x: float) -> State:
 
 
 class ScriptedWorld:
-    """Executes skills by moving the observed hand +0.1 per step; the true hand is 1 m further."""
+    """Executes skills by moving the observed hand +0.1 per step; the true hand is `offset` further,
+    and the world calls it a success when the true hand is beyond x = 1."""
 
-    def __init__(self, x0: float) -> None:
-        self.x = x0
+    def __init__(self, x0: float, offset: float = 1.0) -> None:
+        self.x, self.offset = x0, offset
         self.executed: list[str] = []
 
     def execute(self, skill, params):
         self.executed.append(skill)
         self.x += 0.1
-        return state_at(self.x), StepInfo(True, 1.0, 0.0, state_at(self.x + 1.0))
+        return state_at(self.x), StepInfo(True, 1.0, 0.0, state_at(self.x + self.offset))
+
+    def goal_reached(self) -> bool:
+        return bool(self.x + self.offset > 1.0)
 
 
 class GoalOnTrueHand:
@@ -143,37 +147,41 @@ def test_execute_plan_stops_at_the_first_failed_skill_precondition(monkeypatch):
 
     monkeypatch.setattr(planning, "skill_precondition", pre)
     world = ScriptedWorld(0.0)
-    out = planning.execute_plan(world, GoalOnTrueHand(), state_at(0.0), steps(4), state_at(1.0))
+    out = planning.execute_plan(world, GoalOnTrueHand(), state_at(0.0), steps(4))
     assert world.executed == ["skill0", "skill1"] and out.aborted_at == 2
     # each precondition is checked on the observed state the previous step left
     assert seen == [("skill0", 0.0), ("skill1", 0.1), ("skill2", 0.2)]
     assert [e.step.skill for e in out.steps] == ["skill0", "skill1"]
     assert [round(float(e.before.vec[0]), 6) for e in out.steps] == [0.0, 0.1]
     assert [round(float(e.after.vec[0]), 6) for e in out.steps] == [0.1, 0.2]
-    # the goal is judged on the true state after the last executed step (hand at 1.2): reached
+    # the world judges the goal on its truth after the last executed step (hand at 1.2): reached
     assert out.goal_reached is True
 
 
-def test_execute_plan_judges_success_on_the_true_state(monkeypatch):
+def test_execute_plan_asks_the_world_for_success(monkeypatch):
     monkeypatch.setattr(planning, "skill_precondition", lambda *a: True)
 
     class GoalOnObservedOnly(GoalOnTrueHand):
         def is_goal(self, s):  # goal: hand in [0.25, 0.35), where the observation ends and the truth does not
             return bool(0.25 <= s.vec[0] < 0.35)
 
-    world = ScriptedWorld(0.0)
-    out = planning.execute_plan(world, GoalOnObservedOnly(), state_at(0.0), steps(3), state_at(1.0))
+    # the observed hand ends at 0.3, which the task's state test calls a goal; the truth is 0.3 too
+    world = ScriptedWorld(0.0, offset=0.0)
+    out = planning.execute_plan(world, GoalOnObservedOnly(), state_at(0.0), steps(3))
     assert out.aborted_at is None and world.executed == ["skill0", "skill1", "skill2"]
-    assert out.goal_reached is False  # observed hand 0.3 looks like the goal, the true one is at 1.3
-    # an empty plan: judged on the true start
-    out = planning.execute_plan(ScriptedWorld(0.0), GoalOnTrueHand(), state_at(0.0), [], state_at(1.5))
+    assert out.goal_reached is False  # the world's verdict, not the state test on the observation
+    # the truth 1 m further: the world says reached though the observation is nowhere near x = 1
+    out = planning.execute_plan(ScriptedWorld(0.0), GoalOnTrueHand(), state_at(0.0), steps(3))
+    assert out.goal_reached is True
+    # an empty plan: the world judges its start
+    out = planning.execute_plan(ScriptedWorld(0.5), GoalOnTrueHand(), state_at(0.0), [])
     assert out.goal_reached is True and out.steps == [] and out.aborted_at is None
-    out = planning.execute_plan(ScriptedWorld(0.0), GoalOnTrueHand(), state_at(1.5), [], state_at(0.0))
+    out = planning.execute_plan(ScriptedWorld(0.5, offset=0.0), GoalOnTrueHand(), state_at(1.5), [])
     assert out.goal_reached is False
-    # aborted at the first step: nothing runs, the true start decides
+    # aborted at the first step: nothing runs, the world judges the untouched start
     monkeypatch.setattr(planning, "skill_precondition", lambda *a: False)
-    world = ScriptedWorld(0.0)
-    out = planning.execute_plan(world, GoalOnTrueHand(), state_at(0.0), steps(2), state_at(0.5))
+    world = ScriptedWorld(-0.5)
+    out = planning.execute_plan(world, GoalOnTrueHand(), state_at(0.0), steps(2))
     assert (out.aborted_at, world.executed, out.goal_reached) == (0, [], False)
 
 

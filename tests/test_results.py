@@ -65,7 +65,7 @@ def test_wilson_interval_edges_and_z():
 
 def trial(task: str, method: str, seed: int, goal: bool, t: float, evals: dict | None = None, found: bool = True) -> dict:
     return {"task": task, "method": method, "seed": seed, "trial": seed, "goal_reached": goal, "plan_found": found,
-            "planning_time_s": t, "model_evals": evals or {}}
+            "planning_time_s": t, "model_evals": evals or {}, "plan": [], "executed": []}
 
 
 def trials() -> list[dict]:
@@ -138,8 +138,12 @@ def test_report_markdown_rows():
     assert "| simulator-only | 2/2 | 1.00 | [0.34, 1.00] | 4.000 | 5.600 | 1.000 | simulator 8.5 | 10/10 | 0.90 [0.60, 0.98] |" in lines
     # drawer, one-queue: no simulator-only to compare with, no model use; the paper's 8/10 found, 7/10 [0.397, 0.892]
     assert "| one-queue | 0/1 | 0.00 | [0.00, 0.79] | 0.500 | 0.500 | - | - | 8/10 | 0.70 [0.40, 0.89] |" in lines
-    table_rows = [line for line in lines if line.startswith("| ") and not line.startswith("| method")]
-    assert len(table_rows) == 3
+    # one row per (task, method) in the results table, and one in the model-use table beneath it
+    results_rows = [line for line in lines if line.startswith("| ") and line.count("|") == 11
+                    and not line.startswith("| method")]
+    use_rows = [line for line in lines if line.startswith("| ") and line.count("|") == 6
+                and not line.startswith("| method")]
+    assert len(results_rows) == 3 and len(use_rows) == 3
 
 
 def test_report_markdown_paper_columns_for_a_method_without_paper_numbers():

@@ -14,9 +14,9 @@ from pipeline.augment.splits import DatasetError, Split, split_counts, split_epi
     (3, (1, 1, 1)),  # test max(1, round(0.45)) = 1, val max(1, round(0.1)) = 1
     (4, (2, 1, 1)),  # test round(0.6) = 1, val max(1, round(0.15)) = 1
     (5, (3, 1, 1)),
-    (10, (7, 1, 2)),  # test round(1.5) = 2, val max(1, round(0.4)) = 1
-    (43, (35, 2, 6)),  # test round(6.45) = 6, val round(1.85) = 2
-    (100, (81, 4, 15)),  # test 15, val round(4.25) = 4
+    (10, (7, 1, 2)),  # test round(1.5) = 2, val max(1, round(0.15 * 8 = 1.2)) = 1
+    (43, (31, 6, 6)),  # test round(6.45) = 6, val round(0.15 * 37 = 5.55) = 6
+    (100, (72, 13, 15)),  # test 15, val round(0.15 * 85 = 12.75) = 13
 ])
 def test_split_counts_by_hand(n, counts):
     assert split_counts(n) == counts
