@@ -7,7 +7,8 @@ module's fast unit tests notice.
 
 Each mutant is written into a private copy of the project (the checkout is never touched) and the
 module's test files run there with `pytest -x` under a timeout. A mutant is *killed* when the tests
-fail (or time out), *survives* when they pass. Mutations, applied to the module's AST:
+fail (or time out: listed apart, since a loaded machine can slow a surviving mutant past the timeout),
+*survives* when they pass. Mutations, applied to the module's AST:
 
 - arithmetic  + <-> -, * <-> /, // -> /, % -> //, ** -> *  (also in augmented assignments)
 - comparison  < <-> <=, > <-> >=, == <-> !=, in <-> not in, is <-> is not
@@ -223,6 +224,7 @@ def summary(results: list[Mutant]) -> list[dict]:
         ms = [m for m in results if m.module == module]
         killed = sum(m.outcome != "survived" for m in ms)
         rows.append({"module": module, "mutants": len(ms), "killed": killed,
+                     "timeouts": sum(m.outcome == "timeout" for m in ms),
                      "kill_rate": killed / len(ms) if ms else None,
                      "survivors": [f"line {m.line} #{m.index}: {m.description}" for m in ms if m.outcome == "survived"]})
     return rows
@@ -248,9 +250,9 @@ def main() -> None:
         raise SystemExit("--only needs exactly one --module")
     results = run(modules, args.timeout, args.verbose, only)
     rows = summary(results)
-    print(f"\n{'module':<32} {'mutants':>7} {'killed':>7} {'kill rate':>9}")
+    print(f"\n{'module':<32} {'mutants':>7} {'killed':>7} {'of which timeouts':>17} {'kill rate':>9}")
     for r in rows:
-        print(f"{r['module']:<32} {r['mutants']:>7} {r['killed']:>7} {r['kill_rate']:>9.1%}")
+        print(f"{r['module']:<32} {r['mutants']:>7} {r['killed']:>7} {r['timeouts']:>17} {r['kill_rate']:>9.1%}")
     total = sum(r["mutants"] for r in rows)
     killed = sum(r["killed"] for r in rows)
     if total:
