@@ -54,8 +54,15 @@ def write_json(path: Path, obj) -> None:
 
 
 def append_line(path: Path, line: str) -> None:
-    """Append one line and make it durable before returning (manifests are append-only logs)."""
-    with open(path, "a", encoding="utf-8") as f:
-        f.write(line.rstrip("\n") + "\n")
+    """Append one line and make it durable before returning (manifests are append-only logs).
+
+    A last line cut by a crash (no final newline) is ended first, so the new line stays whole."""
+    with open(path, "a+b") as f:
+        f.seek(0, os.SEEK_END)
+        cut = False
+        if f.tell() > 0:
+            f.seek(-1, os.SEEK_END)
+            cut = f.read(1) != b"\n"
+        f.write(("\n" if cut else "").encode() + line.rstrip("\n").encode("utf-8") + b"\n")
         f.flush()
         os.fsync(f.fileno())

@@ -215,8 +215,6 @@ def test_evaluate_resumes_only_the_missing_trials(tmp_path, monkeypatch):
     assert (out / runner.TRIALS).read_text() == before
 
 
-@pytest.mark.xfail(strict=True, reason="known bug: atomic.append_line appends the first new trial to the cut "
-                   "line (no newline in between), so that trial is lost from trials.jsonl's results")
 def test_evaluate_after_a_cut_line_keeps_every_new_trial(tmp_path, monkeypatch):
     req, ran, seeds = fake_eval(tmp_path, monkeypatch)
     out = req.out
