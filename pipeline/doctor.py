@@ -24,7 +24,7 @@ from pipeline import atomic
 from pipeline.collect.episode_io import (
     EpisodeFileError, check_episode, read_episode, read_episode_metadata, salvage_episode, sha256_file,
 )
-from pipeline.collect.manifest import BROKEN, EPISODES, MANIFEST, RUN_INFO, read_manifest
+from pipeline.collect.manifest import BROKEN, EPISODES, MANIFEST, RUN_INFO, parse_manifest, read_manifest, read_run_info
 from pipeline.inspect import is_run_dir, run_episode_files
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
@@ -109,6 +109,10 @@ def _check_run_info(run_dir: Path) -> list[Finding]:
     if info.get("schema_version") != SCHEMA_VERSION:
         return [_error("schema-version", RUN_INFO, f"schema version {info.get('schema_version')!r}, this "
                        f"pipeline reads {SCHEMA_VERSION}; collect into a new run directory")]
+    try:
+        read_run_info(run_dir, "restore it or collect into a new run directory")
+    except UserError as e:
+        return [_error("run-info", RUN_INFO, str(e))]
     return []
 
 
@@ -126,16 +130,12 @@ def _agreement(entry: dict, run_info_task: str | None, path: Path) -> list[Findi
     return out
 
 
-def _well_typed(entry: dict) -> bool:
-    """A manifest entry this module can follow (read_manifest checks only that the keys exist)."""
-    file, sha = entry.get("file"), entry.get("sha256")
-    return (isinstance(file, str) and isinstance(sha, str) and isinstance(entry.get("episode"), int)
-            and not Path(file).is_absolute() and ".." not in Path(file).parts)
-
-
 def _check_entry(run_dir: Path, entry: dict, task: str | None) -> list[Finding]:
     rel = entry["file"]
     path = run_dir / rel
+    if path.is_symlink():
+        return [_error("symlink", rel, "a symbolic link, not a file of the run (never followed); replace it "
+                       "with the file itself, or delete it and rerun `pipe collect` to re-collect it")]
     if not path.is_file():
         return [_error("missing", rel, "listed in the manifest but not on disk; rerun `pipe collect` to "
                        "re-collect it")]
@@ -163,22 +163,25 @@ def diagnose(run_dir: Path | str) -> DoctorReport:
     report = DoctorReport(run_dir=str(run_dir))
     report.findings += _check_run_info(run_dir)
     if (run_dir / MANIFEST).is_file():
-        entries, bad_lines = read_manifest(run_dir)
+        manifest = parse_manifest(run_dir)
+        entries = manifest.entries
+        bad_lines = sum(p.cut for p in manifest.problems)
+        for p in manifest.problems:
+            if not p.cut:  # the ManifestLine schema refused it: augment would refuse the run
+                report.findings.append(_error("manifest-entry", MANIFEST, p.message))
     else:
         report.findings.append(_warning("no-manifest", MANIFEST, "missing: no episode has finished yet"))
         entries, bad_lines = [], 0
     if bad_lines:
-        report.findings.append(_warning("manifest-lines", MANIFEST, f"{bad_lines} lines do not parse or lack "
-                                        "required keys (a crash can cut the last one; `pipe collect` re-collects)"))
+        report.findings.append(_warning("manifest-lines", MANIFEST, f"{bad_lines} lines do not parse (a crash "
+                                        "can cut the last one; `pipe collect` re-collects)"))
     task = _run_task(run_dir)
     listed: set[str] = set()
     for entry in entries:
-        if not _well_typed(entry):
-            report.findings.append(_error("manifest-entry", MANIFEST, f"malformed entry {json.dumps(entry)[:60]}..."))
-            continue
         rel = entry["file"]
         if rel in listed:
-            report.findings.append(_warning("duplicate", rel, "listed more than once; the first entry counts"))
+            report.findings.append(_error("duplicate", rel, "listed more than once (augment refuses this); "
+                                          "rerun `pipe collect` with the same settings to rewrite the manifest"))
             continue
         listed.add(rel)
         report.files_checked += 1
@@ -262,7 +265,7 @@ def repair(run_dir: Path | str) -> DoctorReport:
     entries = read_manifest(run_dir)[0] if targets else []
     repairs, failures, updates = [], [], {}
     for entry in entries:
-        rel = entry["file"] if _well_typed(entry) else None
+        rel = entry["file"]
         if rel not in targets or rel in updates:
             continue
         try:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -74,10 +75,16 @@ def read_meta(mde_dir: str | os.PathLike) -> dict:
             and int(arch["layers"]) >= 1
             and arch.get("activation") == "relu"
         )
-    except (KeyError, TypeError):
+    except (KeyError, TypeError, ValueError):
         ok = False
     if not ok:
         raise MDELoadError(f"{path}: scaler/architecture entries are missing or do not match the features")
+    for part in ("features", "target"):
+        for stat in ("mean", "std"):
+            values = sc[part][stat]
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values):
+                raise MDELoadError(f"{path}: scaler.{part}.{stat} must hold finite numbers (NaN or Infinity "
+                                   "would make every prediction NaN); retrain with `pipe train`")
     return meta
 
 
@@ -205,8 +212,13 @@ class MDESet:
     dmax: dict[tuple[str, str], float]  # per (skill, model); pairs without an MDE are absent
 
     @classmethod
-    def load(cls, mdes_dir: str | os.PathLike, task: str, dmax: Mapping[str, float] | None = None) -> "MDESet":
+    def load(cls, mdes_dir: str | os.PathLike, task: str, dmax: Mapping[str, float] | None = None, *,
+             complete: bool = True) -> "MDESet":
         """Load every `<skill>__<model>/` MDE under `mdes_dir` for planning `task`.
+
+        With `complete` (planning with ours/one-queue), every (skill, model) pair the task plans
+        with (TASK_SKILLS x TASK_MODELS, the pairs `pipe train` writes for it) must have an MDE:
+        a missing one would make that precondition hold everywhere. Viewers pass complete=False.
 
         MDEs for a skill/model the task uses must have been trained on that task's
         data; MDEs for skills/models the task never uses are skipped. Each pair's dmax
@@ -237,6 +249,11 @@ class MDESet:
             mdes[(skill, model)] = MDE.load(d)
         if not mdes:
             raise MDELoadError(f"none of the MDEs in {root} covers task {task}; train with {task} episodes")
+        missing = [pair_dir_name(s, m) for s in TASK_SKILLS[task] for m in TASK_MODELS[task] if (s, m) not in mdes]
+        if complete and missing:
+            raise MDELoadError(f"{root} has no usable MDE for {', '.join(missing)} (no {META_FILE} there), which "
+                               f"{task} plans with; train them with `pipe train` (without --pairs) or give "
+                               f"another MDE dir")
         overrides = dict(dmax or {})
         table = {}
         for (skill, model), mde in mdes.items():

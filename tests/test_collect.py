@@ -289,7 +289,8 @@ def test_doctor_run_level_findings(tmp_path: Path, reference_run: Path) -> None:
     (run / entries[0]["file"]).unlink()
     shutil.copy(run / entries[1]["file"], run / EPISODES / "episode_000099.mcap")
     lines = (run / MANIFEST).read_text().splitlines()
-    lines[2] = json.dumps({**json.loads(lines[2]), "sha256": "0" * 64, "goal_reached": "maybe"})
+    line2 = json.loads(lines[2])
+    lines[2] = json.dumps({**line2, "sha256": "0" * 64, "goal_reached": not line2["goal_reached"]})
     (run / MANIFEST).write_text("\n".join(lines) + "\n{cut")
     report = diagnose(run)
     found = {(f.severity, f.code, f.file) for f in report.findings}

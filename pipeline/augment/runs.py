@@ -1,4 +1,10 @@
-"""Reading collected runs as the augment stage's input: every episode's transitions, by episode."""
+"""Reading collected runs as the augment stage's input: every episode's transitions, by episode.
+
+Every run is verified before any episode is read: run.json and each manifest line against their
+schemas (pipeline.schemas), one line and one file per episode, each file a regular file inside the
+run whose sha256 is the manifest's, and no two episodes with the same content. Anything else is
+refused with one line; nothing is skipped silently.
+"""
 
 from __future__ import annotations
 
@@ -6,8 +12,11 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from pipeline.augment.source import DatasetError, EpisodeTransitions
-from pipeline.collect.episode_io import read_episode
-from pipeline.collect.manifest import read_manifest
+from pipeline.collect.episode_io import read_episode, sha256_file
+from pipeline.collect.manifest import MANIFEST, RunError, episode_path, parse_manifest, read_manifest, read_run_info
+from planner.errors import UserError
+
+FIX = "run `pipe doctor RUN` to see every problem, then rerun `pipe collect` with the same settings"
 
 
 def episode_id(run_dir: Path, entry: dict) -> str:
@@ -15,26 +24,63 @@ def episode_id(run_dir: Path, entry: dict) -> str:
     return f"{Path(run_dir).resolve().name}/episode_{int(entry['episode']):06d}"
 
 
+def verified_entries(run: Path, contents: dict[str, str]) -> list[dict]:
+    """The manifest entries of one run, each checked against its file (`contents`: sha256 -> where seen)."""
+    if not run.is_dir():
+        raise DatasetError(f"run directory {run} does not exist; give directories written by `pipe collect`")
+    try:
+        info = read_run_info(run, FIX)
+        manifest = parse_manifest(run)
+    except UserError as e:  # RunError, or the schema's one line
+        raise DatasetError(str(e)) from None
+    if manifest.problems:
+        raise DatasetError(manifest.problems[0].message)
+    if not manifest.entries:
+        raise DatasetError(f"run {run} has no finished episodes (empty or missing {MANIFEST}); collect into it first")
+    seen: set[int] = set()
+    for e in manifest.entries:
+        if e["episode"] in seen:
+            raise DatasetError(f"{run / MANIFEST}: episode {e['episode']} is listed twice; {FIX}")
+        seen.add(e["episode"])
+        if e["task"] != info["task"]:
+            raise DatasetError(f"{run / MANIFEST}: episode {e['episode']} is of task {e['task']}, the run "
+                               f"(run.json) of {info['task']}; {FIX}")
+        try:
+            path = episode_path(run, e)
+        except RunError as err:
+            raise DatasetError(str(err)) from None
+        if not path.is_file():
+            raise DatasetError(f"{path} (episode {e['episode']} of the manifest) is missing; {FIX}")
+        sha = sha256_file(path)
+        if sha != e["sha256"]:
+            raise DatasetError(f"{path}: sha256 differs from its manifest line (the file changed after "
+                               f"collection); {FIX}")
+        if sha in contents:
+            raise DatasetError(f"{path} has the same content as {contents[sha]}: an episode may be used once; "
+                               f"{FIX}")
+        contents[sha] = str(path)
+    return sorted(manifest.entries, key=lambda e: e["episode"])
+
+
 def load_runs(run_dirs: Sequence[Path], on_episode: Callable[[], None] | None = None) -> list[EpisodeTransitions]:
-    """Every manifest episode of every run; a missing or empty run is a user error."""
-    out: list[EpisodeTransitions] = []
+    """Every manifest episode of every run, all verified before the first is read."""
+    checked: list[tuple[Path, list[dict]]] = []
+    contents: dict[str, str] = {}
     seen: dict[str, Path] = {}
-    for run in run_dirs:
-        run = Path(run)
-        if not run.is_dir():
-            raise DatasetError(f"run directory {run} does not exist; give directories written by `pipe collect`")
-        entries, _ = read_manifest(run)
-        if not entries:
-            raise DatasetError(f"run {run} has no finished episodes (empty or missing manifest.jsonl); "
-                               f"collect into it first")
-        for e in sorted(entries, key=lambda e: e["episode"]):
+    for run in map(Path, run_dirs):
+        entries = verified_entries(run, contents)
+        for e in entries:
             eid = episode_id(run, e)
             if eid in seen:
                 raise DatasetError(f"two runs are both named {run.resolve().name!r} ({seen[eid]} and {run}); "
                                    f"rename one so episode ids stay unique")
             seen[eid] = run
+        checked.append((run, entries))
+    out: list[EpisodeTransitions] = []
+    for run, entries in checked:
+        for e in entries:
             ep = read_episode(run / e["file"])
-            out.append(EpisodeTransitions(eid, str(ep.metadata.get("task", e["task"])), ep.transitions))
+            out.append(EpisodeTransitions(episode_id(run, e), str(ep.metadata.get("task", e["task"])), ep.transitions))
             if on_episode:
                 on_episode()
     return out

@@ -7,47 +7,101 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pydantic import ValidationError
+
 from pipeline import atomic
 from pipeline.collect.episode_io import EpisodeFileError, read_episode_metadata, sha256_file
+from pipeline.schemas import EPISODES, ManifestLine, RunInfo, schema_error
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 
 MANIFEST = "manifest.jsonl"
 RUN_INFO = "run.json"
-EPISODES = "episodes"
 BROKEN = "broken"
-REQUIRED_KEYS = {"episode": int, "file": str, "task": str, "seed": int, "planner": str, "n_transitions": int,
-                 "plan_found": bool, "goal_reached": bool, "sha256": str}
+MANIFEST_FIX = "fix or delete that line, then rerun (`pipe doctor RUN` lists every problem)"
+
+__all__ = ["EPISODES", "MANIFEST", "RUN_INFO", "BROKEN", "RunError", "read_manifest", "parse_manifest"]
 
 
 class RunError(UserError):
     """A run directory that cannot be used as asked."""
 
 
-def read_manifest(run_dir: Path) -> tuple[list[dict], int]:
-    """Manifest entries, and how many lines could not be parsed (a crash can cut the last one)."""
+@dataclass(frozen=True)
+class LineProblem:
+    line: int  # 1-based line number in manifest.jsonl
+    cut: bool  # not JSON at all: a crash while appending can cut the last line
+    message: str  # one line: file, line, field, fix
+
+
+@dataclass
+class Manifest:
+    entries: list[dict]  # the lines that ManifestLine accepts, as written
+    problems: list[LineProblem]
+
+
+def parse_manifest(run_dir: Path) -> Manifest:
+    """Every line of the manifest checked against the ManifestLine schema (the only place that reads it)."""
     path = Path(run_dir) / MANIFEST
     if not path.exists():
-        return [], 0
-    entries, bad = [], 0
-    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+        return Manifest([], [])
+    entries, problems = [], []
+    for n, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
         if not line.strip():
             continue
         try:
             entry = json.loads(line)
         except json.JSONDecodeError:
-            bad += 1
+            problems.append(LineProblem(n, True, f"{path} line {n}: not valid JSON (a crash can cut the last "
+                                        f"line); rerun `pipe collect` with the same settings to rewrite it"))
             continue
-        if isinstance(entry, dict) and all(k in entry for k in REQUIRED_KEYS):
-            entries.append(entry)
-        else:
-            bad += 1
-    return entries, bad
+        try:
+            ManifestLine.model_validate(entry)
+        except ValidationError as e:
+            problems.append(LineProblem(n, False, str(schema_error(e, path, MANIFEST_FIX, n))))
+            continue
+        entries.append(entry)
+    return Manifest(entries, problems)
 
 
-def well_typed(entry: dict) -> bool:
-    return all(isinstance(entry.get(k), t) and not (t is int and isinstance(entry.get(k), bool))
-               for k, t in REQUIRED_KEYS.items())
+def read_manifest(run_dir: Path) -> tuple[list[dict], int]:
+    """The manifest's valid entries, and how many lines were left out (cut or refused by the schema)."""
+    m = parse_manifest(run_dir)
+    return m.entries, len(m.problems)
+
+
+def require_valid_lines(run_dir: Path) -> Manifest:
+    """The manifest, refusing any line that parses but breaks the schema (only a cut line is tolerated)."""
+    m = parse_manifest(run_dir)
+    bad = [p for p in m.problems if not p.cut]
+    if bad:
+        raise RunError(bad[0].message)
+    return m
+
+
+def episode_path(run_dir: Path, entry: dict) -> Path:
+    """The episode file of a valid entry; a symbolic link (which could lead out of the run) is refused."""
+    path = Path(run_dir) / entry["file"]
+    if path.is_symlink():
+        raise RunError(f"{path} is a symbolic link; episode files must be regular files inside the run "
+                       f"(replace it with the file itself)")
+    return path
+
+
+def read_run_info(run_dir: Path, fix: str) -> dict:
+    """run.json checked against the RunInfo schema; a missing, damaged or wrong file is a RunError."""
+    path = Path(run_dir) / RUN_INFO
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RunError(f"{path} not found: not a run written by `pipe collect`; {fix}") from None
+    except (OSError, ValueError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise RunError(f"{path} is damaged ({type(e).__name__}); {fix}") from None
+    try:
+        RunInfo.model_validate(info)
+    except ValidationError as e:
+        raise schema_error(e, path, fix) from None
+    return info
 
 
 def write_manifest(run_dir: Path, entries: list[dict]) -> None:
@@ -71,10 +125,7 @@ def check_identity(run_dir: Path, identity: dict) -> bool:
         if (run_dir / MANIFEST).exists():
             raise RunError(f"{run_dir} has a manifest but no {RUN_INFO}: not a run of this tool; choose another --out")
         return True
-    try:
-        have = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise RunError(f"{path} is damaged; choose another --out") from None
+    have = read_run_info(run_dir, "choose another --out")
     if have.get("schema_version") != SCHEMA_VERSION:
         raise RunError(f"{run_dir} has schema version {have.get('schema_version')}, this tool writes "
                        f"{SCHEMA_VERSION}; collect into a new --out")
@@ -102,20 +153,20 @@ def verify_run(run_dir: Path) -> Verification:
     """Check every manifest entry against its file (sha256, readable summary); move broken files
     aside and rewrite the manifest with the good entries only."""
     v = Verification()
+    manifest = require_valid_lines(run_dir)  # before anything is touched: no line may lead out of the run
     for tmp in (run_dir / EPISODES).glob(f"*{atomic.TMP_SUFFIX}"):
         tmp.unlink()  # an episode that was being written when the run stopped
         v.removed_tmp += 1
-    entries, v.unparsable_lines = read_manifest(run_dir)
+    entries, v.unparsable_lines = manifest.entries, len(manifest.problems)
     seen: set[int] = set()
     for e in entries:
-        if not well_typed(e):
-            v.broken.append(f"manifest line {json.dumps(e)[:80]}: fields of the wrong type")
-            continue
-        path = run_dir / e["file"]
+        path = Path(run_dir) / e["file"]
         reason = None
         if e["episode"] in seen:
             continue
-        if e.get("salvaged"):
+        if path.is_symlink():
+            reason = "a symbolic link, not a file of the run (the link is moved aside, never followed)"
+        elif e.get("salvaged"):
             reason = "salvaged prefix of a damaged file; collected again in full"
         elif not path.is_file():
             reason = "file missing"
@@ -131,7 +182,7 @@ def verify_run(run_dir: Path) -> Verification:
             seen.add(e["episode"])
         else:
             v.broken.append(f"episode {e['episode']}: {reason}")
-            if path.is_file():
+            if path.is_symlink() or path.is_file():
                 (run_dir / BROKEN).mkdir(exist_ok=True)
                 shutil.move(str(path), str(run_dir / BROKEN / path.name))
     if v.broken or v.unparsable_lines or len(v.good) != len(entries):

@@ -10,7 +10,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from pipeline.collect.episode import EpisodeSpec, collect_episode
 from pipeline.collect.manifest import (
-    EPISODES, Verification, append_entry, check_identity, check_run_dir, verify_run, write_identity,
+    EPISODES, Verification, append_entry, check_identity, check_run_dir, require_valid_lines, verify_run,
+    write_identity,
 )
 from pipeline.executors import check_executor, ensure_ray, run_jobs
 from pipeline.recipe import CollectConfig
@@ -93,6 +94,8 @@ class CollectSummary:
 def collect(req: CollectRequest, *, show_progress: bool = True) -> CollectSummary:
     run_dir = req.run_dir
     new_run = check_identity(run_dir, req.identity()) if run_dir.exists() else True
+    if not new_run:
+        require_valid_lines(run_dir)  # a line leading out of the run is refused before anything is touched
     if req.executor == "ray":
         ensure_ray(req.ray_address)  # fail before touching the run
     (run_dir / EPISODES).mkdir(parents=True, exist_ok=True)

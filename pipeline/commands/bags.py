@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from pipeline.cli import app
+from pipeline.commands import options
 
 
 @app.command("import-bag", short_help="Turn a robot's recording (ROS 1 bag, rosbag2, MCAP) into a run.")
@@ -15,7 +16,7 @@ def import_bag_cmd(
                                       "rosbag2 folders or ROS 2 .mcap files."),
     mapping: Path = typer.Option(..., "--mapping", help="TOML file naming the task, the pose/gripper topics and "
                                  "the skills (see docs/import-bag.md)."),
-    out: Path = typer.Option(..., "--out", help="Run directory to create (episodes/*.mcap, manifest.jsonl, run.json); "
+    out: Path = options.out_dir(..., help="Run directory to create (episodes/*.mcap, manifest.jsonl, run.json); "
                              "it must not exist unless --append is given."),
     append: bool = typer.Option(False, "--append", help="Add the episodes to an existing imported run of the same "
                                 "task instead of refusing."),
@@ -35,7 +36,7 @@ def import_bag_cmd(
 @app.command("export-bag", short_help="Write a run as a rosbag2 folder (MCAP storage) for ROS 2.")
 def export_bag_cmd(
     run: Path = typer.Argument(..., metavar="RUN", help="Run directory (from `pipe collect` or `pipe import-bag`)."),
-    out: Path = typer.Option(..., "--out", help="rosbag2 folder to create (MCAP storage); refused if it exists."),
+    out: Path = options.out_dir(..., help="rosbag2 folder to create (MCAP storage); refused if it exists."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Write a run's episodes as one rosbag2 folder (MCAP storage, bag version 9) with /tf, /joint_states,

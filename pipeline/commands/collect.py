@@ -10,17 +10,18 @@ from rich.console import Console
 from rich.table import Table
 
 from pipeline.cli import app
+from pipeline.commands import options
 from planner.constants import TASKS
 
 
 @app.command("collect", short_help="Collect planner-driven episodes into ROS 2 MCAP files.")
 def collect_cmd(
     task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
-    episodes: int = typer.Option(..., "--episodes", help="Number of episodes the run should hold; a rerun "
+    episodes: int = options.count(..., "--episodes", help="Number of episodes the run should hold; a rerun "
                                  "collects only the missing or broken ones."),
-    out: Path = typer.Option(..., "--out", help="Run directory (created): episodes/*.mcap, manifest.jsonl, run.json."),
-    seed: int = typer.Option(0, "--seed", help="Base seed; episode seeds come from (seed, task, index)."),
-    workers: int = typer.Option(1, "--workers", help="Episodes run at once (local process pool)."),
+    out: Path = options.out_dir(..., help="Run directory (created): episodes/*.mcap, manifest.jsonl, run.json."),
+    seed: int = options.seed(0, help="Base seed; episode seeds come from (seed, task, index)."),
+    workers: int = options.count(1, "--workers", help="Episodes run at once (local process pool)."),
     executor: str = typer.Option("local", "--executor", help="local (serial or process pool) or ray."),
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Address of a running Ray cluster "
                                               "(with --executor ray); without it a local Ray starts."),

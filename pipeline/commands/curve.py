@@ -10,19 +10,20 @@ from rich.console import Console
 from rich.table import Table
 
 from pipeline.cli import app
+from pipeline.commands import options
 
 
 @app.command("learning-curve", short_help="Success against the number of training episodes.")
 def learning_curve_cmd(
     recipe: str = typer.Option("large", "--recipe", help="Recipe whose collection is the largest point "
                                "(default large: three times the paper's episodes)."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default: out/curve-<recipe>): "
+    out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/curve-<recipe>): "
                                        "runs/, size_*/ (data, mdes, eval), curve.json, curve.png."),
     fractions: str = typer.Option("0.167,0.333,0.667,1", "--fractions", help="Comma-separated shares of the "
                                   "recipe's episodes per task, one point each (the first episodes of each run)."),
     methods: str = typer.Option("ours", "--methods", help="Comma-separated planning methods to evaluate at "
                                 "every point."),
-    workers: int = typer.Option(1, "--workers", help="Episodes and trials run at once (local process pool)."),
+    workers: int = options.count(1, "--workers", help="Episodes and trials run at once (local process pool)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bars."),
 ) -> None:
     """Collect the recipe's runs once, then for each fraction train MDEs on the first episodes of every

@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pipeline.cli import app
+from pipeline.commands import options
 from planner.constants import METHODS, TASKS
 
 
@@ -17,18 +18,18 @@ from planner.constants import METHODS, TASKS
 def eval_cmd(
     task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
     mdes: Path = typer.Option(..., "--mdes", help="MDE directory written by `pipe train` (for ours and one-queue)."),
-    trials: int = typer.Option(..., "--trials", help="Held-out start states; every method plans from each."),
-    out: Path = typer.Option(..., "--out", help="Evaluation directory: trials.jsonl, results.json, report.md, plots/."),
+    trials: int = options.count(..., "--trials", help="Held-out start states; every method plans from each."),
+    out: Path = options.out_dir(..., help="Evaluation directory: trials.jsonl, results.json, report.md, plots/."),
     methods: Optional[list[str]] = typer.Option(None, "--methods", help=f"Methods to run (repeat the option); "
                                                 f"default all: {', '.join(METHODS)}."),
-    seed: int = typer.Option(0, "--seed", help="Base seed of the held-out trial seeds."),
-    workers: int = typer.Option(1, "--workers", help="Trials run at once (local process pool)."),
+    seed: int = options.seed(0, help="Base seed of the held-out trial seeds."),
+    workers: int = options.count(1, "--workers", help="Trials run at once (local process pool)."),
     executor: str = typer.Option("local", "--executor", help="local or ray."),
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster address (with --executor ray)."),
     recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: planner limits."),
     timeout: Optional[float] = typer.Option(None, "--timeout", help="Planning time limit per trial in seconds "
                                             "(overrides the recipe; default 300)."),
-    max_expansions: Optional[int] = typer.Option(None, "--max-expansions", help="Expansion limit per plan."),
+    max_expansions: Optional[int] = options.count(None, "--max-expansions", help="Expansion limit per plan."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Plan with every method from the same held-out starts (seeds that collection never uses), execute

@@ -11,6 +11,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pipeline.cli import app
+from pipeline.commands import options
 from planner.constants import METHODS, TASKS
 
 
@@ -26,12 +27,12 @@ def load_preconditions(mdes: Optional[Path], task: str):
 @app.command("plan", short_help="Plan with one method, execute the plan, report statistics.")
 def plan_cmd(
     task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
-    seed: int = typer.Option(..., "--seed", help="Episode seed (start state, world profile, noise) and planner seed."),
+    seed: int = options.seed(..., help="Episode seed (start state, world profile, noise) and planner seed."),
     method: str = typer.Option("ours", "--method", help=f"Planning method: {', '.join(METHODS)}."),
     mdes: Optional[Path] = typer.Option(None, "--mdes", help="Directory written by `pipe train`; without it every "
                                         "model precondition is true."),
     timeout: float = typer.Option(300.0, "--timeout", help="Planning time limit in seconds."),
-    max_expansions: int = typer.Option(10_000, "--max-expansions", help="Limit on node expansions."),
+    max_expansions: int = options.count(10_000, "--max-expansions", help="Limit on node expansions."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of tables."),
 ) -> None:
     """Plan from the world's start state for the seed, execute the plan in the world and report the plan,

@@ -10,15 +10,16 @@ from rich.console import Console
 from rich.table import Table
 
 from pipeline.cli import app
+from pipeline.commands import options
 
 
 @app.command("reproduce", short_help="Collect, augment, train and eval on a recipe (the whole loop).")
 def reproduce_cmd(
     recipe: str = typer.Option("small", "--recipe", help="small (CI-sized), paper (26 + 17 trajectories, 50 "
                                "trials per method), or a TOML file."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default: out/<recipe name>): "
+    out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/<recipe name>): "
                                        "runs/<task>/, data/, mdes/, eval/."),
-    workers: int = typer.Option(1, "--workers", help="Episodes and trials run at once (local process pool)."),
+    workers: int = options.count(1, "--workers", help="Episodes and trials run at once (local process pool)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bars."),
 ) -> None:
     """Collect, augment, train and eval for both tasks, then print one summary. Rerunning the same command

@@ -11,6 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from pipeline.cli import app
+from pipeline.commands import options
 
 
 def _bar(label: str, quiet: bool) -> Progress:
@@ -21,11 +22,11 @@ def _bar(label: str, quiet: bool) -> Progress:
 @app.command("augment", short_help="Build leak-free augmented tables from runs.")
 def augment_cmd(
     runs: list[Path] = typer.Argument(..., help="Run directories written by `pipe collect` (or `pipe import-bag`)."),
-    out: Path = typer.Option(..., "--out", help="Dataset directory: tables/<skill>__<model>.parquet and dataset.json."),
+    out: Path = options.out_dir(..., help="Dataset directory: tables/<skill>__<model>.parquet and dataset.json."),
     recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: number of noisy copies."),
-    n_noise: Optional[int] = typer.Option(None, "--n-noise", help="Noisy copies of every training row "
+    n_noise: Optional[int] = options.count(None, "--n-noise", minimum=0, help="Noisy copies of every training row "
                                           "(overrides the recipe; default 20)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the episode split and of the noise."),
+    seed: int = options.seed(0, help="Seed of the episode split and of the noise."),
     deviation: Optional[str] = typer.Option(None, "--deviation", help="Deviation measure of the labels: "
                                             "'contact' (paper + a penalty per rod on the wrong support) or "
                                             "'paper' (overrides the recipe; default contact)."),
@@ -42,8 +43,6 @@ def augment_cmd(
 
     rec = load_recipe(recipe).augment if recipe else None
     noise = n_noise if n_noise is not None else (rec.n_noise if rec else 20)
-    if noise < 0:
-        raise typer.BadParameter("must be >= 0", param_hint="--n-noise")
     config = AugmentConfig(seed=seed, n_noise=noise,
                            deviation=deviation if deviation is not None else (rec.deviation if rec else "contact"))
     with _bar("read runs", quiet) as bar:
@@ -64,14 +63,14 @@ def augment_cmd(
 @app.command("train", short_help="Train the MDEs from the tables.")
 def train_cmd(
     data: Path = typer.Argument(..., help="Dataset directory written by `pipe augment`."),
-    out: Path = typer.Option(..., "--out", help="MDE directory: <skill>__<model>/ (weights, meta.json), metrics.json, plots/."),
+    out: Path = options.out_dir(..., help="MDE directory: <skill>__<model>/ (weights, meta.json), metrics.json, plots/."),
     pairs: Optional[list[str]] = typer.Option(None, "--pairs", help="Only these pairs, e.g. pick__simulator "
                                               "(repeat the option); default all."),
-    seed: int = typer.Option(0, "--seed", help="Training seed (weights are identical for a seed)."),
+    seed: int = options.seed(0, help="Training seed (weights are identical for a seed)."),
     recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: epochs and patience."),
-    max_epochs: Optional[int] = typer.Option(None, "--max-epochs", help="Epoch limit (overrides the recipe)."),
-    patience: Optional[int] = typer.Option(None, "--patience", help="Epochs without validation improvement "
-                                           "before stopping (overrides the recipe)."),
+    max_epochs: Optional[int] = options.count(None, "--max-epochs", help="Epoch limit (overrides the recipe)."),
+    patience: Optional[int] = options.count(None, "--patience", help="Epochs without validation improvement "
+                                           "before stopping, >= 1 (overrides the recipe)."),
     dmax: Optional[str] = typer.Option(None, "--dmax", help="'data': each precondition's threshold chosen on the "
                                        "validation split to reach --dmax-precision; 'paper': appendix Table 5 "
                                        "(overrides the recipe; default data)."),
@@ -88,7 +87,8 @@ def train_cmd(
     from pipeline.train.trainer import TrainConfig, train_all
 
     rec = load_recipe(recipe).train if recipe else TrainRecipe()
-    config = TrainConfig(max_epochs=max_epochs or rec.max_epochs, patience=patience or rec.patience, seed=seed,
+    config = TrainConfig(max_epochs=max_epochs if max_epochs is not None else rec.max_epochs,
+                         patience=patience if patience is not None else rec.patience, seed=seed,
                          dmax=dmax if dmax is not None else rec.dmax,
                          dmax_precision=dmax_precision if dmax_precision is not None else rec.dmax_precision)
     n_pairs = len(pairs) if pairs else len(read_dataset(data)["pairs"])

@@ -10,13 +10,14 @@ from rich.console import Console
 from rich.table import Table
 
 from pipeline.cli import world_app
+from pipeline.commands import options
 from planner.constants import TASKS
 
 
 @world_app.command("run", short_help="Execute the reference plan in the world.")
 def world_run(
     task: str = typer.Option(..., "--task", help=f"Task to set up: {', '.join(TASKS)}."),
-    seed: int = typer.Option(..., "--seed", help="Episode seed: fixes the start state, the physics profile "
+    seed: int = options.seed(..., help="Episode seed: fixes the start state, the physics profile "
                              "and the perception noise."),
     skill: Optional[str] = typer.Option(None, "--skill", help="Execute only this skill (pick, lift-and-drop, "
                                         "open-drawer) from the start state, with --params."),

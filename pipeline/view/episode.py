@@ -45,7 +45,7 @@ class MdeLookup:
         if task not in self.sets:
             from planner.mde import MDESet
 
-            self.sets[task] = MDESet.load(self.root, task)
+            self.sets[task] = MDESet.load(self.root, task, complete=False)  # a viewer shows what there is
         return self.sets[task]
 
 

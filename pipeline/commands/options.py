@@ -1,0 +1,48 @@
+"""The options every command shares, checked at parsing: a bad value is one line and exit 2 before
+any work starts (click's range check or the callback below raises a usage error, which
+`pipeline.cli.main` prints as one line).
+
+- `seed`: an integer >= 0 (seeds feed numpy's SeedSequence, which takes no negative entropy).
+- `count`: an integer >= 1 by default (episodes, trials, workers, epochs) or >= 0 (patience, noise).
+- `out_dir`: a directory the command may write: an existing directory, or a new one whose nearest
+  existing parent is a writable directory; never an existing file.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import typer
+
+
+def seed(default: Any, help: str) -> Any:
+    return typer.Option(default, "--seed", min=0, help=help)
+
+
+def count(default: Any, name: str, help: str, minimum: int = 1) -> Any:
+    return typer.Option(default, name, min=minimum, help=help)
+
+
+def check_out_dir(value: Path | None) -> Path | None:
+    """`value` unchanged when it is (or can become) a writable directory; a usage error otherwise."""
+    if value is None:
+        return None
+    path = Path(value)
+    if path.exists() and not path.is_dir():
+        raise typer.BadParameter(f"{path} is a file, not a directory; choose another --out")
+    existing = path
+    while not existing.exists():
+        if existing.parent == existing:
+            break
+        existing = existing.parent
+    if not existing.is_dir():
+        raise typer.BadParameter(f"{path} lies under {existing}, which is a file; choose another --out")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise typer.BadParameter(f"{existing} is not writable; choose another --out or fix its permissions")
+    return value
+
+
+def out_dir(default: Any, help: str) -> Any:
+    return typer.Option(default, "--out", callback=check_out_dir, help=help)

@@ -1,0 +1,328 @@
+"""Everything checked at the door: bad arguments refused at parsing, manifest paths that stay inside
+their run, augment verifying every episode before it reads one, and MDE directories that cannot
+load NaN scalers or leave a task's pair out."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+from cli_helpers import run_cli
+from test_view import make_episode, make_mdes
+
+from pipeline.augment.runs import load_runs
+from pipeline.augment.source import DatasetError
+from pipeline.collect.episode_io import sha256_file
+from pipeline.collect.manifest import MANIFEST, RUN_INFO, RunError, read_manifest, verify_run
+from planner.constants import SCHEMA_VERSION
+from planner.mde import MDE, MDELoadError, MDESet
+
+TASK = "rod-in-box"
+
+
+def one_line_exit_2(code: int, text: str, *words: str) -> str:
+    assert code == 2, text
+    assert "Traceback" not in text
+    lines = [x for x in text.splitlines() if x.strip()]
+    assert len(lines) == 1, text
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+# --------------------------------------------------------------------------- arguments
+
+
+def _calls(tmp: Path) -> dict[str, tuple[list[str], tuple[str, ...]]]:
+    a_file = tmp / "a-file"
+    a_file.write_text("x")
+    missing = str(tmp / "nothing-here")
+    coll = ["collect", "--task", TASK, "--episodes", "1", "--quiet"]
+    ev = ["eval", "--task", TASK, "--mdes", missing, "--quiet"]
+    return {
+        "collect-seed": ([*coll, "--out", str(tmp / "r"), "--seed", "-1"], ("--seed",)),
+        "eval-seed": ([*ev, "--trials", "1", "--out", str(tmp / "e"), "--seed", "-1"], ("--seed",)),
+        "plan-seed": (["plan", "--task", TASK, "--seed", "-1"], ("--seed",)),
+        "world-seed": (["world", "run", "--task", TASK, "--seed", "-1"], ("--seed",)),
+        "augment-seed": (["augment", missing, "--out", str(tmp / "d"), "--seed", "-1"], ("--seed",)),
+        "train-seed": (["train", missing, "--out", str(tmp / "m"), "--seed", "-1"], ("--seed",)),
+        "eval-trials-0": ([*ev, "--trials", "0", "--out", str(tmp / "e")], ("--trials",)),
+        "eval-workers-0": ([*ev, "--trials", "1", "--workers", "0", "--out", str(tmp / "e")], ("--workers",)),
+        "reproduce-workers-0": (["reproduce", "--workers", "0", "--out", str(tmp / "x")], ("--workers",)),
+        "train-max-epochs-neg": (["train", missing, "--out", str(tmp / "m"), "--max-epochs", "-1"], ("--max-epochs",)),
+        "train-max-epochs-0": (["train", missing, "--out", str(tmp / "m"), "--max-epochs", "0"], ("--max-epochs",)),
+        "train-patience-neg": (["train", missing, "--out", str(tmp / "m"), "--patience", "-1"], ("--patience",)),
+        "train-patience-0": (["train", missing, "--out", str(tmp / "m"), "--patience", "0"], ("--patience",)),
+        "plan-expansions-0": (["plan", "--task", TASK, "--seed", "0", "--max-expansions", "0"], ("--max-expansions",)),
+        "augment-out-file": (["augment", missing, "--out", str(a_file)], ("--out", "is a file")),
+        "train-out-file": (["train", missing, "--out", str(a_file)], ("--out", "is a file")),
+        "eval-out-file": ([*ev, "--trials", "1", "--out", str(a_file)], ("--out", "is a file")),
+        "collect-out-under-file": ([*coll, "--out", str(a_file / "run")], ("--out", "which is a file")),
+        "train-out-under-file": (["train", missing, "--out", str(a_file / "m")], ("--out", "which is a file")),
+    }
+
+
+CALL_NAMES = [
+    "collect-seed", "eval-seed", "plan-seed", "world-seed", "augment-seed", "train-seed", "eval-trials-0",
+    "eval-workers-0", "reproduce-workers-0", "train-max-epochs-neg", "train-max-epochs-0", "train-patience-neg",
+    "train-patience-0", "plan-expansions-0", "augment-out-file", "train-out-file", "eval-out-file",
+    "collect-out-under-file", "train-out-under-file",
+]
+
+
+@pytest.mark.parametrize("name", CALL_NAMES)
+def test_bad_argument_is_refused_at_parsing(tmp_path, monkeypatch, capsys, name):
+    args, words = _calls(tmp_path)[name]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code, text = run_cli(monkeypatch, capsys, *args)
+    one_line_exit_2(code, text, *words)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
+
+
+def test_unwritable_out_is_refused_before_any_work(tmp_path, monkeypatch, capsys):
+    # root may write anywhere, so the permission answer is what the check is given
+    from pipeline.commands import options
+
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    monkeypatch.setattr(options.os, "access", lambda p, mode: Path(p) != locked)
+    code, text = run_cli(monkeypatch, capsys, "train", str(tmp_path / "nothing"), "--out", str(locked / "mdes"))
+    one_line_exit_2(code, text, "--out", "not writable")
+
+
+# --------------------------------------------------------------------------- runs
+
+
+def make_run(run: Path, n: int = 3) -> Path:
+    (run / "episodes").mkdir(parents=True)
+    lines = []
+    for i in range(n):
+        f = f"episodes/episode_{i:06d}.mcap"
+        sha = make_episode(run / f, TASK, seed=i)
+        lines.append({"episode": i, "file": f, "task": TASK, "seed": i, "planner": "ours",
+                      "n_transitions": 2, "plan_found": True, "goal_reached": False, "sha256": sha})
+    write_lines(run, lines)
+    (run / RUN_INFO).write_text(json.dumps({"schema_version": SCHEMA_VERSION, "task": TASK, "seed": 0}))
+    return run
+
+
+def write_lines(run: Path, lines: list) -> None:
+    (run / MANIFEST).write_text("".join((x if isinstance(x, str) else json.dumps(x)) + "\n" for x in lines))
+
+
+def lines_of(run: Path) -> list[dict]:
+    return [json.loads(x) for x in (run / MANIFEST).read_text().splitlines()]
+
+
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory) -> Path:
+    return make_run(tmp_path_factory.mktemp("base") / "run")
+
+
+@pytest.fixture
+def run(base_run, tmp_path) -> Path:
+    return Path(shutil.copytree(base_run, tmp_path / "run"))
+
+
+def _escape(run: Path, how: str) -> Path:
+    """Episode 1's line points outside the run at a victim file; returns the victim."""
+    victim = run.parent / "victim.mcap"
+    shutil.copy(run / "episodes" / "episode_000001.mcap", victim)
+    lines = lines_of(run)
+    lines[1]["file"] = {"dotdot": "../victim.mcap", "absolute": str(victim),
+                        "inner-dotdot": "episodes/../../victim.mcap"}[how]
+    write_lines(run, lines)
+    return victim
+
+
+@pytest.mark.parametrize("how", ["dotdot", "absolute", "inner-dotdot"])
+def test_collect_resume_never_moves_or_reads_a_file_outside_the_run(run, how):
+    victim = _escape(run, how)
+    before, manifest_before = victim.read_bytes(), (run / MANIFEST).read_bytes()
+    with pytest.raises(RunError, match="line 2: field 'file'"):
+        verify_run(run)  # what `pipe collect` does first when it resumes
+    assert victim.read_bytes() == before and not (run / "broken").exists()
+    assert (run / MANIFEST).read_bytes() == manifest_before
+
+
+def test_collect_cli_refuses_an_escaping_line(run, monkeypatch, capsys, tmp_path):
+    from pipeline.collect.manifest import write_identity
+    from pipeline.collect.runner import CollectRequest
+    from pipeline.recipe import load_recipe
+
+    recipe = tmp_path / "tiny.toml"
+    recipe.write_text('name = "tiny"\n[collect]\nmethods = ["analytical-only"]\n'
+                      'planner = { timeout_s = 5.0, max_expansions = 5, params_per_skill = 2 }\n')
+    rec = load_recipe(str(recipe))
+    req = CollectRequest(run_dir=run, task=TASK, episodes=3, config=rec.collect, recipe_name=rec.name)
+    write_identity(run, req.identity())
+    victim = _escape(run, "dotdot")
+    before = victim.read_bytes()
+    code, text = run_cli(monkeypatch, capsys, "collect", "--task", TASK, "--episodes", "3", "--out", str(run),
+                         "--recipe", str(recipe), "--quiet")
+    one_line_exit_2(code, text, "manifest.jsonl line 2", "'file'")
+    assert victim.read_bytes() == before and not (run / "broken").exists()
+
+
+def test_the_schema_leaves_escaping_lines_to_no_reader(run):
+    _escape(run, "dotdot")
+    entries, bad = read_manifest(run)  # inspect, view and export-bag read through this
+    assert [e["episode"] for e in entries] == [0, 2] and bad == 1
+
+
+def _refused_by_augment(run: Path, *words: str) -> str:
+    with pytest.raises(DatasetError) as e:
+        load_runs([run])
+    msg = str(e.value)
+    assert "\n" not in msg
+    for w in words:
+        assert w in msg, (w, msg)
+    return msg
+
+
+@pytest.mark.parametrize("how", ["dotdot", "absolute"])
+def test_augment_refuses_a_path_outside_the_run(run, how):
+    _escape(run, how)
+    _refused_by_augment(run, "line 2", "'file'")
+
+
+def test_augment_refuses_two_lines_naming_one_file(run):
+    lines = lines_of(run)
+    lines[2]["file"], lines[2]["sha256"] = lines[1]["file"], lines[1]["sha256"]  # episode 2 -> episode 1's file
+    write_lines(run, lines)
+    _refused_by_augment(run, "line 3", "episode 2 must be in episodes/episode_000002.mcap")
+
+
+def test_doctor_refuses_two_lines_naming_one_file(run):
+    from pipeline.doctor import diagnose
+
+    lines = lines_of(run)
+    lines[2]["file"], lines[2]["sha256"] = lines[1]["file"], lines[1]["sha256"]
+    write_lines(run, lines)
+    assert not diagnose(run).ok
+
+
+def test_augment_refuses_a_sha256_mismatch_before_reading(run, monkeypatch):
+    import pipeline.augment.runs as runs
+
+    path = run / "episodes" / "episode_000002.mcap"
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    path.write_bytes(bytes(data))
+    read = []
+    monkeypatch.setattr(runs, "read_episode", lambda p: read.append(p))
+    _refused_by_augment(run, "episode_000002.mcap", "sha256")
+    assert read == []  # verified before any episode is read
+
+
+def test_augment_refuses_duplicate_episode_ids(run):
+    lines = lines_of(run)
+    write_lines(run, [*lines, lines[1]])
+    _refused_by_augment(run, "episode 1 is listed twice")
+
+
+def test_augment_refuses_a_copied_episode(run):
+    lines = lines_of(run)
+    shutil.copy(run / lines[0]["file"], run / lines[2]["file"])
+    lines[2]["sha256"] = lines[0]["sha256"]
+    write_lines(run, lines)
+    _refused_by_augment(run, "same content")
+
+
+@pytest.mark.parametrize("bad", [
+    "[1, 2, 3]",
+    '{"episode": "3"}',
+    "cut-line",
+    "big-id",
+    "negative-id",
+    "file-not-str",
+])
+def test_augment_refuses_bad_lines_with_one_line(run, bad):
+    lines = lines_of(run)
+    if bad == "cut-line":
+        text = (run / MANIFEST).read_text()
+        (run / MANIFEST).write_text(text[:-20])
+        _refused_by_augment(run, "line 3", "not valid JSON")
+        return
+    if bad == "big-id":
+        lines[1]["episode"] = 10**30
+    elif bad == "negative-id":
+        lines[1]["episode"] = -3
+    elif bad == "file-not-str":
+        lines[1]["file"] = 123
+    else:
+        lines[1] = bad
+    write_lines(run, lines)
+    _refused_by_augment(run, "line 2")
+
+
+def test_augment_refuses_a_broken_run_json(run):
+    (run / RUN_INFO).write_text('{"schema_version": 1, "task": 7}')
+    _refused_by_augment(run, "run.json", "'task'")
+    (run / RUN_INFO).write_text("{not json")
+    _refused_by_augment(run, "run.json", "damaged")
+
+
+def test_augment_refuses_a_symlinked_episode(run, tmp_path):
+    outside = tmp_path / "outside.mcap"
+    path = run / "episodes" / "episode_000001.mcap"
+    shutil.move(path, outside)
+    os.symlink(outside, path)
+    _refused_by_augment(run, "symbolic link")
+
+
+def test_augment_reads_a_good_run(run):
+    eps = load_runs([run])
+    assert [e.episode for e in eps] == [f"run/episode_{i:06d}" for i in range(3)]
+
+
+# --------------------------------------------------------------------------- MDEs
+
+
+def make_all_pairs(root: Path) -> Path:
+    """Every (skill, model) pair rod-in-box plans with: make_mdes' simulator pairs, copied per model."""
+    make_mdes(root)
+    for skill in ("pick", "lift-and-drop"):
+        src, dst = root / f"{skill}__simulator", root / f"{skill}__analytical-pick-place"
+        shutil.copytree(src, dst)
+        meta = json.loads((dst / "meta.json").read_text())
+        (dst / "meta.json").write_text(json.dumps({**meta, "model": "analytical-pick-place"}))
+    return root
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
+@pytest.mark.parametrize("where", [("features", "mean"), ("target", "mean"), ("features", "std")])
+def test_mde_refuses_non_finite_scaler_values(tmp_path, value, where):
+    root = make_all_pairs(tmp_path / "MDES")
+    path = root / "pick__simulator" / "meta.json"
+    meta = json.loads(path.read_text())
+    meta["scaler"][where[0]][where[1]][0] = value
+    path.write_text(json.dumps(meta))  # writes NaN / Infinity, as a hand edit would
+    with pytest.raises(MDELoadError, match="finite") as e:
+        MDE.load(root / "pick__simulator")
+    assert "\n" not in str(e.value)
+    with pytest.raises(MDELoadError, match="finite"):
+        MDESet.load(root, TASK)
+
+
+def test_mde_set_refuses_a_missing_pair_of_the_task(tmp_path):
+    root = make_all_pairs(tmp_path / "MDES")
+    assert set(MDESet.load(root, TASK).mdes) == {(s, m) for s in ("pick", "lift-and-drop")
+                                                 for m in ("simulator", "analytical-pick-place")}
+    shutil.rmtree(root / "lift-and-drop__analytical-pick-place")
+    with pytest.raises(MDELoadError, match="lift-and-drop__analytical-pick-place"):
+        MDESet.load(root, TASK)
+    (root / "pick__analytical-pick-place" / "meta.json").unlink()  # a dir without meta.json is no MDE either
+    with pytest.raises(MDELoadError, match="pick__analytical-pick-place"):
+        MDESet.load(root, TASK)
+    partial = MDESet.load(root, TASK, complete=False)  # viewers show what there is
+    assert ("pick", "simulator") in partial and ("pick", "analytical-pick-place") not in partial
+
+
+def test_plan_cli_refuses_incomplete_mdes(tmp_path, monkeypatch, capsys):
+    root = make_mdes(tmp_path / "MDES")  # simulator pairs only
+    code, text = run_cli(monkeypatch, capsys, "plan", "--task", TASK, "--seed", "0", "--mdes", str(root))
+    one_line_exit_2(code, text, "analytical-pick-place")
