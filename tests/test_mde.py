@@ -109,7 +109,7 @@ def test_precondition_is_mde_below_dmax_with_hand_worked_values(tmp_path):
     for skill in ("pick", "lift-and-drop"):
         write_hand_mde(tmp_path, skill, "simulator", ["rod-in-box"])
     states, params = hand_states()
-    ms = MDESet.load(tmp_path, "rod-in-box")
+    ms = MDESet.load(tmp_path, "rod-in-box", complete=False)
     np.testing.assert_allclose(ms.predict("pick", "simulator", states, params), HAND_VALUES, rtol=0, atol=1e-12)
     # rod-in-box dmax: pick 3 cm, lift-and-drop 8 cm
     assert ms.precondition("pick", "simulator", states, params).tolist() == [True, False, False, True, True, False]
@@ -118,24 +118,25 @@ def test_precondition_is_mde_below_dmax_with_hand_worked_values(tmp_path):
     drawer = tmp_path / "drawer"
     for skill in ("pick", "lift-and-drop"):
         write_hand_mde(drawer, skill, "simulator", ["rod-in-drawer"])
-    md = MDESet.load(drawer, "rod-in-drawer")
+    md = MDESet.load(drawer, "rod-in-drawer", complete=False)
     assert md.precondition("lift-and-drop", "simulator", states, params).tolist() == [True, True, True, True, True,
                                                                                       False]
     assert md.dmax == {("pick", "simulator"): 0.03, ("lift-and-drop", "simulator"): 0.05}
-    # a pair without an MDE: the precondition holds everywhere (as in the original) and there is no estimate
+    # a partial set (complete=False, as the viewers load it): a pair without an MDE holds everywhere
+    # and has no estimate; planners load complete sets (tests/test_door.py)
     ok = ms.precondition("pick", "analytical-pick-place", states, params)
     assert ok.dtype == bool and ok.tolist() == [True] * 6
     assert ms.predict("pick", "analytical-pick-place", states, params) is None
     # overrides: per skill (4 cm: B at 3.5 cm passes, C at 4.125 cm does not), and per pair, which wins
-    by_skill = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": 0.04})
+    by_skill = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": 0.04}, complete=False)
     assert by_skill.precondition("pick", "simulator", states, params).tolist() == [True, True, False, True, True,
                                                                                    False]
     assert by_skill.precondition("lift-and-drop", "simulator", states, params).tolist() == [True] * 5 + [False]
-    by_pair = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": 0.5, "pick__simulator": 0.023})
+    by_pair = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": 0.5, "pick__simulator": 0.023}, complete=False)
     assert by_pair.precondition("pick", "simulator", states, params).tolist() == [True, False, False, False, True,
                                                                                   False]
     # strictly below: at A every ReLU is 0, so it predicts exactly FLOOR (0.01), and dmax FLOOR refuses it
-    at_a = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": FLOOR})
+    at_a = MDESet.load(tmp_path, "rod-in-box", dmax={"pick": FLOOR}, complete=False)
     assert at_a.precondition("pick", "simulator", states[:1], params[:1]).tolist() == [False]
     # one state as a 1-D vector
     assert ms.precondition("pick", "simulator", states[3], params[3]).tolist() == [True]

@@ -154,7 +154,7 @@ def test_set_for_a_task_skips_what_the_task_never_uses(tmp_path):
     write_hand_mde(tmp_path, "open-drawer", "simulator", ["rod-in-drawer"])
     write_hand_mde(tmp_path, "pick", "analytical-drawer", ["rod-in-drawer"])
     (tmp_path / "plots").mkdir()  # not an MDE dir
-    ms = MDESet.load(tmp_path, "rod-in-box")
+    ms = MDESet.load(tmp_path, "rod-in-box", complete=False)
     assert set(ms.mdes) == {("pick", "simulator")} and ("pick", "simulator") in ms
     assert ("open-drawer", "simulator") not in ms and ms.get("open-drawer", "simulator") is None
     assert ms.task == "rod-in-box" and ms.dmax == {("pick", "simulator"): 0.03}
@@ -169,19 +169,19 @@ def test_set_refusals(tmp_path):
     drawer_only = tmp_path / "a"
     write_hand_mde(drawer_only, "open-drawer", "simulator", ["rod-in-drawer"])
     with pytest.raises(MDELoadError, match="none of the MDEs"):
-        MDESet.load(drawer_only, "rod-in-box")
+        MDESet.load(drawer_only, "rod-in-box", complete=False)
     renamed = tmp_path / "b"
     d = write_hand_mde(renamed, "pick", "simulator", ["rod-in-box"])
     d.rename(renamed / "pick__analytical-pick-place")
     with pytest.raises(MDELoadError, match="meta.json is for pick__simulator"):
-        MDESet.load(renamed, "rod-in-box")
+        MDESet.load(renamed, "rod-in-box", complete=False)
     # an MDE for a skill the task has no dmax for: needs one passed in
     nodmax = tmp_path / "c"
     write_hand_mde(nodmax, "open-drawer", "simulator", ["rod-in-box"])
     with pytest.raises(MDELoadError, match="no dmax for skill open-drawer"):
-        MDESet.load(nodmax, "rod-in-box")
-    assert MDESet.load(nodmax, "rod-in-box", dmax={"open-drawer": 0.5}).dmax == {("open-drawer", "simulator"): 0.5}
-    assert MDESet.load(nodmax, "rod-in-box", dmax={"open-drawer__simulator": 0.25}).dmax == {
+        MDESet.load(nodmax, "rod-in-box", complete=False)
+    assert MDESet.load(nodmax, "rod-in-box", dmax={"open-drawer": 0.5}, complete=False).dmax == {("open-drawer", "simulator"): 0.5}
+    assert MDESet.load(nodmax, "rod-in-box", dmax={"open-drawer__simulator": 0.25}, complete=False).dmax == {
         ("open-drawer", "simulator"): 0.25}
 
 
