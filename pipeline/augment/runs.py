@@ -28,15 +28,15 @@ def verified_entries(run: Path, contents: dict[str, str]) -> list[dict]:
     """The manifest entries of one run, each checked against its file (`contents`: sha256 -> where seen)."""
     if not run.is_dir():
         raise DatasetError(f"run directory {run} does not exist; give directories written by `pipe collect`")
-    try:
-        info = read_run_info(run, FIX)
-        manifest = parse_manifest(run)
-    except UserError as e:  # RunError, or the schema's one line
-        raise DatasetError(str(e)) from None
+    manifest = parse_manifest(run)
     if manifest.problems:
         raise DatasetError(manifest.problems[0].message)
     if not manifest.entries:
         raise DatasetError(f"run {run} has no finished episodes (empty or missing {MANIFEST}); collect into it first")
+    try:
+        info = read_run_info(run, FIX)
+    except UserError as e:  # RunError, or the schema's one line
+        raise DatasetError(str(e)) from None
     seen: set[int] = set()
     for e in manifest.entries:
         if e["episode"] in seen:
