@@ -72,7 +72,6 @@ BOX_DEPTH = 0.116
 BOX_WALL = 0.014
 BOX_FLOOR_THICK = 0.006  # the box bottom; its upper face is the box floor
 BOX_HEURISTIC_Z = 0.008
-BOX_MASS = 0.6  # kg: the box stands free on the table, so a push or a dropped rod can move it
 BOX_TABLE_FRICTION = 0.5
 # "Lying flat": a rod's centre at most this far above where it would lie flat on its support.
 FLAT_Z_TOL = 0.02

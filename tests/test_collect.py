@@ -25,11 +25,13 @@ PIPE = str(Path(sys.executable).with_name("pipe"))
 TASK = "rod-in-box"
 N_EPISODES = 3
 TIMING_MANIFEST_KEYS = ("sha256", "wall_time_s", "planning_time_s")  # differ between identical episodes
+# The expansion limit, not the clock, ends every search: a time limit would make the episodes depend
+# on how busy the machine is, and these tests compare episodes bit for bit.
 RECIPE = """\
 name = "tiny"
 [collect]
 methods = ["analytical-only", "random-model"]
-planner = { timeout_s = 60.0, max_expansions = 50, params_per_skill = 3 }
+planner = { timeout_s = 3600.0, max_expansions = 10, params_per_skill = 3 }
 """
 
 

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from planner.constants import BOX_MASS, ROD_NOMINAL_MASS
+from planner.constants import ROD_NOMINAL_MASS
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,7 @@ class PhysicsProfile:
     finger_friction: float
     drawer_joint_friction: float  # N, a velocity motor with this max force
     drawer_damping: float
-    box_mass: float  # kg; the box stands free on the table
+    box_mass: float  # kg; the box stands free on the table (0: fixed, as the simulator model has it)
     # controller imperfections (zero for the model)
     ee_bias: tuple[float, float, float]  # m, constant offset of the commanded position
     yaw_bias: float  # rad
@@ -45,8 +45,8 @@ class PhysicsProfile:
             raise ValueError(f"time_step must be in (0, 0.02] s, got {self.time_step}")
         if self.solver_iterations < 1:
             raise ValueError("solver_iterations must be >= 1")
-        if min(self.rod_mass) <= 0 or self.box_mass <= 0:
-            raise ValueError("rod and box masses must be positive")
+        if min(self.rod_mass) <= 0 or self.box_mass < 0:
+            raise ValueError("rod masses must be positive and the box mass not negative")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -119,7 +119,10 @@ def model_profile(task: str, rng: np.random.Generator | None = None) -> PhysicsP
         finger_friction=1.5,
         drawer_joint_friction=0.0,
         drawer_damping=1.0,
-        box_mass=BOX_MASS,
+        # The model keeps the box fixed at its nominal pose, as the state does. A movable box made
+        # each rollout depend on the ones before it (1e-5 m after a previous Pick: the box's contact
+        # with the floor survives the clean reset), which breaks worker-count determinism.
+        box_mass=0.0,
         ee_bias=(0.0, 0.0, 0.0),
         yaw_bias=0.0,
         joint_force_scale=1.0,
