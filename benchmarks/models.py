@@ -38,6 +38,7 @@ from planner.world.sync import write_state
 from planner.skills import generate
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
+from timed_bullet import TimedBullet  # benchmarks/ is on the path when a script runs
 
 PRECONDITION_TARGET_S = 0.2e-3  # median of MDESet.precondition on a batch of 64 (was a test, now measured here)
 
@@ -68,21 +69,6 @@ def time_model(model, skill, pairs, repeat: int) -> float:
     return statistics.median(ts)
 
 
-class _TimedBullet:
-    """pybullet as the controller sees it, with the time inside stepSimulation summed up."""
-
-    def __init__(self) -> None:
-        self.inside = 0.0
-
-    def __getattr__(self, name):
-        return getattr(p, name)
-
-    def stepSimulation(self, *args, **kw):
-        t0 = time.process_time()
-        p.stepSimulation(*args, **kw)
-        self.inside += time.process_time() - t0
-
-
 def simulator_floor(model: SimulatorModel, skill, pairs, repeat: int) -> tuple[float, float, float]:
     """Median (time per prediction, floor, physics inside the rollout) over the pairs; see the module
     docstring."""
@@ -94,7 +80,7 @@ def simulator_floor(model: SimulatorModel, skill, pairs, repeat: int) -> tuple[f
             model.predict_batch(skill, s[None], a[None])
             totals.append(time.process_time() - t0)
             n = model.ctl.total_steps - n0
-            timed = _TimedBullet()  # the same rollout again, timing its physics
+            timed = TimedBullet()  # the same rollout again, timing its physics
             controller_module.p = timed
             try:
                 model.predict_batch(skill, s[None], a[None])

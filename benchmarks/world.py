@@ -25,21 +25,7 @@ from planner.reference_plan import run_reference_plan
 from planner.tasks import Task
 from planner.world.bullet import p
 from planner.world.world import PybulletWorld
-
-
-class _TimedBullet:
-    """pybullet as the controller sees it, with the time inside stepSimulation summed up."""
-
-    def __init__(self) -> None:
-        self.inside = 0.0
-
-    def __getattr__(self, name):
-        return getattr(p, name)
-
-    def stepSimulation(self, *args, **kw):
-        t0 = time.process_time()
-        p.stepSimulation(*args, **kw)
-        self.inside += time.process_time() - t0
+from timed_bullet import TimedBullet  # benchmarks/ is on the path when a script runs
 
 
 class _TimedWorld(PybulletWorld):
@@ -79,7 +65,7 @@ def main() -> None:
             world.ctl.step(2000)  # bare physics, arm holding its pose
             raw = 2000 / (time.process_time() - t0)
             skills_only = world.skill_steps / world.skill_cpu
-            timed = _TimedBullet()  # the same skills again, timing their physics
+            timed = TimedBullet()  # the same skills again, timing their physics
             controller_module.p = timed
             try:
                 phys_steps = 0

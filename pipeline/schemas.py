@@ -12,15 +12,24 @@ from __future__ import annotations
 
 import posixpath
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
 from planner.constants import TASKS
 from planner.errors import UserError
 
 EPISODES = "episodes"  # the folder of a run that holds its episode files
 MAX_EPISODE = 10**7  # far above any run; bounds ids read from a hand-edited manifest
+
+
+def _known_task(v: str) -> str:
+    if v not in TASKS:
+        raise ValueError(f"unknown task; expected one of {', '.join(TASKS)}")
+    return v
+
+
+TaskName = Annotated[str, AfterValidator(_known_task)]
 
 
 def episode_file(index: int) -> str:
@@ -43,7 +52,7 @@ class ManifestLine(BaseModel):
 
     episode: int = Field(ge=0, lt=MAX_EPISODE)
     file: str
-    task: str
+    task: TaskName
     seed: int = Field(ge=0)
     planner: str = Field(min_length=1)
     n_transitions: int = Field(ge=0)
@@ -60,12 +69,6 @@ class ManifestLine(BaseModel):
             raise ValueError(f"episode {episode} must be in {episode_file(episode)}, not another episode's file")
         return v
 
-    @field_validator("task")
-    @classmethod
-    def _known_task(cls, v: str) -> str:
-        if v not in TASKS:
-            raise ValueError(f"unknown task; expected one of {', '.join(TASKS)}")
-        return v
 
 
 class RunInfo(BaseModel):
@@ -74,15 +77,9 @@ class RunInfo(BaseModel):
     model_config = ConfigDict(strict=True, extra="allow")
 
     schema_version: int
-    task: str
+    task: TaskName
     seed: int | None = Field(default=None, ge=0)
 
-    @field_validator("task")
-    @classmethod
-    def _known_task(cls, v: str) -> str:
-        if v not in TASKS:
-            raise ValueError(f"unknown task; expected one of {', '.join(TASKS)}")
-        return v
 
 
 class SchemaError(UserError):
