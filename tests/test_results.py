@@ -175,7 +175,9 @@ def fake_eval(tmp_path, monkeypatch) -> tuple[runner.EvalRequest, list, list[int
     from mde_helpers import write_hand_mde
 
     mdes = tmp_path / "MDES"
-    write_hand_mde(mdes, "pick", "simulator", ["rod-in-box"])
+    for skill in ("pick", "lift-and-drop"):  # every pair RodInBox plans with: a planner refuses fewer
+        for model in ("simulator", "analytical-pick-place"):
+            write_hand_mde(mdes, skill, model, ["rod-in-box"])
     ran: list[tuple[str, int]] = []
 
     def fake_trial(spec):
