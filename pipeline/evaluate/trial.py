@@ -5,8 +5,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from pipeline.collect.episode import load_mdes, model_pool
-from planner.deviation import contact_mismatches, paper_deviation, wrong
+from pipeline.collect.episode import load_mdes, model_pool, predict_all
+from planner.deviation import contact_mismatches, wrong
 from planner.planning import PlannerSettings, execute_plan, plan_from
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
@@ -33,15 +33,15 @@ def judge_steps(pool, task: Task, execution) -> list[dict]:
     (planner.deviation.wrong), with its paper deviation and contact mismatches."""
     out = []
     for e in execution.steps:
-        verdict = {}
-        for name in task.models:
-            pred = pool.get(name).predict_batch(e.step.skill, e.before.vec[None], e.step.params[None])[0]
-            after = e.after.vec
-            verdict[name] = {
-                "wrong": bool(wrong(pred, after, task.name, e.step.skill)),
-                "deviation": round(float(paper_deviation(pred, after)), 5),
-                "contact_mismatches": int(contact_mismatches(pred, after, task.name)),
+        after = e.after.vec
+        verdict = {
+            p.model: {
+                "wrong": bool(wrong(p.predicted, after, task.name, e.step.skill)),
+                "deviation": round(float(p.deviation), 5),
+                "contact_mismatches": int(contact_mismatches(p.predicted, after, task.name)),
             }
+            for p in predict_all(pool, task, e.step.skill, e.before, e.step.params, e.after)
+        }
         out.append({"skill": e.step.skill, "model": e.step.model, "terminated": e.info.terminated,
                     "models": verdict})
     return out
