@@ -76,8 +76,12 @@ class TrainRecipe:
     patience: int = 20
     dmax: str = "data"  # "data": chosen on the validation split; "paper": appendix Table 5
     dmax_precision: float = C.DMAX_PRECISION
+    early_stopping: str = "augmented"  # C.EARLY_STOPPING: 5 % of augmented train rows, or the val episodes
 
     def __post_init__(self) -> None:
+        if self.early_stopping not in C.EARLY_STOPPING:
+            raise RecipeError(f"train.early_stopping: unknown split {self.early_stopping!r}; "
+                              f"choose one of {', '.join(C.EARLY_STOPPING)}")
         if not isinstance(self.max_epochs, int) or not isinstance(self.patience, int) or (
                 self.max_epochs < 1 or self.patience < 1):
             raise RecipeError("train: max_epochs and patience must be integers >= 1")

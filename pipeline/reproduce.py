@@ -69,7 +69,8 @@ def augment_stage(recipe: Recipe, run_dirs: list[Path], data: Path,
 
 def train_stage(recipe: Recipe, data: Path, mdes: Path) -> dict:
     cfg = TrainConfig(max_epochs=recipe.train.max_epochs, patience=recipe.train.patience, seed=recipe.seed,
-                      dmax=recipe.train.dmax, dmax_precision=recipe.train.dmax_precision)
+                      dmax=recipe.train.dmax, dmax_precision=recipe.train.dmax_precision,
+                      early_stopping=recipe.train.early_stopping)
     return train_all(data, mdes, seed=recipe.seed, config=cfg)
 
 

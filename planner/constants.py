@@ -151,6 +151,11 @@ TEST_FRACTION = 0.15
 # Validation: early stopping and the choice of dmax. 15 %, not the original's 5 %: at the paper's
 # size 5 % is 1-2 episodes, too few to choose a threshold on.
 VAL_FRACTION = 0.15
+# Early stopping (appendix §7.3): "of the augmented dataset, 5 % were removed from the training set
+# to use for validation which informed early stopping". The held-out validation episodes (a few raw
+# transitions at the paper's size) still choose dmax; stopping on them picked epoch 1 for most pairs.
+EARLY_STOP_FRACTION = 0.05
+EARLY_STOPPING = ("augmented", "episodes")
 NOISE_STATE_SIGMA = 0.01
 NOISE_PARAM_SIGMA = 0.03
 

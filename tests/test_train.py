@@ -17,7 +17,7 @@ from pipeline.train.io import CheckpointError, load_mlp, load_weights, save_weig
 from pipeline.train.loss import asymmetric_loss, asymmetric_loss_np, error_metrics
 from pipeline.train.model import make_mlp
 from pipeline.train.trainer import (
-    TrainConfig, TrainError, deterministic_torch, fit, pair_seed, summary_rows, train_all, train_pair,
+    TrainConfig, TrainError, deterministic_torch, early_stop_rows, fit, pair_seed, summary_rows, train_all, train_pair,
 )
 from planner.constants import DMAX, SCHEMA_VERSION
 from planner.features import feature_names
@@ -139,7 +139,8 @@ def test_config_validation():
         TrainConfig(lr=-1.0)
 
 
-def test_scalers_use_the_train_split_only():
+@pytest.mark.parametrize("early_stopping", ["episodes", "augmented"])
+def test_scalers_use_the_train_split_only(early_stopping):
     cols = list(feature_names("pick"))
     rng = np.random.default_rng(2)
     rows = []
@@ -149,10 +150,24 @@ def test_scalers_use_the_train_split_only():
         df["deviation"], df["split"], df["task"], df["augmentation"] = 0.01 + shift, split, "rod-in-box", "none"
         rows.append(df)
     df = pd.concat(rows, ignore_index=True)
-    res = train_pair(df, "pick", "simulator", TrainConfig(max_epochs=2))
+    res = train_pair(df, "pick", "simulator", TrainConfig(max_epochs=2, early_stopping=early_stopping))
     train = df[df["split"] == "train"]
+    if early_stopping == "augmented":  # 5 % of the train rows (3 of 60) stop training and are not fitted
+        stop = early_stop_rows(len(train), 0)
+        assert stop.sum() == 3 and res.metrics["n_stop"] == 3
+        train = train[~stop]
+    else:
+        assert res.metrics["n_stop"] == 10
     assert np.allclose(res.fit.x_scaler.mean, train[cols].mean().to_numpy())
     assert np.allclose(res.fit.y_scaler.mean, [0.01])
+
+
+def test_early_stop_rows_are_five_percent_seeded_and_never_all():
+    a, b = early_stop_rows(1000, 7), early_stop_rows(1000, 7)
+    assert a.sum() == 50 and np.array_equal(a, b) and not np.array_equal(a, early_stop_rows(1000, 8))
+    assert early_stop_rows(2, 0).sum() == 1 and early_stop_rows(1, 0).sum() == 0
+    with pytest.raises(ValueError, match="early-stopping"):
+        TrainConfig(early_stopping="test")
 
 
 # --- train_all on synthetic transitions --------------------------------------------------

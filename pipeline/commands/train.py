@@ -77,10 +77,15 @@ def train_cmd(
     dmax_precision: Optional[float] = typer.Option(None, "--dmax-precision", help="Precision target in (0, 1] of "
                                                    "data-chosen dmax: MDE < dmax must mean deviation < the "
                                                    "task's tolerance this often (default 0.95)."),
+    early_stopping: Optional[str] = typer.Option(None, "--early-stopping", help="Rows that decide early stopping: "
+                                                 "'augmented': 5 %% of the augmented train rows (appendix 7.3); "
+                                                 "'episodes': the validation episodes (overrides the recipe; "
+                                                 "default augmented). dmax is chosen on the validation "
+                                                 "episodes either way."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Train one MDE per (skill, model): an MLP (2 x 64 ReLU, Adam lr 5e-3, weight decay 5e-3) on the
-    asymmetric loss (3x on underestimates), early stopping on validation loss; report test metrics and
+    asymmetric loss (3x on underestimates), early stopping on 5 % of the augmented train rows; report test metrics and
     the precision/recall of the precondition at the skill's dmax."""
     from pipeline.augment.tables import read_dataset
     from pipeline.recipe import TrainRecipe, load_recipe
@@ -90,7 +95,8 @@ def train_cmd(
     config = TrainConfig(max_epochs=max_epochs if max_epochs is not None else rec.max_epochs,
                          patience=patience if patience is not None else rec.patience, seed=seed,
                          dmax=dmax if dmax is not None else rec.dmax,
-                         dmax_precision=dmax_precision if dmax_precision is not None else rec.dmax_precision)
+                         dmax_precision=dmax_precision if dmax_precision is not None else rec.dmax_precision,
+                         early_stopping=early_stopping if early_stopping is not None else rec.early_stopping)
     n_pairs = len(pairs) if pairs else len(read_dataset(data)["pairs"])
     with _bar("train", quiet) as bar:
         t = bar.add_task("train", total=n_pairs, info="")

@@ -30,7 +30,7 @@ from pipeline.train.loss import asymmetric_loss, error_metrics
 from pipeline.train.model import Scaler, make_mlp
 from pipeline.train.plots import plot_learning_curve
 from planner.constants import (
-    DMAX, DMAX_PRECISION, LOSS_C1_UNDER, LOSS_C2_OVER, MDE_HIDDEN, MDE_LAYERS, MDE_LR, MDE_WEIGHT_DECAY, SCHEMA_VERSION,
+    DMAX, DMAX_PRECISION, EARLY_STOP_FRACTION, EARLY_STOPPING, LOSS_C1_UNDER, LOSS_C2_OVER, MDE_HIDDEN, MDE_LAYERS, MDE_LR, MDE_WEIGHT_DECAY, SCHEMA_VERSION,
 )
 from planner.errors import UserError
 from planner.features import feature_names
@@ -60,9 +60,13 @@ class TrainConfig:
     seed: int = 0
     dmax: str = "data"  # "data": chosen on the validation split (pipeline.train.dmax); "paper": Table 5
     dmax_precision: float = DMAX_PRECISION
+    # "augmented": stop on EARLY_STOP_FRACTION of the augmented train rows (appendix §7.3);
+    # "episodes": stop on the validation episodes' raw rows
+    early_stopping: str = "augmented"
 
     def __post_init__(self) -> None:
         check_dmax_settings(self.dmax, self.dmax_precision)
+        check_early_stopping(self.early_stopping)
         for name in ("hidden", "layers", "batch_size", "max_epochs", "patience"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -75,6 +79,21 @@ class TrainConfig:
             raise TrainError("lr, c1 and c2 must be > 0")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise TrainError(f"seed must be an integer >= 0, got {self.seed!r}")
+
+
+def check_early_stopping(mode: str) -> None:
+    if mode not in EARLY_STOPPING:
+        raise TrainError(f"unknown early-stopping split {mode!r}; choose one of {', '.join(EARLY_STOPPING)}")
+
+
+def early_stop_rows(n_train: int, seed: int) -> np.ndarray:
+    """Mask of the augmented train rows held out for early stopping: EARLY_STOP_FRACTION of them at
+    random (at least one, never all), drawn from the pair's seed."""
+    n_stop = min(max(1, round(EARLY_STOP_FRACTION * n_train)), n_train - 1)
+    mask = np.zeros(n_train, dtype=bool)
+    if n_stop > 0:
+        mask[np.random.default_rng(seed).choice(n_train, size=n_stop, replace=False)] = True
+    return mask
 
 
 @dataclass
@@ -213,7 +232,8 @@ def precondition_rates(pred: np.ndarray, wrong: np.ndarray, dmax: np.ndarray) ->
 
 
 def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) -> PairResult:
-    """Train on the `train` rows, stop early on `val`, report metrics on `test` (original units)."""
+    """Train on the `train` rows, stop early on 5 % of them (or on `val`), choose dmax on `val`, report
+    metrics on `test` (original units)."""
     name = f"{skill}__{model}"
     if len(df) == 0:
         raise TrainError(f"table of {name} is empty; collect episodes that execute {skill}")
@@ -227,8 +247,14 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
     xy = {s: (p[cols].to_numpy(np.float64), p["deviation"].to_numpy(np.float64)) for s, p in parts.items()}
     if not all(np.all(np.isfinite(a)) and np.all(np.isfinite(b)) for a, b in xy.values()):
         raise TrainError(f"table of {name} has non-finite values; rebuild it with `pipe augment`")
+    if config.early_stopping == "augmented":
+        x_tr, y_tr = xy["train"]
+        stop = early_stop_rows(len(x_tr), config.seed)
+        fit_rows, stop_rows = (x_tr[~stop], y_tr[~stop]), (x_tr[stop], y_tr[stop])
+    else:
+        fit_rows, stop_rows = xy["train"], xy["val"]
     t0 = time.perf_counter()
-    res = fit(*xy["train"], *xy["val"], config)
+    res = fit(*fit_rows, *stop_rows, config)
     elapsed = time.perf_counter() - t0
     x_val, y_val = xy["val"]
     pred_val = predict_state(res.best_state, config, res.x_scaler, res.y_scaler, x_val) if len(x_val) else np.zeros(0)
@@ -246,6 +272,8 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
         "model": model,
         "n_train": len(parts["train"]),
         "n_val": len(parts["val"]),
+        "early_stopping": config.early_stopping,
+        "n_stop": len(stop_rows[0]),
         "n_test": len(parts["test"]),
         "epochs_run": res.epochs_run,
         "best_epoch": res.best_epoch,
