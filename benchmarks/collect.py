@@ -25,8 +25,9 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.collect.episode_io import read_episode, read_frames, write_episode
-from pipeline.collect.manifest import read_manifest
+from pipeline.runs.reader import read_episode, read_frames
+from pipeline.runs.writer import write_episode
+from pipeline.runs.manifest import read_manifest
 
 PIPE = str(Path(sys.executable).with_name("pipe"))
 

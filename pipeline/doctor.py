@@ -21,10 +21,13 @@ from pathlib import Path
 from typing import Any
 
 from pipeline import atomic
-from pipeline.collect.episode_io import (
-    EpisodeFileError, check_episode, read_episode, read_episode_metadata, salvage_episode, sha256_file,
-)
-from pipeline.collect.manifest import BROKEN, EPISODES, MANIFEST, RUN_INFO, parse_manifest, read_manifest, read_run_info
+from pipeline.runs.checker import check_episode
+from pipeline.runs.format import EpisodeFileError
+from pipeline.runs.reader import read_episode, read_episode_metadata
+from pipeline.runs.salvage import salvage_episode
+from planner.digest import sha256_file
+from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest, read_manifest
+from pipeline.runs.run_dir import BROKEN, RUN_INFO, read_run_info
 from pipeline.inspect import is_run_dir, run_episode_files
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError

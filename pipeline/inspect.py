@@ -17,8 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.collect.episode_io import Episode, EpisodeFileError, read_episode, read_frames
-from pipeline.collect.manifest import EPISODES, MANIFEST, RUN_INFO
+from pipeline.runs.format import Episode, EpisodeFileError
+from pipeline.runs.reader import read_episode, read_frames
+from pipeline.runs.manifest import EPISODES, MANIFEST
+from pipeline.runs.run_dir import RUN_INFO
 from planner.errors import UserError
 from planner.constants import TASKS
 from planner.deviation import contact_deviation, contact_mismatches

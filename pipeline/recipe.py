@@ -11,6 +11,7 @@ from pathlib import Path
 from planner import constants as C
 from planner.domain import PlannerSettings
 from planner.errors import UserError
+from planner.methods import check_methods
 from pipeline.train.dmax import check_dmax_settings
 
 DATASETS_DIR = Path(__file__).resolve().parents[1] / "datasets"
@@ -22,11 +23,10 @@ class RecipeError(UserError):
 
 
 def _methods(value, where: str) -> tuple[str, ...]:
-    methods = tuple(value)
-    bad = [m for m in methods if m not in C.METHODS]
-    if bad or not methods:
-        raise RecipeError(f"{where}: unknown or no methods {bad}; choose from {', '.join(C.METHODS)}")
-    return methods
+    try:
+        return check_methods(value, where)
+    except UserError as e:
+        raise RecipeError(str(e)) from None
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,6 @@ arrays; `predict` is then a few matrix products.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -19,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.constants import DMAX, MODELS, SCHEMA_VERSION, SKILLS, TASK_MODELS, TASK_SKILLS, TASKS
+from planner.digest import sha256_file
 from planner.errors import UserError
 from planner.features import feature_names, features
 
@@ -114,14 +114,6 @@ def load_checked(mde_dir: Path, weights: str, error: type[MDELoadError] = MDELoa
     if recorded is not None and recorded != sha256_file(path):
         raise error(f"{path} does not match the sha256 in {META_FILE}; retrain with `pipe train`")
     return meta, tensors
-
-
-def sha256_file(path: str | os.PathLike) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def layers_from_tensors(tensors: Mapping[str, np.ndarray], in_dim: int, hidden: int, n_layers: int, where: str) -> list[tuple[np.ndarray, np.ndarray]]:

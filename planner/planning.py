@@ -10,7 +10,7 @@ import numpy as np
 
 from planner import constants as C
 from planner.domain import PlannerSettings, TaskDomain
-from planner.errors import UserError
+from planner.methods import method_spec
 from planner.models.base import TransitionModel, make_model
 from planner.records import PlanStep
 from planner.search import SearchResult, plan
@@ -63,30 +63,20 @@ class ModelPool:
         self._models.clear()
 
 
-def check_method(method: str) -> str:
-    if method not in C.METHODS:
-        raise UserError(f"unknown method {method!r}; choose one of {', '.join(C.METHODS)}")
-    return method
-
-
 def search_models(method: str, pool: ModelPool, preconditions: Preconditions | None) -> tuple[list[SearchModel], tuple[float, ...]]:
-    """The models a method plans with, slowest first, and their queue weights."""
-    task = pool.task
-    names = C.TASK_MODELS[task.name]
-    weights = C.QUEUE_WEIGHTS[task.name]
-    if method == "simulator-only":
-        return [SearchModel(pool.get("simulator"))], weights[:1]
-    if method == "analytical-only":
-        # the fastest model for every skill, as the paper's analytical baselines (one model each)
-        return [SearchModel(pool.get(names[-1]))], weights[:1]
-    pre = preconditions if method in ("ours", "one-queue") else None
-    return [SearchModel(pool.get(n), pre) for n in names], weights
+    """The models a method plans with, slowest first, and their queue weights (planner.methods)."""
+    spec = method_spec(method)
+    names = C.TASK_MODELS[pool.task.name]
+    chosen = spec.select(names)
+    pre = preconditions if spec.use_preconditions else None
+    weights = C.QUEUE_WEIGHTS[pool.task.name]
+    return [SearchModel(pool.get(n), pre) for n in chosen], tuple(weights[: len(chosen)])
 
 
 def plan_from(task: Task, start: State, method: str, pool: ModelPool, preconditions: Preconditions | None,
               settings: PlannerSettings, seed: int, on_expand=None) -> SearchResult:
     """Plan from an observed start; `on_expand(queue, state)` sees every expansion (for search-tree plots)."""
-    models, weights = search_models(check_method(method), pool, preconditions)
+    models, weights = search_models(method, pool, preconditions)
     return plan(TaskDomain(task, settings.params_per_skill, settings.drop_yaw_spread), models, start.vec, method, weights=weights,
                 epsilon=C.EPSILON[task.name], timeout_s=settings.timeout_s,
                 max_expansions=settings.max_expansions, seed=seed, on_expand=on_expand)
@@ -120,3 +110,40 @@ def execute_plan(world: World, task: Task, start: State, steps: list[PlanStep]) 
         obs = nxt
     out.goal_reached = bool(world.goal_reached())
     return out
+
+
+@dataclass
+class PlanOutcome:
+    """A plan searched from an observed start and what executing it in the world did."""
+
+    result: SearchResult
+    execution: PlanExecution | None  # None when no plan was found
+
+    @property
+    def goal_reached(self) -> bool:
+        return bool(self.execution and self.execution.goal_reached)
+
+    def to_dict(self) -> dict:
+        """The plan and its statistics, JSON-serialisable (a trial line, `pipe plan --json`)."""
+        st = self.result.stats
+        return {
+            "plan_found": self.result.plan_found,
+            "goal_reached": self.goal_reached,
+            "stop_reason": self.result.stop_reason,
+            "planning_time_s": st.planning_time_s,
+            "expansions": st.expansions,
+            "model_evals": st.model_evals,
+            "time_in_model_s": st.time_in_model_s,
+            "plan": [{"skill": s.skill, "model": s.model, "params": [float(x) for x in s.params]}
+                     for s in self.result.steps],
+            "aborted_at": None if self.execution is None else self.execution.aborted_at,
+        }
+
+
+def plan_and_execute(world: World, task: Task, start: State, method: str, pool: ModelPool,
+                     preconditions: Preconditions | None, settings: PlannerSettings, seed: int,
+                     on_expand=None) -> PlanOutcome:
+    """Plan from `start` (the world's observation after reset) and run the plan in `world`."""
+    result = plan_from(task, start, method, pool, preconditions, settings, seed, on_expand=on_expand)
+    execution = execute_plan(world, task, start, result.steps) if result.plan_found else None
+    return PlanOutcome(result, execution)

@@ -1,6 +1,6 @@
 """Typed records of what happens in an episode: what the world did and what each model predicted.
 
-These are the in-memory form of an episode; `pipeline.collect` writes them to
+These are the in-memory form of an episode; `pipeline.runs` writes them to
 MCAP and reads them back.
 """
 

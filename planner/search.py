@@ -32,7 +32,8 @@ from typing import Literal, Protocol
 
 import numpy as np
 
-from planner.constants import EPSILON, METHODS, PLANNER_MAX_EXPANSIONS, PLANNER_TIMEOUT_S, QUEUE_WEIGHTS
+from planner.constants import EPSILON, PLANNER_MAX_EXPANSIONS, PLANNER_TIMEOUT_S, QUEUE_WEIGHTS
+from planner.methods import MethodSpec, method_spec
 from planner.records import PlanStep
 
 ANCHOR = "anchor"  # name of queue 0 in the statistics
@@ -87,41 +88,6 @@ class Model(Protocol):
     def precondition(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
         """Batched: bool (N,), True where the model can be trusted."""
         ...
-
-
-# --- methods -----------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class MethodSpec:
-    """How a planning method uses the queues and the models."""
-
-    name: str
-    multi_queue: bool  # one cheap queue per model besides the anchor (else the anchor alone)
-    use_preconditions: bool  # else every precondition counts as true and is never called
-    models: Literal["all", "simulator", "fastest"]  # which of the given models take part
-    choice: Literal["fastest-valid", "random"]  # model per action under full expansion
-
-
-_METHOD_SPECS = {
-    s.name: s
-    for s in (
-        MethodSpec("ours", True, True, "all", "fastest-valid"),
-        MethodSpec("one-queue", False, True, "all", "fastest-valid"),
-        MethodSpec("simulator-only", False, False, "simulator", "fastest-valid"),
-        # "Fastest that applies to the skill", simplified to the highest-index model.
-        MethodSpec("analytical-only", False, False, "fastest", "fastest-valid"),
-        MethodSpec("random-model", False, False, "all", "random"),
-    )
-}
-assert tuple(_METHOD_SPECS) == METHODS
-
-
-def method_spec(name: str) -> MethodSpec:
-    try:
-        return _METHOD_SPECS[name]
-    except KeyError:
-        raise ValueError(f"unknown method {name!r}; expected one of {METHODS}") from None
 
 
 def task_search_params(task: str) -> dict[str, object]:
@@ -214,7 +180,7 @@ class _Search:
         if len(set(names)) != len(names):
             raise ValueError(f"model names must be unique: {names}")
         self.domain, self.spec, self.clock, self.on_expand = domain, spec, clock, on_expand
-        self.models = {"all": list(models), "simulator": [models[0]], "fastest": [models[-1]]}[spec.models]
+        self.models = spec.select(models)
         self.weights, self.epsilon = [float(w) for w in weights], float(epsilon)
         self.n_queues = len(self.models) if spec.multi_queue else 1
         self.queue_names = [ANCHOR] + [m.name for m in self.models[1 : self.n_queues]]

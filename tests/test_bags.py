@@ -19,8 +19,10 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_typestore
 
 from pipeline.bags.mapping import MappingError, mapping_from_dict
-from pipeline.collect.episode_io import check_episode, read_episode, read_frames, write_episode
-from pipeline.collect.manifest import read_manifest
+from pipeline.runs.checker import check_episode
+from pipeline.runs.reader import read_episode, read_frames
+from pipeline.runs.writer import write_episode
+from pipeline.runs.manifest import read_manifest
 from planner.constants import TASK_MODELS
 from planner.deviation import deviation
 from planner.errors import UserError

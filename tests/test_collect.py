@@ -16,8 +16,12 @@ from pathlib import Path
 import pytest
 from conftest import write_recipe
 
-from pipeline.collect import episode_io as eio
-from pipeline.collect.manifest import BROKEN, EPISODES, MANIFEST, read_manifest
+from pipeline.runs import format as episode_format
+from pipeline.runs.reader import read_episode, read_frames
+from pipeline.runs.writer import write_episode
+from planner.digest import sha256_file
+from pipeline.runs.manifest import EPISODES, MANIFEST, read_manifest
+from pipeline.runs.run_dir import BROKEN
 from pipeline.inspect import episode_fingerprint
 from planner.constants import SCHEMA_VERSION
 
@@ -65,7 +69,7 @@ def assert_same_episodes(run: Path, reference: Path) -> None:
     assert len(want) == N_EPISODES
     # the comparison means something only if the reference executed skills: transitions in the files
     # and in the manifest, in more than one episode
-    ref_transitions = [len(eio.read_episode(p).transitions) for p in sorted((reference / EPISODES).glob("*.mcap"))]
+    ref_transitions = [len(read_episode(p).transitions) for p in sorted((reference / EPISODES).glob("*.mcap"))]
     assert sum(t > 0 for t in ref_transitions) >= 2, ref_transitions
     assert [e["n_transitions"] for e in manifest_content(reference)] == ref_transitions
     assert have == want
@@ -131,7 +135,7 @@ def test_episode_files_read_by_rosbags_and_mcap_without_project_code(reference_r
     seen = json.loads(r.stdout)
     assert set(seen) == {f.name for f in files}
     for f in files:
-        ep = eio.read_episode(f)
+        ep = read_episode(f)
         counts = seen[f.name]
         assert counts["rosbags"] == counts["mcap"]
         assert counts["rosbags"]["/tf"] == ep.n_frames == counts["rosbags"]["/joint_states"]
@@ -224,13 +228,13 @@ def _garbage(path: Path) -> None:
 
 
 def _other_schema(path: Path) -> None:
-    ep, frames = eio.read_episode(path), eio.read_frames(path)
-    old = eio.SCHEMA_VERSION
-    eio.SCHEMA_VERSION = SCHEMA_VERSION + 1  # as a newer pipeline would write it
+    ep, frames = read_episode(path), read_frames(path)
+    old = episode_format.SCHEMA_VERSION
+    episode_format.SCHEMA_VERSION = old + 1  # as a newer pipeline would write it
     try:
-        eio.write_episode(path, metadata=ep.metadata, frames=frames, transitions=ep.transitions, plan=ep.plan)
+        write_episode(path, metadata=ep.metadata, frames=frames, transitions=ep.transitions, plan=ep.plan)
     finally:
-        eio.SCHEMA_VERSION = old
+        episode_format.SCHEMA_VERSION = old
 
 
 DAMAGE = {  # how, the doctor's error code, words the one-line error must contain
@@ -280,8 +284,8 @@ def test_inspect_and_doctor_report_damaged_files(tmp_path: Path, reference_run: 
     assert [r["file"] for r in json.loads(fixed.stdout)["repairs"]] == [rel]
     assert (run / BROKEN / "episode_000001.mcap.orig").read_bytes() == damaged
     entry = next(e for e in read_manifest(run)[0] if e["file"] == rel)
-    assert entry["salvaged"] is True and entry["sha256"] == eio.sha256_file(run / rel)
-    assert entry["n_transitions"] == len(eio.read_episode(run / rel).transitions)
+    assert entry["salvaged"] is True and entry["sha256"] == sha256_file(run / rel)
+    assert entry["n_transitions"] == len(read_episode(run / rel).transitions)
     again = pipe("doctor", run)
     assert again.returncode == 0, again.stdout
     assert pipe("inspect", run).returncode == 0

@@ -15,8 +15,8 @@ from test_view import make_episode, make_mdes
 
 from pipeline.augment.runs import load_runs
 from pipeline.augment.source import DatasetError
-from pipeline.collect.episode_io import sha256_file
-from pipeline.collect.manifest import MANIFEST, RUN_INFO, RunError, read_manifest, verify_run
+from pipeline.runs.manifest import MANIFEST, RunError, read_manifest
+from pipeline.runs.run_dir import RUN_INFO, verify_run
 from planner.constants import SCHEMA_VERSION
 from planner.mde import MDE, MDELoadError, MDESet
 
@@ -149,7 +149,7 @@ def test_collect_resume_never_moves_or_reads_a_file_outside_the_run(run, how):
 
 
 def test_collect_cli_refuses_an_escaping_line(run, monkeypatch, capsys, tmp_path):
-    from pipeline.collect.manifest import write_identity
+    from pipeline.runs.run_dir import write_identity
     from pipeline.collect.runner import CollectRequest
     from pipeline.recipe import load_recipe
 

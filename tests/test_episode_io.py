@@ -10,8 +10,13 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from pipeline.collect import episode_io as eio
-from pipeline.collect.episode_io import EpisodeFileError
+from pipeline.runs import format as episode_format
+from pipeline.runs.checker import check_episode
+from pipeline.runs.reader import read_episode, read_episode_metadata, read_frames
+from pipeline.runs.salvage import salvage_episode
+from pipeline.runs.writer import write_episode
+from planner.digest import sha256_file
+from pipeline.runs.format import EpisodeFileError
 from planner.constants import SCHEMA_VERSION
 from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
 from planner.state import STATE_DIM, layout
@@ -107,7 +112,7 @@ def episode() -> dict:
 @pytest.fixture(scope="module")
 def good_file(tmp_path_factory: pytest.TempPathFactory, episode: dict) -> Path:
     path = tmp_path_factory.mktemp("good") / "episode_000000.mcap"
-    eio.write_episode(path, **episode)
+    write_episode(path, **episode)
     return path
 
 
@@ -157,7 +162,7 @@ def assert_frames_equal(a: list[Frame], b: list[Frame]) -> None:
 
 
 def test_round_trip(good_file: Path, episode: dict) -> None:
-    ep = eio.read_episode(good_file)
+    ep = read_episode(good_file)
     assert ep.n_frames == N_FRAMES
     assert len(ep.transitions) == len(episode["transitions"])
     for a, b in zip(ep.transitions, episode["transitions"], strict=True):
@@ -171,7 +176,7 @@ def test_round_trip(good_file: Path, episode: dict) -> None:
 
 
 def test_metadata(good_file: Path, episode: dict) -> None:
-    md = eio.read_episode_metadata(good_file)
+    md = read_episode_metadata(good_file)
     for key, value in episode["metadata"].items():
         assert md[key] == value, key
     assert md["note"] == "123"
@@ -182,23 +187,23 @@ def test_metadata(good_file: Path, episode: dict) -> None:
 
 def test_write_returns_sha_and_leaves_no_tmp(tmp_path: Path, episode: dict) -> None:
     path = tmp_path / "episode_000001.mcap"
-    digest = eio.write_episode(path, **episode)
-    assert digest == eio.sha256_file(path) and len(digest) == 64
+    digest = write_episode(path, **episode)
+    assert digest == sha256_file(path) and len(digest) == 64
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
 
 
 def test_failed_write_leaves_nothing(tmp_path: Path, episode: dict) -> None:
     bad = dict(episode, frames=list(reversed(episode["frames"][:3])))  # time goes backwards
     with pytest.raises(ValueError):
-        eio.write_episode(tmp_path / "e.mcap", **bad)
+        write_episode(tmp_path / "e.mcap", **bad)
     assert list(tmp_path.iterdir()) == []
 
 
 def test_read_frames(tmp_path: Path) -> None:
     ep = make_episode(seed=3, n_frames=5)
     path = tmp_path / "e.mcap"
-    eio.write_episode(path, **ep)
-    assert_frames_equal(eio.read_frames(path), ep["frames"])
+    write_episode(path, **ep)
+    assert_frames_equal(read_frames(path), ep["frames"])
 
 
 # --------------------------------------------------------------------------- other tools read it
@@ -246,8 +251,8 @@ def test_mcap_reader_profile_encodings_and_chunks(good_file: Path) -> None:
 
 def _wrong_version(path: Path, episode: dict, monkeypatch: pytest.MonkeyPatch) -> None:
     with monkeypatch.context() as m:
-        m.setattr(eio, "SCHEMA_VERSION", SCHEMA_VERSION + 1)
-        eio.write_episode(path, **episode)
+        m.setattr(episode_format, "SCHEMA_VERSION", SCHEMA_VERSION + 1)
+        write_episode(path, **episode)
 
 
 DAMAGE = ["truncated-50", "cut-last-10", "zero-byte", "garbage", "magic-then-garbage", "wrong-version"]
@@ -280,7 +285,7 @@ def damaged(
 
 
 def test_damaged_file_raises_episode_file_error(damaged: Path) -> None:
-    for read in (eio.read_episode, eio.read_episode_metadata):
+    for read in (read_episode, read_episode_metadata):
         with pytest.raises(EpisodeFileError) as info:
             read(damaged)
         message = str(info.value)
@@ -290,15 +295,15 @@ def test_damaged_file_raises_episode_file_error(damaged: Path) -> None:
 
 
 def test_damaged_file_gives_error_issues(damaged: Path) -> None:
-    issues = eio.check_episode(damaged)
+    issues = check_episode(damaged)
     assert any(i.severity == "error" for i in issues), issues
     assert all(i.code != "internal" for i in issues), issues
 
 
 def test_missing_file(tmp_path: Path) -> None:
     with pytest.raises(EpisodeFileError):
-        eio.read_episode(tmp_path / "nope.mcap")
-    assert [i.code for i in eio.check_episode(tmp_path / "nope.mcap")] == ["missing"]
+        read_episode(tmp_path / "nope.mcap")
+    assert [i.code for i in check_episode(tmp_path / "nope.mcap")] == ["missing"]
 
 
 def test_flipped_byte_is_detected(tmp_path: Path, good_file: Path) -> None:
@@ -306,33 +311,33 @@ def test_flipped_byte_is_detected(tmp_path: Path, good_file: Path) -> None:
     data[len(data) // 3] ^= 0xFF  # inside a compressed chunk
     path = tmp_path / "flipped.mcap"
     path.write_bytes(bytes(data))
-    issues = eio.check_episode(path)
+    issues = check_episode(path)
     assert any(i.severity == "error" for i in issues), issues
     with pytest.raises(EpisodeFileError):
-        eio.read_episode(path)
+        read_episode(path)
 
 
 # --------------------------------------------------------------------------- doctor
 
 
 def test_check_good_file_is_clean(good_file: Path) -> None:
-    assert eio.check_episode(good_file) == []
+    assert check_episode(good_file) == []
 
 
 def test_nan_deviation_is_an_error(tmp_path: Path) -> None:
     ep = make_episode(seed=5, n_frames=60)
     ep["transitions"][1].predictions[0].deviation = float("nan")
     path = tmp_path / "nan.mcap"
-    eio.write_episode(path, **ep)
-    issues = eio.check_episode(path)
+    write_episode(path, **ep)
+    issues = check_episode(path)
     assert [i.code for i in issues if i.severity == "error"] == ["non-finite"]
     assert "deviation" in issues[0].message
 
 
 def test_low_tf_rate_is_a_warning(tmp_path: Path) -> None:
     path = tmp_path / "slow.mcap"
-    eio.write_episode(path, **make_episode(seed=6, n_frames=20, dt=0.1))  # 10 Hz
-    issues = eio.check_episode(path)
+    write_episode(path, **make_episode(seed=6, n_frames=20, dt=0.1))  # 10 Hz
+    issues = check_episode(path)
     assert [(i.severity, i.code) for i in issues] == [("warning", "tf-rate")]
 
 
@@ -342,22 +347,22 @@ def test_low_tf_rate_is_a_warning(tmp_path: Path) -> None:
 def test_salvage_truncated_file(tmp_path: Path, good_file: Path) -> None:
     cut = _cut(good_file, tmp_path / "cut.mcap", int(good_file.stat().st_size * 0.6))
     out = tmp_path / "salvaged.mcap"
-    n = eio.salvage_episode(cut, out)
+    n = salvage_episode(cut, out)
     assert 0 < n < 2 * N_FRAMES + 3
     assert not (tmp_path / "salvaged.mcap.tmp").exists()
-    ep = eio.read_episode(out)  # metadata and plan come first in the file, so they survive
+    ep = read_episode(out)  # metadata and plan come first in the file, so they survive
     assert ep.plan.method == "ours" and 0 < ep.n_frames < N_FRAMES
     with AnyReader([out]) as reader:
         assert sum(1 for _ in reader.messages()) == n
-    issues = eio.check_episode(out)
+    issues = check_episode(out)
     assert not [i for i in issues if i.severity == "error"], issues
 
 
 def test_salvage_complete_file_keeps_everything(tmp_path: Path, good_file: Path, episode: dict) -> None:
     out = tmp_path / "copy.mcap"
-    assert eio.salvage_episode(good_file, out) == 2 * N_FRAMES + 3
-    assert eio.check_episode(out) == []
-    ep = eio.read_episode(out)
+    assert salvage_episode(good_file, out) == 2 * N_FRAMES + 3
+    assert check_episode(out) == []
+    ep = read_episode(out)
     for key, value in episode["metadata"].items():
         assert ep.metadata[key] == value, key
     assert ep.n_frames == N_FRAMES
@@ -368,7 +373,7 @@ def test_salvage_complete_file_keeps_everything(tmp_path: Path, good_file: Path,
         assert (s.skill, s.model) == (t.skill, t.model)
         assert_exact(s.params, t.params, "params")
         assert_exact(s.predicted, t.predicted, "predicted")
-    assert_frames_equal(eio.read_frames(out), episode["frames"])
+    assert_frames_equal(read_frames(out), episode["frames"])
     # message for message the same payloads, on the same topics at the same times
     def messages(path: Path) -> list[tuple[str, int, bytes]]:
         with open(path, "rb") as f:
@@ -381,11 +386,11 @@ def test_salvage_garbage_raises(tmp_path: Path) -> None:
     src = tmp_path / "junk.mcap"
     src.write_bytes(b"not an mcap file at all")
     with pytest.raises(EpisodeFileError):
-        eio.salvage_episode(src, tmp_path / "out.mcap")
+        salvage_episode(src, tmp_path / "out.mcap")
     assert not (tmp_path / "out.mcap").exists() and not (tmp_path / "out.mcap.tmp").exists()
 
 
 def test_salvage_missing_source_raises(tmp_path: Path) -> None:
     with pytest.raises(EpisodeFileError):
-        eio.salvage_episode(tmp_path / "nope.mcap", tmp_path / "out.mcap")
+        salvage_episode(tmp_path / "nope.mcap", tmp_path / "out.mcap")
     assert list(tmp_path.iterdir()) == []

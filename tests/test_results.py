@@ -11,6 +11,7 @@ import pytest
 from pipeline.evaluate import runner
 from pipeline.evaluate.report import report_markdown
 from pipeline.evaluate.results import summarise, time_ratio, wilson_interval
+from pipeline.runs.trials import TRIALS
 from pipeline.seeds import job_seed
 
 Z95 = 1.959964
@@ -159,7 +160,7 @@ def test_write_outputs_skips_cut_lines_and_keeps_the_last_duplicate(tmp_path):
     ts = trials()
     again = dict(ts[1], goal_reached=False, planning_time_s=30.0)  # ours seed 30 recorded twice: the last wins
     text = "".join(json.dumps(t) + "\n" for t in ts + [again]) + '{"task": "rod-in-box", "meth'
-    (tmp_path / runner.TRIALS).write_text(text)
+    (tmp_path / TRIALS).write_text(text)
     res = runner.write_outputs(tmp_path, {"mdes": "m", "trials": 5, "seed": 0})
     ours = res["rod-in-box"]["ours"]
     assert ours["trials"] == 5 and ours["successes"] == 2
@@ -204,7 +205,7 @@ def test_evaluate_resumes_only_the_missing_trials(tmp_path, monkeypatch):
     out = req.out
     # a first run killed after three trials
     out.mkdir()
-    (out / runner.TRIALS).write_text("".join(json.dumps(runner.run_trial(s)) + "\n" for s in req.specs()[:3]))
+    (out / TRIALS).write_text("".join(json.dumps(runner.run_trial(s)) + "\n" for s in req.specs()[:3]))
     ran.clear()
     res = runner.evaluate(req, show_progress=False)
     assert ran == [("simulator-only", 1), ("ours", 2), ("simulator-only", 2)]
@@ -212,9 +213,9 @@ def test_evaluate_resumes_only_the_missing_trials(tmp_path, monkeypatch):
     assert res["rod-in-box"]["ours"]["successes"] == 2  # trials 0 and 2
     # everything done: a rerun runs nothing and changes nothing
     ran.clear()
-    before = (out / runner.TRIALS).read_text()
+    before = (out / TRIALS).read_text()
     assert runner.evaluate(req, show_progress=False) == res and ran == []
-    assert (out / runner.TRIALS).read_text() == before
+    assert (out / TRIALS).read_text() == before
 
 
 def test_evaluate_after_a_cut_line_keeps_every_new_trial(tmp_path, monkeypatch):
@@ -222,7 +223,7 @@ def test_evaluate_after_a_cut_line_keeps_every_new_trial(tmp_path, monkeypatch):
     out = req.out
     lines = [json.dumps(runner.run_trial(s)) for s in req.specs()[:3]]
     out.mkdir()
-    (out / runner.TRIALS).write_text(lines[0] + "\n" + lines[1] + "\n" + lines[2][:25])  # killed mid-write
+    (out / TRIALS).write_text(lines[0] + "\n" + lines[1] + "\n" + lines[2][:25])  # killed mid-write
     ran.clear()
     res = runner.evaluate(req, show_progress=False)
     assert ran == [("ours", 1), ("simulator-only", 1), ("ours", 2), ("simulator-only", 2)]

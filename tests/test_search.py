@@ -17,7 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner.constants import METHODS
-from planner.search import Action, MethodSpec, method_spec, plan, task_search_params
+from planner.methods import MethodSpec, method_spec
+from planner.search import Action, plan, task_search_params
 
 Pre = Callable[[np.ndarray, np.ndarray], bool]  # (state, params) of one action -> trusted?
 

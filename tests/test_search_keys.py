@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from test_search import FakeModel, Grid, _run
 
-from planner.search import Action, method_spec, plan
+from planner.methods import method_spec
+from planner.search import Action, plan
 
 
 def test_epsilon_makes_the_single_queue_greedy():

@@ -13,7 +13,7 @@ from cli_helpers import run_cli
 from mde_helpers import write_hand_mde
 from rerun.chunk import RrdReader
 
-from pipeline.collect.episode_io import write_episode
+from pipeline.runs.writer import write_episode
 from planner.constants import DMAX
 from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
 from planner.state import STATE_DIM, State

@@ -12,8 +12,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from pipeline.augment.source import DatasetError, EpisodeTransitions
-from pipeline.collect.episode_io import read_episode, sha256_file
-from pipeline.collect.manifest import MANIFEST, RunError, episode_path, parse_manifest, read_manifest, read_run_info
+from pipeline.runs.reader import read_episode
+from planner.digest import sha256_file
+from pipeline.runs.manifest import MANIFEST, RunError, episode_path, parse_manifest, read_manifest
+from pipeline.runs.run_dir import read_run_info
 from planner.errors import UserError
 
 FIX = "run `pipe doctor RUN` to see every problem, then rerun `pipe collect` with the same settings"

@@ -1,7 +1,7 @@
 """`pipe export-bag`: a run's episodes as one rosbag2 folder (MCAP storage), for `ros2 bag play`.
 
 Messages are copied from the episode files as they are (same types, from
-pipeline/collect/typestore.py); only time moves: the episodes are laid end to end, each starting
+pipeline/runs/typestore.py); only time moves: the episodes are laid end to end, each starting
 `EPISODE_GAP_S` after the previous one ends, and header stamps move with their log times so tf
 buffers see one monotonic clock. Fields that are episode-relative by definition
 (`Transition.t_start`/`t_end`) keep their meaning. The folder is written under a hidden name and
@@ -22,9 +22,10 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from pipeline import atomic
-from pipeline.collect import typestore as tsm
-from pipeline.collect.episode_io import TOPIC_TYPES, EpisodeFileError, read_episode_metadata
-from pipeline.collect.manifest import EPISODES, read_manifest
+from pipeline.runs import typestore as tsm
+from pipeline.runs.format import EpisodeFileError, TOPIC_TYPES
+from pipeline.runs.reader import read_episode_metadata
+from pipeline.runs.manifest import EPISODES, read_manifest
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 

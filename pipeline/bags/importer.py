@@ -24,10 +24,9 @@ from pipeline.bags.reader import read_bag
 from pipeline.bags.spans import skill_spans
 from pipeline.bags.states import frames, state_at
 from pipeline.collect.episode import package_version, predict_all
-from pipeline.collect.episode_io import write_episode
-from pipeline.collect.manifest import (
-    EPISODES, RunError, append_entry, check_identity, read_manifest, write_identity, write_manifest,
-)
+from pipeline.runs.manifest import EPISODES, RunError, read_manifest, write_manifest
+from pipeline.runs.run_dir import RunDir, episode_file, write_identity
+from pipeline.runs.writer import write_episode
 from planner.errors import UserError
 from planner.records import Frame, PlanRecord, PlanStep, Transition
 from planner.skills import terminated
@@ -118,12 +117,8 @@ def build_episode(bag: Path, mapping: Mapping, mapping_path: Path, models: Model
     return ImportedEpisode(Path(bag), metadata, frames(data, mapping.frame_rate_hz), transitions, plan, goal)
 
 
-def _episode_file(index: int) -> str:
-    return f"{EPISODES}/episode_{index:06d}.mcap"
-
-
 def _write(run_dir: Path, index: int, ep: ImportedEpisode) -> dict:
-    file = _episode_file(index)
+    file = episode_file(index)
     (run_dir / EPISODES).mkdir(parents=True, exist_ok=True)
     sha = write_episode(run_dir / file, metadata=ep.metadata, frames=ep.frames, transitions=ep.transitions,
                         plan=ep.plan)
@@ -159,13 +154,13 @@ def _next_index(out: Path) -> int:
     return max((int(e["episode"]) for e in have), default=-1) + 1
 
 
-def _append(out: Path, identity: dict, episodes: list[ImportedEpisode]) -> list[dict]:
-    if check_identity(out, identity):  # a non-empty directory that is no run yet
-        write_identity(out, identity)
+def _append(run: RunDir, identity: dict, new: bool, episodes: list[ImportedEpisode]) -> list[dict]:
+    if new:  # a non-empty directory that is no run yet
+        write_identity(run.path, identity)
     entries = []
     for ep in episodes:
-        entry = _write(out, int(ep.metadata["episode"]), ep)  # atomic per file, then its manifest line
-        append_entry(out, entry)
+        entry = _write(run.path, int(ep.metadata["episode"]), ep)  # atomic per file, then its manifest line
+        run.append(entry)
         entries.append(entry)
     return entries
 
@@ -175,9 +170,9 @@ def import_bags(req: ImportRequest, *, models: ModelSource | None = None, show_p
     identity = req.identity(mapping.task)
     out = Path(req.out)
     appending = req.append and out.is_dir() and any(out.iterdir())
-    first = 0
+    first, run, new = 0, RunDir(out), False
     if appending:
-        check_identity(out, identity)  # fail before the slow part
+        new = run.check(identity)  # fail before the slow part
         first = _next_index(out)
     own_pool = None
     if models is None:
@@ -197,5 +192,5 @@ def import_bags(req: ImportRequest, *, models: ModelSource | None = None, show_p
     finally:
         if own_pool is not None:
             own_pool.close()
-    entries = _append(out, identity, episodes) if appending else _write_new_run(out, identity, episodes)
+    entries = _append(run, identity, new, episodes) if appending else _write_new_run(out, identity, episodes)
     return ImportSummary(out, entries)

@@ -16,7 +16,7 @@ from rosbags.highlevel import AnyReader
 
 from pipeline.bags.mapping import GRIPPER_KEY, Mapping
 from pipeline.bags.series import GripperSeries, PoseSeries
-from pipeline.collect import typestore as tsm
+from pipeline.runs import typestore as tsm
 from planner.errors import UserError
 from planner.world.scene import JOINT_NAMES
 

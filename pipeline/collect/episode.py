@@ -8,9 +8,10 @@ from dataclasses import asdict, dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
-from pipeline.collect.episode_io import write_episode
+from pipeline.runs.run_dir import episode_file
+from pipeline.runs.writer import write_episode
 from planner.deviation import deviation
-from planner.planning import ModelPool, PlannerSettings, execute_plan, plan_from
+from planner.planning import ModelPool, PlannerSettings, plan_and_execute
 from planner.records import ModelPrediction, PlanRecord, Transition
 from planner.state import State
 from planner.tasks import Task
@@ -60,7 +61,7 @@ class EpisodeSpec:
 
     @property
     def file(self) -> str:
-        return f"episodes/episode_{self.index:06d}.mcap"
+        return episode_file(self.index)
 
 
 def predict_all(pool: ModelPool, task: Task, skill: str, before: State, params, after: State) -> list[ModelPrediction]:
@@ -85,8 +86,8 @@ def collect_episode(spec: EpisodeSpec) -> dict:
         start = world.reset(task, spec.seed)
         true_before = world.true_state()
         frames = list(world.start_frames)
-        result = plan_from(task, start, spec.method, pool, pre, spec.planner, spec.seed)
-        execution = execute_plan(world, task, start, result.steps) if result.plan_found else None
+        outcome = plan_and_execute(world, task, start, spec.method, pool, pre, spec.planner, spec.seed)
+        result, execution = outcome.result, outcome.execution
         transitions: list[Transition] = []
         for i, ex in enumerate(execution.steps if execution else []):
             frames.extend(ex.info.frames)
@@ -99,7 +100,7 @@ def collect_episode(spec: EpisodeSpec) -> dict:
             ))
             true_before = ex.info.true_state
         profile = world.profile_dict()
-    goal = bool(execution and execution.goal_reached)
+    goal = outcome.goal_reached
     stats = result.to_dict()
     plan = PlanRecord(spec.method, result.plan_found, result.steps, stats)
     metadata = {

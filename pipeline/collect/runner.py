@@ -9,14 +9,12 @@ from pathlib import Path
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from pipeline.collect.episode import EpisodeSpec, collect_episode
-from pipeline.collect.manifest import (
-    EPISODES, Verification, append_entry, check_identity, check_run_dir, require_valid_lines, verify_run,
-    write_identity,
-)
 from pipeline.executors import check_executor, ensure_ray, run_jobs
 from pipeline.recipe import CollectConfig
+from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
 from pipeline.seeds import job_seed
 from planner.errors import UserError
+from planner.methods import LEARNED
 from planner.tasks import Task
 
 
@@ -45,7 +43,7 @@ class CollectRequest:
     @property
     def methods(self) -> tuple[str, ...]:
         # with learned MDEs the planner itself joins the rotation, as in iterative data collection
-        return self.config.methods_for(self.task) + (("ours",) if self.mdes_dir is not None else ())
+        return self.config.methods_for(self.task) + ((LEARNED,) if self.mdes_dir is not None else ())
 
     def identity(self) -> dict:
         """What fixes the episodes: a rerun must agree on all of it to resume."""
@@ -90,16 +88,11 @@ class CollectSummary:
 
 
 def collect(req: CollectRequest, *, show_progress: bool = True) -> CollectSummary:
-    run_dir = req.run_dir
-    new_run = check_identity(run_dir, req.identity()) if run_dir.exists() else True
-    if not new_run:
-        require_valid_lines(run_dir)  # a line leading out of the run is refused before anything is touched
+    run_dir, run = req.run_dir, RunDir(req.run_dir)
+    new_run = run.check(req.identity())
     if req.executor == "ray":
         ensure_ray(req.ray_address)  # fail before touching the run
-    (run_dir / EPISODES).mkdir(parents=True, exist_ok=True)
-    if new_run:
-        write_identity(run_dir, req.identity())
-    v = verify_run(run_dir)
+    v = run.open(req.identity(), new_run)
     have = {e["episode"] for e in v.good}
     todo = [req.spec(i) for i in range(req.episodes) if i not in have]
     entries = list(v.good)
@@ -109,7 +102,7 @@ def collect(req: CollectRequest, *, show_progress: bool = True) -> CollectSummar
         t = bar.add_task("episodes", total=len(todo), task_name=req.task, info="")
         for _, entry in run_jobs(collect_episode, todo, workers=req.workers, executor=req.executor,
                                  ray_address=req.ray_address):
-            append_entry(run_dir, entry)  # only after the episode file is complete under its name
+            run.append(entry)  # only after the episode file is complete under its name
             new.append(entry)
             entries.append(entry)
             n_tr = sum(x["n_transitions"] for x in new)

@@ -32,14 +32,14 @@ def learning_curve_cmd(
     from pipeline.curve import learning_curve
     from pipeline.recipe import load_recipe
     from planner.errors import UserError
-    from planner.planning import check_method
+    from planner.methods import check_methods
 
     rec = load_recipe(recipe)
     try:
         shares = [float(x) for x in fractions.split(",") if x.strip()]
     except ValueError:
         raise UserError(f"--fractions must be comma-separated numbers, got {fractions!r}") from None
-    chosen = tuple(check_method(m.strip()) for m in methods.split(",") if m.strip())
+    chosen = check_methods([m.strip() for m in methods.split(",") if m.strip()], "--methods")
     out = out or Path("out") / f"curve-{rec.name}"
     console = Console()
     curve = learning_curve(rec, out, shares, chosen, workers=workers, show_progress=not quiet,

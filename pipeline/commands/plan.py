@@ -37,31 +37,25 @@ def plan_cmd(
 ) -> None:
     """Plan from the world's start state for the seed, execute the plan in the world and report the plan,
     the planner statistics and whether the goal was reached (on the true state)."""
-    from planner.planning import ModelPool, PlannerSettings, check_method, execute_plan, plan_from
+    from planner.methods import method_spec
+    from planner.planning import ModelPool, PlannerSettings, plan_and_execute
     from planner.tasks import Task
     from planner.world.world import PybulletWorld
 
     t = Task(task)
-    check_method(method)
+    method_spec(method)
     settings = PlannerSettings(timeout_s=timeout, max_expansions=max_expansions)
     pre = load_preconditions(mdes, task)
     pool = ModelPool(t)
     try:
         with PybulletWorld(record=False) as world:
             start = world.reset(t, seed)
-            result = plan_from(t, start, method, pool, pre, settings, seed)
-            execution = execute_plan(world, t, start, result.steps) if result.plan_found else None
+            outcome = plan_and_execute(world, t, start, method, pool, pre, settings, seed)
     finally:
         pool.close()
-    stats = result.stats
-    goal = bool(execution and execution.goal_reached)
+    result, execution, stats, goal = outcome.result, outcome.execution, outcome.result.stats, outcome.goal_reached
     out = {
-        "task": task, "seed": seed, "method": method, "plan_found": result.plan_found, "goal_reached": goal,
-        "stop_reason": result.stop_reason, "planning_time_s": round(stats.planning_time_s, 4),
-        "expansions": stats.expansions, "model_evals": stats.model_evals,
-        "time_in_model_s": {k: round(v, 4) for k, v in stats.time_in_model_s.items()},
-        "plan": [{"skill": s.skill, "params": [round(float(x), 6) for x in s.params], "model": s.model}
-                 for s in result.steps],
+        "task": task, "seed": seed, "method": method, **outcome.to_dict(),
         "executed": [] if execution is None else [
             {"skill": e.step.skill, "terminated": e.info.terminated} for e in execution.steps],
     }

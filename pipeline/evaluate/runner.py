@@ -14,14 +14,13 @@ from pipeline.evaluate.report import report_markdown
 from pipeline.evaluate.results import summarise
 from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import check_executor, run_jobs
+from pipeline.runs.trials import append_trial, read_trials
 from pipeline.seeds import job_seed
 from planner.constants import METHODS
 from planner.errors import UserError
-from planner.planning import PlannerSettings, check_method
+from planner.methods import check_methods
+from planner.planning import PlannerSettings
 from planner.tasks import Task
-
-TRIALS = "trials.jsonl"
-
 
 @dataclass
 class EvalRequest:
@@ -38,8 +37,7 @@ class EvalRequest:
 
     def __post_init__(self) -> None:
         Task(self.task)
-        for m in self.methods:
-            check_method(m)
+        self.methods = check_methods(self.methods, "--methods")
         if not isinstance(self.trials, int) or self.trials < 1:
             raise UserError(f"--trials must be at least 1, got {self.trials}")
         check_executor(self.executor, self.workers)
@@ -55,19 +53,6 @@ class EvalRequest:
                 for i in range(self.trials) for m in self.methods]
 
 
-def read_trials(out: Path) -> list[dict]:
-    path = out / TRIALS
-    if not path.exists():
-        return []
-    trials = []
-    for line in path.read_text().splitlines():
-        try:
-            trials.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue  # a line cut by a crash; its trial runs again
-    return trials
-
-
 def evaluate(req: EvalRequest, *, show_progress: bool = True) -> dict:
     out = req.out
     out.mkdir(parents=True, exist_ok=True)
@@ -79,7 +64,7 @@ def evaluate(req: EvalRequest, *, show_progress: bool = True) -> dict:
         wins = 0
         for _, trial in run_jobs(run_trial, todo, workers=req.workers, executor=req.executor,
                                  ray_address=req.ray_address):
-            atomic.append_line(out / TRIALS, json.dumps(trial))
+            append_trial(out, trial)
             wins += trial["goal_reached"]
             bar.update(t, advance=1, info=f"{trial['method']}: goal {wins} so far")
     return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed,

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 from pipeline.collect.episode import load_mdes, model_pool, predict_all
 from planner.deviation import contact_mismatches, wrong
-from planner.planning import PlannerSettings, execute_plan, plan_from
+from planner.methods import method_spec
+from planner.planning import PlannerSettings, plan_and_execute
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
 
@@ -51,7 +52,7 @@ def run_trial(spec: TrialSpec) -> dict:
     """Plan, execute, and report: one line of trials.jsonl."""
     task = Task(spec.task)
     pool = model_pool(spec.task)
-    pre = load_mdes(spec.mdes_dir, spec.task) if spec.method in ("ours", "one-queue") else None
+    pre = load_mdes(spec.mdes_dir, spec.task) if method_spec(spec.method).use_preconditions else None
     tree: list[dict] = []
 
     def on_expand(queue: str, state) -> None:
@@ -61,22 +62,13 @@ def run_trial(spec: TrialSpec) -> dict:
     t0 = time.perf_counter()
     with PybulletWorld(record=False) as world:
         start = world.reset(task, spec.seed)
-        result = plan_from(task, start, spec.method, pool, pre, spec.planner, spec.seed, on_expand=on_expand)
-        execution = execute_plan(world, task, start, result.steps) if result.plan_found else None
-        judged = judge_steps(pool, task, execution) if execution is not None else []
-    st = result.stats
+        outcome = plan_and_execute(world, task, start, spec.method, pool, pre, spec.planner, spec.seed,
+                                   on_expand=on_expand)
+        judged = judge_steps(pool, task, outcome.execution) if outcome.execution is not None else []
     return {
         "task": spec.task, "method": spec.method, "trial": spec.trial, "seed": spec.seed,
-        "plan_found": result.plan_found,
-        "goal_reached": bool(execution and execution.goal_reached),
-        "stop_reason": result.stop_reason,
-        "planning_time_s": st.planning_time_s,
-        "expansions": st.expansions,
-        "model_evals": st.model_evals,
-        "time_in_model_s": st.time_in_model_s,
-        "plan": [{"skill": s.skill, "model": s.model, "params": [float(x) for x in s.params]} for s in result.steps],
+        **outcome.to_dict(),
         "executed": judged,
-        "aborted_at": None if execution is None else execution.aborted_at,
         "wall_time_s": time.perf_counter() - t0,
         "tree": tree,
     }

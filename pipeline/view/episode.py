@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from pipeline.collect.episode_io import Episode
+from pipeline.runs.format import Episode
 from pipeline.view import geometry as G
 from planner import constants as C
 from planner.records import Frame, Transition

@@ -15,7 +15,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from pipeline.collect.episode_io import EpisodeFileError, read_episode, read_frames
+from pipeline.runs.format import EpisodeFileError
+from pipeline.runs.reader import read_episode, read_frames
 from pipeline.view.episode import EpisodeLogger, MdeLookup
 from pipeline.view.search import SearchLogger
 from pipeline.view.sources import ViewSource, resolve

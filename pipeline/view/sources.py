@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pipeline.collect.manifest import EPISODES, MANIFEST, read_manifest
+from pipeline.runs.manifest import EPISODES, MANIFEST, read_manifest
+from pipeline.runs.trials import TRIALS, read_trials
 from planner.errors import UserError
-
-TRIALS = "trials.jsonl"
-
 
 @dataclass(frozen=True)
 class EpisodeRef:
@@ -44,22 +41,6 @@ def _run_episodes(run: Path) -> list[EpisodeRef]:
     return refs
 
 
-def read_trials(path: Path) -> list[dict]:
-    """Trial lines of an evaluation; a cut last line (a crash while appending) is skipped."""
-    trials = []
-    for n, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            t = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if not isinstance(t, dict) or "task" not in t or "method" not in t:
-            raise UserError(f"{path}:{n} is not a trial (a JSON object with task and method)")
-        trials.append(t)
-    return trials
-
-
 def resolve(path: Path) -> ViewSource:
     path = Path(path)
     if not path.exists():
@@ -75,7 +56,7 @@ def resolve(path: Path) -> ViewSource:
     if has_run:
         src.episodes = _run_episodes(path)
     if has_trials:
-        src.trials = read_trials(path / TRIALS)
+        src.trials = read_trials(path)
     if not src.episodes and not src.trials:
         raise UserError(f"{path} holds no episodes and no trials; nothing to show")
     return src
