@@ -103,6 +103,7 @@ def precondition_time(task: Task, pairs) -> float | None:
         from planner.mde import MDESet
         from planner.records import ModelPrediction, Transition
         from pipeline.augment.source import EpisodeTransitions
+        from pipeline.augment.config import AugmentConfig
         from pipeline.augment.tables import build_tables
         from pipeline.train.trainer import TrainConfig, train_all
     except ImportError:
@@ -117,7 +118,7 @@ def precondition_time(task: Task, pairs) -> float | None:
             trs.append(Transition(i, skill, a, s, s, True, 1.0, 0.0, 1.0, preds))
         eps.append(EpisodeTransitions(f"ep{e}", task.name, trs))
     with tempfile.TemporaryDirectory() as d:
-        build_tables(eps, Path(d) / "data", seed=0, n_noise=2)
+        build_tables(eps, Path(d) / "data", AugmentConfig(seed=0, n_noise=2))
         train_all(Path(d) / "data", Path(d) / "mdes", seed=0, config=TrainConfig(max_epochs=3), plots=False)
         mdes = MDESet.load(Path(d) / "mdes", task.name)
         states = np.stack([pairs[i % len(pairs)][0] for i in range(64)])

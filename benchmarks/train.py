@@ -27,6 +27,7 @@ if __package__ in (None, ""):  # run as a script: make the project importable
 import numpy as np
 
 from pipeline.augment.source import EpisodeTransitions
+from pipeline.augment.config import AugmentConfig
 from pipeline.augment.tables import build_tables
 from pipeline.train.trainer import summary_rows, train_all
 from planner.constants import (
@@ -121,7 +122,7 @@ def main() -> None:
         root = args.out or Path(tmp)
         eps = synthetic_dataset(seed=args.seed)
         t0 = time.perf_counter()
-        ds = build_tables(eps, root / "DATA", seed=args.seed, n_noise=args.n_noise)
+        ds = build_tables(eps, root / "DATA", AugmentConfig(seed=args.seed, n_noise=args.n_noise))
         t_aug = time.perf_counter() - t0
         t1 = time.perf_counter()
         metrics = train_all(root / "DATA", root / "MDES", seed=args.seed)

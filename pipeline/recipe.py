@@ -5,14 +5,15 @@ from __future__ import annotations
 import hashlib
 import json
 import tomllib
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+from pipeline.augment.config import AugmentConfig
+from pipeline.train.config import TrainConfig
 from planner import constants as C
 from planner.domain import PlannerSettings
 from planner.errors import UserError
 from planner.methods import check_methods
-from pipeline.train.dmax import check_dmax_settings
 
 DATASETS_DIR = Path(__file__).resolve().parents[1] / "datasets"
 COLLECT_METHODS = ("simulator-only", "analytical-only", "random-model")
@@ -58,40 +59,6 @@ class CollectConfig:
 
 
 @dataclass(frozen=True)
-class AugmentRecipe:
-    n_noise: int = 20
-    deviation: str = "contact"  # the label's measure: planner.constants.DEVIATIONS
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.n_noise, int) or self.n_noise < 0:
-            raise RecipeError(f"augment.n_noise must be an integer >= 0, got {self.n_noise!r}")
-        if self.deviation not in C.DEVIATIONS:
-            raise RecipeError(f"augment.deviation: unknown deviation {self.deviation!r}; "
-                              f"choose one of {', '.join(C.DEVIATIONS)}")
-
-
-@dataclass(frozen=True)
-class TrainRecipe:
-    max_epochs: int = 300
-    patience: int = 20
-    dmax: str = "data"  # "data": chosen on the validation split; "paper": appendix Table 5
-    dmax_precision: float = C.DMAX_PRECISION
-    early_stopping: str = "augmented"  # C.EARLY_STOPPING: 5 % of augmented train rows, or the val episodes
-
-    def __post_init__(self) -> None:
-        if self.early_stopping not in C.EARLY_STOPPING:
-            raise RecipeError(f"train.early_stopping: unknown split {self.early_stopping!r}; "
-                              f"choose one of {', '.join(C.EARLY_STOPPING)}")
-        if not isinstance(self.max_epochs, int) or not isinstance(self.patience, int) or (
-                self.max_epochs < 1 or self.patience < 1):
-            raise RecipeError("train: max_epochs and patience must be integers >= 1")
-        try:
-            check_dmax_settings(self.dmax, self.dmax_precision)
-        except UserError as e:
-            raise RecipeError(f"train: {e}") from None
-
-
-@dataclass(frozen=True)
 class EvalConfig:
     trials: int = 10
     methods: tuple[str, ...] = C.METHODS
@@ -108,14 +75,20 @@ class Recipe:
     name: str
     seed: int = 0
     collect: CollectConfig = CollectConfig()
-    augment: AugmentRecipe = AugmentRecipe()
-    train: TrainRecipe = TrainRecipe()
+    augment: AugmentConfig = AugmentConfig()  # its seed is the recipe's (see `augment_config`)
+    train: TrainConfig = TrainConfig()
     eval: EvalConfig = EvalConfig()
     source: str = ""  # where it was read from
 
     def __post_init__(self) -> None:
         if not isinstance(self.seed, int):
             raise RecipeError(f"seed must be an integer, got {self.seed!r}")
+
+    def augment_config(self) -> AugmentConfig:
+        return replace(self.augment, seed=self.seed)
+
+    def train_config(self) -> TrainConfig:
+        return replace(self.train, seed=self.seed)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -136,10 +109,14 @@ def _section(raw: dict, key: str, where: str) -> dict:
     return value
 
 
-def _build(cls, raw: dict, where: str):
+def _build(cls, raw: dict, where: str, *, no_seed: bool = False):
+    if no_seed and "seed" in raw:
+        raise RecipeError(f"{where}: no seed here; the recipe's top-level seed seeds every stage")
     try:
         return cls(**raw)
     except TypeError as e:
+        raise RecipeError(f"{where}: {e}") from None
+    except UserError as e:
         raise RecipeError(f"{where}: {e}") from None
 
 
@@ -158,8 +135,8 @@ def parse_recipe(raw: dict, source: str) -> Recipe:
         name=str(raw.get("name", Path(source).stem)),
         seed=raw.get("seed", 0),
         collect=_build(CollectConfig, col, f"{source} [collect]"),
-        augment=_build(AugmentRecipe, _section(raw, "augment", source), f"{source} [augment]"),
-        train=_build(TrainRecipe, _section(raw, "train", source), f"{source} [train]"),
+        augment=_build(AugmentConfig, _section(raw, "augment", source), f"{source} [augment]", no_seed=True),
+        train=_build(TrainConfig, _section(raw, "train", source), f"{source} [train]", no_seed=True),
         eval=_build(EvalConfig, ev, f"{source} [eval]"),
         source=source,
     )

@@ -7,14 +7,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pipeline.augment.augment import AugmentConfig
 from pipeline.augment.runs import load_runs
 from pipeline.augment.source import EpisodeTransitions
 from pipeline.augment.tables import build_tables
 from pipeline.collect.runner import CollectRequest, CollectSummary, collect
 from pipeline.evaluate.runner import EvalRequest, evaluate
 from pipeline.recipe import Recipe
-from pipeline.train.trainer import TrainConfig, train_all
+from pipeline.train.trainer import train_all
 from planner.constants import TASKS
 
 
@@ -63,15 +62,11 @@ def augment_stage(recipe: Recipe, run_dirs: list[Path], data: Path,
                   keep: Callable[[EpisodeTransitions], bool] | None = None) -> dict:
     """Tables from the runs' episodes (those `keep` accepts), labelled with the recipe's deviation."""
     sources = [e for e in load_runs(run_dirs) if keep is None or keep(e)]
-    aug = AugmentConfig(seed=recipe.seed, n_noise=recipe.augment.n_noise, deviation=recipe.augment.deviation)
-    return build_tables(sources, data, seed=recipe.seed, n_noise=recipe.augment.n_noise, config=aug)
+    return build_tables(sources, data, recipe.augment_config())
 
 
 def train_stage(recipe: Recipe, data: Path, mdes: Path) -> dict:
-    cfg = TrainConfig(max_epochs=recipe.train.max_epochs, patience=recipe.train.patience, seed=recipe.seed,
-                      dmax=recipe.train.dmax, dmax_precision=recipe.train.dmax_precision,
-                      early_stopping=recipe.train.early_stopping)
-    return train_all(data, mdes, seed=recipe.seed, config=cfg)
+    return train_all(data, mdes, seed=recipe.seed, config=recipe.train_config())
 
 
 def eval_stage(recipe: Recipe, mdes: Path, out: Path, *, methods: tuple[str, ...] | None = None, workers: int = 1,

@@ -12,7 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.augment.augment import NOISE_YAW_SIGMA, AugmentConfig, swap_rod_slots
+from pipeline.augment.augment import swap_rod_slots
+from pipeline.augment.config import NOISE_YAW_SIGMA, AugmentConfig
 from pipeline.augment.source import DatasetError, EpisodeTransitions
 from pipeline.augment.splits import split_counts, split_episodes
 from pipeline.augment.tables import build_tables, load_table, table_columns
@@ -101,9 +102,9 @@ def test_too_few_episodes(n):
 
 def test_build_tables_needs_episodes(tmp_path):
     with pytest.raises(DatasetError, match="at least 3"):
-        build_tables([], tmp_path, seed=0, n_noise=1)
+        build_tables([], tmp_path, AugmentConfig(seed=0, n_noise=1))
     with pytest.raises(DatasetError, match="at least 3"):
-        build_tables(make_episodes(2), tmp_path, seed=0, n_noise=1)
+        build_tables(make_episodes(2), tmp_path, AugmentConfig(seed=0, n_noise=1))
 
 
 # --- swap ---------------------------------------------------------------------------------
@@ -133,7 +134,7 @@ def test_swap_is_an_involution_and_moves_the_right_columns():
 def built(tmp_path_factory):
     out = tmp_path_factory.mktemp("data")
     eps = make_episodes(12, 8)
-    ds = build_tables(eps, out, seed=3, n_noise=5)
+    ds = build_tables(eps, out, AugmentConfig(seed=3, n_noise=5))
     return out, eps, ds
 
 
@@ -190,9 +191,9 @@ def test_dataset_json_counts_and_parameters(built):
 
 def test_noise_is_seeded_deterministic_and_sized(tmp_path):
     eps = make_episodes(15)
-    a = build_tables(eps, tmp_path / "a", seed=7, n_noise=40)
-    b = build_tables(list(reversed(eps)), tmp_path / "b", seed=7, n_noise=40)  # input order does not matter
-    c = build_tables(eps, tmp_path / "c", seed=8, n_noise=40)
+    a = build_tables(eps, tmp_path / "a", AugmentConfig(seed=7, n_noise=40))
+    b = build_tables(list(reversed(eps)), tmp_path / "b", AugmentConfig(seed=7, n_noise=40))  # input order does not matter
+    c = build_tables(eps, tmp_path / "c", AugmentConfig(seed=8, n_noise=40))
     assert a["content_hash"] == b["content_hash"] != c["content_hash"]
     df = pd.read_parquet(tmp_path / "a" / a["pairs"]["pick__simulator"]["file"])
     assert df.equals(pd.read_parquet(tmp_path / "b" / b["pairs"]["pick__simulator"]["file"]))
@@ -227,19 +228,19 @@ def test_nan_values_name_the_episode(tmp_path, what):
     else:
         t.params[0] = np.nan
     with pytest.raises(DatasetError, match=eps[2].episode):
-        build_tables(eps, tmp_path, seed=0, n_noise=1)
+        build_tables(eps, tmp_path, AugmentConfig(seed=0, n_noise=1))
 
 
 def test_duplicate_episode_ids_are_refused(tmp_path):
     eps = make_episodes(4)
     eps[1].episode = eps[0].episode
     with pytest.raises(DatasetError, match="twice"):
-        build_tables(eps, tmp_path, seed=0, n_noise=1)
+        build_tables(eps, tmp_path, AugmentConfig(seed=0, n_noise=1))
 
 
 def test_empty_episodes_do_not_take_a_split_slot(tmp_path):
     eps = make_episodes(4) + [EpisodeTransitions("no-plan", "rod-in-box", [])]
-    ds = build_tables(eps, tmp_path, seed=0, n_noise=0)
+    ds = build_tables(eps, tmp_path, AugmentConfig(seed=0, n_noise=0))
     assert ds["empty_episodes"] == ["no-plan"]
     assert "no-plan" not in sum(ds["splits"].values(), [])
 
@@ -263,8 +264,8 @@ def test_random_module_unused():
 
 
 def test_rebuild_removes_tables_of_pairs_no_longer_present(tmp_path):
-    build_tables(make_episodes(5), tmp_path, seed=0, n_noise=0)
+    build_tables(make_episodes(5), tmp_path, AugmentConfig(seed=0, n_noise=0))
     assert (tmp_path / "tables" / "pick__analytical-pick-place.parquet").exists()
     eps = [make_episode(i, models=("simulator",)) for i in range(5)]
-    ds = build_tables(eps, tmp_path, seed=0, n_noise=0)
+    ds = build_tables(eps, tmp_path, AugmentConfig(seed=0, n_noise=0))
     assert sorted(p.stem for p in (tmp_path / "tables").glob("*.parquet")) == sorted(ds["pairs"])

@@ -25,6 +25,7 @@ def test_plan_bad_method_and_mde_dirs(tmp_path):
 def tiny_mdes(tmp_path_factory):
     """MDEs trained on a handful of synthetic RodInBox transitions (fast, enough to load)."""
     from pipeline.augment.source import EpisodeTransitions
+    from pipeline.augment.config import AugmentConfig
     from pipeline.augment.tables import build_tables
     from pipeline.train.trainer import TrainConfig, train_all
 
@@ -41,9 +42,31 @@ def tiny_mdes(tmp_path_factory):
                      for m in ("simulator", "analytical-pick-place")]
             trs.append(Transition(i, skill, a, s, s, True, 1.0, 0.0, 1.0, preds))
         eps.append(EpisodeTransitions(f"ep{e}", "rod-in-box", trs))
-    build_tables(eps, root / "data", seed=0, n_noise=1)
+    build_tables(eps, root / "data", AugmentConfig(seed=0, n_noise=1))
     train_all(root / "data", root / "mdes", seed=0, config=TrainConfig(max_epochs=2), plots=False)
     return root / "mdes"
+
+
+def test_train_patience_0_means_0_and_negative_epochs_are_refused(tiny_mdes, tmp_path):
+    data = tiny_mdes.parent / "data"
+    res = pipe("train", data, "--out", tmp_path / "m", "--patience", "0", "--max-epochs", "50", "--quiet",
+               "--pairs", "pick__simulator")
+    assert res.returncode == 0, res.stderr
+    metrics = json.loads((tmp_path / "m" / "metrics.json").read_text())
+    assert metrics["hyperparameters"]["patience"] == 0 and metrics["hyperparameters"]["max_epochs"] == 50
+    pair = metrics["pairs"]["pick__simulator"]
+    # patience 0: training stops at the first epoch that does not improve on the best
+    assert pair["epochs_run"] == pair["best_epoch"] + 1 or pair["epochs_run"] == 50
+    assert_user_error(pipe("train", data, "--out", tmp_path / "n", "--max-epochs", "-1"), "--max-epochs")
+    assert not (tmp_path / "n").exists()
+
+
+def test_recipe_config_errors_are_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[train]\npatience = -3\n')
+    assert_user_error(pipe("reproduce", "--recipe", bad, "--out", tmp_path / "r"), "[train]", "patience")
+    bad.write_text('[augment]\nseed = 3\n')
+    assert_user_error(pipe("reproduce", "--recipe", bad, "--out", tmp_path / "r"), "[augment]", "seed")
 
 
 def test_eval_refuses_mdes_of_another_task(tiny_mdes, tmp_path):

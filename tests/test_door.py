@@ -55,7 +55,6 @@ def _calls(tmp: Path) -> dict[str, tuple[list[str], tuple[str, ...]]]:
         "train-max-epochs-neg": (["train", missing, "--out", str(tmp / "m"), "--max-epochs", "-1"], ("--max-epochs",)),
         "train-max-epochs-0": (["train", missing, "--out", str(tmp / "m"), "--max-epochs", "0"], ("--max-epochs",)),
         "train-patience-neg": (["train", missing, "--out", str(tmp / "m"), "--patience", "-1"], ("--patience",)),
-        "train-patience-0": (["train", missing, "--out", str(tmp / "m"), "--patience", "0"], ("--patience",)),
         "plan-expansions-0": (["plan", "--task", TASK, "--seed", "0", "--max-expansions", "0"], ("--max-expansions",)),
         "augment-out-file": (["augment", missing, "--out", str(a_file)], ("--out", "is a file")),
         "train-out-file": (["train", missing, "--out", str(a_file)], ("--out", "is a file")),
@@ -68,7 +67,7 @@ def _calls(tmp: Path) -> dict[str, tuple[list[str], tuple[str, ...]]]:
 CALL_NAMES = [
     "collect-seed", "eval-seed", "plan-seed", "world-seed", "augment-seed", "train-seed", "eval-trials-0",
     "eval-workers-0", "reproduce-workers-0", "train-max-epochs-neg", "train-max-epochs-0", "train-patience-neg",
-    "train-patience-0", "plan-expansions-0", "augment-out-file", "train-out-file", "eval-out-file",
+    "plan-expansions-0", "augment-out-file", "train-out-file", "eval-out-file",
     "collect-out-under-file", "train-out-under-file",
 ]
 

@@ -16,6 +16,7 @@ import torch
 from mde_helpers import FLOOR, write_hand_mde
 
 from pipeline.augment.source import EpisodeTransitions
+from pipeline.augment.config import AugmentConfig
 from pipeline.augment.tables import build_tables
 from pipeline.train.io import load_mlp
 from pipeline.train.trainer import TrainConfig, train_all
@@ -45,7 +46,7 @@ def episode(i: int) -> EpisodeTransitions:
 @pytest.fixture(scope="module")
 def mdes_dir(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("mde")
-    build_tables([episode(i) for i in range(12)], root / "DATA", seed=0, n_noise=2)
+    build_tables([episode(i) for i in range(12)], root / "DATA", AugmentConfig(seed=0, n_noise=2))
     train_all(root / "DATA", root / "MDES", seed=0, config=TrainConfig(max_epochs=30), plots=False)
     return root / "MDES"
 

@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from pipeline.augment.source import EpisodeTransitions
+from pipeline.augment.config import AugmentConfig
 from pipeline.augment.tables import build_tables, load_table
 from pipeline.train.io import CheckpointError, load_mlp, load_weights, save_weights
 from pipeline.train.loss import asymmetric_loss, asymmetric_loss_np, error_metrics
@@ -56,7 +57,7 @@ def synthetic_episode(i: int, n: int = 8) -> EpisodeTransitions:
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("train")
-    ds = build_tables([synthetic_episode(i) for i in range(40)], root / "DATA", seed=0, n_noise=3)
+    ds = build_tables([synthetic_episode(i) for i in range(40)], root / "DATA", AugmentConfig(seed=0, n_noise=3))
     metrics = train_all(root / "DATA", root / "MDES", seed=5)
     return root, ds, metrics
 
@@ -134,7 +135,10 @@ def test_deterministic_context_restores_torch_settings():
 
 def test_config_validation():
     with pytest.raises(ValueError):
-        TrainConfig(patience=0)
+        TrainConfig(patience=-1)
+    with pytest.raises(ValueError):
+        TrainConfig(max_epochs=0)
+    assert TrainConfig(patience=0).patience == 0
     with pytest.raises(ValueError):
         TrainConfig(lr=-1.0)
 
@@ -329,7 +333,7 @@ QUICK = TrainConfig(max_epochs=4)
 @pytest.fixture(scope="module")
 def two_pairs(tmp_path_factory):
     root = tmp_path_factory.mktemp("two")
-    build_tables([two_model_episode(i) for i in range(12)], root / "DATA", seed=0, n_noise=1)
+    build_tables([two_model_episode(i) for i in range(12)], root / "DATA", AugmentConfig(seed=0, n_noise=1))
     return root / "DATA"
 
 

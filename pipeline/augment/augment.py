@@ -7,58 +7,20 @@ Features are always recomputed from the (swapped / noisy) state, never edited.
 
 from __future__ import annotations
 
-import math
 import zlib
-from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.augment.config import AugmentConfig
 from pipeline.augment.source import PairRows
-from planner.constants import DEVIATIONS, NOISE_PARAM_SIGMA, NOISE_STATE_SIGMA, SKILL_PARAMS
-from planner.errors import UserError
+from planner.constants import SKILL_PARAMS
 from planner.state import INDEX, OBJECTS, ROD0, ROD1
-
-# Yaw parameters get angular noise, not the 3 cm of positions: 2 degrees, about twice the
-# perception noise on yaw, small next to the 5 degree yaw tolerance of the skills.
-NOISE_YAW_SIGMA = math.radians(2.0)
 
 # Noise goes on x, y, z of the three objects the features are computed from; the gripper
 # width, yaws and drawer slots do not enter the features, so they stay as observed.
 STATE_NOISE_COLUMNS = tuple(INDEX[f"{o}_{c}"] for o in OBJECTS for c in ("x", "y", "z"))
 POSITION_PARAMS = frozenset({"x", "y", "z", "y_final"})
 ANGLE_PARAMS = frozenset({"yaw"})
-
-
-@dataclass(frozen=True)
-class AugmentConfig:
-    seed: int = 0
-    n_noise: int = 20  # noisy copies of the swap-doubled training set
-    state_sigma: float = NOISE_STATE_SIGMA
-    param_sigma: float = NOISE_PARAM_SIGMA
-    yaw_sigma: float = NOISE_YAW_SIGMA
-    deviation: str = "contact"  # the label's measure, one of planner.constants.DEVIATIONS
-
-    def __post_init__(self) -> None:
-        if self.deviation not in DEVIATIONS:
-            raise UserError(f"unknown deviation {self.deviation!r}; choose one of {', '.join(DEVIATIONS)}")
-        if isinstance(self.n_noise, bool) or not isinstance(self.n_noise, (int, np.integer)) or self.n_noise < 0:
-            raise ValueError(f"n_noise must be an integer >= 0, got {self.n_noise!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        for name in ("state_sigma", "param_sigma", "yaw_sigma"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-
-    def as_dict(self) -> dict:
-        return {
-            "seed": int(self.seed),
-            "n_noise": int(self.n_noise),
-            "state_sigma": float(self.state_sigma),
-            "param_sigma": float(self.param_sigma),
-            "yaw_sigma": float(self.yaw_sigma),
-            "deviation": self.deviation,
-        }
 
 
 def swap_rod_slots(states: np.ndarray) -> np.ndarray:

@@ -17,7 +17,8 @@ import pandas as pd
 
 from pipeline import atomic
 from pipeline.atomic import atomic_output
-from pipeline.augment.augment import AugmentConfig, augment_train
+from pipeline.augment.augment import augment_train
+from pipeline.augment.config import AugmentConfig
 from pipeline.augment.source import (
     DatasetError, EpisodeTransitions, PairRows, collect_rows, pair_name, split_pair_name,
 )
@@ -105,19 +106,11 @@ def _counts(df: pd.DataFrame) -> dict:
 def build_tables(
     sources: Iterable[EpisodeTransitions],
     out_dir: str | os.PathLike,
-    *,
-    seed: int,
-    n_noise: int,
-    config: AugmentConfig | None = None,
+    config: AugmentConfig,
 ) -> dict:
     """Split, augment and write `out_dir/tables/<skill>__<model>.parquet` and `out_dir/dataset.json`.
-
-    Returns the dataset.json content. `config` overrides the noise sigmas (its seed
-    and n_noise must then agree with the keyword arguments).
-    """
-    config = config or AugmentConfig(seed=seed, n_noise=n_noise)
-    if (config.seed, config.n_noise) != (seed, n_noise):
-        raise ValueError("config.seed / config.n_noise disagree with the seed / n_noise arguments")
+    Returns the dataset.json content."""
+    seed = config.seed
     rows, tasks = collect_rows(sources, config.deviation)
     with_rows = {e for r in rows.values() for e in r.episode}
     empty = sorted(set(tasks) - with_rows)  # e.g. no plan found: nothing to learn from

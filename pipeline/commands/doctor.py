@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.cli import app
+from pipeline.commands.app import app
 
 
 @app.command("doctor", short_help="Check a run's files and manifest; --repair salvages truncated files.")

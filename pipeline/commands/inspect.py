@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.cli import app
+from pipeline.commands.app import app
 
 
 @app.command("inspect", short_help="Summarise a run or episode: transitions, goal rate, deviations.")

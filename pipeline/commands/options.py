@@ -4,6 +4,7 @@ any work starts (click's range check or the callback below raises a usage error,
 
 - `seed`: an integer >= 0 (seeds feed numpy's SeedSequence, which takes no negative entropy).
 - `count`: an integer >= 1 by default (episodes, trials, workers, epochs) or >= 0 (patience, noise).
+- `overrides`: a config with the options that were given; the defaults live in the config classes.
 - `out_dir`: a directory the command may write: an existing directory, or a new one whose nearest
   existing parent is a writable directory; never an existing file.
 """
@@ -11,10 +12,13 @@ any work starts (click's range check or the callback below raises a usage error,
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import typer
+
+T = TypeVar("T")
 
 
 def seed(default: Any, help: str) -> Any:
@@ -46,3 +50,8 @@ def check_out_dir(value: Path | None) -> Path | None:
 
 def out_dir(default: Any, help: str) -> Any:
     return typer.Option(default, "--out", callback=check_out_dir, help=help)
+
+
+def overrides(config: T, **given: Any) -> T:
+    """`config` with the options the user gave; None means "not given", so 0 and "" are kept."""
+    return replace(config, **{k: v for k, v in given.items() if v is not None})

@@ -1,4 +1,4 @@
-"""`pipe augment` and `pipe train`: leak-free, augmented tables from runs, then MDEs from the tables."""
+"""`pipe train`: MDEs from the tables `pipe augment` wrote."""
 
 from __future__ import annotations
 
@@ -7,57 +7,11 @@ from typing import Optional
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from pipeline.cli import app
 from pipeline.commands import options
-
-
-def _bar(label: str, quiet: bool) -> Progress:
-    return Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(),
-                    TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=quiet)
-
-
-@app.command("augment", short_help="Build leak-free augmented tables from runs.")
-def augment_cmd(
-    runs: list[Path] = typer.Argument(..., help="Run directories written by `pipe collect` (or `pipe import-bag`)."),
-    out: Path = options.out_dir(..., help="Dataset directory: tables/<skill>__<model>.parquet and dataset.json."),
-    recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: number of noisy copies."),
-    n_noise: Optional[int] = options.count(None, "--n-noise", minimum=0, help="Noisy copies of every training row "
-                                          "(overrides the recipe; default 20)."),
-    seed: int = options.seed(0, help="Seed of the episode split and of the noise."),
-    deviation: Optional[str] = typer.Option(None, "--deviation", help="Deviation measure of the labels: "
-                                            "'contact' (paper + a penalty per rod on the wrong support) or "
-                                            "'paper' (overrides the recipe; default contact)."),
-    quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
-) -> None:
-    """Build one table per (skill, model): features, deviation label, split by episode (15 % test, then
-    15 % of the rest validation, both before augmentation), and the training split augmented by rod swap
-    and Gaussian noise (1 cm on state, 3 cm on parameter positions)."""
-    from pipeline.augment.runs import count_episodes, load_runs
-    from pipeline.augment.tables import build_tables
-    from pipeline.recipe import load_recipe
-
-    from pipeline.augment.augment import AugmentConfig
-
-    rec = load_recipe(recipe).augment if recipe else None
-    noise = n_noise if n_noise is not None else (rec.n_noise if rec else 20)
-    config = AugmentConfig(seed=seed, n_noise=noise,
-                           deviation=deviation if deviation is not None else (rec.deviation if rec else "contact"))
-    with _bar("read runs", quiet) as bar:
-        t = bar.add_task("read", total=count_episodes(runs), info="")
-        sources = load_runs(runs, on_episode=lambda: bar.update(t, advance=1))
-    dataset = build_tables(sources, out, seed=seed, n_noise=noise, config=config)
-    table = Table(title=f"dataset: {out} (deviation: {config.deviation})")
-    for col in ("pair", "train", "val", "test", "episodes train/val/test"):
-        table.add_column(col)
-    for name, info in sorted(dataset["pairs"].items()):
-        rows = info.get("rows", {})
-        eps = info.get("episodes", {})
-        table.add_row(name, str(rows.get("train", 0)), str(rows.get("val", 0)), str(rows.get("test", 0)),
-                      "/".join(str(eps.get(s, 0)) for s in ("train", "val", "test")))
-    Console().print(table)
+from pipeline.commands.app import app
+from pipeline.commands.progress import progress_bar
 
 
 @app.command("train", short_help="Train the MDEs from the tables.")
@@ -69,8 +23,9 @@ def train_cmd(
     seed: int = options.seed(0, help="Training seed (weights are identical for a seed)."),
     recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: epochs and patience."),
     max_epochs: Optional[int] = options.count(None, "--max-epochs", help="Epoch limit (overrides the recipe)."),
-    patience: Optional[int] = options.count(None, "--patience", help="Epochs without validation improvement "
-                                           "before stopping, >= 1 (overrides the recipe)."),
+    patience: Optional[int] = options.count(None, "--patience", minimum=0, help="Epochs without validation "
+                                            "improvement before stopping; 0 stops at the first (overrides the "
+                                            "recipe; default 20)."),
     dmax: Optional[str] = typer.Option(None, "--dmax", help="'data': each precondition's threshold chosen on the "
                                        "validation split to reach --dmax-precision; 'paper': appendix Table 5 "
                                        "(overrides the recipe; default data)."),
@@ -88,17 +43,14 @@ def train_cmd(
     asymmetric loss (3x on underestimates), early stopping on 5 % of the augmented train rows; report test metrics and
     the precision/recall of the precondition at the skill's dmax."""
     from pipeline.augment.tables import read_dataset
-    from pipeline.recipe import TrainRecipe, load_recipe
+    from pipeline.recipe import load_recipe
     from pipeline.train.trainer import TrainConfig, train_all
 
-    rec = load_recipe(recipe).train if recipe else TrainRecipe()
-    config = TrainConfig(max_epochs=max_epochs if max_epochs is not None else rec.max_epochs,
-                         patience=patience if patience is not None else rec.patience, seed=seed,
-                         dmax=dmax if dmax is not None else rec.dmax,
-                         dmax_precision=dmax_precision if dmax_precision is not None else rec.dmax_precision,
-                         early_stopping=early_stopping if early_stopping is not None else rec.early_stopping)
+    base = load_recipe(recipe).train if recipe else TrainConfig()
+    config = options.overrides(base, seed=seed, max_epochs=max_epochs, patience=patience, dmax=dmax,
+                               dmax_precision=dmax_precision, early_stopping=early_stopping)
     n_pairs = len(pairs) if pairs else len(read_dataset(data)["pairs"])
-    with _bar("train", quiet) as bar:
+    with progress_bar("train", quiet) as bar:
         t = bar.add_task("train", total=n_pairs, info="")
 
         def done(pair: str, m: dict) -> None:

@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from pipeline.cli import app
+from pipeline.commands.app import app
 
 
 @app.command("view", short_help="Record runs, episodes or evaluations for the rerun viewer.")

@@ -24,66 +24,19 @@ import torch
 
 from pipeline.augment.source import split_pair_name
 from pipeline.augment.tables import DatasetError, load_table, read_dataset, write_json
-from pipeline.train.dmax import check_dmax_settings, dmax_per_task
+from pipeline.train.config import TrainConfig, TrainError
+from pipeline.train.dmax import dmax_per_task
 from pipeline.train.io import LAST_FILE, WEIGHTS_FILE, save_weights, write_meta
 from pipeline.train.loss import asymmetric_loss, error_metrics
 from pipeline.train.model import Scaler, make_mlp
 from pipeline.train.plots import plot_learning_curve
-from planner.constants import (
-    DMAX, DMAX_PRECISION, EARLY_STOP_FRACTION, EARLY_STOPPING, LOSS_C1_UNDER, LOSS_C2_OVER, MDE_HIDDEN, MDE_LAYERS, MDE_LR, MDE_WEIGHT_DECAY, SCHEMA_VERSION,
-)
-from planner.errors import UserError
+from planner.constants import DMAX, EARLY_STOP_FRACTION, SCHEMA_VERSION
 from planner.features import feature_names
 from planner.mde import META_KIND
 from planner.state import layout
 
 METRICS_FILE = "metrics.json"
 PLOTS_DIR = "plots"
-
-
-class TrainError(UserError):
-    """A requested MDE cannot be trained (missing pair, empty table, ...)."""
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    hidden: int = MDE_HIDDEN
-    layers: int = MDE_LAYERS
-    lr: float = MDE_LR
-    weight_decay: float = MDE_WEIGHT_DECAY
-    c1: float = LOSS_C1_UNDER  # underestimates (y > yhat)
-    c2: float = LOSS_C2_OVER  # overestimates
-    batch_size: int = 256
-    max_epochs: int = 300
-    patience: int = 20  # epochs without a val improvement before stopping
-    min_delta: float = 0.0  # an improvement must beat the best val loss by more than this
-    seed: int = 0
-    dmax: str = "data"  # "data": chosen on the validation split (pipeline.train.dmax); "paper": Table 5
-    dmax_precision: float = DMAX_PRECISION
-    # "augmented": stop on EARLY_STOP_FRACTION of the augmented train rows (appendix §7.3);
-    # "episodes": stop on the validation episodes' raw rows
-    early_stopping: str = "augmented"
-
-    def __post_init__(self) -> None:
-        check_dmax_settings(self.dmax, self.dmax_precision)
-        check_early_stopping(self.early_stopping)
-        for name in ("hidden", "layers", "batch_size", "max_epochs", "patience"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise TrainError(f"{name} must be an integer >= 1, got {v!r}")
-        for name in ("lr", "weight_decay", "c1", "c2", "min_delta"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise TrainError(f"{name} must be a finite number >= 0, got {v!r}")
-        if self.lr == 0 or self.c1 == 0 or self.c2 == 0:
-            raise TrainError("lr, c1 and c2 must be > 0")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise TrainError(f"seed must be an integer >= 0, got {self.seed!r}")
-
-
-def check_early_stopping(mode: str) -> None:
-    if mode not in EARLY_STOPPING:
-        raise TrainError(f"unknown early-stopping split {mode!r}; choose one of {', '.join(EARLY_STOPPING)}")
 
 
 def early_stop_rows(n_train: int, seed: int) -> np.ndarray:

@@ -1,0 +1,52 @@
+"""`pipe augment`: leak-free, augmented tables from runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from pipeline.commands import options
+from pipeline.commands.app import app
+from pipeline.commands.progress import progress_bar
+
+
+@app.command("augment", short_help="Build leak-free augmented tables from runs.")
+def augment_cmd(
+    runs: list[Path] = typer.Argument(..., help="Run directories written by `pipe collect` (or `pipe import-bag`)."),
+    out: Path = options.out_dir(..., help="Dataset directory: tables/<skill>__<model>.parquet and dataset.json."),
+    recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: number of noisy copies."),
+    n_noise: Optional[int] = options.count(None, "--n-noise", minimum=0, help="Noisy copies of every training row "
+                                          "(overrides the recipe; default 20)."),
+    seed: int = options.seed(0, help="Seed of the episode split and of the noise."),
+    deviation: Optional[str] = typer.Option(None, "--deviation", help="Deviation measure of the labels: "
+                                            "'contact' (paper + a penalty per rod on the wrong support) or "
+                                            "'paper' (overrides the recipe; default contact)."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
+) -> None:
+    """Build one table per (skill, model): features, deviation label, split by episode (15 % test, then
+    15 % of the rest validation, both before augmentation), and the training split augmented by rod swap
+    and Gaussian noise (1 cm on state, 3 cm on parameter positions)."""
+    from pipeline.augment.config import AugmentConfig
+    from pipeline.augment.runs import count_episodes, load_runs
+    from pipeline.augment.tables import build_tables
+    from pipeline.recipe import load_recipe
+
+    base = load_recipe(recipe).augment if recipe else AugmentConfig()
+    config = options.overrides(base, seed=seed, n_noise=n_noise, deviation=deviation)
+    with progress_bar("read runs", quiet) as bar:
+        t = bar.add_task("read", total=count_episodes(runs), info="")
+        sources = load_runs(runs, on_episode=lambda: bar.update(t, advance=1))
+    dataset = build_tables(sources, out, config)
+    table = Table(title=f"dataset: {out} (deviation: {config.deviation})")
+    for col in ("pair", "train", "val", "test", "episodes train/val/test"):
+        table.add_column(col)
+    for name, info in sorted(dataset["pairs"].items()):
+        rows = info.get("rows", {})
+        eps = info.get("episodes", {})
+        table.add_row(name, str(rows.get("train", 0)), str(rows.get("val", 0)), str(rows.get("test", 0)),
+                      "/".join(str(eps.get(s, 0)) for s in ("train", "val", "test")))
+    Console().print(table)

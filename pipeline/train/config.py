@@ -1,0 +1,58 @@
+"""How `pipe train` fits an MDE: network, optimiser, loss, early stopping and the choice of dmax.
+The defaults here are the only ones (appendix Table 4); recipes and options override them."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pipeline.train.dmax import check_dmax_settings
+from planner.constants import (
+    DMAX_PRECISION, EARLY_STOPPING, LOSS_C1_UNDER, LOSS_C2_OVER, MDE_HIDDEN, MDE_LAYERS, MDE_LR, MDE_WEIGHT_DECAY,
+)
+from planner.errors import UserError
+
+
+class TrainError(UserError):
+    """A requested MDE cannot be trained (missing pair, empty table, ...)."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    hidden: int = MDE_HIDDEN
+    layers: int = MDE_LAYERS
+    lr: float = MDE_LR
+    weight_decay: float = MDE_WEIGHT_DECAY
+    c1: float = LOSS_C1_UNDER  # underestimates (y > yhat)
+    c2: float = LOSS_C2_OVER  # overestimates
+    batch_size: int = 256
+    max_epochs: int = 300
+    patience: int = 20  # epochs without a val improvement before stopping (0: the first such epoch)
+    min_delta: float = 0.0  # an improvement must beat the best val loss by more than this
+    seed: int = 0
+    dmax: str = "data"  # "data": chosen on the validation split (pipeline.train.dmax); "paper": Table 5
+    dmax_precision: float = DMAX_PRECISION
+    # "augmented": stop on EARLY_STOP_FRACTION of the augmented train rows (appendix §7.3);
+    # "episodes": stop on the validation episodes' raw rows
+    early_stopping: str = "augmented"
+
+    def __post_init__(self) -> None:
+        check_dmax_settings(self.dmax, self.dmax_precision)
+        check_early_stopping(self.early_stopping)
+        for name, least in (("hidden", 1), ("layers", 1), ("batch_size", 1), ("max_epochs", 1), ("patience", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < least:
+                raise TrainError(f"{name} must be an integer >= {least}, got {v!r}")
+        for name in ("lr", "weight_decay", "c1", "c2", "min_delta"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise TrainError(f"{name} must be a finite number >= 0, got {v!r}")
+        if self.lr == 0 or self.c1 == 0 or self.c2 == 0:
+            raise TrainError("lr, c1 and c2 must be > 0")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise TrainError(f"seed must be an integer >= 0, got {self.seed!r}")
+
+
+def check_early_stopping(mode: str) -> None:
+    if mode not in EARLY_STOPPING:
+        raise TrainError(f"unknown early-stopping split {mode!r}; choose one of {', '.join(EARLY_STOPPING)}")
