@@ -12,7 +12,7 @@ from planner import constants as C
 from planner.errors import UserError
 from planner.search import Action
 from planner.skills import generate
-from planner.state import State
+from planner.state import GRIPPER, POSITIONS, YAWS, State
 from planner.tasks import Task
 
 # Resolution of the duplicate-state key: states closer than this are the same search node.
@@ -62,10 +62,9 @@ class TaskDomain:
 
     def state_key(self, state: np.ndarray) -> Hashable:
         v = np.asarray(state, dtype=np.float64)
-        pos_idx = [0, 1, 2, 4, 5, 6, 8, 9, 10, 13, 14, 15]
-        yaw = (v[[3, 7, 11]] + np.pi / 2) % np.pi  # the hand and the rods look alike turned by pi
-        return (tuple(np.round(v[pos_idx] / KEY_POS).astype(int)), tuple(np.round(yaw / KEY_YAW).astype(int)),
-                int(round(v[12] / KEY_WIDTH)))
+        yaw = (v[list(YAWS)] + np.pi / 2) % np.pi  # the hand and the rods look alike turned by pi
+        return (tuple(np.round(v[list(POSITIONS)] / KEY_POS).astype(int)), tuple(np.round(yaw / KEY_YAW).astype(int)),
+                int(round(v[GRIPPER] / KEY_WIDTH)))
 
     def cost(self, state: np.ndarray, action: Action, next_state: np.ndarray) -> float:
         """Hand travel: horizontal distance plus vertical distance (as the original)."""

@@ -21,6 +21,7 @@ from planner.constants import DMAX, MODELS, SCHEMA_VERSION, SKILLS, TASK_MODELS,
 from planner.digest import sha256_file
 from planner.errors import UserError
 from planner.features import feature_names, features
+from planner.pairs import pair_name
 
 META_FILE = "meta.json"
 WEIGHTS_FILE = "weights.safetensors"  # best checkpoint (early stopping)
@@ -30,10 +31,6 @@ META_KIND = "mde"
 
 class MDELoadError(UserError):
     """An MDE file or directory cannot be used; the message says which and what to do."""
-
-
-def pair_dir_name(skill: str, model: str) -> str:
-    return f"{skill}__{model}"
 
 
 def read_meta(mde_dir: str | os.PathLike) -> dict:
@@ -184,7 +181,7 @@ class MDE:
         if x.ndim == 1:
             x = x[None, :]
         if x.ndim != 2 or x.shape[1] != self.x_mean.shape[0]:
-            raise ValueError(f"{self.skill}__{self.model} MDE expects features (N, {self.x_mean.shape[0]}), got {x.shape}")
+            raise ValueError(f"{pair_name(self.skill, self.model)} MDE expects features (N, {self.x_mean.shape[0]}), got {x.shape}")
         h = (x - self.x_mean) * self._inv_std
         last = len(self.layers) - 1
         for i, (wt, b) in enumerate(self.layers):
@@ -229,8 +226,8 @@ class MDESet:
         for d in dirs:
             meta = read_meta(d)
             skill, model = meta["skill"], meta["model"]
-            if d.name != pair_dir_name(skill, model):
-                raise MDELoadError(f"{d}: meta.json is for {pair_dir_name(skill, model)}, not {d.name}; rename or retrain")
+            if d.name != pair_name(skill, model):
+                raise MDELoadError(f"{d}: meta.json is for {pair_name(skill, model)}, not {d.name}; rename or retrain")
             if task not in meta["tasks"]:
                 if skill in TASK_SKILLS[task] and model in TASK_MODELS[task]:
                     raise MDELoadError(
@@ -241,7 +238,7 @@ class MDESet:
             mdes[(skill, model)] = MDE.load(d)
         if not mdes:
             raise MDELoadError(f"none of the MDEs in {root} covers task {task}; train with {task} episodes")
-        missing = [pair_dir_name(s, m) for s in TASK_SKILLS[task] for m in TASK_MODELS[task] if (s, m) not in mdes]
+        missing = [pair_name(s, m) for s in TASK_SKILLS[task] for m in TASK_MODELS[task] if (s, m) not in mdes]
         if complete and missing:
             raise MDELoadError(f"{root} has no usable MDE for {', '.join(missing)} (no {META_FILE} there), which "
                                f"{task} plans with; train them with `pipe train` (without --pairs) or give "
@@ -249,7 +246,7 @@ class MDESet:
         overrides = dict(dmax or {})
         table = {}
         for (skill, model), mde in mdes.items():
-            key = pair_dir_name(skill, model)
+            key = pair_name(skill, model)
             chosen = mde.meta.get("dmax", {})
             if key in overrides:
                 table[(skill, model)] = float(overrides[key])

@@ -30,6 +30,10 @@ ROD1 = slice(8, 12)
 RODS = (ROD0, ROD1)
 GRIPPER = 12
 DRAWER = slice(13, 16)
+# x, y, z of the hand, the rods and the drawer front; the yaws of the hand and the rods
+POSITIONS = tuple(INDEX[f"{o}_{c}"] for o in (*OBJECTS, "drawer") for c in ("x", "y", "z"))
+YAWS = tuple(INDEX[f"{o}_yaw"] for o in OBJECTS)
+ROD_YAWS = (INDEX["rod0_yaw"], INDEX["rod1_yaw"])
 
 
 def pose_slice(obj: str) -> slice:

@@ -7,7 +7,7 @@ from planner import constants as C
 from planner.reference_plan import run_reference_plan
 from planner.skills import terminated
 from planner.tasks import Task
-from planner.world.world import PybulletWorld
+from planner.world.world import Phase, PybulletWorld, WorldError
 
 
 @pytest.fixture(scope="module")
@@ -103,3 +103,20 @@ def test_frames_are_recorded_at_25_hz():
 def test_seed_must_be_an_integer(world):
     with pytest.raises(ValueError):
         world.reset(Task("rod-in-box"), "3")  # type: ignore[arg-type]
+
+
+def test_world_refuses_use_before_reset_and_after_close():
+
+    world = PybulletWorld(record=False)
+    assert world.phase is Phase.NOT_STARTED
+    with pytest.raises(WorldError, match="not started"):
+        world.execute("pick", np.array([0.5, 0.0, 0.0115, 0.0]))
+    start = world.reset(Task("rod-in-box"), 3)
+    assert world.phase is Phase.RUNNING and world.true_state().vec.shape == start.vec.shape
+    world.close()
+    assert world.phase is Phase.CLOSED
+    for call in (lambda: world.execute("pick", np.array([0.5, 0.0, 0.0115, 0.0])), world.true_state,
+                 world.goal_reached, world.observe, world.profile_dict, lambda: world.reset(Task("rod-in-box"), 3)):
+        with pytest.raises(WorldError, match="closed"):
+            call()
+    world.close()  # closing twice is harmless

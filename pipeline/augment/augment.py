@@ -14,6 +14,7 @@ import numpy as np
 from pipeline.augment.config import AugmentConfig
 from pipeline.augment.source import PairRows
 from planner.constants import SKILL_PARAMS
+from planner.pairs import pair_name
 from planner.state import INDEX, OBJECTS, ROD0, ROD1
 
 # Noise goes on x, y, z of the three objects the features are computed from; the gripper
@@ -66,7 +67,7 @@ def noisy_copies(rows: PairRows, skill: str, n: int, rng: np.random.Generator, c
 
 def pair_rng(config: AugmentConfig, skill: str, model: str) -> np.random.Generator:
     """One generator per pair, keyed by names (crc32 is stable across processes)."""
-    key = zlib.crc32(f"{skill}__{model}".encode())
+    key = zlib.crc32(pair_name(skill, model).encode())
     return np.random.default_rng(np.random.SeedSequence([int(config.seed), key]))
 
 

@@ -33,18 +33,6 @@ class EpisodeTransitions:
     transitions: list[Transition] = field(default_factory=list)
 
 
-def pair_name(skill: str, model: str) -> str:
-    """The file/JSON key of a (skill, model) pair: `<skill>__<model>`."""
-    return f"{skill}__{model}"
-
-
-def split_pair_name(name: str) -> tuple[str, str]:
-    skill, sep, model = name.partition("__")
-    if not sep or skill not in SKILLS or model not in MODELS:
-        raise ValueError(f"not a <skill>__<model> pair name: {name!r}")
-    return skill, model
-
-
 @dataclass
 class PairRows:
     """Rows of one (skill, model) pair as parallel arrays (state kept so features can be recomputed)."""

@@ -20,11 +20,12 @@ from pipeline.atomic import atomic_output
 from pipeline.augment.augment import augment_train
 from pipeline.augment.config import AugmentConfig
 from pipeline.augment.source import (
-    DatasetError, EpisodeTransitions, PairRows, collect_rows, pair_name, split_pair_name,
+    DatasetError, EpisodeTransitions, PairRows, collect_rows,
 )
 from pipeline.augment.splits import SPLITS, split_episodes
 from planner.constants import SCHEMA_VERSION, TEST_FRACTION, VAL_FRACTION
 from planner.features import feature_names, features
+from planner.pairs import pair_name, split_pair_name
 from planner.state import layout
 
 TABLES_DIR = "tables"

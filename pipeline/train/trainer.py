@@ -22,7 +22,6 @@ import numpy as np
 import pandas as pd
 import torch
 
-from pipeline.augment.source import split_pair_name
 from pipeline.augment.tables import DatasetError, load_table, read_dataset, write_json
 from pipeline.train.config import TrainConfig, TrainError
 from pipeline.train.dmax import dmax_per_task
@@ -33,6 +32,7 @@ from pipeline.train.plots import plot_learning_curve
 from planner.constants import DMAX, EARLY_STOP_FRACTION, SCHEMA_VERSION
 from planner.features import feature_names
 from planner.mde import META_KIND
+from planner.pairs import pair_name, split_pair_name
 from planner.state import layout
 
 METRICS_FILE = "metrics.json"
@@ -187,7 +187,7 @@ def precondition_rates(pred: np.ndarray, wrong: np.ndarray, dmax: np.ndarray) ->
 def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) -> PairResult:
     """Train on the `train` rows, stop early on 5 % of them (or on `val`), choose dmax on `val`, report
     metrics on `test` (original units)."""
-    name = f"{skill}__{model}"
+    name = pair_name(skill, model)
     if len(df) == 0:
         raise TrainError(f"table of {name} is empty; collect episodes that execute {skill}")
     cols = list(feature_names(skill))
@@ -255,7 +255,7 @@ def _resolve_pairs(requested: Iterable[str | tuple[str, str]] | None, dataset: d
         return available
     names = []
     for p in requested:
-        name = p if isinstance(p, str) else f"{p[0]}__{p[1]}"
+        name = p if isinstance(p, str) else pair_name(*p)
         try:
             split_pair_name(name)
         except ValueError:

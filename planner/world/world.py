@@ -8,22 +8,22 @@ judging success; models only ever see observed states.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import enum
 import time
+from dataclasses import dataclass, field
 from typing import Protocol
 
-
 import numpy as np
-from planner.world.bullet import p
 
 from planner import constants as C
 from planner.records import Frame
 from planner.skills import check_params
-from planner.state import State
+from planner.state import DRAWER, EE, GRIPPER, ROD0, ROD1, ROD_YAWS, State
 from planner.tasks import Task
+from planner.world.bullet import p
 from planner.world.controller import Controller
-from planner.world.profile import PhysicsProfile, WorldProfileRanges
 from planner.world.judge import rod_in_goal_true
+from planner.world.profile import PhysicsProfile, WorldProfileRanges
 from planner.world.scene import ARM_JOINTS, FINGER_JOINTS, JOINT_NAMES, LINK_FRAMES, Scene, base_link_pose, build_scene
 from planner.world.sync import place_rod, read_state
 
@@ -47,11 +47,27 @@ class StepInfo:
 class World(Protocol):
     """What a robot (simulated here, real elsewhere) offers the pipeline."""
 
+    start_frames: list[Frame]  # /tf and /joint_states at the start of the episode (empty unless recording)
+
     def reset(self, task: Task, seed: int) -> State: ...
 
     def execute(self, skill: str, params: np.ndarray) -> tuple[State, StepInfo]: ...
 
     def goal_reached(self) -> bool: ...
+
+    def true_state(self) -> State: ...
+
+    def profile_dict(self) -> dict: ...
+
+
+class WorldError(RuntimeError):
+    """The world used out of order: before `reset`, or after `close`."""
+
+
+class Phase(enum.Enum):
+    NOT_STARTED = "not started"
+    RUNNING = "running"
+    CLOSED = "closed"
 
 
 def seed_rngs(seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
@@ -67,18 +83,24 @@ class PybulletWorld:
     def __init__(self, ranges: WorldProfileRanges | None = None, record: bool = True) -> None:
         self.ranges = ranges or WorldProfileRanges()
         self.record = record
-        self.scene: Scene | None = None
-        self.ctl: Controller | None = None
-        self.task: Task | None = None
-        self.profile: PhysicsProfile | None = None
-        self._obs_rng: np.random.Generator | None = None
+        self.phase = Phase.NOT_STARTED
         self.start_frames: list[Frame] = []
         self._base_frame: tuple | None = None  # the Panda base's link frame in the current scene
 
-    def close(self) -> None:
-        if self.scene is not None:
+    def _running(self, action: str) -> None:
+        if self.phase is Phase.NOT_STARTED:
+            raise WorldError(f"cannot {action}: the world is not started; call reset(task, seed) first")
+        if self.phase is Phase.CLOSED:
+            raise WorldError(f"cannot {action}: the world is closed; use a new PybulletWorld")
+
+    def _disconnect(self) -> None:
+        if self.phase is Phase.RUNNING:
             p.disconnect(physicsClientId=self.scene.client)
-            self.scene = None
+
+    def close(self) -> None:
+        """Release the physics client; every later call but close() raises WorldError."""
+        self._disconnect()
+        self.phase = Phase.CLOSED
 
     def __enter__(self) -> "PybulletWorld":
         return self
@@ -90,12 +112,15 @@ class PybulletWorld:
     def reset(self, task: Task, seed: int) -> State:
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
             raise ValueError(f"seed must be an integer, got {seed!r}")
-        self.close()
+        if self.phase is Phase.CLOSED:
+            self._running("reset")
+        self._disconnect()  # a new episode: a new scene
         start_rng, profile_rng, obs_rng = seed_rngs(int(seed))
         self.task = task
-        self.profile = self.ranges.draw(profile_rng)
+        self.profile: PhysicsProfile = self.ranges.draw(profile_rng)
         self._obs_rng = obs_rng
-        self.scene = build_scene(task.name, self.profile)
+        self.scene: Scene = build_scene(task.name, self.profile)
+        self.phase = Phase.RUNNING
         self._base_frame = None
         self.ctl = Controller(self.scene, self.profile)
         start = task.sample_start(start_rng)
@@ -108,8 +133,7 @@ class PybulletWorld:
         return self.observe()
 
     def execute(self, skill: str, params) -> tuple[State, StepInfo]:
-        if self.ctl is None:
-            raise RuntimeError("reset the world before executing a skill")
+        self._running("execute a skill")
         a = check_params(skill, params)
         t0 = time.perf_counter()
         t_start = self.ctl.t
@@ -121,32 +145,32 @@ class PybulletWorld:
 
     # --- state -------------------------------------------------------------------------------
     def true_state(self) -> State:
-        assert self.scene is not None and self.ctl is not None
+        self._running("read the true state")
         return read_state(self.scene, self.ctl)
 
     def goal_reached(self) -> bool:
         """Success judged on the world's full true poses (the rod's eight corners, the box's real pose)."""
-        assert self.scene is not None and self.task is not None
+        self._running("judge the goal")
         return rod_in_goal_true(self.scene, self.task)
 
     def observe(self) -> State:
         """The true state seen through perception noise (positions, yaws, gripper width)."""
-        assert self.profile is not None and self._obs_rng is not None
+        self._running("observe")
         v = self.true_state().vec.copy()
         rng, pr = self._obs_rng, self.profile
-        for base in (0, 4, 8):
-            v[base:base + 3] += rng.normal(0.0, pr.obs_pos_sigma, 3)
-            v[base + 3] += rng.normal(0.0, pr.obs_yaw_sigma)
-        v[4 + 3] = (v[4 + 3] + np.pi / 2) % np.pi - np.pi / 2
-        v[8 + 3] = (v[8 + 3] + np.pi / 2) % np.pi - np.pi / 2
-        v[12] += rng.normal(0.0, pr.obs_width_sigma)
-        if self.task is not None and self.task.has_drawer:
-            v[13:16] += rng.normal(0.0, pr.obs_pos_sigma, 3)
+        for pose in (EE, ROD0, ROD1):  # x, y, z then yaw
+            v[pose.start:pose.start + 3] += rng.normal(0.0, pr.obs_pos_sigma, 3)
+            v[pose.start + 3] += rng.normal(0.0, pr.obs_yaw_sigma)
+        for i in ROD_YAWS:  # a rod looks the same turned by pi
+            v[i] = (v[i] + np.pi / 2) % np.pi - np.pi / 2
+        v[GRIPPER] += rng.normal(0.0, pr.obs_width_sigma)
+        if self.task.has_drawer:
+            v[DRAWER] += rng.normal(0.0, pr.obs_pos_sigma, 3)
         return State(v)
 
     def frame(self, t: float) -> Frame:
         """Poses of the Panda links and the objects, and the joint states, for /tf and /joint_states."""
-        assert self.scene is not None and self.ctl is not None
+        self._running("record a frame")
         cid, panda = self.scene.client, self.scene.panda
         if self._base_frame is None:
             # the base pose pybullet reports is its centre of mass, not the link frame; the base is
@@ -169,5 +193,5 @@ class PybulletWorld:
         return Frame(t, poses, JOINT_NAMES, tuple(s[0] for s in js), tuple(s[1] for s in js))
 
     def profile_dict(self) -> dict:
-        assert self.profile is not None
+        self._running("report the profile")
         return self.profile.to_dict()
