@@ -17,6 +17,7 @@ from pipeline import atomic
 from pipeline.augment.source import EpisodeTransitions
 from pipeline.evaluate.plots import save_figure
 from pipeline.recipe import Recipe
+from pipeline.reporting import SILENT, Reporter
 from pipeline.reproduce import ReproduceLayout, augment_stage, collect_stage, eval_stage, recipe_tasks, train_stage
 from planner.errors import UserError
 
@@ -47,10 +48,10 @@ def curve_points(recipe: Recipe, fractions: list[float]) -> list[CurvePoint]:
 
 
 def learning_curve(recipe: Recipe, out: Path, fractions: list[float], methods: tuple[str, ...], *,
-                   workers: int = 1, show_progress: bool = True, say=lambda msg: None) -> dict:
+                   workers: int = 1, progress: Reporter = SILENT, say=lambda msg: None) -> dict:
     points = curve_points(recipe, fractions)
     lay = ReproduceLayout(out)
-    collect_stage(recipe, lay, workers=workers, show_progress=show_progress, say=say)
+    collect_stage(recipe, lay, workers=workers, progress=progress, say=say)
     runs = [lay.run(t) for t in recipe_tasks(recipe)]
     rows = []
     for pt in points:
@@ -59,7 +60,7 @@ def learning_curve(recipe: Recipe, out: Path, fractions: list[float], methods: t
         augment_stage(recipe, runs, root / "data", keep=lambda e, pt=pt: episode_index(e) < pt.episodes[e.task])
         train_stage(recipe, root / "data", root / "mdes")
         results = eval_stage(recipe, root / "mdes", root / "eval", methods=methods, workers=workers,
-                             show_progress=show_progress, say=say)
+                             progress=progress, say=say)
         for task, per in results.items():
             for method, r in per.items():
                 j = r.get("judged", {})

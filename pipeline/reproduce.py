@@ -13,6 +13,7 @@ from pipeline.augment.tables import build_tables
 from pipeline.collect.runner import CollectRequest, CollectSummary, collect
 from pipeline.evaluate.runner import EvalRequest, evaluate
 from pipeline.recipe import Recipe
+from pipeline.reporting import SILENT, Reporter
 from pipeline.train.trainer import train_all
 from planner.constants import TASKS
 
@@ -47,14 +48,14 @@ class ReproduceResult:
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
 
-def collect_stage(recipe: Recipe, lay: ReproduceLayout, *, workers: int = 1, show_progress: bool = True,
+def collect_stage(recipe: Recipe, lay: ReproduceLayout, *, workers: int = 1, progress: Reporter = SILENT,
                   say=lambda msg: None) -> dict[str, CollectSummary]:
     out = {}
     for task in recipe_tasks(recipe):
         say(f"collect {task}: {recipe.collect.episodes[task]} episodes")
         req = CollectRequest(run_dir=lay.run(task), task=task, episodes=recipe.collect.episodes[task],
                              seed=recipe.seed, workers=workers, config=recipe.collect, recipe_name=recipe.name)
-        out[task] = collect(req, show_progress=show_progress)
+        out[task] = collect(req, progress=progress)
     return out
 
 
@@ -70,14 +71,14 @@ def train_stage(recipe: Recipe, data: Path, mdes: Path) -> dict:
 
 
 def eval_stage(recipe: Recipe, mdes: Path, out: Path, *, methods: tuple[str, ...] | None = None, workers: int = 1,
-               show_progress: bool = True, say=lambda msg: None) -> dict:
+               progress: Reporter = SILENT, say=lambda msg: None) -> dict:
     results: dict = {}
     methods = methods or recipe.eval.methods
     for task in recipe_tasks(recipe):
         say(f"eval {task}: {recipe.eval.trials} trials x {len(methods)} methods")
         req = EvalRequest(task=task, mdes_dir=mdes, trials=recipe.eval.trials, out=out, methods=methods,
                           seed=recipe.seed, workers=workers, planner=recipe.eval.planner)
-        results = evaluate(req, show_progress=show_progress)
+        results = evaluate(req, progress=progress)
     return results
 
 
@@ -85,13 +86,13 @@ def recipe_tasks(recipe: Recipe) -> list[str]:
     return [t for t in TASKS if t in recipe.collect.episodes]
 
 
-def reproduce(recipe: Recipe, out: Path, *, workers: int = 1, show_progress: bool = True,
+def reproduce(recipe: Recipe, out: Path, *, workers: int = 1, progress: Reporter = SILENT,
               say=lambda msg: None) -> ReproduceResult:
     lay = ReproduceLayout(out)
     res = ReproduceResult(lay)
 
     t0 = time.perf_counter()
-    res.collected = collect_stage(recipe, lay, workers=workers, show_progress=show_progress, say=say)
+    res.collected = collect_stage(recipe, lay, workers=workers, progress=progress, say=say)
     res.stage_seconds["collect"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -105,6 +106,6 @@ def reproduce(recipe: Recipe, out: Path, *, workers: int = 1, show_progress: boo
     res.stage_seconds["train"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    res.results = eval_stage(recipe, lay.mdes, lay.eval, workers=workers, show_progress=show_progress, say=say)
+    res.results = eval_stage(recipe, lay.mdes, lay.eval, workers=workers, progress=progress, say=say)
     res.stage_seconds["eval"] = time.perf_counter() - t0
     return res

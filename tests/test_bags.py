@@ -250,7 +250,7 @@ def box_run(tmp_path_factory) -> tuple[Path, Path]:
     keys, skills = box_keyframes()
     bag = write_ros1(root / "robot.bag", box_messages(keys, skills, Msgs(get_typestore(Stores.ROS1_NOETIC), True)))
     mapping = write_text(root / "mapping.toml", BOX_MAPPING)
-    import_bags(ImportRequest((bag,), mapping, root / "RUN"), show_progress=False)
+    import_bags(ImportRequest((bag,), mapping, root / "RUN"))
     return root / "RUN", bag
 
 
@@ -322,7 +322,7 @@ def test_append_adds_an_episode(box_run, tmp_path):
     mapping = write_text(tmp_path / "m.toml", BOX_MAPPING)
     with pytest.raises(UserError, match="already exists"):
         ImportRequest((bag,), mapping, copy)
-    import_bags(ImportRequest((bag,), mapping, copy, append=True), show_progress=False)
+    import_bags(ImportRequest((bag,), mapping, copy, append=True))
     entries, _ = read_manifest(copy)
     assert [e["episode"] for e in entries] == [0, 1]
     assert read_episode(copy / entries[1]["file"]).metadata["episode"] == 1
@@ -382,7 +382,7 @@ def test_export_of_a_written_run(tmp_path):
         lines.append(json.dumps({"episode": i, "file": f, "task": "rod-in-box", "seed": i, "planner": "ours",
                                  "n_transitions": 1, "plan_found": True, "goal_reached": False, "sha256": sha}))
     (run / "manifest.jsonl").write_text("\n".join(lines) + "\n")
-    s = export_run(ExportRequest(run, tmp_path / "bag"), show_progress=False)
+    s = export_run(ExportRequest(run, tmp_path / "bag"))
     assert [e["offset_s"] for e in s.episodes] == pytest.approx([0.0, 2.0])  # 1 s episode + 1 s gap
     with AnyReader([tmp_path / "bag"]) as r:
         tf_times = [t for c, t, _ in r.messages() if c.topic == "/tf"]

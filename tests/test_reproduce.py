@@ -22,7 +22,7 @@ MAE_BOUND_CM = 5.0  # every MDE's test MAE must be finite and under this
 def small(tmp_path_factory):
     out = tmp_path_factory.mktemp("small")
     recipe = load_recipe("small")
-    result = reproduce(recipe, out, show_progress=False)
+    result = reproduce(recipe, out)
     return recipe, out, result
 
 
@@ -104,7 +104,7 @@ def test_rerun_resumes_without_recollecting(small):
     recipe, out, _ = small
     before = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*.mcap")}
     trials_before = (out / "eval" / "trials.jsonl").read_text()
-    result = reproduce(recipe, out, show_progress=False)
+    result = reproduce(recipe, out)
     after = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*.mcap")}
     assert before == after
     assert all(not s.new for s in result.collected.values())

@@ -207,14 +207,14 @@ def test_evaluate_resumes_only_the_missing_trials(tmp_path, monkeypatch):
     out.mkdir()
     (out / TRIALS).write_text("".join(json.dumps(runner.run_trial(s)) + "\n" for s in req.specs()[:3]))
     ran.clear()
-    res = runner.evaluate(req, show_progress=False)
+    res = runner.evaluate(req)
     assert ran == [("simulator-only", 1), ("ours", 2), ("simulator-only", 2)]
     assert res["rod-in-box"]["ours"]["seeds"] == sorted(seeds) == res["rod-in-box"]["simulator-only"]["seeds"]
     assert res["rod-in-box"]["ours"]["successes"] == 2  # trials 0 and 2
     # everything done: a rerun runs nothing and changes nothing
     ran.clear()
     before = (out / TRIALS).read_text()
-    assert runner.evaluate(req, show_progress=False) == res and ran == []
+    assert runner.evaluate(req) == res and ran == []
     assert (out / TRIALS).read_text() == before
 
 
@@ -225,6 +225,6 @@ def test_evaluate_after_a_cut_line_keeps_every_new_trial(tmp_path, monkeypatch):
     out.mkdir()
     (out / TRIALS).write_text(lines[0] + "\n" + lines[1] + "\n" + lines[2][:25])  # killed mid-write
     ran.clear()
-    res = runner.evaluate(req, show_progress=False)
+    res = runner.evaluate(req)
     assert ran == [("ours", 1), ("simulator-only", 1), ("ours", 2), ("simulator-only", 2)]
     assert res["rod-in-box"]["ours"]["seeds"] == sorted(seeds) == res["rod-in-box"]["simulator-only"]["seeds"]

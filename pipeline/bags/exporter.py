@@ -18,14 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from mcap.reader import make_reader
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from pipeline import atomic
+from pipeline.reporting import SILENT, Reporter
 from pipeline.runs import typestore as tsm
-from pipeline.runs.format import EpisodeFileError, TOPIC_TYPES
-from pipeline.runs.reader import read_episode_metadata
+from pipeline.runs.format import TOPIC_TYPES, EpisodeFileError
 from pipeline.runs.manifest import EPISODES, read_manifest
+from pipeline.runs.reader import read_episode_metadata
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 
@@ -108,14 +108,11 @@ def _episode_messages(path: Path):
 
 
 def _write_bag(bag_dir: Path, run: Path, files: list[tuple[int, Path]], summary: ExportSummary,
-               show_progress: bool) -> None:
+               progress: Reporter) -> None:
     store = tsm.typestore()
-    with Writer(bag_dir, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as w, Progress(
-        TextColumn("[bold]export"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
-        TimeElapsedColumn(), disable=not show_progress,
-    ) as bar:
+    with Writer(bag_dir, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as w:
         conns = {topic: w.add_connection(topic, typ, typestore=store) for topic, typ in TOPIC_TYPES.items()}
-        job = bar.add_task("episodes", total=len(files), info="")
+        progress.start("export", len(files))
         offset_ns = 0
         for number, path in files:
             last_ns = 0
@@ -128,13 +125,13 @@ def _write_bag(bag_dir: Path, run: Path, files: list[tuple[int, Path]], summary:
             summary.episodes.append({"episode": number, "file": str(path), "task": task, "offset_s": offset_ns / _NS})
             summary.duration_s = (offset_ns + last_ns) / _NS
             offset_ns += last_ns + round(EPISODE_GAP_S * _NS)
-            bar.update(job, advance=1, info=f"{summary.messages} messages")
+            progress.advance(f"{summary.messages} messages")
         w.set_custom_data(CUSTOM_DATA_KEY, json.dumps({
             "schema_version": SCHEMA_VERSION, "run": str(run.resolve()), "episodes": summary.episodes,
         }))
 
 
-def export_run(req: ExportRequest, *, show_progress: bool = True) -> ExportSummary:
+def export_run(req: ExportRequest, *, progress: Reporter = SILENT) -> ExportSummary:
     out = Path(req.out)
     files = run_episode_files(Path(req.run))
     summary = ExportSummary(out)
@@ -144,7 +141,7 @@ def export_run(req: ExportRequest, *, show_progress: bool = True) -> ExportSumma
     shutil.rmtree(staging, ignore_errors=True)
     try:
         staging.mkdir()
-        _write_bag(staging / out.name, Path(req.run), files, summary, show_progress)
+        _write_bag(staging / out.name, Path(req.run), files, summary, progress)
         os.rename(staging / out.name, out)
     finally:
         shutil.rmtree(staging, ignore_errors=True)

@@ -16,13 +16,13 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from pipeline import atomic
 from pipeline.bags.mapping import Mapping, load_mapping
 from pipeline.bags.reader import read_bag
 from pipeline.bags.spans import skill_spans
 from pipeline.bags.states import frames, state_at
+from pipeline.reporting import SILENT, Reporter
 from pipeline.collect.episode import package_version, predict_all
 from pipeline.runs.manifest import EPISODES, RunError, read_manifest, write_manifest
 from pipeline.runs.run_dir import RunDir, episode_file, write_identity
@@ -165,7 +165,7 @@ def _append(run: RunDir, identity: dict, new: bool, episodes: list[ImportedEpiso
     return entries
 
 
-def import_bags(req: ImportRequest, *, models: ModelSource | None = None, show_progress: bool = True) -> ImportSummary:
+def import_bags(req: ImportRequest, *, models: ModelSource | None = None, progress: Reporter = SILENT) -> ImportSummary:
     mapping = load_mapping(req.mapping_path)
     identity = req.identity(mapping.task)
     out = Path(req.out)
@@ -181,14 +181,11 @@ def import_bags(req: ImportRequest, *, models: ModelSource | None = None, show_p
         models = own_pool = ModelPool(Task(mapping.task))
     episodes: list[ImportedEpisode] = []
     try:
-        with Progress(TextColumn("[bold]import {task.fields[name]}"), BarColumn(), MofNCompleteColumn(),
-                      TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=not show_progress) as bar:
-            job = bar.add_task("bags", total=len(req.bags), name="", info="")
-            for i, bag in enumerate(req.bags):
-                bar.update(job, name=Path(bag).name)
-                episodes.append(build_episode(Path(bag), mapping, req.mapping_path, models, first + i))
-                n = sum(len(e.transitions) for e in episodes)
-                bar.update(job, advance=1, info=f"{n} transitions")
+        progress.start("import", len(req.bags))
+        for i, bag in enumerate(req.bags):
+            episodes.append(build_episode(Path(bag), mapping, req.mapping_path, models, first + i))
+            n = sum(len(e.transitions) for e in episodes)
+            progress.advance(f"{Path(bag).name}: {n} transitions")
     finally:
         if own_pool is not None:
             own_pool.close()

@@ -6,11 +6,11 @@ from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from pipeline.collect.episode import EpisodeSpec, collect_episode
 from pipeline.executors import check_executor, ensure_ray, run_jobs
 from pipeline.recipe import CollectConfig
+from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
 from pipeline.seeds import job_seed
 from planner.errors import UserError
@@ -87,7 +87,7 @@ class CollectSummary:
         ]
 
 
-def collect(req: CollectRequest, *, show_progress: bool = True) -> CollectSummary:
+def collect(req: CollectRequest, *, progress: Reporter = SILENT) -> CollectSummary:
     run_dir, run = req.run_dir, RunDir(req.run_dir)
     new_run = run.check(req.identity())
     if req.executor == "ray":
@@ -97,16 +97,14 @@ def collect(req: CollectRequest, *, show_progress: bool = True) -> CollectSummar
     todo = [req.spec(i) for i in range(req.episodes) if i not in have]
     entries = list(v.good)
     new: list[dict] = []
-    with Progress(TextColumn("[bold]collect {task.fields[task_name]}"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=not show_progress) as bar:
-        t = bar.add_task("episodes", total=len(todo), task_name=req.task, info="")
-        for _, entry in run_jobs(collect_episode, todo, workers=req.workers, executor=req.executor,
-                                 ray_address=req.ray_address):
-            run.append(entry)  # only after the episode file is complete under its name
-            new.append(entry)
-            entries.append(entry)
-            n_tr = sum(x["n_transitions"] for x in new)
-            goals = sum(x["goal_reached"] for x in new)
-            bar.update(t, advance=1, info=f"{n_tr} transitions, goal {goals}/{len(new)}")
+    progress.start(f"collect {req.task}", len(todo))
+    for _, entry in run_jobs(collect_episode, todo, workers=req.workers, executor=req.executor,
+                             ray_address=req.ray_address):
+        run.append(entry)  # only after the episode file is complete under its name
+        new.append(entry)
+        entries.append(entry)
+        n_tr = sum(x["n_transitions"] for x in new)
+        goals = sum(x["goal_reached"] for x in new)
+        progress.advance(f"{n_tr} transitions, goal {goals}/{len(new)}")
     entries.sort(key=lambda e: e["episode"])
     return CollectSummary(run_dir, v, sorted(new, key=lambda e: e["episode"]), entries)

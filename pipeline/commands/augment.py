@@ -11,7 +11,7 @@ from rich.table import Table
 
 from pipeline.commands import options
 from pipeline.commands.app import app
-from pipeline.commands.progress import progress_bar
+from pipeline.commands.progress import progress_bars
 
 
 @app.command("augment", short_help="Build leak-free augmented tables from runs.")
@@ -37,9 +37,9 @@ def augment_cmd(
 
     base = load_recipe(recipe).augment if recipe else AugmentConfig()
     config = options.overrides(base, seed=seed, n_noise=n_noise, deviation=deviation)
-    with progress_bar("read runs", quiet) as bar:
-        t = bar.add_task("read", total=count_episodes(runs), info="")
-        sources = load_runs(runs, on_episode=lambda: bar.update(t, advance=1))
+    with progress_bars(quiet) as progress:
+        progress.start("read runs", count_episodes(runs))
+        sources = load_runs(runs, on_episode=progress.advance)
     dataset = build_tables(sources, out, config)
     table = Table(title=f"dataset: {out} (deviation: {config.deviation})")
     for col in ("pair", "train", "val", "test", "episodes train/val/test"):

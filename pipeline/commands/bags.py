@@ -6,8 +6,9 @@ from pathlib import Path
 
 import typer
 
-from pipeline.commands.app import app
 from pipeline.commands import options
+from pipeline.commands.app import app
+from pipeline.commands.progress import progress_bars
 
 
 @app.command("import-bag", short_help="Turn a robot's recording (ROS 1 bag, rosbag2, MCAP) into a run.")
@@ -28,7 +29,8 @@ def import_bag_cmd(
     Nothing is written unless every bag imports."""
     from pipeline.bags.importer import ImportRequest, import_bags
 
-    summary = import_bags(ImportRequest(tuple(bags), mapping, out, append), show_progress=not quiet)
+    with progress_bars(quiet) as progress:
+        summary = import_bags(ImportRequest(tuple(bags), mapping, out, append), progress=progress)
     n = sum(e["n_transitions"] for e in summary.entries)
     typer.echo(f"imported {len(summary.entries)} episode(s), {n} transitions into {summary.run_dir}")
 
@@ -43,5 +45,6 @@ def export_bag_cmd(
     /mde/transition and /mde/plan, the episodes laid end to end in time, for replay with `ros2 bag play`."""
     from pipeline.bags.exporter import ExportRequest, export_run
 
-    s = export_run(ExportRequest(run, out), show_progress=not quiet)
+    with progress_bars(quiet) as progress:
+        s = export_run(ExportRequest(run, out), progress=progress)
     typer.echo(f"wrote {s.messages} messages of {len(s.episodes)} episode(s), {s.duration_s:.1f} s, to {s.out}")

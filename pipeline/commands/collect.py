@@ -9,8 +9,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.commands.app import app
 from pipeline.commands import options
+from pipeline.commands.app import app
+from pipeline.commands.progress import progress_bars
 from planner.constants import TASKS
 
 
@@ -41,7 +42,8 @@ def collect_cmd(
     req = CollectRequest(run_dir=out, task=task, episodes=episodes, seed=seed, workers=workers, executor=executor,
                          ray_address=ray_address, config=rec.collect if rec else CollectConfig(),
                          recipe_name=rec.name if rec else "default", mdes_dir=mdes)
-    summary = collect(req, show_progress=not quiet)
+    with progress_bars(quiet) as progress:
+        summary = collect(req, progress=progress)
     print_summary(summary)
 
 

@@ -9,8 +9,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.commands.app import app
 from pipeline.commands import options
+from pipeline.commands.app import app
+from pipeline.commands.progress import progress_bars
 
 
 @app.command("learning-curve", short_help="Success against the number of training episodes.")
@@ -42,8 +43,9 @@ def learning_curve_cmd(
     chosen = check_methods([m.strip() for m in methods.split(",") if m.strip()], "--methods")
     out = out or Path("out") / f"curve-{rec.name}"
     console = Console()
-    curve = learning_curve(rec, out, shares, chosen, workers=workers, show_progress=not quiet,
-                           say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
+    with progress_bars(quiet) as progress:
+        curve = learning_curve(rec, out, shares, chosen, workers=workers, progress=progress,
+                               say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
     table = Table(title=f"learning curve {rec.name}: {out}")
     for col in ("episodes", "task", "method", "success", "95 % CI", "trusted and wrong", "median plan s"):
         table.add_column(col)

@@ -9,8 +9,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.commands.app import app
 from pipeline.commands import options
+from pipeline.commands.app import app
+from pipeline.commands.progress import progress_bars
 from planner.constants import METHODS, TASKS
 
 
@@ -49,7 +50,8 @@ def eval_cmd(
     req = EvalRequest(task=task, mdes_dir=mdes, trials=trials, out=out,
                       methods=tuple(methods) if methods else METHODS, seed=seed, workers=workers,
                       executor=executor, ray_address=ray_address, planner=planner)
-    results = evaluate(req, show_progress=not quiet)
+    with progress_bars(quiet) as progress:
+        results = evaluate(req, progress=progress)
     print_results(results, out)
 
 

@@ -10,8 +10,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.commands.app import app
 from pipeline.commands import options
+from pipeline.commands.app import app
 from planner.constants import METHODS, TASKS
 
 

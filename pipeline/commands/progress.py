@@ -1,11 +1,36 @@
-"""The one progress bar of the commands: stages report progress through callbacks, commands draw it."""
+"""The one progress bar of the commands: stages report through a `Reporter`, this draws it."""
 
 from __future__ import annotations
 
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
+
+from pipeline.reporting import SILENT, Reporter
 
 
-def progress_bar(label: str, quiet: bool = False) -> Progress:
-    """A bar `label [====] n/N info elapsed`; add tasks with `info=""` and update `info` as work ends."""
-    return Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(),
-                    TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=quiet)
+class _Bars:
+    """One bar per piece of work, `label [====] n/N info elapsed`."""
+
+    def __init__(self, bar: Progress) -> None:
+        self.bar = bar
+        self.task: TaskID | None = None
+
+    def start(self, label: str, total: int) -> None:
+        self.task = self.bar.add_task(label, total=total, info="")
+
+    def advance(self, info: str = "") -> None:
+        if self.task is not None:
+            self.bar.update(self.task, advance=1, info=info)
+
+
+@contextmanager
+def progress_bars(quiet: bool = False) -> Iterator[Reporter]:
+    """A Reporter that draws rich progress bars while the block runs; with `quiet`, one that is silent."""
+    if quiet:
+        yield SILENT
+        return
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[info]}"), TimeElapsedColumn()) as bar:
+        yield _Bars(bar)

@@ -9,13 +9,14 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.commands.app import app
 from pipeline.commands import options
+from pipeline.commands.app import app
+from pipeline.commands.progress import progress_bars
 
 
 @app.command("reproduce", short_help="Collect, augment, train and eval on a recipe (the whole loop).")
 def reproduce_cmd(
-    recipe: str = typer.Option("small", "--recipe", help="small (CI-sized), paper (26 + 17 trajectories, 50 "
+    recipe: str = typer.Option("small", "--recipe", help="small (CI-sized), paper (26 + 17 trajectories, 100 "
                                "trials per method), or a TOML file."),
     out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/<recipe name>): "
                                        "runs/<task>/, data/, mdes/, eval/."),
@@ -32,8 +33,9 @@ def reproduce_cmd(
     rec = load_recipe(recipe)
     out = out or Path("out") / rec.name
     console = Console()
-    result = reproduce(rec, out, workers=workers, show_progress=not quiet,
-                       say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
+    with progress_bars(quiet) as progress:
+        result = reproduce(rec, out, workers=workers, progress=progress,
+                           say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
     table = Table(title=f"reproduce {rec.name}: {out}")
     for col in ("stage", "output", "summary", "seconds"):
         table.add_column(col)

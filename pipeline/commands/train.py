@@ -11,7 +11,7 @@ from rich.table import Table
 
 from pipeline.commands import options
 from pipeline.commands.app import app
-from pipeline.commands.progress import progress_bar
+from pipeline.commands.progress import progress_bars
 
 
 @app.command("train", short_help="Train the MDEs from the tables.")
@@ -50,11 +50,11 @@ def train_cmd(
     config = options.overrides(base, seed=seed, max_epochs=max_epochs, patience=patience, dmax=dmax,
                                dmax_precision=dmax_precision, early_stopping=early_stopping)
     n_pairs = len(pairs) if pairs else len(read_dataset(data)["pairs"])
-    with progress_bar("train", quiet) as bar:
-        t = bar.add_task("train", total=n_pairs, info="")
+    with progress_bars(quiet) as progress:
+        progress.start("train", n_pairs)
 
         def done(pair: str, m: dict) -> None:
-            bar.update(t, advance=1, info=f"{pair}: test MAE {m.get('test_mae_cm', float('nan')):.2f} cm")
+            progress.advance(f"{pair}: test MAE {m.get('test_mae_cm', float('nan')):.2f} cm")
 
         metrics = train_all(data, out, pairs=pairs, seed=seed, config=config, progress=done)
     print_metrics(metrics, f"MDEs: {out}")

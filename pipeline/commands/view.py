@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from pipeline.commands.app import app
+from pipeline.commands.progress import progress_bars
 
 
 @app.command("view", short_help="Record runs, episodes or evaluations for the rerun viewer.")
@@ -29,7 +30,8 @@ def view_cmd(
     from pipeline.view.rerun import ViewRequest, build_recording
 
     req = ViewRequest(path=path, save=save, spawn=spawn, mdes=mdes)
-    summary = build_recording(req, show_progress=not quiet)
+    with progress_bars(quiet) as progress:
+        summary = build_recording(req, progress=progress)
     typer.echo(f"{summary.episodes} episode(s), {summary.transitions} transitions, {summary.trials} trial(s)"
                + (f", {summary.trees} search tree(s)" if summary.trees else ""))
     if summary.saved is not None:

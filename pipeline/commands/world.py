@@ -9,8 +9,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from pipeline.commands.app import world_app
 from pipeline.commands import options
+from pipeline.commands.app import world_app
 from planner.constants import TASKS
 
 

@@ -6,7 +6,6 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from pipeline import atomic
 from pipeline.evaluate.plots import plot_model_use, plot_planning_time, plot_success
@@ -14,6 +13,7 @@ from pipeline.evaluate.report import report_markdown
 from pipeline.evaluate.results import summarise
 from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import check_executor, run_jobs
+from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.trials import append_trial, read_trials
 from pipeline.seeds import job_seed
 from planner.constants import METHODS
@@ -53,20 +53,18 @@ class EvalRequest:
                 for i in range(self.trials) for m in self.methods]
 
 
-def evaluate(req: EvalRequest, *, show_progress: bool = True) -> dict:
+def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
     out = req.out
     out.mkdir(parents=True, exist_ok=True)
     done = {(t["task"], t["method"], t["seed"]) for t in read_trials(out)}
     todo = [s for s in req.specs() if s.key not in done]
-    with Progress(TextColumn(f"[bold]eval {req.task}"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=not show_progress) as bar:
-        t = bar.add_task("trials", total=len(todo), info="")
-        wins = 0
-        for _, trial in run_jobs(run_trial, todo, workers=req.workers, executor=req.executor,
-                                 ray_address=req.ray_address):
-            append_trial(out, trial)
-            wins += trial["goal_reached"]
-            bar.update(t, advance=1, info=f"{trial['method']}: goal {wins} so far")
+    progress.start(f"eval {req.task}", len(todo))
+    wins = 0
+    for _, trial in run_jobs(run_trial, todo, workers=req.workers, executor=req.executor,
+                             ray_address=req.ray_address):
+        append_trial(out, trial)
+        wins += trial["goal_reached"]
+        progress.advance(f"{trial['method']}: goal {wins} so far")
     return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed,
                                **mde_settings(Path(req.mdes_dir))})
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import rerun as rr
 import rerun.blueprint as rrb
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.format import EpisodeFileError
 from pipeline.runs.reader import read_episode, read_frames
 from pipeline.view.episode import EpisodeLogger, MdeLookup
@@ -100,34 +100,32 @@ def _open_stream(src: ViewSource, out: Path | None, spawn: bool) -> rr.Recording
 
 
 def _log_episodes(rec: rr.RecordingStream, src: ViewSource, req: ViewRequest, summary: ViewSummary,
-                  show_progress: bool) -> None:
+                  progress: Reporter) -> None:
     logger = EpisodeLogger(rec, MdeLookup(Path(req.mdes)) if req.mdes is not None else None)
     t0 = 0.0
-    with Progress(TextColumn("[bold]view"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
-                  TimeElapsedColumn(), disable=not show_progress) as bar:
-        job = bar.add_task("episodes", total=len(src.episodes), info="")
-        for ref in src.episodes:
-            try:
-                ep = read_episode(ref.path)
-                frames = read_frames(ref.path)
-            except EpisodeFileError as e:
-                raise UserError(str(e)) from None
-            end = logger.log_episode(ref.label, ep, frames, t0)
-            t0 = end + EPISODE_GAP_S
-            summary.episodes += 1
-            summary.transitions += len(ep.transitions)
-            bar.update(job, advance=1, info=ref.label)
+    progress.start("view", len(src.episodes))
+    for ref in src.episodes:
+        try:
+            ep = read_episode(ref.path)
+            frames = read_frames(ref.path)
+        except EpisodeFileError as e:
+            raise UserError(str(e)) from None
+        end = logger.log_episode(ref.label, ep, frames, t0)
+        t0 = end + EPISODE_GAP_S
+        summary.episodes += 1
+        summary.transitions += len(ep.transitions)
+        progress.advance(ref.label)
     summary.time_steps = logger.time_steps
 
 
-def build_recording(req: ViewRequest, *, show_progress: bool = True) -> ViewSummary:
+def build_recording(req: ViewRequest, *, progress: Reporter = SILENT) -> ViewSummary:
     src = resolve(req.path)
     out = _output(req, src)
     summary = ViewSummary(saved=out, spawned=req.spawn)
     rec = _open_stream(src, out, req.spawn)
     tmp = None if out is None else out.with_name(out.name + TMP_SUFFIX)
     try:
-        _log_episodes(rec, src, req, summary, show_progress)
+        _log_episodes(rec, src, req, summary, progress)
         search = SearchLogger(rec)
         for k, trial in enumerate(src.trials):
             search.log_trial(k, trial)
