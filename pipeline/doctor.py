@@ -27,8 +27,7 @@ from pipeline.runs.reader import read_episode, read_episode_metadata
 from pipeline.runs.salvage import salvage_episode
 from planner.digest import sha256_file
 from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest, read_manifest
-from pipeline.runs.run_dir import BROKEN, RUN_INFO, read_run_info
-from pipeline.inspect import is_run_dir, run_episode_files
+from pipeline.runs.run_dir import BROKEN, RUN_INFO, files_on_disk, is_run_dir, read_run_info
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 
@@ -189,7 +188,7 @@ def diagnose(run_dir: Path | str) -> DoctorReport:
         listed.add(rel)
         report.files_checked += 1
         report.findings += _check_entry(run_dir, entry, task)
-    for path in run_episode_files(run_dir):
+    for path in files_on_disk(run_dir):
         rel = path.relative_to(run_dir).as_posix()
         if rel not in listed:
             report.findings.append(_warning("unlisted", rel, "on disk but not in the manifest (an unfinished "

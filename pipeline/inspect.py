@@ -20,13 +20,12 @@ import numpy as np
 from pipeline.runs.format import Episode, EpisodeFileError
 from pipeline.runs.reader import read_episode, read_frames
 from pipeline.runs.manifest import EPISODES, MANIFEST
-from pipeline.runs.run_dir import RUN_INFO
+from pipeline.runs.run_dir import EPISODE_SUFFIX, RUN_INFO, files_on_disk, is_run_dir
 from planner.errors import UserError
 from planner.constants import TASKS
 from planner.deviation import contact_deviation, contact_mismatches
 from planner.deviation import wrong as judge_wrong
 
-EPISODE_SUFFIX = ".mcap"
 # Wall-clock measurements: they differ between any two runs of the same episode.
 TIMING_KEYS = frozenset(
     {"compute_time_s", "time_in_model_s", "time_in_precondition_s", "planning_time_s", "wall_time_s"}
@@ -80,22 +79,13 @@ class InspectReport:
 # --------------------------------------------------------------------------- locating episodes
 
 
-def is_run_dir(path: Path) -> bool:
-    return path.is_dir() and any((path / name).exists() for name in (RUN_INFO, MANIFEST, EPISODES))
-
-
-def run_episode_files(run_dir: Path) -> list[Path]:
-    """The finished episode files on disk (temporaries end in .tmp and are not matched)."""
-    return sorted((run_dir / EPISODES).glob(f"*{EPISODE_SUFFIX}"))
-
-
 def _resolve(path: Path) -> tuple[str, list[Path]]:
     if not path.exists():
         raise UserError(f"{path} does not exist; give a run directory (pipe collect --out) or an .mcap file")
     if path.is_dir():
         if not is_run_dir(path):
             raise UserError(f"{path} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/)")
-        return "run", run_episode_files(path)
+        return "run", files_on_disk(path)
     if path.suffix != EPISODE_SUFFIX:
         raise UserError(f"{path} is neither a run directory nor an {EPISODE_SUFFIX} episode file")
     return "file", [path]

@@ -24,8 +24,9 @@ from pipeline import atomic
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs import typestore as tsm
 from pipeline.runs.format import TOPIC_TYPES, EpisodeFileError
-from pipeline.runs.manifest import EPISODES, read_manifest
+from pipeline.runs.manifest import EPISODES
 from pipeline.runs.reader import read_episode_metadata
+from pipeline.runs.run_dir import listed_episodes
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 
@@ -54,25 +55,6 @@ class ExportSummary:
     episodes: list[dict] = field(default_factory=list)  # episode, file, task, offset_s
     messages: int = 0
     duration_s: float = 0.0
-
-
-def run_episode_files(run: Path) -> list[tuple[int, Path]]:
-    """(episode number, file) of a run: from its manifest, or every episodes/*.mcap when it has none."""
-    run = Path(run)
-    entries, _bad = read_manifest(run)
-    if entries:
-        seen: dict[int, Path] = {}
-        for e in sorted(entries, key=lambda e: int(e["episode"])):
-            seen.setdefault(int(e["episode"]), run / e["file"])
-        files = sorted(seen.items())
-    else:
-        files = list(enumerate(sorted((run / EPISODES).glob("*.mcap"))))
-    if not files:
-        raise UserError(f"{run} holds no episodes (no manifest.jsonl entries, no {EPISODES}/*.mcap)")
-    for _, path in files:
-        if not path.is_file():
-            raise UserError(f"{path} is listed in {run}/manifest.jsonl but missing; run `pipe collect` to repair the run")
-    return files
 
 
 def _time(ns: int) -> Any:
@@ -133,7 +115,9 @@ def _write_bag(bag_dir: Path, run: Path, files: list[tuple[int, Path]], summary:
 
 def export_run(req: ExportRequest, *, progress: Reporter = SILENT) -> ExportSummary:
     out = Path(req.out)
-    files = run_episode_files(Path(req.run))
+    files = listed_episodes(Path(req.run))
+    if not files:
+        raise UserError(f"{req.run} holds no episodes (no manifest.jsonl entries, no {EPISODES}/*.mcap)")
     summary = ExportSummary(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     # The bag's .mcap is named after its folder, so the hidden parent gets the temporary name.

@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pipeline.runs.manifest import EPISODES, MANIFEST, read_manifest
+from pipeline.runs.manifest import EPISODES, MANIFEST
+from pipeline.runs.run_dir import listed_episodes
 from pipeline.runs.trials import TRIALS, read_trials
 from planner.errors import UserError
 
@@ -29,16 +30,7 @@ class ViewSource:
 
 
 def _run_episodes(run: Path) -> list[EpisodeRef]:
-    entries, _bad = read_manifest(run)
-    if entries:
-        by_number = {int(e["episode"]): run / e["file"] for e in entries}
-        refs = [EpisodeRef(f"episode_{n:06d}", p) for n, p in sorted(by_number.items())]
-    else:
-        refs = [EpisodeRef(p.stem, p) for p in sorted((run / EPISODES).glob("*.mcap"))]
-    for r in refs:
-        if not r.path.is_file():
-            raise UserError(f"{r.path} is listed in {run / MANIFEST} but missing")
-    return refs
+    return [EpisodeRef(p.stem, p) for _, p in listed_episodes(run)]
 
 
 def resolve(path: Path) -> ViewSource:
