@@ -12,7 +12,7 @@ from planner import constants as C
 from planner.errors import UserError
 from planner.search import Action
 from planner.skills import generate
-from planner.state import GRIPPER, POSITIONS, YAWS, State
+from planner.state import EE, GRIPPER, POSITIONS, YAWS, State
 from planner.tasks import Task
 
 # Resolution of the duplicate-state key: states closer than this are the same search node.
@@ -68,5 +68,5 @@ class TaskDomain:
 
     def cost(self, state: np.ndarray, action: Action, next_state: np.ndarray) -> float:
         """Hand travel: horizontal distance plus vertical distance (as the original)."""
-        d = np.asarray(next_state[:3]) - np.asarray(state[:3])
+        d = np.asarray(next_state)[EE][:3] - np.asarray(state)[EE][:3]
         return float(np.hypot(d[0], d[1]) + abs(d[2]))
