@@ -1,7 +1,7 @@
 """Reading collected runs as the augment stage's input: every episode's transitions, by episode.
 
 Every run is verified before any episode is read: run.json and each manifest line against their
-schemas (pipeline.schemas), one line and one file per episode, each file a regular file inside the
+schemas (pipeline.runs.schemas), one line and one file per episode, each file a regular file inside the
 run whose sha256 is the manifest's, and no two episodes with the same content. Anything else is
 refused with one line; nothing is skipped silently.
 """
