@@ -61,37 +61,53 @@ def learning_curve(recipe: Recipe, out: Path, fractions: list[float], methods: t
         train_stage(recipe, root / "data", root / "mdes")
         results = eval_stage(recipe, root / "mdes", root / "eval", methods=methods, workers=workers,
                              progress=progress, say=say)
-        for task, per in results.items():
-            for method, r in per.items():
-                j = r.get("judged", {})
-                rows.append({"fraction": pt.fraction, "episodes": pt.episodes, "total_episodes": sum(pt.episodes.values()),
-                             "task": task, "method": method, "trials": r["trials"], "successes": r["successes"],
-                             "success_rate": r["success_rate"], "success_ci95": r["success_ci95"],
-                             "trusted_and_wrong_rate": j.get("trusted_and_wrong_rate"),
-                             "planning_time_s_median": r["planning_time_s"]["median"]})
+        rows += point_rows(results, pt.episodes, fraction=pt.fraction)
     curve = {"recipe": recipe.name, "seed": recipe.seed, "points": rows}
     atomic.write_json(out / CURVE_FILE, curve)
     plot_curve(rows, out / "curve.png")
     return curve
 
 
-def plot_curve(rows: list[dict], path: Path) -> None:
+def point_rows(results: dict, episodes: dict[str, int], **extra) -> list[dict]:
+    """One row per task and method of an evaluation's results, at a number of training episodes."""
+    rows = []
+    for task, per in results.items():
+        for method, r in per.items():
+            j = r.get("judged", {})
+            rows.append({**extra, "episodes": episodes, "total_episodes": sum(episodes.values()),
+                         "task": task, "method": method, "trials": r["trials"], "successes": r["successes"],
+                         "success_rate": r["success_rate"], "success_ci95": r["success_ci95"],
+                         "trusted_and_wrong_rate": j.get("trusted_and_wrong_rate"),
+                         "planning_time_s_median": r["planning_time_s"]["median"]})
+    return rows
+
+
+def plot_curve(rows: list[dict], path: Path, series: str = "method", trusted_and_wrong: bool = False) -> None:
+    """Success (and, with `trusted_and_wrong`, that rate below it) against training episodes, one
+    panel per task and one line per value of `series`."""
     tasks = sorted({r["task"] for r in rows})
-    fig = Figure(figsize=(4.8 * max(1, len(tasks)), 3.6))
-    for i, task in enumerate(tasks):
-        ax = fig.add_subplot(1, len(tasks), i + 1)
-        for method in sorted({r["method"] for r in rows if r["task"] == task}):
-            pts = sorted((r for r in rows if r["task"] == task and r["method"] == method),
-                         key=lambda r: r["total_episodes"])
-            x = [sum(r["episodes"].values()) for r in pts]
-            y = [r["success_rate"] for r in pts]
-            lo = [r["success_rate"] - r["success_ci95"][0] for r in pts]
-            hi = [r["success_ci95"][1] - r["success_rate"] for r in pts]
-            ax.errorbar(x, y, yerr=[lo, hi], marker="o", capsize=3, label=method)
-        ax.set_ylim(0, 1.05)
-        ax.set_xlabel("training episodes (both tasks)")
-        ax.set_ylabel("success rate (95 % Wilson)")
-        ax.set_title(task)
-        ax.legend(loc="lower right")
+    metrics = [("success_rate", "success rate (95 % Wilson)")]
+    if trusted_and_wrong:
+        metrics.append(("trusted_and_wrong_rate", "trusted and wrong"))
+    fig = Figure(figsize=(4.8 * max(1, len(tasks)), 3.6 * len(metrics)))
+    for m, (key, label) in enumerate(metrics):
+        for i, task in enumerate(tasks):
+            ax = fig.add_subplot(len(metrics), len(tasks), m * len(tasks) + i + 1)
+            for name in sorted({r[series] for r in rows if r["task"] == task}):
+                pts = sorted((r for r in rows if r["task"] == task and r[series] == name and r[key] is not None),
+                             key=lambda r: r["total_episodes"])
+                x = [r["total_episodes"] for r in pts]
+                y = [r[key] for r in pts]
+                if key == "success_rate":
+                    lo = [r["success_rate"] - r["success_ci95"][0] for r in pts]
+                    hi = [r["success_ci95"][1] - r["success_rate"] for r in pts]
+                    ax.errorbar(x, y, yerr=[lo, hi], marker="o", capsize=3, label=name)
+                else:
+                    ax.plot(x, y, marker="o", label=name)
+            ax.set_ylim(0, 1.05 if key == "success_rate" else None)
+            ax.set_xlabel("training episodes (both tasks)")
+            ax.set_ylabel(label)
+            ax.set_title(task)
+            ax.legend(loc="lower right" if key == "success_rate" else "upper right")
     path.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, path)

@@ -71,6 +71,24 @@ class EvalConfig:
 
 
 @dataclass(frozen=True)
+class RoundsConfig:
+    """Collection in rounds (pipeline.rounds); one round is one-shot collection."""
+
+    rounds: int = 1
+    explore_band: float = 0.5  # exploring episodes trust a model up to (1 + band) x dmax
+    one_shot: bool = False  # also collect the same budgets in one shot, for comparison
+
+    def __post_init__(self) -> None:
+        if isinstance(self.rounds, bool) or not isinstance(self.rounds, int) or self.rounds < 1:
+            raise RecipeError(f"rounds.rounds must be an integer >= 1, got {self.rounds!r}")
+        if isinstance(self.explore_band, bool) or not isinstance(self.explore_band, (int, float)) or not (
+                0 <= self.explore_band <= 10):
+            raise RecipeError(f"rounds.explore_band must be a number in [0, 10], got {self.explore_band!r}")
+        if not isinstance(self.one_shot, bool):
+            raise RecipeError(f"rounds.one_shot must be true or false, got {self.one_shot!r}")
+
+
+@dataclass(frozen=True)
 class Recipe:
     name: str
     seed: int = 0
@@ -78,6 +96,7 @@ class Recipe:
     augment: AugmentConfig = AugmentConfig()  # its seed is the recipe's (see `augment_config`)
     train: TrainConfig = TrainConfig()
     eval: EvalConfig = EvalConfig()
+    rounds: RoundsConfig = RoundsConfig()
     source: str = ""  # where it was read from
 
     def __post_init__(self) -> None:
@@ -121,7 +140,7 @@ def _build(cls, raw: dict, where: str, *, no_seed: bool = False):
 
 
 def parse_recipe(raw: dict, source: str) -> Recipe:
-    known = {"name", "seed", "collect", "augment", "train", "eval"}
+    known = {"name", "seed", "collect", "augment", "train", "eval", "rounds"}
     unknown = set(raw) - known
     if unknown:
         raise RecipeError(f"{source}: unknown keys {sorted(unknown)}; expected {sorted(known)}")
@@ -138,6 +157,7 @@ def parse_recipe(raw: dict, source: str) -> Recipe:
         augment=_build(AugmentConfig, _section(raw, "augment", source), f"{source} [augment]", no_seed=True),
         train=_build(TrainConfig, _section(raw, "train", source), f"{source} [train]", no_seed=True),
         eval=_build(EvalConfig, ev, f"{source} [eval]"),
+        rounds=_build(RoundsConfig, _section(raw, "rounds", source), f"{source} [rounds]"),
         source=source,
     )
 

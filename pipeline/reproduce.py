@@ -60,10 +60,12 @@ def collect_stage(recipe: Recipe, lay: ReproduceLayout, *, workers: int = 1, pro
 
 
 def augment_stage(recipe: Recipe, run_dirs: list[Path], data: Path,
-                  keep: Callable[[EpisodeTransitions], bool] | None = None) -> dict:
-    """Tables from the runs' episodes (those `keep` accepts), labelled with the recipe's deviation."""
+                  keep: Callable[[EpisodeTransitions], bool] | None = None,
+                  pinned: dict[str, str] | None = None) -> dict:
+    """Tables from the runs' episodes (those `keep` accepts), labelled with the recipe's deviation;
+    `pinned` episodes keep their splits."""
     sources = [e for e in load_runs(run_dirs) if keep is None or keep(e)]
-    return build_tables(sources, data, recipe.augment_config())
+    return build_tables(sources, data, recipe.augment_config(), pinned=pinned)
 
 
 def train_stage(recipe: Recipe, data: Path, mdes: Path) -> dict:

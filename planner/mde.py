@@ -267,6 +267,14 @@ class MDESet:
     def __contains__(self, pair: tuple[str, str]) -> bool:
         return pair in self.mdes
 
+    def widened(self, band: float) -> "MDESet":
+        """The same MDEs trusting a model up to (1 + band) x dmax: collection's exploration, which sends
+        transitions just past each precondition's boundary, where the MDE is least sure, so that
+        executing them tells which side of the boundary is right."""
+        if not (np.isfinite(band) and band >= 0):
+            raise ValueError(f"exploration band must be a finite number >= 0, got {band!r}")
+        return MDESet(task=self.task, mdes=self.mdes, dmax={k: v * (1.0 + band) for k, v in self.dmax.items()})
+
     def get(self, skill: str, model: str) -> MDE | None:
         return self.mdes.get((skill, model))
 

@@ -22,7 +22,7 @@ from planner.constants import TEST_FRACTION, VAL_FRACTION
 MIN_EPISODES = 3  # one each for train, val and test
 SPLITS = ("train", "val", "test")
 
-__all__ = ["DatasetError", "MIN_EPISODES", "SPLITS", "Split", "split_counts", "split_episodes"]
+__all__ = ["DatasetError", "MIN_EPISODES", "SPLITS", "Split", "extend_split", "split_counts", "split_episodes"]
 
 
 @dataclass(frozen=True)
@@ -66,6 +66,23 @@ def _split_one(ids: list[str], seed: int, name: str) -> tuple[list[str], list[st
     test = shuffled[:n_test]
     val = shuffled[n_test : n_test + n_val]
     return shuffled[n_test + n_val :], val, test
+
+
+def extend_split(pinned: Mapping[str, str], episodes: Mapping[str, str], seed: int) -> Split:
+    """A split of `episodes` (id -> task) that keeps every pinned episode's split and splits the new
+    ones among themselves, as `split_episodes` does; fewer than MIN_EPISODES new episodes all train
+    (a split of one or two would leave a split empty). Collection rounds add episodes this way, so an
+    episode never moves between splits once it has one."""
+    bad = {s for s in pinned.values() if s not in SPLITS}
+    if bad:
+        raise DatasetError(f"pinned splits must be {', '.join(SPLITS)}, got {sorted(bad)}")
+    of = {e: pinned[e] for e in episodes if e in pinned}
+    fresh = {e: t for e, t in episodes.items() if e not in pinned}
+    if len(fresh) >= MIN_EPISODES:
+        of.update(split_episodes(fresh, seed).of())
+    else:
+        of.update({e: "train" for e in fresh})
+    return Split(*(tuple(sorted(e for e, s in of.items() if s == name)) for name in SPLITS))
 
 
 def split_episodes(episodes: Mapping[str, str] | Iterable[str], seed: int) -> Split:

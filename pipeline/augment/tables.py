@@ -9,7 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +22,7 @@ from pipeline.augment.config import AugmentConfig
 from pipeline.augment.source import (
     DatasetError, EpisodeTransitions, PairRows, collect_rows,
 )
-from pipeline.augment.splits import SPLITS, split_episodes
+from pipeline.augment.splits import SPLITS, extend_split, split_episodes
 from planner.constants import SCHEMA_VERSION, TEST_FRACTION, VAL_FRACTION
 from planner.features import feature_names, features
 from planner.pairs import pair_name, split_pair_name
@@ -108,14 +108,17 @@ def build_tables(
     sources: Iterable[EpisodeTransitions],
     out_dir: str | os.PathLike,
     config: AugmentConfig,
+    pinned: Mapping[str, str] | None = None,
 ) -> dict:
     """Split, augment and write `out_dir/tables/<skill>__<model>.parquet` and `out_dir/dataset.json`.
-    Returns the dataset.json content."""
+    Returns the dataset.json content. `pinned` (episode id -> split) keeps earlier episodes' splits
+    (collection rounds: pipeline.augment.splits.extend_split)."""
     seed = config.seed
     rows, tasks = collect_rows(sources, config.deviation)
     with_rows = {e for r in rows.values() for e in r.episode}
     empty = sorted(set(tasks) - with_rows)  # e.g. no plan found: nothing to learn from
-    split = split_episodes({e: tasks[e] for e in sorted(with_rows)}, seed)
+    episodes = {e: tasks[e] for e in sorted(with_rows)}
+    split = split_episodes(episodes, seed) if pinned is None else extend_split(pinned, episodes, seed)
     split_of = split.of()
 
     out = Path(out_dir)

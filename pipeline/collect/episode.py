@@ -58,6 +58,15 @@ class EpisodeSpec:
     base_seed: int
     recipe: str
     mdes_dir: str | None = None
+    explore_band: float = 0.0  # > 0: plan with the MDEs' dmax widened by this factor (MDESet.widened)
+    round: int | None = None  # the collection round (pipe reproduce --rounds), None for one-shot
+
+    @property
+    def extra(self) -> dict:
+        """What a round records in the manifest and the metadata: the round and the MDEs that planned."""
+        if self.round is None:
+            return {}
+        return {"round": self.round, "mdes": self.mdes_dir, "explore_band": self.explore_band}
 
     @property
     def file(self) -> str:
@@ -81,6 +90,8 @@ def collect_episode(spec: EpisodeSpec) -> dict:
     task = Task(spec.task)
     pool = model_pool(spec.task)
     pre = load_mdes(spec.mdes_dir, spec.task)
+    if pre is not None and spec.explore_band > 0:
+        pre = pre.widened(spec.explore_band)
     t_wall = time.perf_counter()
     with PybulletWorld(record=True) as world:
         start = world.reset(task, spec.seed)
@@ -108,7 +119,7 @@ def collect_episode(spec: EpisodeSpec) -> dict:
         "recipe": spec.recipe, "planner": spec.method, "world_profile": profile,
         "planner_settings": asdict(spec.planner),
         "package_version": package_version(), "plan_found": result.plan_found, "goal_reached": goal,
-        "stop_reason": result.stop_reason,
+        "stop_reason": result.stop_reason, **spec.extra,
     }
     path = Path(spec.run_dir) / spec.file
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -119,5 +130,5 @@ def collect_episode(spec: EpisodeSpec) -> dict:
         "sha256": sha, "stop_reason": result.stop_reason,
         "planning_time_s": round(result.stats.planning_time_s, 4),
         "wall_time_s": round(time.perf_counter() - t_wall, 3),
-        "skills": [t.skill for t in transitions],
+        "skills": [t.skill for t in transitions], **spec.extra,
     }

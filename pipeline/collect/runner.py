@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -14,7 +15,7 @@ from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
 from pipeline.seeds import job_seed
 from planner.errors import UserError
-from planner.methods import LEARNED
+from planner.methods import LEARNED, check_methods
 from planner.tasks import Task
 
 
@@ -30,6 +31,13 @@ class CollectRequest:
     config: CollectConfig = field(default_factory=CollectConfig)
     recipe_name: str = "default"
     mdes_dir: Path | None = None
+    # collection rounds (pipeline.rounds): episode numbers start here (seeds follow the number, so a
+    # round's episodes start where one-shot collection's episodes of the same numbers do), the
+    # planning modes in rotation, and ours' exploration on every other episode
+    first_index: int = 0
+    rotation: tuple[str, ...] | None = None
+    explore_band: float = 0.0
+    round: int | None = None
 
     def __post_init__(self) -> None:
         Task(self.task)  # validates the name
@@ -39,28 +47,46 @@ class CollectRequest:
         check_run_dir(self.run_dir)
         if self.mdes_dir is not None and not Path(self.mdes_dir).is_dir():
             raise UserError(f"MDE directory {self.mdes_dir} does not exist; give a directory written by `pipe train`")
+        if isinstance(self.first_index, bool) or not isinstance(self.first_index, int) or self.first_index < 0:
+            raise UserError(f"first episode number must be an integer >= 0, got {self.first_index!r}")
+        if not (isinstance(self.explore_band, (int, float)) and math.isfinite(self.explore_band)
+                and self.explore_band >= 0):
+            raise UserError(f"exploration band must be a finite number >= 0, got {self.explore_band!r}")
 
     @property
     def methods(self) -> tuple[str, ...]:
+        if self.rotation is not None:
+            return check_methods(self.rotation, "collection rotation")
         # with learned MDEs the planner itself joins the rotation, as in iterative data collection
         return self.config.methods_for(self.task) + ((LEARNED,) if self.mdes_dir is not None else ())
 
+    @property
+    def indices(self) -> range:
+        return range(self.first_index, self.first_index + self.episodes)
+
     def identity(self) -> dict:
         """What fixes the episodes: a rerun must agree on all of it to resume."""
+        rounds = {} if self.round is None else {
+            "round": self.round, "first_index": self.first_index, "explore_band": self.explore_band}
         return {
             "task": self.task, "seed": self.seed, "methods": list(self.methods),
             "planner": asdict(self.config.planner),  # every setting, the drop-yaw spread among them
             "mdes": None if self.mdes_dir is None else str(Path(self.mdes_dir).resolve()),
+            **rounds,
         }
 
     def spec(self, index: int) -> EpisodeSpec:
+        # by the episode's number, so a numbered episode plans as one-shot collection's would
+        method = self.methods[index % len(self.methods)]
+        explore = self.explore_band if method == LEARNED and index % 2 == 1 else 0.0
         return EpisodeSpec(
             run_dir=str(self.run_dir), index=index, task=self.task,
             seed=job_seed(self.seed, "collect", self.task, index),
-            method=self.methods[index % len(self.methods)],
+            method=method,
             planner=self.config.planner,
             base_seed=self.seed, recipe=self.recipe_name,
             mdes_dir=None if self.mdes_dir is None else str(Path(self.mdes_dir).resolve()),
+            explore_band=explore, round=self.round,
         )
 
 
@@ -94,7 +120,7 @@ def collect(req: CollectRequest, *, progress: Reporter = SILENT) -> CollectSumma
         ensure_ray(req.ray_address)  # fail before touching the run
     v = run.open(req.identity(), new_run)
     have = {e["episode"] for e in v.good}
-    todo = [req.spec(i) for i in range(req.episodes) if i not in have]
+    todo = [req.spec(i) for i in req.indices if i not in have]
     entries = list(v.good)
     new: list[dict] = []
     progress.start(f"collect {req.task}", len(todo))

@@ -21,10 +21,18 @@ def reproduce_cmd(
     out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/<recipe name>): "
                                        "runs/<task>/, data/, mdes/, eval/."),
     workers: int = options.count(1, "--workers", help="Episodes and trials run at once (local process pool)."),
+    rounds: Optional[int] = options.count(None, "--rounds", help="Collect the recipe's episodes in this many "
+                                          "rounds, each planned by ours with the MDEs of the round before "
+                                          "(every other episode exploring past dmax); each round retrains "
+                                          "and evaluates ours; output in OUT/ROUND_k/ (overrides the recipe's "
+                                          "rounds.rounds; 1 = one-shot collection)."),
+    one_shot: Optional[bool] = typer.Option(None, "--one-shot/--no-one-shot", help="With --rounds: also "
+                                            "collect the same budgets in one shot and evaluate them, for the "
+                                            "comparison in OUT/report.md (overrides rounds.one_shot)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bars."),
 ) -> None:
     """Collect, augment, train and eval for both tasks, then print one summary. Rerunning the same command
-    resumes: finished episodes and trials are kept."""
+    resumes: finished episodes, trials and rounds are kept."""
     from pipeline.commands.evaluate import print_results
     from pipeline.commands.train import print_metrics
     from pipeline.recipe import load_recipe
@@ -33,6 +41,10 @@ def reproduce_cmd(
     rec = load_recipe(recipe)
     out = out or Path("out") / rec.name
     console = Console()
+    k = rounds if rounds is not None else rec.rounds.rounds
+    if k > 1:
+        _reproduce_rounds(rec, out, k, rec.rounds.one_shot if one_shot is None else one_shot, workers, quiet, console)
+        return
     with progress_bars(quiet) as progress:
         result = reproduce(rec, out, workers=workers, progress=progress,
                            say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
@@ -53,3 +65,20 @@ def reproduce_cmd(
     print_metrics(result.metrics, "MDE test metrics")
     print_results(result.results, result.layout.eval)
     console.print(table)
+
+
+def _reproduce_rounds(rec, out: Path, rounds: int, one_shot: bool, workers: int, quiet: bool, console: Console) -> None:
+    from pipeline.rounds import reproduce_rounds
+
+    with progress_bars(quiet) as progress:
+        summary = reproduce_rounds(rec, out, rounds, one_shot=one_shot, workers=workers, progress=progress,
+                                   say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
+    table = Table(title=f"reproduce {rec.name} in {rounds} rounds: {out}")
+    for col in ("collection", "round", "episodes", "task", "success", "trusted and wrong"):
+        table.add_column(col)
+    for r in sorted(summary["points"], key=lambda r: (r["task"], r["collection"], r["total_episodes"])):
+        tw = "-" if r["trusted_and_wrong_rate"] is None else f"{r['trusted_and_wrong_rate']:.3f}"
+        table.add_row(r["collection"], str(r.get("round", "-")), str(r["total_episodes"]), r["task"],
+                      f"{r['successes']}/{r['trials']}", tw)
+    console.print(table)
+    console.print(f"report: {out / 'report.md'}, plot: {out / 'rounds.png'}")

@@ -1,0 +1,172 @@
+"""`pipe reproduce --rounds K`: collection in rounds, each round planned with the MDEs of the one before.
+
+Round 0 collects as one-shot collection does (the recipe's planning modes in rotation). Round k >= 1
+collects its share of the budget by planning with `ours` and round k-1's MDEs; every other episode
+explores: it plans with each precondition's dmax widened by the recipe's `explore_band`
+(planner.mde.MDESet.widened), so its plan takes transitions just past the boundary, where the MDE is
+least sure, and executing them labels that region for every model. Episodes are numbered across
+rounds and seeded by their number, so round k's episode n starts where one-shot collection's
+episode n does. After each round the MDEs are retrained on every round's episodes, earlier episodes
+keeping their splits (pipeline.augment.splits.extend_split), and `ours` is evaluated on the
+recipe's held-out seeds.
+
+    OUT/ROUND_k/runs/<task>/   that round's episodes (the usual run format; the manifest records the
+                               round, the MDEs that planned each episode and its exploration band)
+    OUT/ROUND_k/data|mdes|eval the tables, MDEs and evaluation after round k
+    OUT/ROUND_k/round.json     written last: a finished round, skipped on resume
+    OUT/ONE_SHOT/              with `one_shot`: the same budgets collected in one shot, for comparison
+    OUT/rounds.json, OUT/rounds.png, OUT/report.md
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from pipeline import atomic
+from pipeline.collect.runner import CollectRequest, collect
+from pipeline.curve import episode_index, plot_curve, point_rows
+from pipeline.recipe import Recipe
+from pipeline.reporting import SILENT, Reporter
+from pipeline.reproduce import ReproduceLayout, augment_stage, eval_stage, recipe_tasks, train_stage
+from planner.errors import UserError
+from planner.methods import LEARNED
+
+ROUND_FILE = "round.json"
+ROUNDS_FILE = "rounds.json"
+
+
+def round_sizes(total: int, rounds: int) -> list[int]:
+    """A task's episode budget in `rounds` parts, as equal as possible, the earlier rounds larger."""
+    if rounds < 1 or total < rounds:
+        raise UserError(f"cannot split {total} episodes into {rounds} rounds; give at most {total} rounds")
+    base, extra = divmod(total, rounds)
+    return [base + (1 if k < extra else 0) for k in range(rounds)]
+
+
+@dataclass(frozen=True)
+class RoundsPlan:
+    recipe: Recipe
+    out: Path
+    rounds: int
+
+    def __post_init__(self) -> None:
+        if isinstance(self.rounds, bool) or not isinstance(self.rounds, int) or self.rounds < 1:
+            raise UserError(f"--rounds must be an integer >= 1, got {self.rounds!r}")
+        for t in recipe_tasks(self.recipe):
+            round_sizes(self.recipe.collect.episodes[t], self.rounds)
+
+    @property
+    def tasks(self) -> list[str]:
+        return recipe_tasks(self.recipe)
+
+    def sizes(self, task: str) -> list[int]:
+        return round_sizes(self.recipe.collect.episodes[task], self.rounds)
+
+    def first(self, task: str, k: int) -> int:
+        return sum(self.sizes(task)[:k])
+
+    def budget(self, k: int) -> dict[str, int]:
+        """Episodes per task after round k."""
+        return {t: self.first(t, k + 1) for t in self.tasks}
+
+    def layout(self, k: int) -> ReproduceLayout:
+        return ReproduceLayout(self.out / f"ROUND_{k}")
+
+
+def _collect_round(plan: RoundsPlan, k: int, mdes: Path | None, workers: int, progress: Reporter, say) -> None:
+    lay = plan.layout(k)
+    for t in plan.tasks:
+        n = plan.sizes(t)[k]
+        say(f"round {k}: collect {t}: {n} episodes" + ("" if mdes is None else f", planned by {LEARNED}"))
+        collect(CollectRequest(
+            run_dir=lay.run(t), task=t, episodes=n, seed=plan.recipe.seed, workers=workers,
+            config=plan.recipe.collect, recipe_name=plan.recipe.name, mdes_dir=mdes,
+            first_index=plan.first(t, k), rotation=None if mdes is None else (LEARNED,),
+            explore_band=0.0 if mdes is None else plan.recipe.rounds.explore_band, round=k,
+        ), progress=progress)
+
+
+def _learn_and_eval(plan: RoundsPlan, root: Path, runs: list[Path], pinned: dict[str, str] | None, keep,
+                    workers: int, progress: Reporter, say) -> tuple[dict, dict]:
+    """Tables, MDEs and ours' evaluation under `root`; returns (dataset.json, results)."""
+    lay = ReproduceLayout(root)
+    dataset = augment_stage(plan.recipe, runs, lay.data, keep=keep, pinned=pinned)
+    train_stage(plan.recipe, lay.data, lay.mdes)
+    results = eval_stage(plan.recipe, lay.mdes, lay.eval, methods=(LEARNED,), workers=workers,
+                         progress=progress, say=say)
+    return dataset, results
+
+
+def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool = False, workers: int = 1,
+                     progress: Reporter = SILENT, say=lambda msg: None) -> dict:
+    plan = RoundsPlan(recipe, Path(out), rounds)
+    rows: list[dict] = []
+    mdes: Path | None = None
+    pinned: dict[str, str] | None = None
+    for k in range(rounds):
+        lay = plan.layout(k)
+        done = lay.root / ROUND_FILE
+        if done.is_file():  # a finished round: resume after it, never redo it
+            finished = json.loads(done.read_text())
+            say(f"round {k}: done earlier")
+        else:
+            _collect_round(plan, k, mdes, workers, progress, say)
+            runs = [plan.layout(j).run(t) for j in range(k + 1) for t in plan.tasks]
+            say(f"round {k}: train on {plan.budget(k)} episodes, evaluate {LEARNED}")
+            dataset, results = _learn_and_eval(plan, lay.root, runs, pinned, None, workers, progress, say)
+            finished = {"round": k, "episodes": plan.budget(k), "splits": dataset["splits"],
+                        "rows": point_rows(results, plan.budget(k), collection="rounds", round=k)}
+            atomic.write_json(done, finished)
+        pinned = {e: s for s, eps in finished["splits"].items() for e in eps}
+        rows += finished["rows"]
+        mdes = lay.mdes
+    if one_shot:
+        rows += _one_shot(plan, workers, progress, say)
+    summary = {"recipe": recipe.name, "seed": recipe.seed, "rounds": rounds,
+               "explore_band": recipe.rounds.explore_band, "points": rows}
+    atomic.write_json(plan.out / ROUNDS_FILE, summary)
+    plot_curve(rows, plan.out / "rounds.png", series="collection", trusted_and_wrong=True)
+    atomic.write_bytes(plan.out / "report.md", rounds_report(summary).encode())
+    return summary
+
+
+def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[dict]:
+    """The same budgets collected in one shot: round 0's episodes, then the recipe's rotation for the
+    rest (episodes of the same numbers and seeds); MDEs on each budget's prefix, ours evaluated."""
+    root = plan.out / "ONE_SHOT"
+    rest = {t: sum(plan.sizes(t)) - plan.sizes(t)[0] for t in plan.tasks}
+    for t in plan.tasks:
+        if rest[t]:
+            say(f"one-shot: collect {t}: {rest[t]} more episodes")
+            collect(CollectRequest(
+                run_dir=root / "runs" / t, task=t, episodes=rest[t], seed=plan.recipe.seed, workers=workers,
+                config=plan.recipe.collect, recipe_name=plan.recipe.name, first_index=plan.sizes(t)[0],
+            ), progress=progress)
+    runs = [plan.layout(0).run(t) for t in plan.tasks] + [root / "runs" / t for t in plan.tasks if rest[t]]
+    rows = [dict(r, collection="one-shot") for r in json.loads((plan.layout(0).root / ROUND_FILE).read_text())["rows"]]
+    for k in range(1, plan.rounds):
+        budget = plan.budget(k)
+        say(f"one-shot: train on {budget} episodes, evaluate {LEARNED}")
+        _, results = _learn_and_eval(plan, root / f"size_{k}", runs, None,
+                                     lambda e, b=budget: episode_index(e) < b[e.task], workers, progress, say)
+        rows += point_rows(results, budget, collection="one-shot", round=k)
+    return rows
+
+
+def rounds_report(summary: dict) -> str:
+    lines = [f"# Collection in rounds: recipe {summary['recipe']}, {summary['rounds']} rounds, "
+             f"exploration band {summary['explore_band']:g}", "",
+             "ours after each round, trained on every round's episodes so far, on the recipe's held-out "
+             "seeds; one-shot rows (if any) train on the same number of episodes collected at once.", "",
+             "| collection | round | training episodes | task | success | 95 % CI | trusted and wrong | "
+             "median plan s |", "|---|---|---|---|---|---|---|---|"]
+    for r in sorted(summary["points"], key=lambda r: (r["task"], r["collection"], r["total_episodes"])):
+        lo, hi = r["success_ci95"]
+        tw = "-" if r["trusted_and_wrong_rate"] is None else f"{r['trusted_and_wrong_rate']:.3f}"
+        lines.append(f"| {r['collection']} | {r.get('round', '-')} | {r['total_episodes']} | {r['task']} | "
+                     f"{r['successes']}/{r['trials']} | [{lo:.2f}, {hi:.2f}] | {tw} | "
+                     f"{r['planning_time_s_median']:.3f} |")
+    lines += ["", "Plot: `rounds.png`.", ""]
+    return "\n".join(lines)

@@ -1,0 +1,105 @@
+"""Collection in rounds: the small recipe in 2 rounds end to end (killed in round 1 and resumed),
+and the split and budget rules it rests on."""
+
+import json
+
+import pytest
+
+from pipeline import rounds as rounds_mod
+from pipeline.augment.splits import SPLITS, extend_split, split_episodes
+from pipeline.recipe import load_recipe
+from pipeline.rounds import ROUND_FILE, reproduce_rounds, round_sizes
+from pipeline.runs.manifest import read_manifest
+from planner.errors import UserError
+
+
+def test_round_sizes_split_the_budget_evenly_earlier_rounds_larger():
+    assert round_sizes(26, 3) == [9, 9, 8] and round_sizes(17, 3) == [6, 6, 5] and round_sizes(8, 2) == [4, 4]
+    assert sum(round_sizes(43, 7)) == 43
+    with pytest.raises(UserError, match="rounds"):
+        round_sizes(2, 3)
+
+
+def test_extend_split_keeps_pinned_episodes_and_splits_the_new_ones():
+    first = {f"box/episode_{i:06d}": "rod-in-box" for i in range(9)}
+    pinned = split_episodes(first, seed=5).of()
+    more = {**first, **{f"box/episode_{i:06d}": "rod-in-box" for i in range(9, 18)}}
+    split = extend_split(pinned, more, seed=5)
+    of = split.of()
+    assert all(of[e] == s for e, s in pinned.items())  # no episode changes split
+    new = {e: s for e, s in of.items() if e not in pinned}
+    assert len(new) == 9 and {"train", "val", "test"} <= set(new.values())
+    assert sorted(of) == sorted(more)
+    # too few new episodes to split: they train
+    few = extend_split(pinned, {**first, "box/episode_000100": "rod-in-box"}, seed=5).of()
+    assert few["box/episode_000100"] == "train"
+    with pytest.raises(ValueError, match="pinned"):
+        extend_split({"a": "holdout"}, {"a": "rod-in-box"}, seed=0)
+    assert SPLITS == ("train", "val", "test")
+
+
+class _Killed(Exception):
+    pass
+
+
+@pytest.fixture(scope="module")
+def two_rounds(tmp_path_factory):
+    """The small recipe in 2 rounds; the first attempt dies in round 1's training, the rerun resumes."""
+    out = tmp_path_factory.mktemp("rounds")
+    recipe = load_recipe("small")
+    real_train = rounds_mod.train_stage
+    calls = []
+
+    def dying_train(rec, data, mdes):
+        calls.append(data)
+        if "ROUND_1" in str(data) and len(calls) == 2:
+            raise _Killed("killed in round 1")
+        return real_train(rec, data, mdes)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(rounds_mod, "train_stage", dying_train)
+    with pytest.raises(_Killed):
+        reproduce_rounds(recipe, out, 2)
+    round0 = {p: p.stat().st_mtime_ns for p in (out / "ROUND_0").rglob("*") if p.is_file()}
+    summary = reproduce_rounds(recipe, out, 2)
+    mp.undo()
+    return recipe, out, summary, round0, calls
+
+
+def test_a_killed_run_resumes_in_its_round_and_leaves_earlier_rounds_untouched(two_rounds):
+    _, out, _, round0, calls = two_rounds
+    assert round0 and (out / "ROUND_0" / ROUND_FILE) in round0
+    after = {p: p.stat().st_mtime_ns for p in (out / "ROUND_0").rglob("*") if p.is_file()}
+    assert after == round0  # not one file of round 0 rewritten
+    assert [("ROUND_0" in str(c), "ROUND_1" in str(c)) for c in calls] == [(True, False), (False, True), (False, True)]
+
+
+def test_rounds_collect_the_budget_with_ours_and_record_who_planned(two_rounds):
+    recipe, out, summary, _, _ = two_rounds
+    for task, total in recipe.collect.episodes.items():
+        e0, _ = read_manifest(out / "ROUND_0" / "runs" / task)
+        e1, _ = read_manifest(out / "ROUND_1" / "runs" / task)
+        sizes = round_sizes(total, 2)
+        assert sorted(e["episode"] for e in e0) == list(range(sizes[0]))
+        assert sorted(e["episode"] for e in e1) == list(range(sizes[0], total))  # numbered after round 0's
+        assert all(e["round"] == 0 and e["mdes"] is None and e["planner"] != "ours" for e in e0)
+        assert all(e["round"] == 1 and e["planner"] == "ours" for e in e1)
+        assert all(e["mdes"] == str((out / "ROUND_0" / "mdes").resolve()) for e in e1)
+        bands = {e["episode"] % 2: e["explore_band"] for e in e1}
+        assert bands == {0: 0.0, 1: recipe.rounds.explore_band}  # every other episode explores
+    assert (out / "rounds.json").is_file() and (out / "rounds.png").stat().st_size > 0
+    report = (out / "report.md").read_text()
+    assert "| rounds | 1 |" in report
+    rows = summary["points"]
+    assert {(r["round"], r["task"]) for r in rows} == {(k, t) for k in (0, 1) for t in recipe.collect.episodes}
+    assert all(r["method"] == "ours" and r["trials"] == recipe.eval.trials for r in rows)
+
+
+def test_round_1_trains_on_both_rounds_with_round_0_splits_kept(two_rounds):
+    _, out, _, _, _ = two_rounds
+    d0 = json.loads((out / "ROUND_0" / "data" / "dataset.json").read_text())
+    d1 = json.loads((out / "ROUND_1" / "data" / "dataset.json").read_text())
+    of0 = {e: s for s, eps in d0["splits"].items() for e in eps}
+    of1 = {e: s for s, eps in d1["splits"].items() for e in eps}
+    assert of0 and all(of1[e] == s for e, s in of0.items())
+    assert len(of1) > len(of0)
