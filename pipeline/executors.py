@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing as mp
+import os
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -61,6 +62,12 @@ def _reachable(address: str) -> None:
         raise UserError(f"cannot reach the Ray cluster at --ray-address {address}: {e}") from None
 
 
+def ray_address(address: str | None) -> str | None:
+    """Ray's own conventions: --ray-address, else the RAY_ADDRESS environment variable; `auto` is the
+    cluster this machine belongs to (started with `ray start`); None starts a local Ray."""
+    return address or os.environ.get("RAY_ADDRESS") or None
+
+
 def ensure_ray(address: str | None) -> bool:
     """Import Ray and connect (or start a local Ray when no address is given); True if this call
     started it. Fails with a user error before any job runs."""
@@ -70,12 +77,17 @@ def ensure_ray(address: str | None) -> bool:
         raise UserError("--executor ray needs the optional extra: pip install -e '.[ray]'") from None
     if ray.is_initialized():
         return False
-    if address:
+    address = ray_address(address)
+    if address and address != "auto":
         _reachable(address)
     try:
         ray.init(address=address, ignore_reinit_error=True, log_to_driver=False, include_dashboard=False)
     except Exception as e:  # ray raises ConnectionError, RuntimeError, ValueError... for a bad cluster
-        raise UserError(f"cannot reach the Ray cluster at {address or 'auto'}: {str(e).splitlines()[0]}") from None
+        if address == "auto":
+            raise UserError("no Ray cluster runs on this machine (--ray-address auto / RAY_ADDRESS=auto); start "
+                            "one with `ray start --head` or give HOST:PORT") from None
+        raise UserError(f"cannot reach the Ray cluster at {address or 'a new local Ray'}: "
+                        f"{str(e).splitlines()[0]}") from None
     return True
 
 
@@ -92,5 +104,5 @@ def _run_ray(fn, specs, address: str | None) -> Iterator[tuple[int, Any]]:
             for ref in done:
                 yield refs[ref], ray.get(ref)
     finally:
-        if started_here and address is None:
+        if started_here and ray_address(address) is None:
             ray.shutdown()

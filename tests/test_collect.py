@@ -315,3 +315,21 @@ def test_doctor_run_level_findings(tmp_path: Path, reference_run: Path) -> None:
         ("warning", "manifest-lines", MANIFEST),
     }
     assert not report.ok and report.files_checked == N_EPISODES
+
+
+def test_ray_address_follows_rays_conventions(monkeypatch) -> None:
+    from pipeline.executors import ensure_ray, ray_address
+    from planner.errors import UserError
+
+    import ray  # noqa: F401  (the test extra installs it: a missing Ray must fail here, loudly)
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    assert ray_address(None) is None and ray_address("auto") == "auto"
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:1")
+    assert ray_address(None) == "127.0.0.1:1" and ray_address("10.0.0.2:6379") == "10.0.0.2:6379"
+    with pytest.raises(UserError, match="127.0.0.1:1"):  # RAY_ADDRESS is used, and checked, when no option is given
+        ensure_ray(None)
+    monkeypatch.setenv("RAY_ADDRESS", "auto")
+    monkeypatch.setenv("RAY_TMPDIR", "/nonexistent-ray-tmp")  # no cluster address file to find
+    with pytest.raises(UserError, match="ray start --head"):
+        ensure_ray(None)

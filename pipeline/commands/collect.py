@@ -24,8 +24,9 @@ def collect_cmd(
     seed: int = options.seed(0, help="Base seed; episode seeds come from (seed, task, index)."),
     workers: int = options.count(1, "--workers", help="Episodes run at once (local process pool)."),
     executor: str = typer.Option("local", "--executor", help="local (serial or process pool) or ray."),
-    ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Address of a running Ray cluster "
-                                              "(with --executor ray); without it a local Ray starts."),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster with --executor ray: "
+                                              "HOST:PORT, or auto (the cluster this machine belongs to); "
+                                              "default $RAY_ADDRESS, else a local Ray starts."),
     recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name (small, paper) or TOML file: planning "
                                          "modes and planner limits."),
     mdes: Optional[Path] = typer.Option(None, "--mdes", help="MDEs from `pipe train`: the planner with them "
