@@ -9,7 +9,6 @@ one-line EpisodeFileError.
 from __future__ import annotations
 
 import hashlib
-import json
 from collections import defaultdict
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -17,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.runs.format import Episode, EpisodeFileError
+from pipeline.runs.format import Episode, EpisodeFileError, dumps
 from pipeline.runs.reader import read_episode, read_frames
 from pipeline.runs.manifest import EPISODES, MANIFEST
 from pipeline.runs.run_dir import EPISODE_SUFFIX, RUN_INFO, files_on_disk, is_run_dir
@@ -175,16 +174,6 @@ def _without_timing(value: Any) -> Any:
     return value
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, Path):
-        return obj.name
-    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
-
-
 def episode_content(path: Path | str) -> dict[str, Any]:
     """An episode's content without wall-clock fields: equal for two runs of the same episode."""
     ep = read_episode(Path(path))
@@ -200,5 +189,5 @@ def episode_content(path: Path | str) -> dict[str, Any]:
 
 def episode_fingerprint(path: Path | str) -> str:
     """sha256 of `episode_content`: compares episodes apart from their timing (floats exactly)."""
-    text = json.dumps(episode_content(path), sort_keys=True, default=_jsonable)
+    text = dumps(episode_content(path))
     return hashlib.sha256(text.encode()).hexdigest()
