@@ -1,0 +1,182 @@
+"""One run directory: its identity (run.json), manifest, episode files, and the checks that resume it.
+
+RUN/run.json          what fixes the episodes (task, seed, methods, planner settings); a rerun must agree
+RUN/manifest.jsonl    one line per finished episode (pipeline.runs.manifest)
+RUN/episodes/         episode_NNNNNN.mcap (pipeline.runs.writer)
+RUN/broken/           files that failed verification, moved aside, never deleted
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from pipeline import atomic
+from pipeline.runs.format import EpisodeFileError
+from pipeline.runs.manifest import (
+    EPISODES, MANIFEST, RunError, append_entry, read_manifest, require_valid_lines, write_manifest,
+)
+from pipeline.runs.reader import read_episode_metadata
+from pipeline.runs.schemas import RunInfo, episode_file, schema_error
+from planner.constants import SCHEMA_VERSION
+from planner.digest import sha256_file
+
+RUN_INFO = "run.json"
+BROKEN = "broken"
+EPISODE_SUFFIX = ".mcap"
+
+
+def is_run_dir(path: Path) -> bool:
+    return path.is_dir() and any((path / name).exists() for name in (RUN_INFO, MANIFEST, EPISODES))
+
+
+def files_on_disk(run_dir: Path) -> list[Path]:
+    """The finished episode files under episodes/, listed or not (temporaries end in .tmp)."""
+    return sorted((Path(run_dir) / EPISODES).glob(f"*{EPISODE_SUFFIX}"))
+
+
+def listed_episodes(run_dir: Path) -> list[tuple[int, Path]]:
+    """(episode number, file) of a run, in order: from its manifest (the first line of a number
+    counts), or every episodes/*.mcap when it has none. A listed file that is missing is refused."""
+    run_dir = Path(run_dir)
+    entries, _bad = read_manifest(run_dir)
+    if entries:
+        seen: dict[int, Path] = {}
+        for e in sorted(entries, key=lambda e: int(e["episode"])):
+            seen.setdefault(int(e["episode"]), run_dir / e["file"])
+        files = sorted(seen.items())
+    else:
+        files = list(enumerate(files_on_disk(run_dir)))
+    for _, path in files:
+        if not path.is_file():
+            raise RunError(f"{path} is listed in {run_dir / MANIFEST} but missing; run `pipe collect` to repair the run")
+    return files
+
+
+def read_run_info(run_dir: Path, fix: str) -> dict:
+    """run.json checked against the RunInfo schema; a missing, damaged or wrong file is a RunError."""
+    path = Path(run_dir) / RUN_INFO
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RunError(f"{path} not found: not a run written by `pipe collect`; {fix}") from None
+    except (OSError, ValueError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise RunError(f"{path} is damaged ({type(e).__name__}); {fix}") from None
+    try:
+        RunInfo.model_validate(info)
+    except ValidationError as e:
+        raise schema_error(e, path, fix) from None
+    return info
+
+
+def check_run_dir(run_dir: Path) -> None:
+    if run_dir.exists() and not run_dir.is_dir():
+        raise RunError(f"{run_dir} is a file, not a run directory; choose another --out")
+
+
+def check_identity(run_dir: Path, identity: dict) -> bool:
+    """True when the run is new; raises when it was made with other settings."""
+    path = run_dir / RUN_INFO
+    if not path.exists():
+        if (run_dir / MANIFEST).exists():
+            raise RunError(f"{run_dir} has a manifest but no {RUN_INFO}: not a run of this tool; choose another --out")
+        return True
+    have = read_run_info(run_dir, "choose another --out")
+    if have.get("schema_version") != SCHEMA_VERSION:
+        raise RunError(f"{run_dir} has schema version {have.get('schema_version')}, this tool writes "
+                       f"{SCHEMA_VERSION}; collect into a new --out")
+    diffs = [k for k in identity if have.get(k) != identity[k]]
+    if diffs:
+        k = diffs[0]
+        raise RunError(f"{run_dir} was made with {k}={have.get(k)!r}, not {identity[k]!r}; rerun with the "
+                       f"same settings to resume, or choose another --out")
+    return False
+
+
+def write_identity(run_dir: Path, identity: dict) -> None:
+    atomic.write_json(run_dir / RUN_INFO, {"schema_version": SCHEMA_VERSION, **identity})
+
+
+@dataclass
+class Verification:
+    good: list[dict] = field(default_factory=list)
+    broken: list[str] = field(default_factory=list)  # why each broken entry was dropped
+    unparsable_lines: int = 0
+    removed_tmp: int = 0
+
+
+def verify_run(run_dir: Path) -> Verification:
+    """Check every manifest entry against its file (sha256, readable summary); move broken files
+    aside and rewrite the manifest with the good entries only."""
+    v = Verification()
+    manifest = require_valid_lines(run_dir)  # before anything is touched: no line may lead out of the run
+    for tmp in (run_dir / EPISODES).glob(f"*{atomic.TMP_SUFFIX}"):
+        tmp.unlink()  # an episode that was being written when the run stopped
+        v.removed_tmp += 1
+    entries, v.unparsable_lines = manifest.entries, len(manifest.problems)
+    seen: set[int] = set()
+    for e in entries:
+        path = Path(run_dir) / e["file"]
+        reason = None
+        if e["episode"] in seen:
+            continue
+        if path.is_symlink():
+            reason = "a symbolic link, not a file of the run (the link is moved aside, never followed)"
+        elif e.get("salvaged"):
+            reason = "salvaged prefix of a damaged file; collected again in full"
+        elif not path.is_file():
+            reason = "file missing"
+        elif sha256_file(path) != e["sha256"]:
+            reason = "sha256 differs from the manifest"
+        else:
+            try:
+                read_episode_metadata(path)
+            except EpisodeFileError as err:
+                reason = str(err)
+        if reason is None:
+            v.good.append(e)
+            seen.add(e["episode"])
+        else:
+            v.broken.append(f"episode {e['episode']}: {reason}")
+            if path.is_symlink() or path.is_file():
+                (run_dir / BROKEN).mkdir(exist_ok=True)
+                shutil.move(str(path), str(run_dir / BROKEN / path.name))
+    if v.broken or v.unparsable_lines or len(v.good) != len(entries):
+        write_manifest(run_dir, v.good)
+    return v
+
+
+@dataclass(frozen=True)
+class RunDir:
+    """A run directory, in the order its writers must touch it: `check` (reads only), `open` (creates,
+    writes the identity, verifies what is there), then `append` one manifest line per finished file."""
+
+    path: Path
+
+    def check(self, identity: dict) -> bool:
+        """True for a new run; for an existing one, refuses other settings and manifest lines that
+        break the schema (no line may lead out of the run) before anything is touched."""
+        check_run_dir(self.path)
+        if not self.path.exists():
+            return True
+        new = check_identity(self.path, identity)
+        if not new:
+            require_valid_lines(self.path)
+        return new
+
+    def open(self, identity: dict, new: bool) -> Verification:
+        (self.path / EPISODES).mkdir(parents=True, exist_ok=True)
+        if new:
+            write_identity(self.path, identity)
+        return verify_run(self.path)
+
+    def append(self, entry: dict) -> None:
+        """Record a finished episode; call only once its file is complete under its final name."""
+        append_entry(self.path, entry)
+
+    def episode_path(self, index: int) -> Path:
+        return self.path / episode_file(index)
