@@ -8,8 +8,6 @@ arrays; `predict` is then a few matrix products.
 
 from __future__ import annotations
 
-import json
-import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -17,11 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.constants import DMAX, MODELS, SCHEMA_VERSION, SKILLS, TASK_MODELS, TASK_SKILLS, TASKS
+from planner.constants import DMAX, SCHEMA_VERSION, TASK_MODELS, TASK_SKILLS, TASKS
 from planner.digest import sha256_file
 from planner.errors import UserError
-from planner.features import feature_names, features
+from planner.features import features
+from planner.mde_meta import MDEMeta
 from planner.pairs import pair_name
+from planner.schema import read_json_file, validate
 
 META_FILE = "meta.json"
 WEIGHTS_FILE = "weights.safetensors"  # best checkpoint (early stopping)
@@ -34,14 +34,9 @@ class MDELoadError(UserError):
 
 
 def read_meta(mde_dir: str | os.PathLike) -> dict:
-    """Read and check `meta.json` of one MDE dir: schema, names, features, scaler and layer shapes."""
+    """Read `meta.json` of one MDE dir and check it against its schema (planner/mde_meta.py)."""
     path = Path(mde_dir) / META_FILE
-    if not path.is_file():
-        raise MDELoadError(f"{path} not found; train this MDE with `pipe train`")
-    try:
-        meta = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise MDELoadError(f"{path} is not valid JSON ({e}); retrain with `pipe train`") from None
+    meta = read_json_file(path, MDELoadError, "retrain with `pipe train`")
     if not isinstance(meta, dict):
         raise MDELoadError(f"{path} is not a JSON object; retrain with `pipe train`")
     if meta.get("schema_version") != SCHEMA_VERSION:
@@ -49,39 +44,7 @@ def read_meta(mde_dir: str | os.PathLike) -> dict:
             f"{path} has schema_version {meta.get('schema_version')!r}, this code reads {SCHEMA_VERSION}; "
             "retrain with `pipe train`"
         )
-    skill, model = meta.get("skill"), meta.get("model")
-    if skill not in SKILLS or model not in MODELS:
-        raise MDELoadError(f"{path}: unknown skill/model {skill!r}/{model!r}")
-    expected = list(feature_names(skill))
-    if meta.get("feature_names") != expected:
-        raise MDELoadError(
-            f"{path}: feature names {meta.get('feature_names')!r} differ from this code's {expected!r}; "
-            "retrain with `pipe train`"
-        )
-    tasks = meta.get("tasks")
-    if not isinstance(tasks, list) or not tasks or any(t not in TASKS for t in tasks):
-        raise MDELoadError(f"{path}: 'tasks' must list the tasks of the training data, got {tasks!r}")
-    try:
-        sc = meta["scaler"]
-        arch = meta["architecture"]
-        ok = (
-            len(sc["features"]["mean"]) == len(expected) == len(sc["features"]["std"])
-            and len(sc["target"]["mean"]) == 1 == len(sc["target"]["std"])
-            and arch["in_dim"] == len(expected)
-            and int(arch["hidden"]) >= 1
-            and int(arch["layers"]) >= 1
-            and arch.get("activation") == "relu"
-        )
-    except (KeyError, TypeError, ValueError):
-        ok = False
-    if not ok:
-        raise MDELoadError(f"{path}: scaler/architecture entries are missing or do not match the features")
-    for part in ("features", "target"):
-        for stat in ("mean", "std"):
-            values = sc[part][stat]
-            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values):
-                raise MDELoadError(f"{path}: scaler.{part}.{stat} must hold finite numbers (NaN or Infinity "
-                                   "would make every prediction NaN); retrain with `pipe train`")
+    validate(MDEMeta, meta, path, "retrain with `pipe train`", error=MDELoadError)
     return meta
 
 
@@ -157,8 +120,6 @@ class MDE:
         sc = meta["scaler"]
         x_std = np.asarray(sc["features"]["std"], dtype=np.float64)
         y_std = float(sc["target"]["std"][0])
-        if np.any(x_std <= 0) or y_std <= 0:
-            raise MDELoadError(f"{mde_dir / META_FILE}: scaler std must be positive")
         return cls(
             skill=meta["skill"],
             model=meta["model"],
@@ -247,17 +208,13 @@ class MDESet:
         table = {}
         for (skill, model), mde in mdes.items():
             key = pair_name(skill, model)
-            chosen = mde.meta.get("dmax", {})
+            chosen = mde.meta.get("dmax")
             if key in overrides:
                 table[(skill, model)] = float(overrides[key])
             elif skill in overrides:
                 table[(skill, model)] = float(overrides[skill])
-            elif isinstance(chosen, dict) and task in chosen:
-                value = chosen[task]
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-                    raise MDELoadError(f"{root / key / META_FILE}: dmax of {task} must be a finite number, "
-                                       f"got {value!r}; retrain with `pipe train`")
-                table[(skill, model)] = float(value)  # chosen by `pipe train` (data or Table 5)
+            elif chosen and task in chosen:  # a dict of finite positive numbers (planner/mde_meta.py)
+                table[(skill, model)] = float(chosen[task])  # chosen by `pipe train` (data or Table 5)
             elif skill in DMAX[task]:
                 table[(skill, model)] = float(DMAX[task][skill])
             else:

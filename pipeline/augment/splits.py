@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.augment.source import DatasetError
+from pipeline.runs.schemas import SPLITS
 from planner.constants import TEST_FRACTION, VAL_FRACTION
 
 MIN_EPISODES = 3  # one each for train, val and test
-SPLITS = ("train", "val", "test")
 
 __all__ = ["DatasetError", "MIN_EPISODES", "SPLITS", "Split", "split_counts", "split_episodes"]
 

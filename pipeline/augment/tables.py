@@ -23,12 +23,13 @@ from pipeline.augment.source import (
     DatasetError, EpisodeTransitions, PairRows, collect_rows,
 )
 from pipeline.augment.splits import SPLITS, split_episodes
+from pipeline.runs.schemas import TABLES_DIR, Dataset, table_file, validate
 from planner.constants import SCHEMA_VERSION, TEST_FRACTION, VAL_FRACTION
 from planner.features import feature_names, features
 from planner.pairs import pair_name, split_pair_name
+from planner.schema import read_json_file
 from planner.state import layout
 
-TABLES_DIR = "tables"
 DATASET_FILE = "dataset.json"
 META_COLUMNS = ("deviation", "wrong", "split", "source_episode", "transition", "augmentation", "task")
 AUGMENTATIONS = ("none", "swap", "noise")
@@ -123,7 +124,7 @@ def build_tables(
     for (skill, model), r in rows.items():
         df = pair_table(r, skill, model, split_of, config)
         name = pair_name(skill, model)
-        rel = f"{TABLES_DIR}/{name}.parquet"
+        rel = table_file(name)
         write_parquet(df, out / rel)
         pairs[name] = {
             "skill": skill,
@@ -172,14 +173,19 @@ def _remove_stale_tables(tables: Path, keep: set[str]) -> None:
 
 
 def read_dataset(data_dir: str | os.PathLike) -> dict:
+    """dataset.json checked against its schema (pipeline/runs/schemas.py::Dataset)."""
     path = Path(data_dir) / DATASET_FILE
-    if not path.is_file():
+    rebuild = "rebuild it with `pipe augment`"
+    if not path.exists():
         raise DatasetError(f"{path} not found; run `pipe augment` to build the dataset first")
-    dataset = json.loads(path.read_text())
+    dataset = read_json_file(path, DatasetError, rebuild)
+    if not isinstance(dataset, dict):
+        raise DatasetError(f"{path} is not a JSON object; {rebuild}")
     if dataset.get("schema_version") != SCHEMA_VERSION:
         raise DatasetError(
             f"{path} has schema_version {dataset.get('schema_version')!r}, expected {SCHEMA_VERSION}; rebuild it"
         )
+    validate(Dataset, dataset, path, rebuild, error=DatasetError)
     return dataset
 
 
@@ -189,8 +195,14 @@ def load_table(data_dir: str | os.PathLike, name: str, dataset: dict | None = No
     entry = dataset["pairs"].get(name)
     if entry is None:
         raise DatasetError(f"pair {name} is not in {Path(data_dir) / DATASET_FILE}")
-    path = Path(data_dir) / entry["file"]
-    df = pd.read_parquet(path)
+    path = Path(data_dir) / entry["file"]  # tables/<name>.parquet: the schema allows no other path
+    if path.is_symlink() or not path.is_file():
+        raise DatasetError(f"{path} is missing or not a regular file; rebuild with `pipe augment`")
+    try:
+        df = pd.read_parquet(path)
+    except (OSError, ValueError) as e:  # pyarrow's ArrowInvalid is a ValueError
+        raise DatasetError(f"{path} is not a readable parquet table ({type(e).__name__}); "
+                           f"rebuild with `pipe augment`") from None
     if frame_hash(df) != entry["sha256"]:
         raise DatasetError(f"{path} does not match the hash in {DATASET_FILE}; rebuild with `pipe augment`")
     return df

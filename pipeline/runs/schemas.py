@@ -1,7 +1,8 @@
-"""Declared schemas of the files a run holds: one manifest line, and run.json.
+"""Declared schemas of the files the pipeline reads: a manifest line, run.json, a trials.jsonl line and
+dataset.json (an MDE's meta.json is declared in planner/mde_meta.py, as the planner reads it).
 
-Every reader (collect's resume, doctor, augment, inspect, view, export) validates through these
-models, so they all refuse the same things; `schema_error` turns pydantic's ValidationError into
+Every reader (collect's resume, doctor, augment, inspect, view, export, train, eval) validates through
+these models, so they all refuse the same things; `schema_error` turns pydantic's ValidationError into
 the one line the CLI prints (file, line, field, fix).
 
 Unknown keys are allowed (the writers record extra facts: stop_reason, skills, source_bag,
@@ -11,25 +12,17 @@ salvaged, ...); the keys listed here are required, strictly typed and range-chec
 from __future__ import annotations
 
 import posixpath
-from pathlib import Path
-from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from planner.constants import TASKS
-from planner.errors import UserError
+from planner.constants import METHODS, MODELS, SKILLS
+from planner.pairs import pair_name
+from planner.schema import (  # noqa: F401  (SchemaError, schema_error, validate: used by the readers)
+    Count, Finite, NonNegative, SchemaError, Sha256, TaskName, one_of, schema_error, validate,
+)
 
 EPISODES = "episodes"  # the folder of a run that holds its episode files
 MAX_EPISODE = 10**7  # far above any run; bounds ids read from a hand-edited manifest
-
-
-def _known_task(v: str) -> str:
-    if v not in TASKS:
-        raise ValueError(f"unknown task; expected one of {', '.join(TASKS)}")
-    return v
-
-
-TaskName = Annotated[str, AfterValidator(_known_task)]
 
 
 def episode_file(index: int) -> str:
@@ -58,7 +51,7 @@ class ManifestLine(BaseModel):
     n_transitions: int = Field(ge=0)
     plan_found: bool
     goal_reached: bool
-    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+    sha256: Sha256
 
     @field_validator("file")
     @classmethod
@@ -81,30 +74,73 @@ class RunInfo(BaseModel):
     seed: int | None = Field(default=None, ge=0)
 
 
-
-class SchemaError(UserError):
-    """A file (or one line of it) that its declared schema refuses."""
-
-
-def schema_error(err: ValidationError, path: Path | str, fix: str, line: int | None = None) -> SchemaError:
-    """One line: the file, the line, the first failing field, what was wrong, and the fix."""
-    first = err.errors()[0]
-    loc = ".".join(str(x) for x in first.get("loc", ())) or "(whole entry)"
-    msg = first.get("msg", "invalid").removeprefix("Value error, ")
-    where = f"{path} line {line}" if line is not None else str(path)
-    got = first.get("input")
-    shown = "" if isinstance(got, dict) else f" (got {_short(got)})"
-    more = f" and {err.error_count() - 1} more" if err.error_count() > 1 else ""
-    return SchemaError(f"{where}: field {loc!r}: {msg}{shown}{more}; {fix}")
+class _Strict(BaseModel):
+    model_config = ConfigDict(strict=True, extra="allow")
 
 
-def _short(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
+class PlanStep(_Strict):
+    skill: one_of(SKILLS, "skill")
+    model: one_of(MODELS, "model")
+    params: list[Finite]
 
 
-def validate(model: type[BaseModel], data: Any, path: Path | str, fix: str, line: int | None = None) -> BaseModel:
-    try:
-        return model.model_validate(data)
-    except ValidationError as e:
-        raise schema_error(e, path, fix, line) from None
+class TrialLine(_Strict):
+    """One line of an evaluation's trials.jsonl: a finished trial (pipeline/evaluate/trial.py)."""
+
+    task: TaskName
+    method: one_of(METHODS, "method")
+    seed: int = Field(ge=0)
+    trial: int | None = Field(default=None, ge=0)
+    plan_found: bool
+    goal_reached: bool
+    planning_time_s: NonNegative
+    model_evals: dict[str, Count | dict[str, Count]]  # per skill, per model (older lines: per model)
+    plan: list[PlanStep] = Field(default_factory=list)
+    executed: list[dict] = Field(default_factory=list)
+
+
+TABLES_DIR = "tables"  # the folder of a dataset directory that holds its pair tables
+SPLITS = ("train", "val", "test")
+
+
+def table_file(name: str) -> str:
+    """The one file a pair's table may have, relative to its dataset: tables/<skill>__<model>.parquet."""
+    return f"{TABLES_DIR}/{name}.parquet"
+
+
+class DatasetPair(_Strict):
+    skill: one_of(SKILLS, "skill")
+    model: one_of(MODELS, "model")
+    file: str
+    sha256: Sha256
+    tasks: list[TaskName]
+
+    @model_validator(mode="after")
+    def _own_table(self) -> "DatasetPair":
+        want = table_file(pair_name(self.skill, self.model))
+        if self.file != want:  # never a path out of the dataset directory, never another pair's table
+            raise ValueError(f"file must be {want}")
+        return self
+
+
+class DatasetParameters(_Strict):
+    deviation: str
+    seed: int = Field(ge=0)
+
+
+class Dataset(_Strict):
+    """dataset.json: what `pipe augment` built (pipeline/augment/tables.py); train reads it."""
+
+    schema_version: int
+    parameters: DatasetParameters
+    splits: dict[one_of(SPLITS, "split"), list[str]]
+    episode_tasks: dict[str, TaskName]
+    pairs: dict[str, DatasetPair]
+    content_hash: Sha256
+
+    @model_validator(mode="after")
+    def _pairs_by_name(self) -> "Dataset":
+        for name, p in self.pairs.items():
+            if name != pair_name(p.skill, p.model):
+                raise ValueError(f"pair {name!r} holds {pair_name(p.skill, p.model)}; rebuild with `pipe augment`")
+        return self

@@ -6,14 +6,14 @@ import json
 from pathlib import Path
 
 from pipeline import atomic
-from planner.errors import UserError
+from pipeline.runs.schemas import TrialLine, validate
 
 TRIALS = "trials.jsonl"
 
 
 def read_trials(out: Path) -> list[dict]:
     """The trials of an evaluation directory. A cut line (a crash while appending) is skipped, and its
-    trial runs again on resume; a line that parses but is not a trial is refused."""
+    trial runs again on resume; a line that parses but breaks the TrialLine schema is refused."""
     path = Path(out) / TRIALS
     if not path.exists():
         return []
@@ -23,11 +23,9 @@ def read_trials(out: Path) -> list[dict]:
             continue
         try:
             t = json.loads(line)
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, RecursionError):
             continue
-        if not isinstance(t, dict) or "task" not in t or "method" not in t:
-            raise UserError(f"{path}:{n} is not a trial (a JSON object with task and method); "
-                            f"delete that line to run its trial again")
+        validate(TrialLine, t, path, "delete that line to run its trial again", line=n)
         trials.append(t)
     return trials
 

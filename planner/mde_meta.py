@@ -1,0 +1,77 @@
+"""The declared schema of an MDE's meta.json (written by `pipe train`, read by the planner).
+
+It lives in `planner` (not with the run-format schemas in pipeline/runs/schemas.py) because
+planner/mde.py reads it and `planner` must never import `pipeline`. Sizes are capped so a
+hand-edited meta cannot make loading allocate without bound before the weights are checked.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+
+from planner.constants import MODELS, SKILLS
+from planner.features import feature_names
+from planner.schema import Finite, Positive, Sha256, TaskName, one_of
+
+MAX_HIDDEN = 4096  # units per hidden layer; the paper's MDE has 64
+MAX_LAYERS = 32  # hidden layers; the paper's MDE has 2
+
+
+def _positive_std(values: list[float]) -> list[float]:
+    if any(v <= 0 for v in values):
+        raise ValueError("std must be positive (every feature is divided by it)")
+    return values
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(strict=True, extra="allow")
+
+
+class Stats(_Strict):
+    mean: list[Finite]
+    std: Annotated[list[Finite], AfterValidator(_positive_std)]
+
+
+class Scaler(_Strict):
+    features: Stats
+    target: Stats
+
+
+class Architecture(_Strict):
+    in_dim: int = Field(ge=1)
+    hidden: int = Field(ge=1, le=MAX_HIDDEN)
+    layers: int = Field(ge=1, le=MAX_LAYERS)
+    activation: Literal["relu"]
+
+
+class Weights(_Strict):
+    sha256: dict[str, Sha256] = Field(default_factory=dict)
+
+
+class MDEMeta(_Strict):
+    """meta.json of one `<skill>__<model>/` MDE directory."""
+
+    schema_version: int
+    skill: one_of(SKILLS, "skill")
+    model: one_of(MODELS, "model")
+    tasks: list[TaskName] = Field(min_length=1)
+    feature_names: list[str]
+    scaler: Scaler
+    architecture: Architecture
+    weights: Weights = Field(default_factory=Weights)
+    dmax: dict[TaskName, Positive] | None = None
+
+    @model_validator(mode="after")
+    def _fits_the_features(self) -> "MDEMeta":
+        expected = list(feature_names(self.skill))
+        if self.feature_names != expected:
+            raise ValueError(f"feature names {self.feature_names!r} differ from this code's {expected!r}")
+        n = len(expected)
+        sc = self.scaler
+        if not (len(sc.features.mean) == len(sc.features.std) == n == self.architecture.in_dim):
+            raise ValueError(f"scaler.features and architecture.in_dim must match the {n} features")
+        if not len(sc.target.mean) == len(sc.target.std) == 1:
+            raise ValueError("scaler.target must hold one mean and one std")
+        return self

@@ -1,0 +1,80 @@
+"""The shared pieces of the declared file schemas (pydantic v2): field types and the one-line error.
+
+They live in `planner`, not in `pipeline.runs.schemas`, because the planner reads one of the files
+itself (an MDE's meta.json, planner/mde_meta.py) and `planner` must never import `pipeline`; the
+run-format package builds its schemas from these.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+from pydantic import AfterValidator, BaseModel, Field, ValidationError
+
+from planner.constants import TASKS
+from planner.errors import UserError
+
+SHA256_PATTERN = r"^[0-9a-f]{64}$"
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(allow_inf_nan=False, ge=0)]
+Positive = Annotated[float, Field(allow_inf_nan=False, gt=0)]
+Count = Annotated[int, Field(ge=0)]
+Sha256 = Annotated[str, Field(pattern=SHA256_PATTERN)]
+
+
+def one_of(names: tuple[str, ...], what: str):
+    """A str field restricted to `names`, whose error lists them."""
+    def check(v: str) -> str:
+        if v not in names:
+            raise ValueError(f"unknown {what}; expected one of {', '.join(names)}")
+        return v
+    return Annotated[str, AfterValidator(check)]
+
+
+TaskName = one_of(TASKS, "task")
+
+
+class SchemaError(UserError):
+    """A file (or one line of it) that its declared schema refuses."""
+
+
+def schema_error(err: ValidationError, path: Path | str, fix: str, line: int | None = None) -> SchemaError:
+    """One line: the file, the line, the first failing field, what was wrong, and the fix."""
+    first = err.errors()[0]
+    loc = ".".join(str(x) for x in first.get("loc", ())) or "(whole entry)"
+    msg = first.get("msg", "invalid").removeprefix("Value error, ")
+    where = f"{path} line {line}" if line is not None else str(path)
+    got = first.get("input")
+    shown = "" if isinstance(got, dict) else f" (got {_short(got)})"
+    more = f" and {err.error_count() - 1} more" if err.error_count() > 1 else ""
+    return SchemaError(f"{where}: field {loc!r}: {msg}{shown}{more}; {fix}")
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def validate(model: type[BaseModel], data: Any, path: Path | str, fix: str, line: int | None = None,
+             error: type[UserError] | None = None) -> BaseModel:
+    """`data` checked against `model`; a refusal is one line (raised as `error` when given)."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as e:
+        err = schema_error(e, path, fix, line)
+        raise (error(str(err)) if error else err) from None
+
+
+def read_json_file(path: Path, error: type[UserError], fix: str) -> Any:
+    """The JSON content of a regular file; missing, not a file, unreadable, not UTF-8 or not JSON is
+    `error` with one line."""
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"{path} not found (or not a regular file); {fix}")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError) as e:  # JSONDecodeError, UnicodeDecodeError: ValueErrors
+        raise error(f"{path} is not valid JSON ({type(e).__name__}: {str(e).splitlines()[0][:80]}); {fix}") from None
