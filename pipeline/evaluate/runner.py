@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-
 
 from pipeline import atomic
 from pipeline.evaluate.plots import plot_model_use, plot_planning_time, plot_success
@@ -14,13 +14,18 @@ from pipeline.evaluate.results import summarise
 from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import check_executor, run_jobs
 from pipeline.reporting import SILENT, Reporter
-from pipeline.runs.trials import append_trial, read_trials
+from pipeline.runs.schemas import EvalInfo, validate
+from pipeline.runs.trials import TRIALS, append_trial, read_trials
 from pipeline.seeds import job_seed
-from planner.constants import METHODS
+from planner.constants import METHODS, SCHEMA_VERSION
+from planner.digest import sha256_file
 from planner.errors import UserError
 from planner.methods import check_methods
 from planner.planning import PlannerSettings
+from planner.schema import read_json_file
 from planner.tasks import Task
+
+EVAL_INFO = "eval.json"
 
 @dataclass
 class EvalRequest:
@@ -56,7 +61,9 @@ class EvalRequest:
 def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
     out = req.out
     out.mkdir(parents=True, exist_ok=True)
-    done = {(t["task"], t["method"], t["seed"]) for t in read_trials(out)}
+    trials = read_trials(out)
+    check_identity(out, req, any(t["task"] == req.task for t in trials))
+    done = {(t["task"], t["method"], t["seed"]) for t in trials}
     todo = [s for s in req.specs() if s.key not in done]
     progress.start(f"eval {req.task}", len(todo))
     wins = 0
@@ -67,6 +74,41 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
         progress.advance(f"{trial['method']}: goal {wins} so far")
     return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed,
                                **mde_settings(Path(req.mdes_dir))})
+
+
+def mdes_digest(mdes_dir: Path) -> str:
+    """sha256 over every pair directory's meta.json and weights (what the planner's MDEs are)."""
+    from planner.mde import META_FILE, WEIGHTS_FILE
+
+    files = {}
+    for meta in sorted(Path(mdes_dir).glob(f"*/{META_FILE}")):
+        weights = meta.parent / WEIGHTS_FILE
+        files[meta.parent.name] = [sha256_file(meta), sha256_file(weights) if weights.is_file() else None]
+    return hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()
+
+
+def identity(req: EvalRequest) -> dict:
+    return {"seed": req.seed, "planner": asdict(req.planner), "mdes_digest": mdes_digest(Path(req.mdes_dir))}
+
+
+def check_identity(out: Path, req: EvalRequest, has_trials: bool) -> None:
+    """Refuse to resume a task's trials made with other MDEs or settings; record the identity (in
+    eval.json, before the first trial) when the task has no trials yet or none was recorded."""
+    path = out / EVAL_INFO
+    info = {"schema_version": SCHEMA_VERSION, "tasks": {}}
+    if path.exists():
+        fix = f"choose another --out, or delete {path} and {out / TRIALS} to start afresh"
+        info = read_json_file(path, UserError, fix)
+        validate(EvalInfo, info, path, fix)
+    want = identity(req)
+    have = info["tasks"].get(req.task)
+    if has_trials and have is not None and have != want:
+        what = next(k for k in want if have.get(k) != want[k])
+        made = {"mdes_digest": "other MDEs", "planner": "other planner settings", "seed": "another --seed"}[what]
+        raise UserError(f"{out} holds {req.task} trials made with {made} than this run's; choose another --out "
+                        f"(or delete {out / TRIALS} to start afresh)")
+    if have != want:
+        atomic.write_json(path, {**info, "tasks": {**info["tasks"], req.task: want}})
 
 
 def mde_settings(mdes_dir: Path) -> dict:

@@ -144,3 +144,18 @@ class Dataset(_Strict):
             if name != pair_name(p.skill, p.model):
                 raise ValueError(f"pair {name!r} holds {pair_name(p.skill, p.model)}; rebuild with `pipe augment`")
         return self
+
+
+class EvalTask(_Strict):
+    """What one task's trials in an evaluation directory were made with."""
+
+    seed: int = Field(ge=0)
+    planner: dict
+    mdes_digest: Sha256
+
+
+class EvalInfo(_Strict):
+    """eval.json: per task, the MDEs and settings its trials were made with (a resume must agree)."""
+
+    schema_version: int
+    tasks: dict[TaskName, EvalTask]

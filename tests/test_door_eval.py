@@ -1,0 +1,96 @@
+"""`pipe eval` resumes an evaluation directory only with the MDEs and settings its trials were made with
+(recorded in eval.json before the first trial); anything else is one line, exit 2."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+from cli_helpers import run_cli
+from test_door import one_line_exit_2
+from test_results import fake_eval
+
+from pipeline.evaluate import runner
+from pipeline.runs.trials import TRIALS
+from planner.errors import UserError
+
+
+def _cli(req, *extra: str) -> list[str]:
+    return ["eval", "--task", req.task, "--mdes", str(req.mdes_dir), "--trials", str(req.trials), "--out",
+            str(req.out), "--methods", "ours", "--methods", "simulator-only", "--seed", str(req.seed), "--quiet",
+            *extra]
+
+
+def _other_mdes(req, tmp_path):
+    other = tmp_path / "OTHER"
+    shutil.copytree(req.mdes_dir, other)
+    meta_path = other / "pick__simulator" / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    meta["scaler"]["target"]["mean"] = [0.5]  # another MDE: every prediction changes
+    meta_path.write_text(json.dumps(meta))
+    return other
+
+
+def test_eval_records_its_identity_before_the_first_trial(tmp_path, monkeypatch):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    seen = []
+    fake = runner.run_trial
+    monkeypatch.setattr(runner, "run_trial", lambda s: seen.append((req.out / runner.EVAL_INFO).is_file()) or fake(s))
+    runner.evaluate(req)
+    assert seen and all(seen)
+    info = json.loads((req.out / runner.EVAL_INFO).read_text())
+    assert info["tasks"][req.task]["mdes_digest"] == runner.mdes_digest(req.mdes_dir)
+
+
+def test_eval_resume_with_other_mdes_is_refused_with_one_line(tmp_path, monkeypatch, capsys):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    code, text = run_cli(monkeypatch, capsys, *_cli(req))
+    assert code == 0, text
+    before = (req.out / TRIALS).read_text()
+    other = _other_mdes(req, tmp_path)
+    ran.clear()
+    code, text = run_cli(monkeypatch, capsys, *_cli(req, "--mdes", str(other)))
+    one_line_exit_2(code, text, "other MDEs", "choose another --out", TRIALS)
+    assert ran == [] and (req.out / TRIALS).read_text() == before
+
+
+def test_eval_resume_with_other_planner_settings_is_refused(tmp_path, monkeypatch, capsys):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    assert run_cli(monkeypatch, capsys, *_cli(req))[0] == 0
+    code, text = run_cli(monkeypatch, capsys, *_cli(req, "--timeout", "7"))
+    one_line_exit_2(code, text, "other planner settings", "choose another --out")
+
+
+def test_eval_resume_with_the_same_mdes_runs_only_missing_trials(tmp_path, monkeypatch):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    runner.evaluate(req)
+    lines = (req.out / TRIALS).read_text().splitlines()
+    (req.out / TRIALS).write_text("\n".join(lines[:4]) + "\n")
+    copy = tmp_path / "COPY"  # the same MDEs in another directory are the same MDEs
+    shutil.copytree(req.mdes_dir, copy)
+    req.mdes_dir = copy
+    ran.clear()
+    runner.evaluate(req)
+    assert len(ran) == 2
+
+
+def test_eval_into_a_dir_whose_trials_were_deleted_starts_afresh(tmp_path, monkeypatch):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    runner.evaluate(req)
+    (req.out / TRIALS).unlink()
+    req.mdes_dir = _other_mdes(req, tmp_path)
+    ran.clear()
+    runner.evaluate(req)
+    assert len(ran) == 6
+    info = json.loads((req.out / runner.EVAL_INFO).read_text())
+    assert info["tasks"][req.task]["mdes_digest"] == runner.mdes_digest(req.mdes_dir)
+
+
+def test_a_damaged_eval_json_is_refused_with_one_line(tmp_path, monkeypatch):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    runner.evaluate(req)
+    (req.out / runner.EVAL_INFO).write_text(json.dumps({"schema_version": 1, "tasks": {req.task: {"seed": -4}}}))
+    with pytest.raises(UserError) as e:
+        runner.evaluate(req)
+    assert "\n" not in str(e.value) and "eval.json" in str(e.value) and "seed" in str(e.value)
