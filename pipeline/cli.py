@@ -7,6 +7,20 @@ import sys
 from pipeline.commands.app import app
 from planner.errors import UserError
 
+INTERRUPTED = 130  # the shell's code for a command stopped by SIGINT (128 + 2); typer returns it on Ctrl-C
+
+# What a stage that stopped part-way leaves behind (every file is written under its final name only
+# when complete, pipeline/atomic.py), and how to go on.
+KEPT = {
+    "collect": "every finished episode is kept and listed in the run's manifest.jsonl; rerun the same "
+               "`pipe collect` to collect the rest",
+    "eval": "every finished trial is kept in trials.jsonl; rerun the same `pipe eval` to run the rest",
+    "augment": "no new dataset.json was written (it is written after every table); rerun `pipe augment`",
+    "train": "MDEs finished before are kept whole; rerun the same `pipe train`",
+    "reproduce": "every finished episode, table, MDE and trial is kept; rerun the same `pipe reproduce` to resume",
+}
+KEPT_ELSE = "files finished before are kept whole; rerun the same command"
+
 
 def _register() -> None:
     # Command modules import their heavy dependencies (pybullet, torch) inside the commands,
@@ -14,17 +28,33 @@ def _register() -> None:
     from pipeline import commands  # noqa: F401
 
 
+def _kept() -> str:
+    command = next((a for a in sys.argv[1:] if not a.startswith("-")), "")
+    return KEPT.get(command, KEPT_ELSE)
+
+
+def _stop(line: str, code: int) -> None:
+    print(f"error: {line}", file=sys.stderr)
+    sys.exit(code)
+
+
 def main() -> None:
-    """Console entry point: user errors become one line on stderr and exit code 2."""
-    _register()
+    """Console entry point: user errors become one line on stderr and exit code 2; a failed write
+    (a full disk, ...) one line and exit 1; Ctrl-C one line and exit 130. Each says what was kept."""
     try:
+        _register()
         rc = app(standalone_mode=False)
     except UserError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+        _stop(str(e), 2)
+    except OSError as e:  # not the user's input: the disk or the system
+        where = f": {e.filename}" if e.filename else ""
+        _stop(f"{e.strerror or e}{where}; nothing half-written is left: {_kept()}", 1)
+    except KeyboardInterrupt:
+        rc = INTERRUPTED
     except Exception as e:  # click's usage errors (vendored inside typer) carry format_message/exit_code
         if hasattr(e, "format_message") and hasattr(e, "exit_code"):
-            print(f"error: {e.format_message()}", file=sys.stderr)
-            sys.exit(2)
+            _stop(e.format_message(), 2)
         raise
+    if rc == INTERRUPTED:
+        _stop(f"interrupted; {_kept()}", INTERRUPTED)
     sys.exit(rc if isinstance(rc, int) else 0)

@@ -38,12 +38,24 @@ def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1
         # spawn: workers start clean (no inherited pybullet clients or torch threads)
         with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
             futures = {pool.submit(fn, spec): i for i, spec in enumerate(specs)}
+            handed: set[cf.Future] = set()
             try:
                 for fut in cf.as_completed(futures):
+                    handed.add(fut)
                     yield futures[fut], fut.result()
-            except BaseException:
+            except GeneratorExit:  # the caller stopped listening: nothing more can be handed over
                 for f in futures:
                     f.cancel()
+                raise
+            except BaseException:
+                # Ctrl-C or a failed job: no job starts any more, and every job that finishes
+                # (or had finished unseen) is still handed over, so its output gets recorded
+                for f in futures:
+                    f.cancel()
+                cf.wait(futures)
+                for f in futures:
+                    if f not in handed and not f.cancelled() and f.exception() is None:
+                        yield futures[f], f.result()
                 raise
 
 

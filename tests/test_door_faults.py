@@ -1,0 +1,153 @@
+"""A stage stopped part-way, by a failed write (a full disk) or by Ctrl-C: one line saying what was kept
+and how to resume (exit 1 for the disk, 130 for Ctrl-C), no traceback, nothing half-written, and every
+finished episode or trial recorded."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+from pathlib import Path
+
+import pytest
+from cli_helpers import run_cli
+from test_door import make_run
+from test_results import fake_eval
+from test_view import make_episode
+
+from pipeline import atomic
+from pipeline.collect import runner as collect_runner
+from pipeline.evaluate import runner as eval_runner
+from pipeline.executors import run_jobs
+from pipeline.runs.manifest import MANIFEST
+from pipeline.runs.schemas import episode_file
+from pipeline.runs.trials import TRIALS
+
+TASK = "rod-in-box"
+
+
+def one_line(code: int, text: str, want: int, *words: str) -> str:
+    assert code == want, text
+    assert "Traceback" not in text
+    lines = [x for x in text.splitlines() if x.strip()]
+    assert len(lines) == 1, text
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+def no_space(path) -> OSError:
+    return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+
+def fake_collect(monkeypatch, fail_at: int | None = None, fail=None) -> list[int]:
+    """collect's episode job without the world: a real episode file per index; at `fail_at` the
+    job starts writing its file and then `fail()` is raised."""
+    done = []
+
+    def job(spec):
+        path = Path(spec.run_dir) / episode_file(spec.index)
+        if spec.index == fail_at:
+            with atomic.atomic_output(path) as f:
+                f.write(b"half an episode")
+                raise fail(path)
+        sha = make_episode(path, spec.task, seed=spec.index)
+        done.append(spec.index)
+        return {"episode": spec.index, "file": episode_file(spec.index), "task": spec.task, "seed": spec.seed,
+                "planner": spec.method, "n_transitions": 2, "plan_found": True, "goal_reached": False,
+                "sha256": sha}
+
+    monkeypatch.setattr(collect_runner, "collect_episode", job)
+    return done
+
+
+def collect_args(run: Path) -> list[str]:
+    return ["collect", "--task", TASK, "--episodes", "3", "--out", str(run), "--quiet"]
+
+
+def listed(run: Path) -> list[int]:
+    return [json.loads(x)["episode"] for x in (run / MANIFEST).read_text().splitlines()]
+
+
+@pytest.mark.parametrize(("fail", "code", "words"), [
+    (no_space, 1, ("No space left on device", "manifest.jsonl", "rerun the same `pipe collect`")),
+    (lambda path: KeyboardInterrupt(), 130, ("interrupted", "manifest.jsonl", "rerun the same `pipe collect`")),
+])
+def test_collect_stopped_part_way_keeps_what_finished_and_resumes(tmp_path, monkeypatch, capsys, fail, code, words):
+    run = tmp_path / "RUN"
+    fake_collect(monkeypatch, fail_at=1, fail=fail)
+    got, text = run_cli(monkeypatch, capsys, *collect_args(run))
+    one_line(got, text, code, *words)
+    assert listed(run) == [0]  # the finished episode is recorded
+    assert sorted(p.name for p in (run / "episodes").iterdir()) == ["episode_000000.mcap"]  # nothing half-written
+    done = fake_collect(monkeypatch)
+    got, text = run_cli(monkeypatch, capsys, *collect_args(run))
+    assert got == 0, text
+    assert done == [1, 2] and sorted(listed(run)) == [0, 1, 2]
+
+
+def test_a_full_disk_while_appending_trials_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
+    req, _, _ = fake_eval(tmp_path, monkeypatch)
+    real = eval_runner.append_trial
+    calls = []
+
+    def append(out, trial):
+        calls.append(trial)
+        if len(calls) == 2:
+            raise no_space(Path(out) / TRIALS)
+        real(out, trial)
+
+    monkeypatch.setattr(eval_runner, "append_trial", append)
+    code, text = run_cli(monkeypatch, capsys, "eval", "--task", TASK, "--mdes", str(req.mdes_dir), "--trials", "3",
+                         "--out", str(req.out), "--methods", "ours", "--quiet")
+    one_line(code, text, 1, "No space left on device", TRIALS, "rerun the same `pipe eval`")
+    assert len((req.out / TRIALS).read_text().splitlines()) == 1
+
+
+def test_ctrl_c_during_eval_keeps_every_finished_trial(tmp_path, monkeypatch, capsys):
+    req, _, _ = fake_eval(tmp_path, monkeypatch)
+    fake = eval_runner.run_trial
+    n = []
+
+    def trial(spec):
+        n.append(spec)
+        if len(n) == 3:
+            raise KeyboardInterrupt
+        return fake(spec)
+
+    monkeypatch.setattr(eval_runner, "run_trial", trial)
+    code, text = run_cli(monkeypatch, capsys, "eval", "--task", TASK, "--mdes", str(req.mdes_dir), "--trials", "3",
+                         "--out", str(req.out), "--methods", "ours", "--quiet")
+    one_line(code, text, 130, "interrupted", TRIALS, "rerun the same `pipe eval`")
+    assert len((req.out / TRIALS).read_text().splitlines()) == 2
+
+
+def test_a_full_disk_while_writing_tables_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
+    from pipeline.augment import tables
+
+    run = make_run(tmp_path / "RUN", 4)
+
+    def full(df, path):
+        raise no_space(path)
+
+    monkeypatch.setattr(tables, "write_parquet", full)
+    code, text = run_cli(monkeypatch, capsys, "augment", str(run), "--out", str(tmp_path / "DATA"), "--n-noise", "1",
+                         "--quiet")
+    one_line(code, text, 1, "No space left on device", "dataset.json", "rerun `pipe augment`")
+    assert not (tmp_path / "DATA" / tables.DATASET_FILE).exists()
+
+
+def test_a_pool_hands_over_jobs_that_finish_after_an_interrupt():
+    # job "slow" is still running when the interrupt arrives; it finishes and must still be handed over
+    specs = [("fast", 0.0), ("slow", 1.5), ("interrupt", 0.2)]
+    got = []
+    with pytest.raises(KeyboardInterrupt):
+        for i, name in run_jobs(_job(), specs, workers=2):
+            got.append(name)
+    assert sorted(got) == ["fast", "slow"]
+
+
+def _job():
+    from pool_jobs import finish_or_interrupt
+
+    return finish_or_interrupt
