@@ -394,3 +394,44 @@ def test_salvage_missing_source_raises(tmp_path: Path) -> None:
     with pytest.raises(EpisodeFileError):
         salvage_episode(tmp_path / "nope.mcap", tmp_path / "out.mcap")
     assert list(tmp_path.iterdir()) == []
+
+
+def _crafted(seed: int, change) -> dict:
+    ep = make_episode(seed=seed, n_frames=60)
+    change(ep["transitions"][1])
+    return ep
+
+
+def _set_model(t: Transition) -> None:
+    t.predictions[0].model = "teleporter"
+
+
+CONTENT_CASES = {
+    "negative deviation": lambda t: setattr(t.predictions[0], "deviation", -0.01),
+    "short params": lambda t: setattr(t, "params", t.params[:2]),
+    "unknown skill": lambda t: setattr(t, "skill", "juggle"),
+    "unknown model": _set_model,
+    "two predictions of a model": lambda t: t.predictions.append(t.predictions[0]),
+}
+
+
+@pytest.mark.parametrize("case", list(CONTENT_CASES))
+def test_doctor_refuses_what_augment_refuses(tmp_path: Path, case: str) -> None:
+    from pipeline.augment.source import DatasetError, EpisodeTransitions, collect_rows
+
+    ep = _crafted(7, CONTENT_CASES[case])
+    path = tmp_path / "episode_000000.mcap"
+    write_episode(path, **ep)
+    issues = check_episode(path)
+    assert [i.code for i in issues if i.severity == "error"] == ["content"]
+    assert "transition 1" in issues[0].message
+    with pytest.raises(DatasetError):  # and augment refuses the same episode
+        collect_rows([EpisodeTransitions("e", "rod-in-box", read_episode(path).transitions)])
+
+
+def test_doctor_ok_episode_is_accepted_by_augment(good_file: Path) -> None:
+    from pipeline.augment.source import EpisodeTransitions, collect_rows
+
+    assert check_episode(good_file) == []
+    rows, _ = collect_rows([EpisodeTransitions("e", "rod-in-box", read_episode(good_file).transitions)])
+    assert sum(len(r) for r in rows.values()) == 5  # 2 + 3 predictions

@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.constants import MODELS, SKILL_PARAMS, SKILLS, TASKS
+from pipeline.runs.content import transition_problems
+from planner.constants import TASKS
 from planner.deviation import DEVIATIONS
 from planner.deviation import wrong as judge_wrong
 from planner.errors import UserError
@@ -77,18 +78,11 @@ def _check_episode(ep: EpisodeTransitions) -> None:
 
 
 def _check_transition(ep: str, t: Transition) -> tuple[np.ndarray, np.ndarray]:
-    where = f"episode {ep}, transition {t.index}"
-    if t.skill not in SKILLS:
-        raise DatasetError(f"{where}: unknown skill {t.skill!r}")
-    state = np.asarray(t.state_before, dtype=np.float64).reshape(-1)
-    params = np.asarray(t.params, dtype=np.float64).reshape(-1)
-    if state.shape != (STATE_DIM,):
-        raise DatasetError(f"{where}: state has {state.shape[0]} values, expected {STATE_DIM}")
-    if params.shape != (len(SKILL_PARAMS[t.skill]),):
-        raise DatasetError(f"{where}: {t.skill} needs {len(SKILL_PARAMS[t.skill])} parameters, got {params.shape[0]}")
-    if not (np.all(np.isfinite(state)) and np.all(np.isfinite(params))):
-        raise DatasetError(f"{where}: non-finite state or parameters (NaN/inf); fix or drop episode {ep}")
-    return state, params
+    """The transition's state and parameters; the first problem doctor would report is refused."""
+    for problem in transition_problems(t):
+        raise DatasetError(f"episode {ep}, transition {t.index}: {problem}")
+    return (np.asarray(t.state_before, dtype=np.float64).reshape(-1),
+            np.asarray(t.params, dtype=np.float64).reshape(-1))
 
 
 def collect_rows(episodes: Iterable[EpisodeTransitions], deviation: str = "paper"
@@ -115,25 +109,9 @@ def collect_rows(episodes: Iterable[EpisodeTransitions], deviation: str = "paper
                 raise DatasetError(f"episode {ep.episode}: transition index {t.index} appears twice")
             seen_idx.add(t.index)
             state, params = _check_transition(ep.episode, t)
-            seen_models: set[str] = set()
+            after = np.asarray(t.state_after, dtype=np.float64).reshape(-1)
             for p in t.predictions:
-                if p.model not in MODELS:
-                    raise DatasetError(f"episode {ep.episode}, transition {t.index}: unknown model {p.model!r}")
-                if p.model in seen_models:
-                    raise DatasetError(f"episode {ep.episode}, transition {t.index}: two predictions of {p.model}")
-                seen_models.add(p.model)
-                d = float(p.deviation)
-                if not np.isfinite(d) or d < 0:
-                    raise DatasetError(
-                        f"episode {ep.episode}, transition {t.index}: deviation of {p.model} is {d!r} "
-                        "(must be a finite, non-negative number of metres)"
-                    )
                 pred = np.asarray(p.predicted, dtype=np.float64).reshape(-1)
-                after = np.asarray(t.state_after, dtype=np.float64).reshape(-1)
-                if pred.shape != (STATE_DIM,) or after.shape != (STATE_DIM,) or not (
-                        np.all(np.isfinite(pred)) and np.all(np.isfinite(after))):
-                    raise DatasetError(f"episode {ep.episode}, transition {t.index}: predicted or observed next "
-                                       f"state of {p.model} is not {STATE_DIM} finite values; fix or drop the episode")
                 label = float(measure(pred, after, ep.task))
                 bad = bool(judge_wrong(pred, after, ep.task, t.skill))
                 buckets.setdefault((t.skill, p.model), []).append(

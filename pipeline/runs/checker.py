@@ -16,6 +16,7 @@ from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding, SchemaEncoding
 
 from pipeline.runs.codec import transition_from_msg
+from pipeline.runs.content import transition_problems
 from pipeline.runs.format import (
     METADATA_NAME, PROFILE, RECORD_SIZE_LIMIT, SALVAGE_METADATA_NAME, TF_MIN_RATE_HZ, TOPIC_PLAN, TOPIC_TF,
     TOPIC_TRANSITION, TOPIC_TYPES, decode_metadata, one_line,
@@ -207,6 +208,11 @@ def _check_transitions(scan: _Scan, metadata: dict[str, Any] | None, salvaged: b
             issues.append(
                 _error("non-finite", f"transition {tr.index} ({tr.skill}) has NaN/inf in {', '.join(bad)}")
             )
+        else:  # what augment needs (pipeline/runs/content.py): doctor ok means augment accepts it
+            issues += [_error("content", f"transition {tr.index}: {p}") for p in transition_problems(tr)]
+    repeated = sorted(i for i, c in Counter(t.index for t in scan.transitions).items() if c > 1)
+    if repeated:
+        issues.append(_error("transition-index", f"transition index {repeated[0]} appears twice; augment refuses it"))
     n = len(scan.transitions)
     expected = (metadata or {}).get("n_transitions")
     if expected is not None and expected != n:
