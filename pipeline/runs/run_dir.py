@@ -64,7 +64,7 @@ def read_run_info(run_dir: Path, fix: str) -> dict:
         info = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise RunError(f"{path} not found: not a run written by `pipe collect`; {fix}") from None
-    except (OSError, ValueError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+    except (OSError, ValueError, RecursionError) as e:  # JSONDecodeError, UnicodeDecodeError: ValueErrors
         raise RunError(f"{path} is damaged ({type(e).__name__}); {fix}") from None
     try:
         RunInfo.model_validate(info)

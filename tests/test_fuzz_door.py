@@ -1,0 +1,171 @@
+"""Fuzzing the door: damaged manifest lines, run.json, trials lines, meta.json, dataset.json and recipes,
+read in-process by the pipeline's own readers. The promise: a clean acceptance, or a UserError of one
+line (the CLI's exit 2); never another exception. Small and seeded so CI runs it in well under a minute."""
+
+from __future__ import annotations
+
+import copy
+import json
+import shutil
+import tomllib
+from collections import Counter
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from mde_helpers import write_hand_mde
+from test_door import make_run
+
+from pipeline.augment.config import AugmentConfig
+from pipeline.augment.runs import load_runs
+from pipeline.augment.tables import DATASET_FILE, build_tables, read_dataset
+from pipeline.recipe import DATASETS_DIR, parse_recipe
+from pipeline.runs.manifest import MANIFEST
+from pipeline.runs.run_dir import RUN_INFO, read_run_info
+from pipeline.runs.trials import TRIALS, read_trials
+from planner.errors import UserError
+from planner.mde import MDE
+
+TASK = "rod-in-box"
+FUZZ = settings(max_examples=40, deadline=None, derandomize=True, database=None,
+                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+OUTCOMES: dict[str, Counter] = {}
+
+scalars = (st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats()
+           | st.text(max_size=12) | st.sampled_from(["../x.mcap", "/etc/passwd", "episodes/episode_000001.mcap",
+                                                      "rod-in-box", "ours", "pick", "simulator", "NaN", "0" * 64]))
+values = st.recursive(scalars, lambda c: st.lists(c, max_size=3) | st.dictionaries(st.text(max_size=6), c,
+                                                                                      max_size=3), max_leaves=6)
+
+
+@st.composite
+def damaged(draw, base, leaf=values):
+    """`base` with 1-3 edits, each somewhere in its nesting: a value replaced, a key dropped or added."""
+    obj = copy.deepcopy(base)
+    for _ in range(draw(st.integers(1, 3))):
+        node = obj
+        while True:
+            keys = list(node) if isinstance(node, dict) else list(range(len(node)))
+            if not keys:
+                break
+            k = draw(st.sampled_from(keys))
+            if isinstance(node[k], (dict, list)) and node[k] and draw(st.booleans()):
+                node = node[k]
+                continue
+            how = draw(st.sampled_from(["replace", "drop", "add"] if isinstance(node, dict) else ["replace"]))
+            if how == "replace":
+                node[k] = draw(leaf)
+            elif how == "drop":
+                del node[k]
+            else:
+                node[draw(st.text(min_size=1, max_size=6))] = draw(leaf)
+            break
+    return obj
+
+
+def text_of(obj) -> st.SearchStrategy[str]:
+    """The JSON text of obj, or a damaged form of it: cut anywhere, or replaced by other bytes."""
+    text = json.dumps(obj)
+    return st.one_of(st.just(text), st.integers(0, len(text)).map(lambda n: text[:n]),
+                     st.text(max_size=30), st.just("[" * 5000))
+
+
+def check(kind: str, read) -> None:
+    """The promise: `read()` returns, or raises a UserError of one line."""
+    try:
+        read()
+    except UserError as e:
+        assert "\n" not in str(e), str(e)
+        OUTCOMES.setdefault(kind, Counter())["refused"] += 1
+    else:
+        OUTCOMES.setdefault(kind, Counter())["accepted"] += 1
+
+
+@pytest.fixture(scope="module", autouse=True)
+def report():
+    yield
+    for kind, c in sorted(OUTCOMES.items()):
+        print(f"\nfuzz {kind}: {sum(c.values())} cases, {c['refused']} refused with one line, "
+              f"{c['accepted']} accepted")
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory) -> dict:
+    root = tmp_path_factory.mktemp("fuzz")
+    run = make_run(root / "run", 4)
+    build_tables(load_runs([run]), root / "data", AugmentConfig(n_noise=1))
+    mde = write_hand_mde(root / "MDES", "pick", "simulator", [TASK])
+    return {"root": root, "run": run, "data": root / "data", "mde": mde,
+            "lines": [json.loads(x) for x in (run / MANIFEST).read_text().splitlines()],
+            "run_info": json.loads((run / RUN_INFO).read_text()),
+            "dataset": json.loads((root / "data" / DATASET_FILE).read_text()),
+            "meta": json.loads((mde / "meta.json").read_text())}
+
+
+def fresh(base: dict, key: str) -> Path:
+    """A copy of the base run/data/MDE dir to damage, one per example."""
+    dst = base["root"] / f"work-{key}"
+    shutil.rmtree(dst, ignore_errors=True)
+    return Path(shutil.copytree(base[key], dst))
+
+
+@FUZZ
+@given(data=st.data())
+def test_damaged_manifest_lines(base, data):
+    run = fresh(base, "run")
+    lines = [json.dumps(x) for x in base["lines"]]
+    i = data.draw(st.integers(0, len(lines) - 1))
+    lines[i] = data.draw(damaged(base["lines"][i]).map(json.dumps) | text_of(base["lines"][i]))
+    (run / MANIFEST).write_text("\n".join(lines) + "\n")
+    check("manifest line", lambda: load_runs([run]))
+
+
+@FUZZ
+@given(data=st.data())
+def test_damaged_run_json(base, data):
+    run = fresh(base, "run")
+    (run / RUN_INFO).write_text(data.draw(damaged(base["run_info"]).map(json.dumps) | text_of(base["run_info"])))
+    check("run.json", lambda: (read_run_info(run, "fix it"), load_runs([run])))
+
+
+TRIAL = {"task": TASK, "method": "ours", "seed": 3, "trial": 0, "plan_found": True, "goal_reached": False,
+         "planning_time_s": 1.5, "model_evals": {"pick": {"simulator": 3}},
+         "plan": [{"skill": "pick", "model": "simulator", "params": [0.1, 0.2, 0.0, 0.3]}], "executed": []}
+
+
+@FUZZ
+@given(line=damaged(TRIAL).map(json.dumps) | text_of(TRIAL))
+def test_damaged_trial_lines(base, line):
+    out = base["root"] / "eval"
+    out.mkdir(exist_ok=True)
+    (out / TRIALS).write_text(json.dumps(TRIAL) + "\n" + line + "\n")
+    check("trials line", lambda: read_trials(out))
+
+
+@FUZZ
+@given(data=st.data())
+def test_damaged_meta_json(base, data):
+    d = base["mde"]
+    (d / "meta.json").write_text(data.draw(damaged(base["meta"]).map(json.dumps) | text_of(base["meta"])))
+    check("meta.json", lambda: MDE.load(d))
+
+
+@FUZZ
+@given(data=st.data())
+def test_damaged_dataset_json(base, data):
+    d = base["data"]
+    (d / DATASET_FILE).write_text(data.draw(damaged(base["dataset"]).map(json.dumps) | text_of(base["dataset"])))
+    check("dataset.json", lambda: read_dataset(d))
+
+
+RECIPE = tomllib.loads((DATASETS_DIR / "small.toml").read_text())
+toml_values = st.recursive(st.booleans() | st.integers(-2**70, 2**70) | st.floats() | st.text(max_size=12),
+                           lambda c: st.lists(c, max_size=3) | st.dictionaries(st.text(max_size=6), c, max_size=3),
+                           max_leaves=6)
+
+
+@FUZZ
+@given(raw=damaged(RECIPE, leaf=toml_values))
+def test_damaged_recipes(raw):
+    check("recipe", lambda: parse_recipe(raw, "fuzz.toml"))
