@@ -30,3 +30,14 @@ def run_cli(monkeypatch, capsys, *args: str) -> tuple[int, str]:
         main()
     out = capsys.readouterr()
     return int(exc.value.code or 0), out.out + out.err
+
+
+def assert_one_line(code: int, text: str, want: int, *words: str) -> str:
+    """Exit code `want`, one non-empty line of output naming `words`, no traceback; returns the line."""
+    assert code == want, text
+    assert "Traceback" not in text
+    lines = [x for x in text.splitlines() if x.strip()]
+    assert len(lines) == 1, text
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]

@@ -10,7 +10,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from cli_helpers import run_cli
+from cli_helpers import assert_one_line, run_cli
 from test_view import make_episode, make_mdes
 
 from pipeline.augment.runs import load_runs
@@ -24,13 +24,7 @@ TASK = "rod-in-box"
 
 
 def one_line_exit_2(code: int, text: str, *words: str) -> str:
-    assert code == 2, text
-    assert "Traceback" not in text
-    lines = [x for x in text.splitlines() if x.strip()]
-    assert len(lines) == 1, text
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
+    return assert_one_line(code, text, 2, *words)
 
 
 # --------------------------------------------------------------------------- arguments

@@ -16,7 +16,7 @@ from pipeline.runs.trials import TRIALS
 from planner.errors import UserError
 
 
-def _cli(req, *extra: str) -> list[str]:
+def eval_args(req, *extra: str) -> list[str]:
     return ["eval", "--task", req.task, "--mdes", str(req.mdes_dir), "--trials", str(req.trials), "--out",
             str(req.out), "--methods", "ours", "--methods", "simulator-only", "--seed", str(req.seed), "--quiet",
             *extra]
@@ -45,20 +45,20 @@ def test_eval_records_its_identity_before_the_first_trial(tmp_path, monkeypatch)
 
 def test_eval_resume_with_other_mdes_is_refused_with_one_line(tmp_path, monkeypatch, capsys):
     req, ran, _ = fake_eval(tmp_path, monkeypatch)
-    code, text = run_cli(monkeypatch, capsys, *_cli(req))
+    code, text = run_cli(monkeypatch, capsys, *eval_args(req))
     assert code == 0, text
     before = (req.out / TRIALS).read_text()
     other = _other_mdes(req, tmp_path)
     ran.clear()
-    code, text = run_cli(monkeypatch, capsys, *_cli(req, "--mdes", str(other)))
+    code, text = run_cli(monkeypatch, capsys, *eval_args(req, "--mdes", str(other)))
     one_line_exit_2(code, text, "other MDEs", "choose another --out", TRIALS)
     assert ran == [] and (req.out / TRIALS).read_text() == before
 
 
 def test_eval_resume_with_other_planner_settings_is_refused(tmp_path, monkeypatch, capsys):
     req, ran, _ = fake_eval(tmp_path, monkeypatch)
-    assert run_cli(monkeypatch, capsys, *_cli(req))[0] == 0
-    code, text = run_cli(monkeypatch, capsys, *_cli(req, "--timeout", "7"))
+    assert run_cli(monkeypatch, capsys, *eval_args(req))[0] == 0
+    code, text = run_cli(monkeypatch, capsys, *eval_args(req, "--timeout", "7"))
     one_line_exit_2(code, text, "other planner settings", "choose another --out")
 
 

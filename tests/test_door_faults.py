@@ -10,8 +10,9 @@ import os
 from pathlib import Path
 
 import pytest
-from cli_helpers import run_cli
+from cli_helpers import assert_one_line, run_cli
 from test_door import make_run
+from test_door_eval import eval_args
 from test_results import fake_eval
 from test_view import make_episode
 
@@ -24,16 +25,6 @@ from pipeline.runs.schemas import episode_file
 from pipeline.runs.trials import TRIALS
 
 TASK = "rod-in-box"
-
-
-def one_line(code: int, text: str, want: int, *words: str) -> str:
-    assert code == want, text
-    assert "Traceback" not in text
-    lines = [x for x in text.splitlines() if x.strip()]
-    assert len(lines) == 1, text
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
 
 
 def no_space(path) -> OSError:
@@ -77,7 +68,7 @@ def test_collect_stopped_part_way_keeps_what_finished_and_resumes(tmp_path, monk
     run = tmp_path / "RUN"
     fake_collect(monkeypatch, fail_at=1, fail=fail)
     got, text = run_cli(monkeypatch, capsys, *collect_args(run))
-    one_line(got, text, code, *words)
+    assert_one_line(got, text, code, *words)
     assert listed(run) == [0]  # the finished episode is recorded
     assert sorted(p.name for p in (run / "episodes").iterdir()) == ["episode_000000.mcap"]  # nothing half-written
     done = fake_collect(monkeypatch)
@@ -98,9 +89,8 @@ def test_a_full_disk_while_appending_trials_is_one_line_exit_1(tmp_path, monkeyp
         real(out, trial)
 
     monkeypatch.setattr(eval_runner, "append_trial", append)
-    code, text = run_cli(monkeypatch, capsys, "eval", "--task", TASK, "--mdes", str(req.mdes_dir), "--trials", "3",
-                         "--out", str(req.out), "--methods", "ours", "--quiet")
-    one_line(code, text, 1, "No space left on device", TRIALS, "rerun the same `pipe eval`")
+    code, text = run_cli(monkeypatch, capsys, *eval_args(req))
+    assert_one_line(code, text, 1, "No space left on device", TRIALS, "rerun the same `pipe eval`")
     assert len((req.out / TRIALS).read_text().splitlines()) == 1
 
 
@@ -116,9 +106,8 @@ def test_ctrl_c_during_eval_keeps_every_finished_trial(tmp_path, monkeypatch, ca
         return fake(spec)
 
     monkeypatch.setattr(eval_runner, "run_trial", trial)
-    code, text = run_cli(monkeypatch, capsys, "eval", "--task", TASK, "--mdes", str(req.mdes_dir), "--trials", "3",
-                         "--out", str(req.out), "--methods", "ours", "--quiet")
-    one_line(code, text, 130, "interrupted", TRIALS, "rerun the same `pipe eval`")
+    code, text = run_cli(monkeypatch, capsys, *eval_args(req))
+    assert_one_line(code, text, 130, "interrupted", TRIALS, "rerun the same `pipe eval`")
     assert len((req.out / TRIALS).read_text().splitlines()) == 2
 
 
@@ -133,7 +122,7 @@ def test_a_full_disk_while_writing_tables_is_one_line_exit_1(tmp_path, monkeypat
     monkeypatch.setattr(tables, "write_parquet", full)
     code, text = run_cli(monkeypatch, capsys, "augment", str(run), "--out", str(tmp_path / "DATA"), "--n-noise", "1",
                          "--quiet")
-    one_line(code, text, 1, "No space left on device", "dataset.json", "rerun `pipe augment`")
+    assert_one_line(code, text, 1, "No space left on device", "dataset.json", "rerun `pipe augment`")
     assert not (tmp_path / "DATA" / tables.DATASET_FILE).exists()
 
 
