@@ -94,3 +94,15 @@ def test_a_damaged_eval_json_is_refused_with_one_line(tmp_path, monkeypatch):
     with pytest.raises(UserError) as e:
         runner.evaluate(req)
     assert "\n" not in str(e.value) and "eval.json" in str(e.value) and "seed" in str(e.value)
+
+
+def test_retrained_identical_mdes_resume(tmp_path, monkeypatch):
+    # a retraining on the same data gives the same weights; only its timings in meta.json change
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    runner.evaluate(req)
+    meta_path = req.mdes_dir / "pick__simulator" / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    meta_path.write_text(json.dumps({**meta, "metrics": {"train_time_s": 1.25}}))
+    ran.clear()
+    runner.evaluate(req)
+    assert ran == []

@@ -77,14 +77,21 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
 
 
 def mdes_digest(mdes_dir: Path) -> str:
-    """sha256 over every pair directory's meta.json and weights (what the planner's MDEs are)."""
+    """sha256 over what every pair directory predicts with: its weights, and the meta.json fields the
+    planner loads (planner/mde_meta.py; not the training's timings, which change on every retraining)."""
     from planner.mde import META_FILE, WEIGHTS_FILE
+    from planner.mde_meta import MDEMeta
 
-    files = {}
-    for meta in sorted(Path(mdes_dir).glob(f"*/{META_FILE}")):
-        weights = meta.parent / WEIGHTS_FILE
-        files[meta.parent.name] = [sha256_file(meta), sha256_file(weights) if weights.is_file() else None]
-    return hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()
+    pairs = {}
+    for path in sorted(Path(mdes_dir).glob(f"*/{META_FILE}")):
+        weights = path.parent / WEIGHTS_FILE
+        try:
+            meta = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError, RecursionError):
+            meta = {}
+        loaded = {k: meta.get(k) for k in MDEMeta.model_fields if k != "weights"} if isinstance(meta, dict) else {}
+        pairs[path.parent.name] = [loaded, sha256_file(weights) if weights.is_file() else None]
+    return hashlib.sha256(json.dumps(pairs, sort_keys=True).encode()).hexdigest()
 
 
 def identity(req: EvalRequest) -> dict:
