@@ -55,6 +55,12 @@ class ModelPool:
             self._models[name] = make_model(name, self.task)
         return self._models[name]
 
+    def __enter__(self) -> "ModelPool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
     def close(self) -> None:
         for m in self._models.values():
             close = getattr(m, "close", None)

@@ -333,3 +333,13 @@ def test_ray_address_follows_rays_conventions(monkeypatch) -> None:
     monkeypatch.setenv("RAY_TMPDIR", "/nonexistent-ray-tmp")  # no cluster address file to find
     with pytest.raises(UserError, match="ray start --head"):
         ensure_ray(None)
+
+
+def test_every_job_gets_fresh_models() -> None:
+    """A pool kept per worker let one episode's simulator rollouts shift the next episode's plan
+    (RodInDrawer, 1 against 2 workers): each job builds and closes its own models."""
+    from pipeline.collect.episode import model_pool
+
+    with model_pool("rod-in-box") as a, model_pool("rod-in-box") as b:
+        assert a is not b and a.get("simulator") is not b.get("simulator")
+    assert not a._models  # closed at the end of the job

@@ -17,7 +17,6 @@ from planner.state import State
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
 
-_POOLS: dict[str, ModelPool] = {}  # per worker process: one warm set of models per task
 _MDES: dict[tuple[str, str], object] = {}
 
 
@@ -29,9 +28,11 @@ def package_version() -> str:
 
 
 def model_pool(task: str) -> ModelPool:
-    if task not in _POOLS:
-        _POOLS[task] = ModelPool(Task(task))
-    return _POOLS[task]
+    """A fresh set of the task's models for one job (an episode or a trial), closed when it ends.
+    Jobs never share models: the simulator's rollouts depend slightly on the rollouts before them in
+    its physics client, so a pool kept per worker made an episode's plan depend on which episodes
+    its worker had run before (RodInDrawer, 1 against 2 workers)."""
+    return ModelPool(Task(task))
 
 
 def load_mdes(mdes_dir: str | None, task: str):
@@ -87,8 +88,12 @@ def predict_all(pool: ModelPool, task: Task, skill: str, before: State, params, 
 
 def collect_episode(spec: EpisodeSpec) -> dict:
     """Run one episode and write its file; returns its manifest entry."""
+    with model_pool(spec.task) as pool:
+        return _collect_episode(spec, pool)
+
+
+def _collect_episode(spec: EpisodeSpec, pool: ModelPool) -> dict:
     task = Task(spec.task)
-    pool = model_pool(spec.task)
     pre = load_mdes(spec.mdes_dir, spec.task)
     if pre is not None and spec.explore_band > 0:
         pre = pre.widened(spec.explore_band)

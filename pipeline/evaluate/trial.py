@@ -50,8 +50,12 @@ def judge_steps(pool, task: Task, execution) -> list[dict]:
 
 def run_trial(spec: TrialSpec) -> dict:
     """Plan, execute, and report: one line of trials.jsonl."""
+    with model_pool(spec.task) as pool:
+        return _run_trial(spec, pool)
+
+
+def _run_trial(spec: TrialSpec, pool) -> dict:
     task = Task(spec.task)
-    pool = model_pool(spec.task)
     pre = load_mdes(spec.mdes_dir, spec.task) if method_spec(spec.method).use_preconditions else None
     tree: list[dict] = []
 
