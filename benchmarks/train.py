@@ -114,7 +114,7 @@ def time_precondition(mdes: MDESet, skill: str, model: str, n: int = 64, reps: i
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n-noise", type=int, default=20)
+    ap.add_argument("--n-noise", type=int, default=AugmentConfig().n_noise)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=None, help="keep outputs here (default: a temp dir)")
     args = ap.parse_args()

@@ -36,17 +36,12 @@ def eval_cmd(
     """Plan with every method from the same held-out starts (seeds that collection never uses), execute
     each plan in the world, and record plan found, goal reached (on the true state), planning time, model
     evaluations and expansions. A rerun resumes: finished trials are kept."""
-    from dataclasses import replace
-
     from pipeline.evaluate.runner import EvalRequest, evaluate
     from pipeline.recipe import load_recipe
     from planner.domain import PlannerSettings
 
-    planner = load_recipe(recipe).eval.planner if recipe else PlannerSettings()
-    if timeout is not None:
-        planner = replace(planner, timeout_s=timeout)
-    if max_expansions is not None:
-        planner = replace(planner, max_expansions=max_expansions)
+    base = load_recipe(recipe).eval.planner if recipe else PlannerSettings()
+    planner = options.overrides(base, timeout_s=timeout, max_expansions=max_expansions)
     req = EvalRequest(task=task, mdes_dir=mdes, trials=trials, out=out,
                       methods=tuple(methods) if methods else METHODS, seed=seed, workers=workers,
                       executor=executor, ray_address=ray_address, planner=planner)

@@ -41,9 +41,9 @@ def reproduce_cmd(
     rec = load_recipe(recipe)
     out = out or Path("out") / rec.name
     console = Console()
-    k = rounds if rounds is not None else rec.rounds.rounds
-    if k > 1:
-        _reproduce_rounds(rec, out, k, rec.rounds.one_shot if one_shot is None else one_shot, workers, quiet, console)
+    plan = options.overrides(rec.rounds, rounds=rounds, one_shot=one_shot)
+    if plan.rounds > 1:
+        _reproduce_rounds(rec, out, plan.rounds, plan.one_shot, workers, quiet, console)
         return
     with progress_bars(quiet) as progress:
         result = reproduce(rec, out, workers=workers, progress=progress,
