@@ -9,7 +9,7 @@ That gives ~100 Pick / LiftAndDrop and ~34 OpenDrawer transitions per model befo
 augmentation (the analytical-drawer pairs see only drawer episodes: 51 / 51 / 34),
 and n_noise = 20 noisy copies -> about 1,500-3,500 rows per pair.
 
-Run: cd /work/main && /work/venv/bin/python -m benchmarks.train [--n-noise 20] [--seed 0]
+Run: ./run python -m benchmarks.train [--n-noise 20] [--seed 0]
 """
 
 from __future__ import annotations
