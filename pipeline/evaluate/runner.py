@@ -27,6 +27,7 @@ from planner.tasks import Task
 
 EVAL_INFO = "eval.json"
 
+
 @dataclass
 class EvalRequest:
     task: str
@@ -79,17 +80,14 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
 def mdes_digest(mdes_dir: Path) -> str:
     """sha256 over what every pair directory predicts with: its weights, and the meta.json fields the
     planner loads (planner/mde_meta.py; not the training's timings, which change on every retraining)."""
-    from planner.mde import META_FILE, WEIGHTS_FILE
+    from planner.mde import META_FILE, WEIGHTS_FILE, read_meta
     from planner.mde_meta import MDEMeta
 
     pairs = {}
     for path in sorted(Path(mdes_dir).glob(f"*/{META_FILE}")):
         weights = path.parent / WEIGHTS_FILE
-        try:
-            meta = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, ValueError, RecursionError):
-            meta = {}
-        loaded = {k: meta.get(k) for k in MDEMeta.model_fields if k != "weights"} if isinstance(meta, dict) else {}
+        meta = read_meta(path.parent)  # the schema MDESet.load already checked at the request
+        loaded = {k: meta.get(k) for k in MDEMeta.model_fields if k != "weights"}
         pairs[path.parent.name] = [loaded, sha256_file(weights) if weights.is_file() else None]
     return hashlib.sha256(json.dumps(pairs, sort_keys=True).encode()).hexdigest()
 
