@@ -20,7 +20,6 @@ recipe's held-out seeds.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,11 +29,21 @@ from pipeline.curve import episode_index, plot_curve, point_rows
 from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
 from pipeline.reproduce import ReproduceLayout, augment_stage, eval_stage, recipe_tasks, train_stage
+from pipeline.runs.schemas import RoundInfo, validate
 from planner.errors import UserError
 from planner.methods import LEARNED
+from planner.schema import read_json_file
 
 ROUND_FILE = "round.json"
 ROUNDS_FILE = "rounds.json"
+
+
+def read_round(path: Path) -> dict:
+    """A finished round's round.json, checked against its schema (one line on damage)."""
+    fix = f"delete {path} to run that round again"
+    info = read_json_file(path, UserError, fix)
+    validate(RoundInfo, info, path, fix)
+    return info
 
 
 def round_sizes(total: int, rounds: int) -> list[int]:
@@ -109,7 +118,7 @@ def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool =
         lay = plan.layout(k)
         done = lay.root / ROUND_FILE
         if done.is_file():  # a finished round: resume after it, never redo it
-            finished = json.loads(done.read_text())
+            finished = read_round(done)
             say(f"round {k}: done earlier")
         else:
             _collect_round(plan, k, mdes, workers, progress, say)
@@ -145,7 +154,7 @@ def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[d
                 config=plan.recipe.collect, recipe_name=plan.recipe.name, first_index=plan.sizes(t)[0],
             ), progress=progress)
     runs = [plan.layout(0).run(t) for t in plan.tasks] + [root / "runs" / t for t in plan.tasks if rest[t]]
-    rows = [dict(r, collection="one-shot") for r in json.loads((plan.layout(0).root / ROUND_FILE).read_text())["rows"]]
+    rows = [dict(r, collection="one-shot") for r in read_round(plan.layout(0).root / ROUND_FILE)["rows"]]
     for k in range(1, plan.rounds):
         budget = plan.budget(k)
         say(f"one-shot: train on {budget} episodes, evaluate {LEARNED}")

@@ -103,3 +103,16 @@ def test_round_1_trains_on_both_rounds_with_round_0_splits_kept(two_rounds):
     of1 = {e: s for s, eps in d1["splits"].items() for e in eps}
     assert of0 and all(of1[e] == s for e, s in of0.items())
     assert len(of1) > len(of0)
+
+
+def test_a_damaged_round_file_is_one_line_naming_the_fix(two_rounds, tmp_path):
+    _, out, _, _, _ = two_rounds
+    good = json.loads((out / "ROUND_0" / ROUND_FILE).read_text())
+    bad = tmp_path / ROUND_FILE
+    for damage in ("{\"round\": 0", json.dumps({**good, "round": -1}),
+                   json.dumps({**good, "splits": {"holdout": []}}), json.dumps({**good, "rows": [{"task": "x"}]})):
+        bad.write_text(damage)
+        with pytest.raises(UserError, match="delete .*round.json to run that round again"):
+            rounds_mod.read_round(bad)
+    bad.write_text(json.dumps(good))
+    assert rounds_mod.read_round(bad) == good

@@ -1,5 +1,5 @@
-"""Declared schemas of the files the pipeline reads: a manifest line, run.json, a trials.jsonl line and
-dataset.json (an MDE's meta.json is declared in planner/mde_meta.py, as the planner reads it).
+"""Declared schemas of the files the pipeline reads: a manifest line, run.json, a trials.jsonl line,
+dataset.json, eval.json and a collection round's round.json (an MDE's meta.json is declared in planner/mde_meta.py, as the planner reads it).
 
 Every reader (collect's resume, doctor, augment, inspect, view, export, train, eval) validates through
 these models, so they all refuse the same things; `schema_error` turns pydantic's ValidationError into
@@ -159,3 +159,27 @@ class EvalInfo(_Strict):
 
     schema_version: int
     tasks: dict[TaskName, EvalTask]
+
+
+class CurveRow(_Strict):
+    """One point of a learning curve or of collection rounds (pipeline/curve.py::point_rows)."""
+
+    episodes: dict[TaskName, Count]
+    total_episodes: Count
+    task: TaskName
+    method: one_of(METHODS, "method")
+    trials: Count
+    successes: Count
+    success_rate: NonNegative
+    success_ci95: list[NonNegative] = Field(min_length=2, max_length=2)
+    trusted_and_wrong_rate: NonNegative | None
+    planning_time_s_median: NonNegative | None
+
+
+class RoundInfo(_Strict):
+    """ROUND_k/round.json: a finished collection round (pipeline/rounds.py), written last."""
+
+    round: Count
+    episodes: dict[TaskName, Count]
+    splits: dict[one_of(SPLITS, "split"), list[str]]
+    rows: list[CurveRow]
