@@ -69,10 +69,18 @@ def load_checked(mde_dir: Path, weights: str, error: type[MDELoadError] = MDELoa
     """An MDE's checked meta.json and its weights, verified against the sha256 the meta records."""
     meta = read_meta(mde_dir)
     path = Path(mde_dir) / weights
-    tensors = load_tensors(path, error)
+    if not path.is_file():
+        raise error(f"{path} not found; train this MDE with `pipe train`")
+    # the digest is checked before the file is parsed: only the bytes training wrote are ever read
     recorded = meta.get("weights", {}).get("sha256", {}).get(weights)
-    if recorded is not None and recorded != sha256_file(path):
+    if recorded is None:
+        raise error(f"{Path(mde_dir) / META_FILE} records no sha256 for {weights}; retrain with `pipe train`")
+    if recorded != sha256_file(path):
         raise error(f"{path} does not match the sha256 in {META_FILE}; retrain with `pipe train`")
+    tensors = load_tensors(path, error)
+    wrong = {k: str(v.dtype) for k, v in tensors.items() if v.dtype != np.float32}
+    if wrong:
+        raise error(f"{path}: tensors must be float32 as `pipe train` writes them, got {wrong}; retrain with `pipe train`")
     return meta, tensors
 
 

@@ -16,7 +16,8 @@ from pipeline.augment.augment import swap_rod_slots
 from pipeline.augment.config import NOISE_YAW_SIGMA, AugmentConfig
 from pipeline.augment.source import DatasetError, EpisodeTransitions
 from pipeline.augment.splits import split_counts, split_episodes
-from pipeline.augment.tables import build_tables, load_table, table_columns
+from pipeline.augment.tables import build_tables, load_table
+from pipeline.runs.table_schema import table_columns
 from planner.constants import NOISE_PARAM_SIGMA, SKILL_PARAMS, TEST_FRACTION
 from planner.features import DISTANCE_FEATURES, feature_names, features
 from planner.records import ModelPrediction, Transition

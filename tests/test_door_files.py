@@ -16,7 +16,7 @@ from test_results import trial
 from pipeline.augment.config import AugmentConfig
 from pipeline.augment.runs import load_runs
 from pipeline.augment.source import DatasetError
-from pipeline.augment.tables import DATASET_FILE, build_tables, load_table, read_dataset
+from pipeline.augment.tables import DATASET_FILE, build_tables, frame_hash, load_table, read_dataset
 from pipeline.runs.trials import TRIALS, read_trials
 from planner.errors import UserError
 from planner.mde import MDE, MDELoadError, read_meta
@@ -131,6 +131,34 @@ def test_a_garbage_table_is_refused_with_one_line(data):
     (data / ds["pairs"][name]["file"]).write_bytes(b"PAR1 not a parquet file")
     with pytest.raises(DatasetError, match="not a readable parquet table"):
         load_table(data, name)
+
+
+BAD_TABLES = {  # a table rewritten with its hash recorded anew: only the schema can tell
+    "unknown split": (lambda df: df.assign(split=df["split"].where(df.index != 0, "holdout")), "split"),
+    "infinite feature": (lambda df: df.assign(**{df.columns[1]: df[df.columns[1]].where(df.index != 0, float("inf"))}),
+                         "finite"),
+    "negative deviation": (lambda df: df.assign(deviation=df["deviation"].where(df.index != 0, -0.01)), "deviation"),
+    "NaN feature": (lambda df: df.assign(**{df.columns[0]: df[df.columns[0]].where(df.index != 0, float("nan"))}),
+                    "null"),
+    "unknown task": (lambda df: df.assign(task="rod-in-cup"), "task"),
+    "unknown augmentation": (lambda df: df.assign(augmentation="mirror"), "augmentation"),
+    "float32 deviation": (lambda df: df.assign(deviation=df["deviation"].astype("float32")), "deviation"),
+    "column dropped": (lambda df: df.drop(columns=["wrong"]), "wrong"),
+    "extra column": (lambda df: df.assign(extra=1.0), "extra"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_TABLES))
+def test_a_table_that_breaks_its_schema_is_refused_even_with_its_hash_recorded(data, case):
+    change, word = BAD_TABLES[case]
+    ds = read_dataset(data)
+    name = sorted(ds["pairs"])[0]
+    df = change(load_table(data, name))
+    df.to_parquet(data / ds["pairs"][name]["file"])
+    edit_dataset(data, lambda d: d["pairs"][name].update(sha256=frame_hash(df)))
+    with pytest.raises(DatasetError) as e:
+        load_table(data, name)
+    assert "\n" not in str(e.value) and "table schema" in str(e.value) and word in str(e.value)
 
 
 def test_train_cli_refuses_a_damaged_dataset_json(data, tmp_path, monkeypatch, capsys):

@@ -104,7 +104,7 @@ def test_smallest_network_loads_and_predicts_by_hand(tmp_path):
 
 
 @pytest.mark.parametrize("case", ["missing tensor", "extra tensor", "wrong shape", "wrong bias shape", "nan",
-                                  "inf bias"])
+                                  "inf bias", "float64", "float16", "int64"])
 def test_tensors_are_checked(tmp_path, case):
     d = write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
     t = {"0.weight": np.zeros((3, N), np.float32), "0.bias": np.zeros(3, np.float32),
@@ -119,10 +119,12 @@ def test_tensors_are_checked(tmp_path, case):
         t["0.bias"] = np.zeros(4, np.float32)
     elif case == "nan":
         t["0.weight"][1, 2] = np.nan
-    else:
+    elif case == "inf bias":
         t["2.bias"][0] = np.inf
+    else:  # right names and shapes, another dtype (float64 would load as well as float32 if unchecked)
+        t["0.weight"] = t["0.weight"].astype(case)
     write_tensors(d, t)
-    with pytest.raises(MDELoadError):
+    with pytest.raises(MDELoadError, match="float32" if case in ("float64", "float16", "int64") else None):
         MDE.load(d)
 
 
@@ -136,13 +138,15 @@ def test_scaler_std_must_be_positive(tmp_path, path, value):
         MDE.load(d)
 
 
-def test_weights_without_a_recorded_sha_still_load_and_a_wrong_one_is_refused(tmp_path):
+def test_weights_load_only_with_their_recorded_sha(tmp_path):
     d = write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    assert MDE.load(d).skill == "pick"
     edit_meta(d, lambda m: m["weights"]["sha256"].update({"weights.safetensors": "0" * 64}))
-    with pytest.raises(MDELoadError, match="sha256"):
+    with pytest.raises(MDELoadError, match="does not match the sha256"):
         MDE.load(d)
     edit_meta(d, lambda m: m["weights"]["sha256"].pop("weights.safetensors"))
-    assert MDE.load(d).skill == "pick"
+    with pytest.raises(MDELoadError, match="records no sha256 for weights.safetensors"):
+        MDE.load(d)
     (d / "weights.safetensors").unlink()
     with pytest.raises(MDELoadError, match="not found"):
         MDE.load(d)

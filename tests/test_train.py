@@ -22,6 +22,7 @@ from pipeline.train.trainer import (
 )
 from planner.constants import DMAX, SCHEMA_VERSION
 from planner.features import feature_names
+from planner.digest import sha256_file
 from planner.mde import MDE, MDELoadError
 from planner.records import ModelPrediction, Transition
 from planner.state import STATE_DIM
@@ -260,9 +261,10 @@ def test_pickled_checkpoint_is_refused(trained, tmp_path):
     pdir = tmp_path / "pick__analytical-pick-place"
     pdir.mkdir()
     meta = json.loads((root / "MDES" / "pick__analytical-pick-place" / "meta.json").read_text())
-    meta["weights"]["sha256"] = {}
-    (pdir / "meta.json").write_text(json.dumps(meta))
     torch.save({"x": _Payload()}, pdir / "weights.safetensors")
+    # its digest recorded, so the refusal is the parser's, not the integrity check's
+    meta["weights"]["sha256"] = {"weights.safetensors": sha256_file(pdir / "weights.safetensors")}
+    (pdir / "meta.json").write_text(json.dumps(meta))
     with pytest.raises(CheckpointError):
         load_mlp(pdir)
     assert not marker.exists()

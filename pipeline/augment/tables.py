@@ -24,6 +24,7 @@ from pipeline.augment.source import (
 )
 from pipeline.augment.splits import SPLITS, extend_split, split_episodes
 from pipeline.runs.schemas import TABLES_DIR, Dataset, table_file, validate
+from pipeline.runs.table_schema import AUGMENTATIONS, table_columns, table_problem
 from planner.constants import SCHEMA_VERSION, TEST_FRACTION, VAL_FRACTION
 from planner.features import feature_names, features
 from planner.pairs import pair_name, split_pair_name
@@ -31,12 +32,6 @@ from planner.schema import read_json_file
 from planner.state import layout
 
 DATASET_FILE = "dataset.json"
-META_COLUMNS = ("deviation", "wrong", "split", "source_episode", "transition", "augmentation", "task")
-AUGMENTATIONS = ("none", "swap", "noise")
-
-
-def table_columns(skill: str) -> tuple[str, ...]:
-    return feature_names(skill) + META_COLUMNS
 
 
 def rows_to_frame(rows: PairRows, skill: str, split: np.ndarray) -> pd.DataFrame:
@@ -208,4 +203,7 @@ def load_table(data_dir: str | os.PathLike, name: str, dataset: dict | None = No
                            f"rebuild with `pipe augment`") from None
     if frame_hash(df) != entry["sha256"]:
         raise DatasetError(f"{path} does not match the hash in {DATASET_FILE}; rebuild with `pipe augment`")
+    problem = table_problem(df, entry["skill"])
+    if problem:
+        raise DatasetError(f"{path} does not fit the table schema ({problem}); rebuild with `pipe augment`")
     return df

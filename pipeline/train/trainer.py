@@ -190,16 +190,11 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
     name = pair_name(skill, model)
     if len(df) == 0:
         raise TrainError(f"table of {name} is empty; collect episodes that execute {skill}")
-    cols = list(feature_names(skill))
-    missing = [c for c in cols + ["deviation", "split", "task"] if c not in df.columns]
-    if missing:
-        raise TrainError(f"table of {name} lacks columns {missing}; rebuild it with `pipe augment`")
+    cols = list(feature_names(skill))  # the table passed its schema at load_table (pipeline/runs/table_schema.py)
     parts = {s: df[df["split"] == s] for s in ("train", "val", "test")}
     if len(parts["train"]) == 0:
         raise TrainError(f"table of {name} has no train rows")
     xy = {s: (p[cols].to_numpy(np.float64), p["deviation"].to_numpy(np.float64)) for s, p in parts.items()}
-    if not all(np.all(np.isfinite(a)) and np.all(np.isfinite(b)) for a, b in xy.values()):
-        raise TrainError(f"table of {name} has non-finite values; rebuild it with `pipe augment`")
     if config.early_stopping == "augmented":
         x_tr, y_tr = xy["train"]
         stop = early_stop_rows(len(x_tr), config.seed)
