@@ -175,8 +175,9 @@ def diagnose(run_dir: Path | str) -> DoctorReport:
         report.findings.append(_warning("no-manifest", MANIFEST, "missing: no episode has finished yet"))
         entries, bad_lines = [], 0
     if bad_lines:
-        report.findings.append(_warning("manifest-lines", MANIFEST, f"{bad_lines} lines do not parse (a crash "
-                                        "can cut the last one; `pipe collect` re-collects)"))
+        # an error, as augment refuses the run: the episode of a cut line would be lost without a word
+        report.findings.append(_error("manifest-lines", MANIFEST, f"{bad_lines} lines do not parse (a crash "
+                                      "can cut the last one; rerun `pipe collect` with the same settings)"))
     task = _run_task(run_dir)
     listed: set[str] = set()
     for entry in entries:
@@ -191,8 +192,9 @@ def diagnose(run_dir: Path | str) -> DoctorReport:
     for path in files_on_disk(run_dir):
         rel = path.relative_to(run_dir).as_posix()
         if rel not in listed:
-            report.findings.append(_warning("unlisted", rel, "on disk but not in the manifest (an unfinished "
-                                            "run? `pipe collect` rewrites it)"))
+            report.findings.append(_error("unlisted", rel, "on disk but not in the manifest, so augment refuses "
+                                          "the run (an interrupted collection? rerun `pipe collect` with the same "
+                                          "settings to record it, or move the file out of the run)"))
     for tmp in sorted((run_dir / EPISODES).glob(f"*{atomic.TMP_SUFFIX}")):
         report.findings.append(_warning("temporary", tmp.relative_to(run_dir).as_posix(),
                                         "left by an interrupted write; `pipe collect` removes it"))

@@ -100,8 +100,10 @@ class Recipe:
     source: str = ""  # where it was read from
 
     def __post_init__(self) -> None:
-        if not isinstance(self.seed, int):
-            raise RecipeError(f"seed must be an integer, got {self.seed!r}")
+        if not isinstance(self.name, str) or not self.name:
+            raise RecipeError(f"name must be a non-empty string, got {self.name!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise RecipeError(f"seed must be an integer >= 0, got {self.seed!r}")
 
     def augment_config(self) -> AugmentConfig:
         return replace(self.augment, seed=self.seed)
@@ -150,8 +152,8 @@ def parse_recipe(raw: dict, source: str) -> Recipe:
     ev = dict(_section(raw, "eval", source))
     if "planner" in ev:
         ev["planner"] = _build(PlannerSettings, ev["planner"], f"{source} [eval.planner]")
-    return Recipe(
-        name=str(raw.get("name", Path(source).stem)),
+    return _build(Recipe, dict(
+        name=raw.get("name", Path(source).stem),
         seed=raw.get("seed", 0),
         collect=_build(CollectConfig, col, f"{source} [collect]"),
         augment=_build(AugmentConfig, _section(raw, "augment", source), f"{source} [augment]", no_seed=True),
@@ -159,7 +161,7 @@ def parse_recipe(raw: dict, source: str) -> Recipe:
         eval=_build(EvalConfig, ev, f"{source} [eval]"),
         rounds=_build(RoundsConfig, _section(raw, "rounds", source), f"{source} [rounds]"),
         source=source,
-    )
+    ), source)
 
 
 def load_recipe(spec: str | Path) -> Recipe:

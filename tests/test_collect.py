@@ -311,8 +311,8 @@ def test_doctor_run_level_findings(tmp_path: Path, reference_run: Path) -> None:
         ("error", "missing", entries[0]["file"]),
         ("error", "sha256", entries[2]["file"]),
         ("error", "manifest-mismatch", entries[2]["file"]),  # goal_reached disagrees with the file
-        ("warning", "unlisted", f"{EPISODES}/episode_000099.mcap"),
-        ("warning", "manifest-lines", MANIFEST),
+        ("error", "unlisted", f"{EPISODES}/episode_000099.mcap"),  # augment refuses both
+        ("error", "manifest-lines", MANIFEST),
     }
     assert not report.ok and report.files_checked == N_EPISODES
 

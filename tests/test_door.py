@@ -211,6 +211,20 @@ def test_augment_refuses_a_sha256_mismatch_before_reading(run, monkeypatch):
     assert read == []  # verified before any episode is read
 
 
+@pytest.mark.parametrize("how", ["blank line", "line dropped"])
+def test_augment_refuses_an_episode_file_its_manifest_does_not_list(run, how):
+    from pipeline.doctor import diagnose
+
+    lines = lines_of(run)
+    text = [json.dumps(x) for x in lines]
+    text[1] = "" if how == "blank line" else None
+    (run / "manifest.jsonl").write_text("".join(t + "\n" for t in text if t is not None))
+    _refused_by_augment(run, "episode_000001.mcap", "not in", "pipe collect")
+    report = diagnose(run)  # doctor agrees: not ok, for the same file
+    assert not report.ok and ("error", "unlisted", "episodes/episode_000001.mcap") in {
+        (f.severity, f.code, f.file) for f in report.findings}
+
+
 def test_augment_refuses_duplicate_episode_ids(run):
     lines = lines_of(run)
     write_lines(run, [*lines, lines[1]])

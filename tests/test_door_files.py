@@ -16,7 +16,7 @@ from test_results import trial
 from pipeline.augment.config import AugmentConfig
 from pipeline.augment.runs import load_runs
 from pipeline.augment.source import DatasetError
-from pipeline.augment.tables import DATASET_FILE, build_tables, frame_hash, load_table, read_dataset
+from pipeline.augment.tables import DATASET_FILE, build_tables, dataset_hash, frame_hash, load_table, read_dataset
 from pipeline.runs.trials import TRIALS, read_trials
 from planner.errors import UserError
 from planner.mde import MDE, MDELoadError, read_meta
@@ -56,10 +56,13 @@ def test_a_trial_line_that_breaks_the_schema_is_refused_with_file_line_and_field
     assert "\n" not in msg and f"{TRIALS} line 2" in msg and f"'{field}" in msg and "delete that line" in msg
 
 
-def test_a_cut_trial_line_is_still_skipped(tmp_path):
+def test_a_cut_last_trial_line_is_skipped_but_a_whole_garbage_line_refused(tmp_path):
     good = trial(TASK, "ours", 1, True, 1.0)
-    write_trials(tmp_path, [good, json.dumps(good)[:30]])
+    (tmp_path / TRIALS).write_text(json.dumps(good) + "\n" + json.dumps(good)[:30])  # cut: no newline
     assert read_trials(tmp_path) == [good]
+    write_trials(tmp_path, [good, json.dumps(good)[:30]])  # the same text, ended: damage, not a crash
+    with pytest.raises(UserError, match="line 2: not valid JSON"):
+        read_trials(tmp_path)
 
 
 def test_view_refuses_a_bad_trial_line_with_one_line(tmp_path, monkeypatch, capsys):
@@ -87,9 +90,11 @@ def data(base_data, tmp_path) -> Path:
     return Path(shutil.copytree(base_data, tmp_path / "data"))
 
 
-def edit_dataset(data: Path, change) -> None:
+def edit_dataset(data: Path, change, rehash: bool = False) -> None:
     ds = json.loads((data / DATASET_FILE).read_text())
     change(ds)
+    if rehash:  # as a careful forger would: the edit is then caught only by what it breaks
+        ds["content_hash"] = dataset_hash(ds)
     (data / DATASET_FILE).write_text(json.dumps(ds))
 
 
@@ -107,6 +112,10 @@ BAD_DATASETS = {
     "bad sha": (lambda ds: _first_pair(ds).update(sha256="abc"), None, "sha256"),
     "negative seed": (lambda ds: ds["parameters"].update(seed=-1), None, "parameters.seed"),
     "pairs a list": (lambda ds: ds.update(pairs=[1]), None, "pairs"),
+    "an episode moved between splits": (lambda ds: ds["splits"]["test"].append(ds["splits"]["train"].pop()), None,
+                                        "content_hash"),
+    "a count edited": (lambda ds: _first_pair(ds)["rows"].update(train=_first_pair(ds)["rows"]["train"] + 1), None,
+                       "content_hash"),
 }
 
 
@@ -155,7 +164,7 @@ def test_a_table_that_breaks_its_schema_is_refused_even_with_its_hash_recorded(d
     name = sorted(ds["pairs"])[0]
     df = change(load_table(data, name))
     df.to_parquet(data / ds["pairs"][name]["file"])
-    edit_dataset(data, lambda d: d["pairs"][name].update(sha256=frame_hash(df)))
+    edit_dataset(data, lambda d: d["pairs"][name].update(sha256=frame_hash(df)), rehash=True)
     with pytest.raises(DatasetError) as e:
         load_table(data, name)
     assert "\n" not in str(e.value) and "table schema" in str(e.value) and word in str(e.value)

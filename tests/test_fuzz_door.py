@@ -5,12 +5,14 @@ line (the CLI's exit 2); never another exception. Small and seeded so CI runs it
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import shutil
 import tomllib
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -71,15 +73,60 @@ def text_of(obj) -> st.SearchStrategy[str]:
                      st.text(max_size=30), st.just("[" * 5000))
 
 
-def check(kind: str, read) -> None:
-    """The promise: `read()` returns, or raises a UserError of one line."""
+def plain(obj):
+    """What a reader returned, as plain JSON-able data, to compare with the undamaged file's."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, np.ndarray):
+        return plain(obj.tolist())
+    if isinstance(obj, dict):
+        return {str(k): plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [plain(v) for v in obj]
+    if isinstance(obj, float) and obj != obj:
+        return "NaN"
+    return obj if isinstance(obj, (str, int, float, bool, type(None))) else repr(obj)
+
+
+BASELINES: dict[str, object] = {}
+
+
+def changed(a, b, at: str = "") -> list[str]:
+    """Where two plain values differ, as paths (`pairs.x.file`, `[2].seed`)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [p for k in sorted(set(a) | set(b), key=str)
+                for p in (changed(a[k], b[k], f"{at}.{k}") if k in a and k in b
+                          else [f"+{at}.{k}"] if k in b else [f"{at}.{k}"])]
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [p for i, (x, y) in enumerate(zip(a, b)) for p in changed(x, y, f"{at}[{i}]")]
+    return [] if a == b else [at or "(whole)"]
+
+
+def check(kind: str, read, damage, case: str) -> None:
+    """The promise: after `damage()`, `read()` returns, or raises a UserError of one line. An accepted
+    file is counted as unchanged (the reader returns what it returns for the undamaged file: the edit was
+    to something the reader ignores, such as an added key) or as read with other values (listed)."""
+    if kind not in BASELINES:
+        BASELINES[kind] = plain(read())
+    damage()
     try:
-        read()
+        got = plain(read())
     except UserError as e:
         assert "\n" not in str(e), str(e)
         OUTCOMES.setdefault(kind, Counter())["refused"] += 1
     else:
-        OUTCOMES.setdefault(kind, Counter())["accepted"] += 1
+        diff = changed(BASELINES[kind], got)
+        if not diff:
+            outcome = "accepted, unchanged"
+        elif all(d.startswith("+") for d in diff):  # schemas allow unknown keys; no reader looks at them
+            outcome = "accepted, unknown keys added"
+        else:
+            outcome = "accepted, other values"
+            ACCEPTED.setdefault(kind, []).append(f"{', '.join(diff[:4])}  <- {case}")
+        OUTCOMES.setdefault(kind, Counter())[outcome] += 1
+
+
+ACCEPTED: dict[str, list[str]] = {}
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -87,7 +134,10 @@ def report():
     yield
     for kind, c in sorted(OUTCOMES.items()):
         print(f"\nfuzz {kind}: {sum(c.values())} cases, {c['refused']} refused with one line, "
-              f"{c['accepted']} accepted")
+              f"{c['accepted, unchanged']} accepted unchanged, {c['accepted, unknown keys added']} accepted with "
+              f"unknown keys added, {c['accepted, other values']} accepted with other (valid) values")
+        for case in ACCEPTED.get(kind, [])[:40]:
+            print(f"    other values: {case[:200]}")
 
 
 @pytest.fixture(scope="module")
@@ -117,46 +167,51 @@ def test_damaged_manifest_lines(base, data):
     lines = [json.dumps(x) for x in base["lines"]]
     i = data.draw(st.integers(0, len(lines) - 1))
     lines[i] = data.draw(damaged(base["lines"][i]).map(json.dumps) | text_of(base["lines"][i]))
-    (run / MANIFEST).write_text("\n".join(lines) + "\n")
-    check("manifest line", lambda: load_runs([run]))
+    check("manifest line", lambda: load_runs([run]),
+          lambda: (run / MANIFEST).write_text("\n".join(lines) + "\n"), f"line {i}: {lines[i]}")
 
 
 @FUZZ
 @given(data=st.data())
 def test_damaged_run_json(base, data):
     run = fresh(base, "run")
-    (run / RUN_INFO).write_text(data.draw(damaged(base["run_info"]).map(json.dumps) | text_of(base["run_info"])))
-    check("run.json", lambda: (read_run_info(run, "fix it"), load_runs([run])))
+    text = data.draw(damaged(base["run_info"]).map(json.dumps) | text_of(base["run_info"]))
+    check("run.json", lambda: (read_run_info(run, "fix it"), load_runs([run])),
+          lambda: (run / RUN_INFO).write_text(text), text)
 
 
 TRIAL = {"task": TASK, "method": "ours", "seed": 3, "trial": 0, "plan_found": True, "goal_reached": False,
          "planning_time_s": 1.5, "model_evals": {"pick": {"simulator": 3}},
          "plan": [{"skill": "pick", "model": "simulator", "params": [0.1, 0.2, 0.0, 0.3]}], "executed": []}
+TRIAL2 = TRIAL | {"trial": 1, "seed": 4}
 
 
 @FUZZ
-@given(line=damaged(TRIAL).map(json.dumps) | text_of(TRIAL))
+@given(line=damaged(TRIAL2).map(json.dumps) | text_of(TRIAL2))
 def test_damaged_trial_lines(base, line):
     out = base["root"] / "eval"
     out.mkdir(exist_ok=True)
-    (out / TRIALS).write_text(json.dumps(TRIAL) + "\n" + line + "\n")
-    check("trials line", lambda: read_trials(out))
+    (out / TRIALS).write_text(json.dumps(TRIAL) + "\n" + json.dumps(TRIAL2) + "\n")
+    check("trials line", lambda: read_trials(out),
+          lambda: (out / TRIALS).write_text(json.dumps(TRIAL) + "\n" + line + "\n"), line)
 
 
 @FUZZ
 @given(data=st.data())
 def test_damaged_meta_json(base, data):
     d = base["mde"]
-    (d / "meta.json").write_text(data.draw(damaged(base["meta"]).map(json.dumps) | text_of(base["meta"])))
-    check("meta.json", lambda: MDE.load(d))
+    text = data.draw(damaged(base["meta"]).map(json.dumps) | text_of(base["meta"]))
+    (d / "meta.json").write_text(json.dumps(base["meta"]))
+    check("meta.json", lambda: MDE.load(d), lambda: (d / "meta.json").write_text(text), text)
 
 
 @FUZZ
 @given(data=st.data())
 def test_damaged_dataset_json(base, data):
     d = base["data"]
-    (d / DATASET_FILE).write_text(data.draw(damaged(base["dataset"]).map(json.dumps) | text_of(base["dataset"])))
-    check("dataset.json", lambda: read_dataset(d))
+    text = data.draw(damaged(base["dataset"]).map(json.dumps) | text_of(base["dataset"]))
+    (d / DATASET_FILE).write_text(json.dumps(base["dataset"]))
+    check("dataset.json", lambda: read_dataset(d), lambda: (d / DATASET_FILE).write_text(text), text)
 
 
 RECIPE = tomllib.loads((DATASETS_DIR / "small.toml").read_text())
@@ -168,4 +223,5 @@ toml_values = st.recursive(st.booleans() | st.integers(-2**70, 2**70) | st.float
 @FUZZ
 @given(raw=damaged(RECIPE, leaf=toml_values))
 def test_damaged_recipes(raw):
-    check("recipe", lambda: parse_recipe(raw, "fuzz.toml"))
+    BASELINES.setdefault("recipe", plain(parse_recipe(RECIPE, "fuzz.toml")))
+    check("recipe", lambda: parse_recipe(raw, "fuzz.toml"), lambda: None, json.dumps(raw))

@@ -228,3 +228,15 @@ def test_evaluate_after_a_cut_line_keeps_every_new_trial(tmp_path, monkeypatch):
     res = runner.evaluate(req)
     assert ran == [("ours", 1), ("simulator-only", 1), ("ours", 2), ("simulator-only", 2)]
     assert res["rod-in-box"]["ours"]["seeds"] == sorted(seeds) == res["rod-in-box"]["simulator-only"]["seeds"]
+    # the cut line was dropped before appending: every line of the file is whole again
+    assert all(json.loads(x) for x in (out / TRIALS).read_text().splitlines())
+
+
+def test_a_whole_line_that_does_not_parse_is_refused_not_skipped(tmp_path):
+    from pipeline.runs.trials import read_trials
+    from planner.errors import UserError
+
+    ts = [json.dumps(t) for t in trials()]
+    (tmp_path / TRIALS).write_text(ts[0] + "\n" + ts[1][:25] + "\n" + ts[2] + "\n")  # damage, not a cut
+    with pytest.raises(UserError, match="line 2: not valid JSON"):
+        read_trials(tmp_path)

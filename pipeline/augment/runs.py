@@ -15,7 +15,7 @@ from pipeline.augment.source import DatasetError, EpisodeTransitions
 from pipeline.runs.reader import read_episode
 from planner.digest import sha256_file
 from pipeline.runs.manifest import MANIFEST, RunError, episode_path, parse_manifest, read_manifest
-from pipeline.runs.run_dir import read_run_info
+from pipeline.runs.run_dir import files_on_disk, read_run_info
 from planner.errors import UserError
 
 FIX = "run `pipe doctor RUN` to see every problem, then rerun `pipe collect` with the same settings"
@@ -61,6 +61,12 @@ def verified_entries(run: Path, contents: dict[str, str]) -> list[dict]:
             raise DatasetError(f"{path} has the same content as {contents[sha]}: an episode may be used once; "
                                f"{FIX}")
         contents[sha] = str(path)
+    listed = {e["file"] for e in manifest.entries}
+    for path in files_on_disk(run):  # every episode of the run is read or refused, none left out unseen
+        if path.relative_to(run).as_posix() not in listed:
+            raise DatasetError(f"{path} is on disk but not in {run / MANIFEST} (an interrupted collection?); "
+                               f"rerun `pipe collect` with the same settings to record it, or move the file out "
+                               f"of the run")
     return sorted(manifest.entries, key=lambda e: e["episode"])
 
 

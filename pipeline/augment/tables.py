@@ -141,9 +141,6 @@ def build_tables(
         "split_by": "episode, stratified by task",
         "augmented_splits": ["train"],
     }
-    content = hashlib.sha256(
-        json.dumps({"params": params, "pairs": {k: v["sha256"] for k, v in pairs.items()}}, sort_keys=True).encode()
-    ).hexdigest()
     dataset = {
         "schema_version": SCHEMA_VERSION,
         "state_layout": layout(),
@@ -152,8 +149,8 @@ def build_tables(
         "episode_tasks": {e: tasks[e] for e in sorted(tasks)},
         "empty_episodes": empty,
         "pairs": pairs,
-        "content_hash": content,
     }
+    dataset["content_hash"] = dataset_hash(dataset)
     write_json(dataset, out / DATASET_FILE)  # after the tables: it is what readers trust
     _remove_stale_tables(out / TABLES_DIR, keep=set(pairs))
     return dataset
@@ -170,6 +167,13 @@ def _remove_stale_tables(tables: Path, keep: set[str]) -> None:
             p.unlink(missing_ok=True)
 
 
+def dataset_hash(dataset: Mapping) -> str:
+    """sha256 of everything dataset.json records but this hash: its splits, parameters and the pair
+    tables' hashes, so neither a table nor the record of who is in which split can change unnoticed."""
+    rest = {k: v for k, v in dataset.items() if k != "content_hash"}
+    return hashlib.sha256(json.dumps(rest, sort_keys=True).encode()).hexdigest()
+
+
 def read_dataset(data_dir: str | os.PathLike) -> dict:
     """dataset.json checked against its schema (pipeline/runs/schemas.py::Dataset)."""
     path = Path(data_dir) / DATASET_FILE
@@ -184,6 +188,8 @@ def read_dataset(data_dir: str | os.PathLike) -> dict:
             f"{path} has schema_version {dataset.get('schema_version')!r}, expected {SCHEMA_VERSION}; rebuild it"
         )
     validate(Dataset, dataset, path, rebuild, error=DatasetError)
+    if dataset_hash(dataset) != dataset["content_hash"]:
+        raise DatasetError(f"{path} was changed after `pipe augment` wrote it (its content_hash differs); {rebuild}")
     return dataset
 
 

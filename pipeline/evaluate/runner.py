@@ -15,7 +15,7 @@ from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import check_executor, run_jobs
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.schemas import EvalInfo, validate
-from pipeline.runs.trials import TRIALS, append_trial, read_trials
+from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, read_trials
 from pipeline.seeds import job_seed
 from planner.constants import METHODS, SCHEMA_VERSION
 from planner.digest import sha256_file
@@ -62,7 +62,8 @@ class EvalRequest:
 def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
     out = req.out
     out.mkdir(parents=True, exist_ok=True)
-    trials = read_trials(out)
+    trials = read_trials(out)  # checks every whole line before the cut one (if any) is dropped
+    drop_cut_line(out)
     check_identity(out, req, any(t["task"] == req.task for t in trials))
     done = {(t["task"], t["method"], t["seed"]) for t in trials}
     todo = [s for s in req.specs() if s.key not in done]

@@ -6,28 +6,43 @@ import json
 from pathlib import Path
 
 from pipeline import atomic
-from pipeline.runs.schemas import TrialLine, validate
+from pipeline.runs.schemas import SchemaError, TrialLine, validate
 
 TRIALS = "trials.jsonl"
 
 
 def read_trials(out: Path) -> list[dict]:
-    """The trials of an evaluation directory. A cut line (a crash while appending) is skipped, and its
-    trial runs again on resume; a line that parses but breaks the TrialLine schema is refused."""
+    """The trials of an evaluation directory. Only a last line without its newline can be cut by a
+    crash while appending: it is skipped, and its trial runs again on resume (`drop_cut_line`). Any
+    other line that does not parse, or breaks the TrialLine schema, is refused."""
     path = Path(out) / TRIALS
     if not path.exists():
         return []
+    fix = "delete that line to run its trial again"
+    pieces = path.read_text(encoding="utf-8", errors="replace").split("\n")
+    pieces.pop()  # after the last newline: empty, or a line cut while it was appended
     trials = []
-    for n, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
+    for n, line in enumerate(pieces, 1):
+        try:  # a blank line is damage too: appends never write one
             t = json.loads(line)
         except (json.JSONDecodeError, RecursionError):
-            continue
-        validate(TrialLine, t, path, "delete that line to run its trial again", line=n)
+            raise SchemaError(f"{path} line {n}: not valid JSON; {fix}") from None
+        validate(TrialLine, t, path, fix, line=n)
         trials.append(t)
     return trials
+
+
+def drop_cut_line(out: Path) -> bool:
+    """Rewrite trials.jsonl without a last line cut by a crash (before appending to it again, so the
+    cut line never ends up between whole ones); True if there was one."""
+    path = Path(out) / TRIALS
+    if not path.is_file():
+        return False
+    data = path.read_bytes()
+    if not data or data.endswith(b"\n"):
+        return False
+    atomic.write_bytes(path, data[: data.rfind(b"\n") + 1])
+    return True
 
 
 def append_trial(out: Path, trial: dict) -> None:
