@@ -10,3 +10,18 @@ def finish_or_interrupt(spec: tuple[str, float]) -> str:
     if name == "interrupt":
         raise KeyboardInterrupt
     return name
+
+
+def slow_fake_episode(spec):
+    """collect's episode job without the world: a real episode file after a short wait, and its
+    manifest entry (for a real Ctrl-C arriving while two workers are busy)."""
+    from pathlib import Path
+
+    from test_view import make_episode
+
+    from pipeline.runs.schemas import episode_file
+
+    time.sleep(0.3)
+    sha = make_episode(Path(spec.run_dir) / episode_file(spec.index), spec.task, seed=spec.index)
+    return {"episode": spec.index, "file": episode_file(spec.index), "task": spec.task, "seed": spec.seed,
+            "planner": spec.method, "n_transitions": 2, "plan_found": True, "goal_reached": False, "sha256": sha}

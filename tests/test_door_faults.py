@@ -140,3 +140,50 @@ def _job():
     from pool_jobs import finish_or_interrupt
 
     return finish_or_interrupt
+
+
+DRIVER = """
+import sys
+import pool_jobs
+from pipeline.collect import runner
+runner.collect_episode = pool_jobs.slow_fake_episode
+from pipeline.cli import main
+sys.argv = ["pipe", *sys.argv[1:]]
+main()
+"""
+
+
+@pytest.mark.parametrize("to", ["process", "group"])
+def test_a_real_ctrl_c_with_two_workers_records_every_finished_episode(tmp_path, to):
+    # a real SIGINT, to the main process or (as a terminal's Ctrl-C) to it and its workers
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from pipeline.runs.run_dir import files_on_disk
+
+    run = tmp_path / "RUN"
+    tests = Path(__file__).resolve().parent
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tests.parent), str(tests)]))
+    args = [sys.executable, "-c", DRIVER, "collect", "--task", TASK, "--episodes", "40", "--workers", "2",
+            "--out", str(run), "--quiet"]
+    p = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not ((run / MANIFEST).is_file() and len(listed(run)) >= 3):
+        time.sleep(0.05)
+    assert p.poll() is None, p.communicate()
+    if to == "group":
+        os.killpg(p.pid, signal.SIGINT)
+    else:
+        p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, (out, err)
+    assert_one_line(p.returncode, err.strip(), 130, "interrupted", "manifest.jsonl", "rerun the same `pipe collect`")
+    on_disk = {f.relative_to(run).as_posix() for f in files_on_disk(run)}
+    recorded = {json.loads(x)["file"] for x in (run / MANIFEST).read_text().splitlines()}
+    assert on_disk == recorded and 3 <= len(recorded) < 40  # every finished episode recorded, none unlisted
+    again = subprocess.run(args, env=env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert sorted(listed(run)) == list(range(40))
