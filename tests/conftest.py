@@ -1,3 +1,5 @@
+import os
+
 import numpy as np
 import pytest
 
@@ -25,3 +27,16 @@ def write_recipe(tmp_path_factory, text: str):
     path = tmp_path_factory.mktemp("recipe") / "tiny.toml"
     path.write_text(text)
     return path
+
+
+@pytest.fixture(scope="session")
+def small_reproduction(tmp_path_factory):
+    """The built-in small recipe reproduced once per session: (recipe, out dir, result)."""
+    from pipeline.recipe import load_recipe
+    from pipeline.reproduce import reproduce
+
+    out = tmp_path_factory.mktemp("small")
+    recipe = load_recipe("small")
+    # episodes and trials are the same whatever the worker count (tests/test_collect.py)
+    result = reproduce(recipe, out, workers=min(2, os.cpu_count() or 1))
+    return recipe, out, result

@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -9,7 +10,6 @@ import pytest
 from pipeline.augment.tables import load_table
 from pipeline.train.loss import asymmetric_loss_np
 from pipeline.doctor import diagnose
-from pipeline.recipe import load_recipe
 from pipeline.reproduce import reproduce
 from planner.constants import LOSS_C1_UNDER, LOSS_C2_OVER
 from planner.features import feature_names
@@ -19,11 +19,8 @@ MAE_BOUND_CM = 5.0  # every MDE's test MAE must be finite and under this
 
 
 @pytest.fixture(scope="module")
-def small(tmp_path_factory):
-    out = tmp_path_factory.mktemp("small")
-    recipe = load_recipe("small")
-    result = reproduce(recipe, out)
-    return recipe, out, result
+def small(small_reproduction):
+    return small_reproduction
 
 
 def test_every_stage_wrote_its_files(small):
@@ -104,7 +101,7 @@ def test_rerun_resumes_without_recollecting(small):
     recipe, out, _ = small
     before = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*.mcap")}
     trials_before = (out / "eval" / "trials.jsonl").read_text()
-    result = reproduce(recipe, out)
+    result = reproduce(recipe, out, workers=min(2, os.cpu_count() or 1))
     after = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*.mcap")}
     assert before == after
     assert all(not s.new for s in result.collected.values())

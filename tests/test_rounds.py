@@ -2,6 +2,7 @@
 and the split and budget rules it rests on."""
 
 import json
+import os
 
 import pytest
 
@@ -11,6 +12,8 @@ from pipeline.recipe import load_recipe
 from pipeline.rounds import ROUND_FILE, reproduce_rounds, round_sizes
 from pipeline.runs.manifest import read_manifest
 from planner.errors import UserError
+
+WORKERS = min(2, os.cpu_count() or 1)  # rounds are the same whatever the count (measured: docs/results.md)
 
 
 def test_round_sizes_split_the_budget_evenly_earlier_rounds_larger():
@@ -59,9 +62,9 @@ def two_rounds(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setattr(rounds_mod, "train_stage", dying_train)
     with pytest.raises(_Killed):
-        reproduce_rounds(recipe, out, 2)
+        reproduce_rounds(recipe, out, 2, workers=WORKERS)
     round0 = {p: p.stat().st_mtime_ns for p in (out / "ROUND_0").rglob("*") if p.is_file()}
-    summary = reproduce_rounds(recipe, out, 2)
+    summary = reproduce_rounds(recipe, out, 2, workers=WORKERS)
     mp.undo()
     return recipe, out, summary, round0, calls
 

@@ -30,18 +30,29 @@ def test_reference_plan_reaches_goal(world, task_name, need):
 
 
 def test_terminated_skills_meet_their_conditions(world):
+    # each skill of a successful plan ends where its parameters send the hand, with the effect it is
+    # for, checked on the world's true state against the parameters (not through `terminated`)
     task = Task("rod-in-drawer")
     run = run_reference_plan(world, task, 3)
-    ctl = world.ctl
-    last = run.outcomes[-1]
-    pos, yaw = ctl.ee_pose()
-    assert last.terminated == terminated(last.skill, last.params, pos, yaw, ctl.gripper_width())
+    assert run.goal_reached
+    skills = [o.skill for o in run.outcomes]
+    assert {"open-drawer", "pick", "lift-and-drop"} <= set(skills)
     for o in run.outcomes:
-        s = o.info.true_state
-        if o.terminated and o.skill == "open-drawer":
+        assert o.terminated, o.skill
+        s, a = o.info.true_state, o.params
+        end = np.array([a[0], a[4], a[2]]) if o.skill == "open-drawer" else np.array(a[:3])
+        assert np.linalg.norm(s.ee[:3] - end) < C.EPS_P, o.skill
+        if o.skill == "open-drawer":
             assert s.drawer[1] <= C.DRAWER_OPEN_Y  # the pull really opened the drawer
-        if o.terminated and o.skill == "pick":
-            assert s.gripper_width <= C.ROD_WIDTH + C.GRIPPER_CLOSED_TOL
+        elif o.skill == "pick":  # closed on the rod: stopped by it, not shut on air
+            assert C.ROD_WIDTH - 0.005 <= s.gripper_width <= C.ROD_WIDTH + C.GRIPPER_CLOSED_TOL
+        else:
+            assert s.gripper_width > C.W_OPEN  # released
+    # a skill that is not over: the same pick's parameters moved 5 cm away are not met by the last pose
+    pos, yaw = world.ctl.ee_pose()
+    last = run.outcomes[-1]
+    assert not terminated(last.skill, np.asarray(last.params) + np.array([0.05, 0, 0, 0]), pos, yaw,
+                          world.ctl.gripper_width())
 
 
 def test_same_seed_same_world_and_outcome():
@@ -94,8 +105,10 @@ def test_frames_are_recorded_at_25_hz():
         params = generate(task, "pick", obs, np.random.default_rng(0), n=1)[0]
         _, info = w.execute("pick", params)
         ts = np.array([f.t for f in info.frames])
-        assert np.all(np.diff(ts) > 0)
-        assert np.diff(ts).max() <= 1 / 20 + 1e-9
+        # every 0.04 s of simulated time (4 control ticks of 10 ms), plus one frame at the skill's end
+        np.testing.assert_allclose(np.diff(ts[:-1]), 1 / 25, rtol=0, atol=1e-9)
+        assert 0 < ts[-1] - ts[-2] <= 1 / 25 + 1e-9
+        assert len(ts) >= 10  # a pick lasts seconds, so this is a rate, not two samples
         assert {"ee", "rod0", "rod1", "panda_link0", "box"} <= set(info.frames[0].poses)
         assert len(info.frames[0].joint_positions) == 9
 
