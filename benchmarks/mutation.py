@@ -158,9 +158,9 @@ def mutants(module: str) -> list[tuple[Mutant, str]]:
 
 
 def _copy_project(dst: Path) -> None:
-    ignore = shutil.ignore_patterns(".venv", ".git", "__pycache__", ".pytest_cache", ".hypothesis", "*.egg-info",
-                                    "runs", "out", "OUT*")
-    for name in ("planner", "pipeline", "tests", "pyproject.toml", "benchmarks"):
+    # caches only: a pattern such as "runs" would also drop the pipeline.runs package
+    ignore = shutil.ignore_patterns("__pycache__", ".pytest_cache", ".hypothesis", "*.egg-info")
+    for name in ("planner", "pipeline", "tests", "datasets", "pyproject.toml", "benchmarks"):
         src = ROOT / name
         if src.is_dir():
             shutil.copytree(src, dst / name, ignore=ignore)
@@ -170,7 +170,7 @@ def _copy_project(dst: Path) -> None:
 
 def _pytest(copy_root: Path, tests: list[str], timeout: float) -> tuple[str, float]:
     env = dict(os.environ, PYTHONPATH=str(copy_root), PYTHONDONTWRITEBYTECODE="1")
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "--no-header", *tests]
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-n", "0", "-p", "no:cacheprovider", "--no-header", *tests]
     t0 = time.perf_counter()
     try:
         r = subprocess.run(cmd, cwd=copy_root, env=env, capture_output=True, text=True, timeout=timeout,

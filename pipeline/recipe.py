@@ -11,6 +11,7 @@ from pathlib import Path
 from pipeline.augment.config import AugmentConfig
 from pipeline.train.config import TrainConfig
 from planner import constants as C
+from planner.schema import is_count, is_number
 from planner.domain import PlannerSettings
 from planner.errors import UserError
 from planner.methods import check_methods
@@ -39,10 +40,13 @@ class CollectConfig:
     planner: PlannerSettings = PlannerSettings()
 
     def __post_init__(self) -> None:
+        if not isinstance(self.episodes, dict) or not self.episodes:
+            raise RecipeError(f"collect.episodes must be a table of episodes per task, e.g. "
+                              f"{{ rod-in-box = 8 }}, got {self.episodes!r}")
         for t, n in self.episodes.items():
             if t not in C.TASKS:
                 raise RecipeError(f"collect.episodes: unknown task {t!r}; choose from {', '.join(C.TASKS)}")
-            if not isinstance(n, int) or n < 1:
+            if not is_count(n, 1):
                 raise RecipeError(f"collect.episodes.{t} must be an integer >= 1, got {n!r}")
         if isinstance(self.methods, dict):
             bad = set(self.methods) - set(C.TASKS)
@@ -65,7 +69,7 @@ class EvalConfig:
     planner: PlannerSettings = PlannerSettings()
 
     def __post_init__(self) -> None:
-        if not isinstance(self.trials, int) or self.trials < 1:
+        if not is_count(self.trials, 1):
             raise RecipeError(f"eval.trials must be an integer >= 1, got {self.trials!r}")
         object.__setattr__(self, "methods", _methods(self.methods, "eval.methods"))
 
@@ -79,10 +83,9 @@ class RoundsConfig:
     one_shot: bool = False  # also collect the same budgets in one shot, for comparison
 
     def __post_init__(self) -> None:
-        if isinstance(self.rounds, bool) or not isinstance(self.rounds, int) or self.rounds < 1:
+        if not is_count(self.rounds, 1):
             raise RecipeError(f"rounds.rounds must be an integer >= 1, got {self.rounds!r}")
-        if isinstance(self.explore_band, bool) or not isinstance(self.explore_band, (int, float)) or not (
-                0 <= self.explore_band <= 10):
+        if not is_number(self.explore_band, 0, 10):
             raise RecipeError(f"rounds.explore_band must be a number in [0, 10], got {self.explore_band!r}")
         if not isinstance(self.one_shot, bool):
             raise RecipeError(f"rounds.one_shot must be true or false, got {self.one_shot!r}")
@@ -102,7 +105,7 @@ class Recipe:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise RecipeError(f"name must be a non-empty string, got {self.name!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+        if not is_count(self.seed):
             raise RecipeError(f"seed must be an integer >= 0, got {self.seed!r}")
 
     def augment_config(self) -> AugmentConfig:

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import constants as C
+from planner.schema import is_count, is_number
 from planner.errors import UserError
 from planner.search import Action
 from planner.skills import generate
@@ -32,13 +33,13 @@ class PlannerSettings:
     drop_yaw_spread: float = C.DROP_YAW_SPREAD
 
     def __post_init__(self) -> None:
-        if not self.timeout_s > 0:
-            raise UserError(f"planner timeout must be positive, got {self.timeout_s}")
-        if not isinstance(self.max_expansions, int) or self.max_expansions < 1:
-            raise UserError(f"max expansions must be an integer >= 1, got {self.max_expansions}")
-        if not isinstance(self.params_per_skill, int) or self.params_per_skill < 1:
-            raise UserError(f"parameters per skill must be an integer >= 1, got {self.params_per_skill}")
-        if not isinstance(self.drop_yaw_spread, (int, float)) or not 0 <= self.drop_yaw_spread <= math.pi / 2:
+        if not (is_number(self.timeout_s, finite=False) and self.timeout_s > 0):  # inf: expansions alone limit
+            raise UserError(f"planner timeout must be positive, got {self.timeout_s!r}")
+        if not is_count(self.max_expansions, 1):
+            raise UserError(f"max expansions must be an integer >= 1, got {self.max_expansions!r}")
+        if not is_count(self.params_per_skill, 1):
+            raise UserError(f"parameters per skill must be an integer >= 1, got {self.params_per_skill!r}")
+        if not is_number(self.drop_yaw_spread, 0, math.pi / 2):
             raise UserError(f"drop_yaw_spread must be between 0 and pi/2 rad, got {self.drop_yaw_spread!r}")
 
 

@@ -8,6 +8,8 @@ run-format package builds its schemas from these.
 from __future__ import annotations
 
 import json
+import math
+from numbers import Integral, Real
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -35,6 +37,20 @@ def one_of(names: tuple[str, ...], what: str):
 
 
 TaskName = one_of(TASKS, "task")
+
+
+# The config dataclasses (recipes, CLI options) check their fields with these in __post_init__. A
+# bool is never a number here, though Python counts it as an int: `trials = true` is a mistake.
+
+def is_count(v: Any, least: int = 0) -> bool:
+    """An integer (not a bool) >= least."""
+    return not isinstance(v, bool) and isinstance(v, Integral) and v >= least
+
+
+def is_number(v: Any, lo: float = -math.inf, hi: float = math.inf, *, finite: bool = True) -> bool:
+    """A real number (not a bool) in [lo, hi]; finite unless told otherwise; never NaN."""
+    return (not isinstance(v, bool) and isinstance(v, Real) and not math.isnan(v)
+            and (math.isfinite(v) or not finite) and lo <= v <= hi)
 
 
 class SchemaError(UserError):

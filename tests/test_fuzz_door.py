@@ -225,3 +225,79 @@ toml_values = st.recursive(st.booleans() | st.integers(-2**70, 2**70) | st.float
 def test_damaged_recipes(raw):
     BASELINES.setdefault("recipe", plain(parse_recipe(RECIPE, "fuzz.toml")))
     check("recipe", lambda: parse_recipe(raw, "fuzz.toml"), lambda: None, json.dumps(raw))
+
+
+def leaf_paths(obj, at=()):
+    """Every path to a leaf (or an empty table) of a nested dict/list."""
+    if isinstance(obj, dict) and obj:
+        return [p for k, v in obj.items() for p in leaf_paths(v, (*at, k))]
+    if isinstance(obj, list) and obj:
+        return [p for i, v in enumerate(obj) for p in leaf_paths(v, (*at, i))]
+    return [at]
+
+
+def with_value(obj, path, value):
+    obj = copy.deepcopy(obj)
+    node = obj
+    for k in path[:-1]:
+        node = node[k]
+    node[path[-1]] = value
+    return obj
+
+
+WRONG_TYPES = [5, -1, 0, 1.5, float("nan"), float("inf"), True, "x", [], {}, [1, 2], {"a": 1}]
+
+
+def recipe_keys() -> list[tuple]:
+    """Every key a recipe may hold (present in the small recipe or not), and every section."""
+    from pipeline.recipe import CollectConfig, EvalConfig, RoundsConfig
+    from pipeline.train.config import TrainConfig
+    from planner.domain import PlannerSettings
+
+    names = lambda cls, *skip: [f.name for f in dataclasses.fields(cls) if f.name not in skip]  # noqa: E731
+    keys = [("name",), ("seed",)] + [(k,) for k in ("collect", "augment", "train", "eval", "rounds")]
+    keys += [("collect", k) for k in names(CollectConfig)] + [("eval", k) for k in names(EvalConfig)]
+    keys += [(sec, "planner", k) for sec in ("collect", "eval") for k in names(PlannerSettings)]
+    keys += [("augment", k) for k in names(AugmentConfig, "seed")] + [("train", k) for k in names(TrainConfig, "seed")]
+    keys += [("rounds", k) for k in names(RoundsConfig)]
+    return sorted(set(keys + [p for p in leaf_paths(RECIPE) if len(p) <= 3]), key=str)
+
+
+def _at(obj, path):
+    for k in path:
+        obj = obj.get(k) if isinstance(obj, dict) else None
+    return obj
+
+
+def same_kind(value, original) -> bool:
+    """A value a reader may take in place of `original`: a number for a number (an int for a float
+    is how TOML users write 5.0), a string for a string, a table for a table; never a bool for a number."""
+    num = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
+    if original is None:  # a key the recipe leaves at its default: compare with the dataclass default
+        return True
+    if num(original):
+        return num(value)
+    return type(value) is type(original)
+
+
+RECIPE_SWEEP = [(path, v) for path in recipe_keys() for v in WRONG_TYPES]
+
+
+@pytest.mark.parametrize("path, value", RECIPE_SWEEP, ids=lambda x: None)
+def test_every_recipe_value_of_a_wrong_type_is_refused_or_read(path, value):
+    # a sweep, not a sample: every key and section a recipe may hold, with every kind of value
+    raw = with_value(RECIPE, path, value) if len(path) == 1 or isinstance(_at(RECIPE, path[:-1]), dict) else None
+    if raw is None:  # the section the key belongs in is absent from the small recipe: add it
+        raw = copy.deepcopy(RECIPE)
+        node = raw
+        for k in path[:-1]:
+            node = node.setdefault(k, {})
+        node[path[-1]] = value
+    BASELINES.setdefault("recipe sweep", plain(parse_recipe(RECIPE, "fuzz.toml")))
+    case = f"{'.'.join(map(str, path))} = {value!r}"
+    before = OUTCOMES.get("recipe sweep", Counter())["accepted, other values"]
+    check("recipe sweep", lambda: parse_recipe(raw, "fuzz.toml"), lambda: None, case)
+    if OUTCOMES["recipe sweep"]["accepted, other values"] > before:  # read, with another value
+        default = plain(parse_recipe({}, "fuzz.toml"))
+        original = _at(RECIPE, path) if _at(RECIPE, path) is not None else _at(default, path)
+        assert same_kind(value, original), f"{case} was accepted in place of {original!r}"

@@ -20,6 +20,7 @@ from pipeline.augment.config import AugmentConfig
 from pipeline.augment.tables import build_tables
 from pipeline.train.io import load_mlp
 from pipeline.train.trainer import TrainConfig, train_all
+from planner.digest import sha256_file
 from planner.features import features
 from planner.mde import MDE, MDELoadError, MDESet
 from planner.records import ModelPrediction, Transition
@@ -185,6 +186,13 @@ def test_refuses_pickled_or_tampered_weights(mdes_dir, tmp_path):
     with pytest.raises(MDELoadError, match="sha256"):
         MDE.load(d / "pick__simulator")
     torch.save({"0.weight": torch.zeros(1), "obj": object()}, w)
+    with pytest.raises(MDELoadError, match="sha256"):  # refused before it is parsed
+        MDE.load(d / "pick__simulator")
+    # a pickle whose digest is recorded too: the parser refuses it, unread
+    meta_path = d / "pick__simulator" / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    meta["weights"]["sha256"]["weights.safetensors"] = sha256_file(w)
+    meta_path.write_text(json.dumps(meta))
     with pytest.raises(MDELoadError, match="not a safetensors file"):
         MDE.load(d / "pick__simulator")
 

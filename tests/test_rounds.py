@@ -2,7 +2,6 @@
 and the split and budget rules it rests on."""
 
 import json
-import os
 
 import pytest
 
@@ -12,8 +11,6 @@ from pipeline.recipe import load_recipe
 from pipeline.rounds import ROUND_FILE, reproduce_rounds, round_sizes
 from pipeline.runs.manifest import read_manifest
 from planner.errors import UserError
-
-WORKERS = min(2, os.cpu_count() or 1)  # rounds are the same whatever the count (measured: docs/results.md)
 
 
 def test_round_sizes_split_the_budget_evenly_earlier_rounds_larger():
@@ -46,7 +43,7 @@ class _Killed(Exception):
 
 
 @pytest.fixture(scope="module")
-def two_rounds(tmp_path_factory):
+def two_rounds(tmp_path_factory, job_workers):
     """The small recipe in 2 rounds; the first attempt dies in round 1's training, the rerun resumes."""
     out = tmp_path_factory.mktemp("rounds")
     recipe = load_recipe("small")
@@ -62,9 +59,9 @@ def two_rounds(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setattr(rounds_mod, "train_stage", dying_train)
     with pytest.raises(_Killed):
-        reproduce_rounds(recipe, out, 2, workers=WORKERS)
+        reproduce_rounds(recipe, out, 2, workers=job_workers)
     round0 = {p: p.stat().st_mtime_ns for p in (out / "ROUND_0").rglob("*") if p.is_file()}
-    summary = reproduce_rounds(recipe, out, 2, workers=WORKERS)
+    summary = reproduce_rounds(recipe, out, 2, workers=job_workers)
     mp.undo()
     return recipe, out, summary, round0, calls
 

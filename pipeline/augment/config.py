@@ -6,10 +6,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 
 from planner.constants import DEVIATIONS, NOISE_PARAM_SIGMA, NOISE_STATE_SIGMA
 from planner.errors import UserError
+from planner.schema import is_count, is_number
 
 # Yaw parameters get angular noise, not the 3 cm of positions: 2 degrees, about twice the
 # perception noise on yaw, small next to the 5 degree yaw tolerance of the skills.
@@ -17,7 +17,7 @@ NOISE_YAW_SIGMA = math.radians(2.0)
 
 
 def _check_seed(seed) -> None:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if not is_count(seed):
         raise UserError(f"seed must be an integer >= 0, got {seed!r}")
 
 
@@ -34,11 +34,11 @@ class AugmentConfig:
         _check_seed(self.seed)
         if self.deviation not in DEVIATIONS:
             raise UserError(f"unknown deviation {self.deviation!r}; choose one of {', '.join(DEVIATIONS)}")
-        if isinstance(self.n_noise, bool) or not isinstance(self.n_noise, (int, np.integer)) or self.n_noise < 0:
+        if not is_count(self.n_noise):
             raise UserError(f"n_noise must be an integer >= 0, got {self.n_noise!r}")
         for name in ("state_sigma", "param_sigma", "yaw_sigma"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if not is_number(v, 0):
                 raise UserError(f"{name} must be a finite number >= 0, got {v!r}")
 
     def as_dict(self) -> dict:

@@ -3,7 +3,6 @@ The defaults here are the only ones (appendix Table 4); recipes and options over
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from pipeline.train.dmax import check_dmax_settings
@@ -11,6 +10,7 @@ from planner.constants import (
     DMAX_PRECISION, EARLY_STOPPING, LOSS_C1_UNDER, LOSS_C2_OVER, MDE_HIDDEN, MDE_LAYERS, MDE_LR, MDE_WEIGHT_DECAY,
 )
 from planner.errors import UserError
+from planner.schema import is_count, is_number
 
 
 class TrainError(UserError):
@@ -41,15 +41,15 @@ class TrainConfig:
         check_early_stopping(self.early_stopping)
         for name, least in (("hidden", 1), ("layers", 1), ("batch_size", 1), ("max_epochs", 1), ("patience", 0)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < least:
+            if not is_count(v, least):
                 raise TrainError(f"{name} must be an integer >= {least}, got {v!r}")
         for name in ("lr", "weight_decay", "c1", "c2", "min_delta"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if not is_number(v, 0):
                 raise TrainError(f"{name} must be a finite number >= 0, got {v!r}")
         if self.lr == 0 or self.c1 == 0 or self.c2 == 0:
             raise TrainError("lr, c1 and c2 must be > 0")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+        if not is_count(self.seed):
             raise TrainError(f"seed must be an integer >= 0, got {self.seed!r}")
 
 
