@@ -1,6 +1,8 @@
-"""Planning time per method on the same seeds, as ratios to simulator-only.
+"""Planning time per method on the same seeds, as ratios to simulator-only; or simulator-only planning
+with the simulator in-process against a pool of simulator workers.
 
     ./run python benchmarks/planning.py --mdes out/small/mdes [--seeds 5] [--task rod-in-box]
+    ./run python benchmarks/planning.py --sim-workers 2 [--seeds 5]      # 1 against 2 simulator workers
 
 Without --mdes, ours and one-queue run with every precondition true (they then trust the fastest
 model everywhere), which says little; give the MDEs of a reproduction.
@@ -25,8 +27,12 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--task", choices=TASKS, action="append")
     ap.add_argument("--max-expansions", type=int, default=200)
+    ap.add_argument("--sim-workers", type=int, default=None,
+                    help="compare simulator-only planning with the simulator in-process and in this many workers")
     args = ap.parse_args()
     settings = PlannerSettings(timeout_s=300.0, max_expansions=args.max_expansions)
+    if args.sim_workers:
+        return compare_sim_workers(args.task or TASKS, args.seeds, settings, args.sim_workers)
     print(f"{'task':<14} {'method':<16} {'found':>6} {'median s':>10} {'p90 s':>8} {'ratio to sim-only':>18}")
     for name in args.task or TASKS:
         task = Task(name)
@@ -52,6 +58,30 @@ def main() -> None:
             p90 = sorted(times[m])[int(0.9 * (len(times[m]) - 1))]
             print(f"{name:<14} {m:<16} {found[m]:>3}/{args.seeds:<2} {med:>10.3f} {p90:>8.3f} {med / base:>18.3f}")
         pool.close()
+
+
+def compare_sim_workers(tasks, seeds: int, settings: PlannerSettings, workers: int) -> None:
+    """Simulator-only plans from the same starts with 1 and `workers` simulator processes: the same
+    plans (checked), and the median planning time of each with their ratio."""
+    print(f"{'task':<14} {'seeds':>5} {'1 worker: median s':>19} {f'{workers} workers: median s':>20} {'speed-up':>9}")
+    for name in tasks:
+        task = Task(name)
+        times: dict[int, list[float]] = {1: [], workers: []}
+        with PybulletWorld(record=False) as world, ModelPool(task) as one, ModelPool(task, workers) as many:
+            many.get("simulator")  # start the workers before the clock runs, as a long job would
+            for i in range(seeds):
+                seed = job_seed(0, "eval", name, i)
+                start = world.reset(task, seed)
+                a = plan_from(task, start, "simulator-only", one, None, settings, seed)
+                b = plan_from(task, start, "simulator-only", many, None, settings, seed)
+                same = [(s.skill, s.params.tolist(), s.model) for s in a.steps] == [
+                    (s.skill, s.params.tolist(), s.model) for s in b.steps]
+                if not same or a.stop_reason != b.stop_reason:
+                    raise SystemExit(f"{name} seed {seed}: the pool planned differently")
+                times[1].append(a.stats.planning_time_s)
+                times[workers].append(b.stats.planning_time_s)
+        m1, mn = statistics.median(times[1]), statistics.median(times[workers])
+        print(f"{name:<14} {seeds:>5} {m1:>19.2f} {mn:>20.2f} {m1 / mn:>8.2f}x")
 
 
 if __name__ == "__main__":

@@ -24,6 +24,21 @@ def check_executor(executor: str, workers: int) -> None:
         raise UserError(f"--workers must be at least 1, got {workers}")
 
 
+def check_sim_workers(executor: str, workers: int, sim_workers: int) -> None:
+    """Simulator workers are local processes: with `workers` jobs at once, each job's pool adds
+    `sim_workers` busy processes, and more of them than cores only queue for the same cores."""
+    cores = os.cpu_count() or 1
+    if sim_workers < 1:
+        raise UserError(f"--sim-workers must be at least 1, got {sim_workers}")
+    if sim_workers > 1 and executor == "ray":
+        raise UserError("--sim-workers runs local processes; with --executor ray scale with the cluster's "
+                        "workers instead (--sim-workers 1)")
+    if sim_workers > 1 and workers * sim_workers > cores:
+        raise UserError(f"--workers {workers} x --sim-workers {sim_workers} = {workers * sim_workers} busy "
+                        f"processes on {cores} cores; keep their product at most {cores} "
+                        f"(e.g. --workers 1 --sim-workers {cores})")
+
+
 def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1, executor: str = "local",
              ray_address: str | None = None) -> Iterator[tuple[int, Any]]:
     """Yield (index into specs, result) as jobs finish."""

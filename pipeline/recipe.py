@@ -38,6 +38,7 @@ class CollectConfig:
     # "ours" joins it when MDEs are given
     methods: tuple[str, ...] | dict[str, tuple[str, ...]] = COLLECT_METHODS
     planner: PlannerSettings = PlannerSettings()
+    sim_workers: int = 1  # processes for each plan's simulator predictions (planner.models.sim_pool)
 
     def __post_init__(self) -> None:
         if not isinstance(self.episodes, dict) or not self.episodes:
@@ -55,6 +56,8 @@ class CollectConfig:
             object.__setattr__(self, "methods", {t: _methods(m, f"collect.methods.{t}") for t, m in self.methods.items()})
         else:
             object.__setattr__(self, "methods", _methods(self.methods, "collect.methods"))
+        if not is_count(self.sim_workers, 1):
+            raise RecipeError(f"collect.sim_workers must be an integer >= 1, got {self.sim_workers!r}")
 
     def methods_for(self, task: str) -> tuple[str, ...]:
         if isinstance(self.methods, dict):
@@ -67,11 +70,14 @@ class EvalConfig:
     trials: int = 10
     methods: tuple[str, ...] = C.METHODS
     planner: PlannerSettings = PlannerSettings()
+    sim_workers: int = 1  # as collect.sim_workers: the same plans, faster
 
     def __post_init__(self) -> None:
         if not is_count(self.trials, 1):
             raise RecipeError(f"eval.trials must be an integer >= 1, got {self.trials!r}")
         object.__setattr__(self, "methods", _methods(self.methods, "eval.methods"))
+        if not is_count(self.sim_workers, 1):
+            raise RecipeError(f"eval.sim_workers must be an integer >= 1, got {self.sim_workers!r}")
 
 
 @dataclass(frozen=True)

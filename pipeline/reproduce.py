@@ -54,7 +54,8 @@ def collect_stage(recipe: Recipe, lay: ReproduceLayout, *, workers: int = 1, pro
     for task in recipe_tasks(recipe):
         say(f"collect {task}: {recipe.collect.episodes[task]} episodes")
         req = CollectRequest(run_dir=lay.run(task), task=task, episodes=recipe.collect.episodes[task],
-                             seed=recipe.seed, workers=workers, config=recipe.collect, recipe_name=recipe.name)
+                             seed=recipe.seed, workers=workers, config=recipe.collect, recipe_name=recipe.name,
+                             sim_workers=recipe.collect.sim_workers)
         out[task] = collect(req, progress=progress)
     return out
 
@@ -79,7 +80,8 @@ def eval_stage(recipe: Recipe, mdes: Path, out: Path, *, methods: tuple[str, ...
     for task in recipe_tasks(recipe):
         say(f"eval {task}: {recipe.eval.trials} trials x {len(methods)} methods")
         req = EvalRequest(task=task, mdes_dir=mdes, trials=recipe.eval.trials, out=out, methods=methods,
-                          seed=recipe.seed, workers=workers, planner=recipe.eval.planner)
+                          seed=recipe.seed, workers=workers, planner=recipe.eval.planner,
+                          sim_workers=recipe.eval.sim_workers)
         results = evaluate(req, progress=progress)
     return results
 

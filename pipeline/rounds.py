@@ -94,6 +94,7 @@ def _collect_round(plan: RoundsPlan, k: int, mdes: Path | None, workers: int, pr
             config=plan.recipe.collect, recipe_name=plan.recipe.name, mdes_dir=mdes,
             first_index=plan.first(t, k), rotation=None if mdes is None else (LEARNED,),
             explore_band=0.0 if mdes is None else plan.recipe.rounds.explore_band, round=k,
+            sim_workers=plan.recipe.collect.sim_workers,
         ), progress=progress)
 
 
@@ -152,6 +153,7 @@ def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[d
             collect(CollectRequest(
                 run_dir=root / "runs" / t, task=t, episodes=rest[t], seed=plan.recipe.seed, workers=workers,
                 config=plan.recipe.collect, recipe_name=plan.recipe.name, first_index=plan.sizes(t)[0],
+                sim_workers=plan.recipe.collect.sim_workers,
             ), progress=progress)
     runs = [plan.layout(0).run(t) for t in plan.tasks] + [root / "runs" / t for t in plan.tasks if rest[t]]
     rows = [dict(r, collection="one-shot") for r in read_round(plan.layout(0).root / ROUND_FILE)["rows"]]

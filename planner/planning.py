@@ -44,13 +44,20 @@ class SearchModel:
 
 
 class ModelPool:
-    """One instance of each model of a task, shared by every plan (the simulator keeps a warm client)."""
+    """One instance of each model of a task for a job (the simulator keeps a warm client). With
+    `sim_workers` > 1 the simulator's predictions run in that many warm processes, shared by every
+    pool of the process (planner.models.sim_pool) and left running when this pool closes."""
 
-    def __init__(self, task: Task) -> None:
+    def __init__(self, task: Task, sim_workers: int = 1) -> None:
         self.task = task
+        self.sim_workers = sim_workers
         self._models: dict[str, TransitionModel] = {}
 
     def get(self, name: str) -> TransitionModel:
+        if name == "simulator" and self.sim_workers > 1:
+            from planner.models.sim_pool import simulator_pool
+
+            return simulator_pool(self.task, self.sim_workers)
         if name not in self._models:
             self._models[name] = make_model(name, self.task)
         return self._models[name]

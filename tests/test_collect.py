@@ -183,6 +183,14 @@ def test_sigkill_mid_run_then_rerun_matches_uninterrupted(tmp_path: Path, recipe
     assert r.returncode == 0, r.stdout
 
 
+def test_simulator_workers_give_the_same_episodes_as_in_process(tmp_path: Path, recipe: Path,
+                                                                 reference_run: Path) -> None:
+    # random-model plans with the simulator, and every transition is labelled by it: through the pool
+    run = tmp_path / "run"
+    collect(run, recipe, "--sim-workers", "2")
+    assert_same_episodes(run, reference_run)
+
+
 def test_ray_executor_gives_same_episodes_as_local(tmp_path: Path, recipe: Path, reference_run: Path) -> None:
     # Ray is in the test extra: without it this test fails rather than skips
     import ray  # noqa: F401

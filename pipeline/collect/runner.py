@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from pipeline.collect.episode import EpisodeSpec, collect_episode
-from pipeline.executors import check_executor, ensure_ray, run_jobs
+from pipeline.executors import check_executor, check_sim_workers, ensure_ray, run_jobs
 from pipeline.recipe import CollectConfig
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
@@ -37,12 +37,14 @@ class CollectRequest:
     rotation: tuple[str, ...] | None = None
     explore_band: float = 0.0
     round: int | None = None
+    sim_workers: int = 1  # processes for each plan's simulator predictions: the same episodes, faster
 
     def __post_init__(self) -> None:
         Task(self.task)  # validates the name
         if not isinstance(self.episodes, int) or self.episodes < 1:
             raise UserError(f"--episodes must be at least 1, got {self.episodes}")
         check_executor(self.executor, self.workers)
+        check_sim_workers(self.executor, self.workers, self.sim_workers)
         check_run_dir(self.run_dir)
         if self.mdes_dir is not None and not Path(self.mdes_dir).is_dir():
             raise UserError(f"MDE directory {self.mdes_dir} does not exist; give a directory written by `pipe train`")
@@ -85,7 +87,7 @@ class CollectRequest:
             planner=self.config.planner,
             base_seed=self.seed, recipe=self.recipe_name,
             mdes_dir=None if self.mdes_dir is None else str(Path(self.mdes_dir).resolve()),
-            explore_band=explore, round=self.round,
+            explore_band=explore, round=self.round, sim_workers=self.sim_workers,
         )
 
 

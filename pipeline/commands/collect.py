@@ -31,6 +31,7 @@ def collect_cmd(
                                          "modes and planner limits."),
     mdes: Optional[Path] = typer.Option(None, "--mdes", help="MDEs from `pipe train`: the planner with them "
                                         "(method ours) joins the rotation of planning modes."),
+    sim_workers: Optional[int] = options.sim_workers(),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Collect episodes: each plans from a seeded start with a planning mode from a rotation covering
@@ -42,7 +43,8 @@ def collect_cmd(
     rec = load_recipe(recipe) if recipe else None
     req = CollectRequest(run_dir=out, task=task, episodes=episodes, seed=seed, workers=workers, executor=executor,
                          ray_address=ray_address, config=rec.collect if rec else CollectConfig(),
-                         recipe_name=rec.name if rec else "default", mdes_dir=mdes)
+                         recipe_name=rec.name if rec else "default", mdes_dir=mdes,
+                         sim_workers=sim_workers or (rec.collect.sim_workers if rec else 1))
     with progress_bars(quiet) as progress:
         summary = collect(req, progress=progress)
     print_summary(summary)

@@ -31,6 +31,7 @@ def eval_cmd(
     timeout: Optional[float] = typer.Option(None, "--timeout", help="Planning time limit per trial in seconds "
                                             "(overrides the recipe; default 300)."),
     max_expansions: Optional[int] = options.count(None, "--max-expansions", help="Expansion limit per plan."),
+    sim_workers: Optional[int] = options.sim_workers(),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Plan with every method from the same held-out starts (seeds that collection never uses), execute
@@ -40,11 +41,13 @@ def eval_cmd(
     from pipeline.recipe import load_recipe
     from planner.domain import PlannerSettings
 
-    base = load_recipe(recipe).eval.planner if recipe else PlannerSettings()
+    rec = load_recipe(recipe).eval if recipe else None
+    base = rec.planner if rec else PlannerSettings()
     planner = options.overrides(base, timeout_s=timeout, max_expansions=max_expansions)
     req = EvalRequest(task=task, mdes_dir=mdes, trials=trials, out=out,
                       methods=tuple(methods) if methods else METHODS, seed=seed, workers=workers,
-                      executor=executor, ray_address=ray_address, planner=planner)
+                      executor=executor, ray_address=ray_address, planner=planner,
+                      sim_workers=sim_workers or (rec.sim_workers if rec else 1))
     with progress_bars(quiet) as progress:
         results = evaluate(req, progress=progress)
     print_results(results, out)

@@ -5,6 +5,7 @@ any work starts (click's range check or the callback below raises a usage error,
 - `seed`: an integer >= 0 (seeds feed numpy's SeedSequence, which takes no negative entropy).
 - `count`: an integer >= 1 by default (episodes, trials, workers, epochs) or >= 0 (patience, noise).
 - `overrides`: a config with the options that were given; the defaults live in the config classes.
+- `sim_workers`: an integer >= 1, the simulator processes of each plan (planner.models.sim_pool).
 - `out_dir`: a directory the command may write: an existing directory, or a new one whose nearest
   existing parent is a writable directory; never an existing file.
 """
@@ -27,6 +28,13 @@ def seed(default: Any, help: str) -> Any:
 
 def count(default: Any, name: str, help: str, minimum: int = 1) -> Any:
     return typer.Option(default, name, min=minimum, help=help)
+
+
+def sim_workers(default: Any = None) -> Any:
+    return typer.Option(default, "--sim-workers", min=1, help=(
+        "Processes for each plan's simulator predictions (the candidates of one expansion run at once); "
+        "the same plans, faster. Keep --workers x --sim-workers at most the number of cores "
+        "(default: the recipe's, else 1)."))
 
 
 def check_out_dir(value: Path | None) -> Path | None:

@@ -34,9 +34,11 @@ def plan_cmd(
     timeout: float = typer.Option(300.0, "--timeout", help="Planning time limit in seconds."),
     max_expansions: int = options.count(10_000, "--max-expansions", help="Limit on node expansions."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of tables."),
+    sim_workers: int = options.sim_workers(1),
 ) -> None:
     """Plan from the world's start state for the seed, execute the plan in the world and report the plan,
     the planner statistics and whether the goal was reached (on the true state)."""
+    from pipeline.executors import check_sim_workers
     from planner.methods import method_spec
     from planner.planning import ModelPool, PlannerSettings, plan_and_execute
     from planner.tasks import Task
@@ -46,7 +48,8 @@ def plan_cmd(
     method_spec(method)
     settings = PlannerSettings(timeout_s=timeout, max_expansions=max_expansions)
     pre = load_preconditions(mdes, task)
-    pool = ModelPool(t)
+    check_sim_workers("local", 1, sim_workers)
+    pool = ModelPool(t, sim_workers)
     try:
         with PybulletWorld(record=False) as world:
             start = world.reset(t, seed)

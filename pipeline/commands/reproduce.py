@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Optional
 
@@ -29,6 +30,7 @@ def reproduce_cmd(
     one_shot: Optional[bool] = typer.Option(None, "--one-shot/--no-one-shot", help="With --rounds: also "
                                             "collect the same budgets in one shot and evaluate them, for the "
                                             "comparison in OUT/report.md (overrides rounds.one_shot)."),
+    sim_workers: Optional[int] = options.sim_workers(),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bars."),
 ) -> None:
     """Collect, augment, train and eval for both tasks, then print one summary. Rerunning the same command
@@ -39,6 +41,9 @@ def reproduce_cmd(
     from pipeline.reproduce import reproduce
 
     rec = load_recipe(recipe)
+    if sim_workers:  # the option overrides both stages' recipe keys
+        rec = replace(rec, collect=replace(rec.collect, sim_workers=sim_workers),
+                      eval=replace(rec.eval, sim_workers=sim_workers))
     out = out or Path("out") / rec.name
     console = Console()
     plan = options.overrides(rec.rounds, rounds=rounds, one_shot=one_shot)

@@ -12,7 +12,7 @@ from pipeline.evaluate.plots import plot_model_use, plot_planning_time, plot_suc
 from pipeline.evaluate.report import report_markdown
 from pipeline.evaluate.results import summarise
 from pipeline.evaluate.trial import TrialSpec, run_trial
-from pipeline.executors import check_executor, run_jobs
+from pipeline.executors import check_executor, check_sim_workers, run_jobs
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.schemas import EvalInfo, validate
 from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, read_trials
@@ -40,6 +40,7 @@ class EvalRequest:
     executor: str = "local"
     ray_address: str | None = None
     planner: PlannerSettings = field(default_factory=PlannerSettings)
+    sim_workers: int = 1  # processes for each plan's simulator predictions: the same trials, faster
 
     def __post_init__(self) -> None:
         Task(self.task)
@@ -47,6 +48,7 @@ class EvalRequest:
         if not isinstance(self.trials, int) or self.trials < 1:
             raise UserError(f"--trials must be at least 1, got {self.trials}")
         check_executor(self.executor, self.workers)
+        check_sim_workers(self.executor, self.workers, self.sim_workers)
         if self.out.exists() and not self.out.is_dir():
             raise UserError(f"{self.out} is a file, not an evaluation directory; choose another --out")
         from planner.mde import MDESet
@@ -55,7 +57,7 @@ class EvalRequest:
 
     def specs(self) -> list[TrialSpec]:
         return [TrialSpec(self.task, m, i, job_seed(self.seed, "eval", self.task, i), self.planner,
-                          str(Path(self.mdes_dir).resolve()))
+                          str(Path(self.mdes_dir).resolve()), sim_workers=self.sim_workers)
                 for i in range(self.trials) for m in self.methods]
 
 

@@ -22,6 +22,7 @@ class TrialSpec:
     planner: PlannerSettings
     mdes_dir: str | None
     record_tree: bool = True
+    sim_workers: int = 1  # processes for the simulator's predictions (planner.models.sim_pool)
 
     @property
     def key(self) -> tuple[str, str, int]:
@@ -50,7 +51,7 @@ def judge_steps(pool, task: Task, execution) -> list[dict]:
 
 def run_trial(spec: TrialSpec) -> dict:
     """Plan, execute, and report: one line of trials.jsonl."""
-    with model_pool(spec.task) as pool:
+    with model_pool(spec.task, spec.sim_workers) as pool:
         return _run_trial(spec, pool)
 
 
