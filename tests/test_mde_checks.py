@@ -194,3 +194,14 @@ def test_schema_version_must_match(tmp_path):
     edit_meta(d, lambda m: m.update(schema_version=SCHEMA_VERSION + 1))
     with pytest.raises(MDELoadError, match="schema_version"):
         MDE.load(d)
+
+
+def test_a_set_for_planning_must_hold_every_pair_its_task_plans_with(tmp_path):
+    # the default load is the planner's: a missing pair would make its precondition hold everywhere
+    for skill in ("pick", "lift-and-drop"):
+        write_hand_mde(tmp_path, skill, "simulator", ["rod-in-box"])
+    with pytest.raises(MDELoadError, match="no usable MDE for pick__analytical-pick-place"):
+        MDESet.load(tmp_path, "rod-in-box")
+    for skill in ("pick", "lift-and-drop"):
+        write_hand_mde(tmp_path, skill, "analytical-pick-place", ["rod-in-box"])
+    assert len(MDESet.load(tmp_path, "rod-in-box").mdes) == 4
