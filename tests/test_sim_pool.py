@@ -32,18 +32,22 @@ def box_pool():
     pool.close()
 
 
-def test_pool_and_in_process_predictions_are_identical(box_pool):
-    task = Task("rod-in-box")
-    states, params = batch(task, 3, "pick", 5)
+@pytest.mark.parametrize("task_name, skill", [("rod-in-box", "pick"), ("rod-in-drawer", "open-drawer")])
+def test_pool_and_in_process_predictions_are_identical(box_pool, task_name, skill):
+    task = Task(task_name)
+    pool = box_pool if task_name == "rod-in-box" else SimulatorPool(task, 2)
+    states, params = batch(task, 3, skill, 5)
     local = SimulatorModel(task)
-    want = local.predict_batch("pick", states, params)
-    box_pool.predict_batch("pick", states[::-1], params[::-1])  # history in every worker first
-    got = box_pool.predict_batch("pick", states, params)
+    want = local.predict_batch(skill, states, params)
+    pool.predict_batch(skill, states[::-1], params[::-1])  # history in every worker first
+    got = pool.predict_batch(skill, states, params)
     np.testing.assert_array_equal(got, want)
-    assert box_pool.last_terminated == local.last_terminated and len(got) == len(params) >= 3
-    one = box_pool.predict_batch("pick", states[:1], params[:1])  # fewer rows than workers
+    assert pool.last_terminated == local.last_terminated and len(got) == len(params) >= 3
+    one = pool.predict_batch(skill, states[:1], params[:1])  # fewer rows than workers
     np.testing.assert_array_equal(one, want[:1])
     local.close()
+    if pool is not box_pool:
+        pool.close()
 
 
 def test_a_worker_killed_mid_batch_is_replaced_and_the_batch_completes(box_pool):
