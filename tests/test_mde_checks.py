@@ -205,3 +205,24 @@ def test_a_set_for_planning_must_hold_every_pair_its_task_plans_with(tmp_path):
     for skill in ("pick", "lift-and-drop"):
         write_hand_mde(tmp_path, skill, "analytical-pick-place", ["rod-in-box"])
     assert len(MDESet.load(tmp_path, "rod-in-box").mdes) == 4
+
+
+def test_dmax_comes_from_the_override_then_the_meta_then_table_5(tmp_path):
+    write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box", "rod-in-drawer"])
+    write_hand_mde(tmp_path, "lift-and-drop", "simulator", ["rod-in-box", "rod-in-drawer"])
+    edit_meta(tmp_path / "pick__simulator", lambda m: m.update(dmax={"rod-in-box": 0.0123}))
+    box = MDESet.load(tmp_path, "rod-in-box", complete=False)
+    assert box.dmax == {("pick", "simulator"): 0.0123, ("lift-and-drop", "simulator"): 0.08}  # meta, Table 5
+    drawer = MDESet.load(tmp_path, "rod-in-drawer", complete=False)
+    assert drawer.dmax == {("pick", "simulator"): 0.03, ("lift-and-drop", "simulator"): 0.05}  # no drawer value
+    assert MDESet.load(tmp_path, "rod-in-box", dmax={"pick": 0.5}, complete=False).dmax[("pick", "simulator")] == 0.5
+
+
+def test_widened_trusts_up_to_one_plus_band_times_dmax(tmp_path):
+    write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    ms = MDESet.load(tmp_path, "rod-in-box", complete=False)
+    assert ms.widened(0.5).dmax == {("pick", "simulator"): pytest.approx(0.045)}
+    assert ms.widened(0.0).dmax == ms.dmax and ms.widened(0.5).mdes is ms.mdes
+    for bad in (-0.1, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="exploration band"):
+            ms.widened(bad)
