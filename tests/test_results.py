@@ -240,3 +240,45 @@ def test_a_whole_line_that_does_not_parse_is_refused_not_skipped(tmp_path):
     (tmp_path / TRIALS).write_text(ts[0] + "\n" + ts[1][:25] + "\n" + ts[2] + "\n")  # damage, not a cut
     with pytest.raises(UserError, match="line 2: not valid JSON"):
         read_trials(tmp_path)
+
+
+# --- model use and the judged executed steps, by hand ------------------------------------------------
+
+
+def test_model_use_is_the_share_of_plan_steps_per_skill():
+    from pipeline.evaluate.results import model_use
+
+    step = lambda skill, model: {"skill": skill, "model": model, "params": [0.0]}  # noqa: E731
+    ts = [{"plan": [step("pick", "simulator"), step("lift-and-drop", "analytical-pick-place")]},
+          {"plan": [step("pick", "analytical-pick-place"), step("lift-and-drop", "analytical-pick-place")]},
+          {"plan": [step("pick", "analytical-pick-place")]},
+          {"plan": []}]
+    assert model_use(ts) == {"lift-and-drop": {"analytical-pick-place": 1.0},
+                             "pick": {"analytical-pick-place": 2 / 3, "simulator": 1 / 3}}
+
+
+def test_judged_steps_count_trusted_and_wrong_and_distrusted_and_right_by_hand():
+    from pipeline.evaluate.results import judged_steps
+
+    def s(model, **wrong):
+        return {"model": model, "models": {m.replace("_", "-"): {"wrong": w} for m, w in wrong.items()}}
+
+    # RodInDrawer's models, slowest first: simulator, analytical-drawer, analytical-pick-place
+    steps = [
+        s("simulator", simulator=False, analytical_drawer=False, analytical_pick_place=True),  # 2 faster: 1 right
+        s("analytical-drawer", simulator=False, analytical_drawer=True, analytical_pick_place=False),  # wrong; 1 right
+        s("analytical-pick-place", simulator=False, analytical_drawer=False, analytical_pick_place=False),  # none faster
+        {"model": "simulator"},  # not judged (no verdicts): left out
+        s("simulator", simulator=True),  # wrong; 2 faster without verdicts: counted, never right
+    ]
+    got = judged_steps([{"executed": steps[:3]}, {"executed": steps[3:]}], "rod-in-drawer")
+    assert got == {
+        "executed_steps": 4, "trusted_and_wrong": 2, "trusted_and_wrong_rate": 0.5,
+        "trusted_and_wrong_ci95": [0.15, 0.85],  # Wilson 2/4: 0.5 -+ 0.349962, to 4 places
+        "distrusted_faster": 5, "distrusted_and_right": 2, "distrusted_and_right_rate": 0.4,
+        "per_model": {"analytical-drawer": {"steps": 1, "wrong": 1}, "analytical-pick-place": {"steps": 1, "wrong": 0},
+                      "simulator": {"steps": 2, "wrong": 1}},
+    }
+    none = judged_steps([{"executed": []}], "rod-in-drawer")
+    assert none["executed_steps"] == 0 and none["trusted_and_wrong_rate"] is None
+    assert none["distrusted_and_right_rate"] is None and none["trusted_and_wrong_ci95"] == [0.0, 1.0]

@@ -67,3 +67,31 @@ def test_split_object_and_refusals():
         split_episodes({}, 0)
     with pytest.raises(DatasetError, match="at least 3"):
         split_episodes({"a": "x", "b": "y"}, 0)
+
+
+def test_the_last_train_episode_is_kept_when_val_would_take_it(monkeypatch):
+    import pipeline.augment.splits as splits
+
+    # with a val fraction of 0.9, 4 episodes: 1 test, val would take round(0.9 * 3) = 3, capped at 2
+    monkeypatch.setattr(splits, "VAL_FRACTION", 0.9)
+    assert splits.split_counts(4) == (1, 2, 1)
+    assert splits.split_counts(10) == (1, 7, 2)  # test round(1.5) = 2, val round(7.2) = 7 <= 10 - 2 - 1
+
+
+def test_extend_split_by_hand():
+    from pipeline.augment.splits import extend_split, split_episodes
+    from pipeline.augment.source import DatasetError
+
+    box = lambda names: {e: "rod-in-box" for e in names}  # noqa: E731
+    pinned = {"a": "train", "b": "val", "c": "test", "gone": "train"}
+    split = extend_split(pinned, box("abcdef"), seed=1)
+    of = split.of()
+    assert (of["a"], of["b"], of["c"]) == ("train", "val", "test") and "gone" not in of
+    # three new episodes are split among themselves as split_episodes splits them: one each
+    assert {e: of[e] for e in "def"} == split_episodes(box("def"), 1).of()
+    assert sorted(of[e] for e in "def") == ["test", "train", "val"]
+    assert split.train == tuple(sorted(e for e in of if of[e] == "train"))
+    few = extend_split(pinned, box("abcxy"), seed=1).of()  # two new: too few to split, both train
+    assert few["x"] == few["y"] == "train"
+    with pytest.raises(DatasetError, match="pinned splits"):
+        extend_split({"a": "holdout"}, box("a"), seed=0)
