@@ -40,7 +40,8 @@ ROOT = Path(__file__).resolve().parents[1]
 MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: most mutants die there
     "planner/search.py": ("tests/test_search_keys.py", "tests/test_search.py"),
     "planner/mde.py": ("tests/test_mde_checks.py", "tests/test_mde.py"),
-    "planner/deviation.py": ("tests/test_deviation_hand.py", "tests/test_deviation.py", "tests/test_models.py"),
+    "planner/deviation.py": ("tests/test_supports_hand.py", "tests/test_deviation_hand.py", "tests/test_deviation.py",
+                             "tests/test_models.py"),
     "pipeline/evaluate/results.py": ("tests/test_results.py",),
     "pipeline/augment/splits.py": ("tests/test_splits.py", "tests/test_augment.py"),
 }
