@@ -49,7 +49,8 @@ def collect_args(run: Path, recipe: Path, *extra: str) -> list[str]:
 
 
 def collect(run: Path, recipe: Path, *extra: str) -> None:
-    r = pipe(*collect_args(run, recipe, *extra), timeout=240)
+    # a hang guard, not a speed bound: a local Ray starting beside a parallel test run takes minutes
+    r = pipe(*collect_args(run, recipe, *extra), timeout=600)
     assert r.returncode == 0, r.stderr
 
 
