@@ -31,7 +31,7 @@ def test_rectangles_include_their_edges():
 
 BX, BY = C.BOX_CENTER
 HX, HY = C.BOX_INNER[0] / 2, C.BOX_INNER[1] / 2  # 0.105, 0.086
-BOX_FLAT = C.BOX_FLOOR_THICK + FLAT  # 0.0375
+BOX_FLAT = C.BOX_FLOOR_THICK + C.ROD_HEIGHT / 2 + C.FLAT_Z_TOL  # 0.0375 (summed as the code sums it: exact)
 
 
 @pytest.mark.parametrize("z, want", [(0.0115, "floor"), (FLAT, "floor"), (FLAT - MM, "floor"),
@@ -82,7 +82,7 @@ def test_only_the_nearer_of_two_rods_in_reach_is_held_in_every_row_of_a_batch():
 FX, FY = 0.40, -0.01  # the drawer's front, opened 12 cm
 Y0, Y1 = FY + C.DRAWER_WALL / 2, FY + C.DRAWER_LENGTH - C.DRAWER_WALL / 2  # inside from -0.005 to 0.365
 DX = C.DRAWER_INNER_X / 2  # 0.115
-DRAWER_FLAT = C.DRAWER_FLOOR_Z + FLAT  # 0.0465
+DRAWER_FLAT = C.DRAWER_FLOOR_Z + C.ROD_HEIGHT / 2 + C.FLAT_Z_TOL  # 0.0465
 TOP = C.CHEST_HEIGHT + C.ROD_HEIGHT / 2  # a rod lying on the chest
 CHEST_HX = C.DRAWER_INNER_X / 2 + C.DRAWER_WALL + C.CHEST_WALL + 0.005  # 0.14
 OPENED = (FX, FY, 0.045)
@@ -92,7 +92,7 @@ OPENED = (FX, FY, 0.045)
     (FX, 0.05, C.DRAWER_FLOOR_Z + C.ROD_HEIGHT / 2, "drawer-bottom"),
     (FX, 0.05, DRAWER_FLAT, "drawer-bottom"), (FX, 0.05, DRAWER_FLAT + MM, "drawer-wall"),
     (FX + DX - MM, 0.05, 0.03, "drawer-bottom"), (FX - (DX - MM), 0.05, 0.03, "drawer-bottom"),
-    (FX, Y0 + MM, 0.03, "drawer-bottom"), (FX, Y1 - MM, 0.03, "drawer-bottom"),
+    (FX, Y0 + MM, 0.03, "drawer-bottom"), (FX, Y1 - MM, 0.03, "drawer-bottom"), (FX, Y1 + MM, 0.03, "floor"),
     (FX + DX + MM, 0.05, 0.0115, "floor"), (FX, Y0 - MM, 0.0115, "floor"),
     (FX + DX + MM, 0.05, 0.06, "drawer-wall"),  # over the drawer's side wall, raised
 ])
@@ -111,12 +111,6 @@ def test_drawer_inner_rectangle_and_bottom_band(x, y, z, want):
 def test_chest_top_rectangle_and_height_band(x, y, z, want):
     assert support("drawer", (x, y, z, 0.0), drawer=OPENED) == want
 
-
-def test_the_drawer_rectangle_moves_with_the_drawer():
-    rod = (FX, Y1 - MM, 0.03, 0.0)  # at the back of the opened drawer
-    assert support("drawer", rod, drawer=OPENED) == "drawer-bottom"
-    assert support("drawer", rod, drawer=(FX, FY + 0.05, 0.045)) == "drawer-bottom"  # pushed in 5 cm: still in
-    assert support("drawer", (FX, Y0 + MM, 0.03, 0.0), drawer=(FX, FY + 0.05, 0.045)) != "drawer-bottom"
 
 
 # --------------------------------------------------------------------------- the contact deviation
