@@ -128,3 +128,13 @@ def test_contact_deviation_adds_the_penalty_per_rod_on_another_support():
     assert float(contact_deviation(rim.vec, obs.vec, "rod-in-box")) == pytest.approx(0.5 * 0.0425 + C.CONTACT_PENALTY)
     assert float(contact_deviation(both.vec, obs.vec, "rod-in-box")) == pytest.approx(
         0.5 * (0.0425 + 0.0485) + 2 * C.CONTACT_PENALTY)
+
+
+def test_a_prediction_exactly_at_the_tolerance_is_wrong():
+    from planner.deviation import wrong
+
+    obs = make_state(ee=(0.0, 0.0, 0.25, 0.0), rod0=(0.2, 0.2, 0.0115, 0.0), width=OPEN)
+    tol = C.DMAX["rod-in-box"]["pick"]  # 3 cm; the hand moved from x = 0 by exactly that
+    for dx, want in ((tol, True), (tol - MM, False), (tol + MM, True)):
+        pred = make_state(ee=(dx, 0.0, 0.25, 0.0), rod0=(0.2, 0.2, 0.0115, 0.0), width=OPEN)
+        assert bool(wrong(pred.vec, obs.vec, "rod-in-box", "pick")) == want, dx
