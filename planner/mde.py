@@ -33,9 +33,17 @@ class MDELoadError(UserError):
     """An MDE file or directory cannot be used; the message says which and what to do."""
 
 
+def _regular(path: Path, error: type[MDELoadError]) -> None:
+    """An MDE's files are regular files of its own directory: a link could lead anywhere."""
+    if path.is_symlink():
+        raise error(f"{path} is a symbolic link; an MDE's files must be regular files in its directory "
+                    f"(copy the file itself, or retrain with `pipe train`)")
+
+
 def read_meta(mde_dir: str | os.PathLike) -> dict:
     """Read `meta.json` of one MDE dir and check it against its schema (planner/mde_meta.py)."""
     path = Path(mde_dir) / META_FILE
+    _regular(path, MDELoadError)
     meta = read_json_file(path, MDELoadError, "retrain with `pipe train`")
     if not isinstance(meta, dict):
         raise MDELoadError(f"{path} is not a JSON object; retrain with `pipe train`")
@@ -69,6 +77,7 @@ def load_checked(mde_dir: Path, weights: str, error: type[MDELoadError] = MDELoa
     """An MDE's checked meta.json and its weights, verified against the sha256 the meta records."""
     meta = read_meta(mde_dir)
     path = Path(mde_dir) / weights
+    _regular(path, error)
     if not path.is_file():
         raise error(f"{path} not found; train this MDE with `pipe train`")
     # the digest is checked before the file is parsed: only the bytes training wrote are ever read
@@ -188,6 +197,10 @@ class MDESet:
         root = Path(mdes_dir)
         if not root.is_dir():
             raise MDELoadError(f"MDE directory {root} not found; run `pipe train` or pass the right --mdes dir")
+        for p in root.iterdir():
+            if p.is_symlink() and p.is_dir():
+                raise MDELoadError(f"{p} is a symbolic link to {p.resolve()}; the pair directories of an MDE set "
+                                   f"must lie inside it (copy the directory, or retrain with `pipe train`)")
         dirs = sorted(p for p in root.iterdir() if p.is_dir() and (p / META_FILE).is_file())
         if not dirs:
             raise MDELoadError(f"no MDEs (<skill>__<model>/{META_FILE}) in {root}; run `pipe train` first")

@@ -226,3 +226,25 @@ def test_widened_trusts_up_to_one_plus_band_times_dmax(tmp_path):
     for bad in (-0.1, float("inf"), float("nan")):
         with pytest.raises(ValueError, match="exploration band"):
             ms.widened(bad)
+
+
+@pytest.mark.parametrize("what", ["pair directory", "meta.json", "weights"])
+def test_links_out_of_an_mde_set_are_refused(tmp_path, what):
+    import os
+    import shutil
+
+    root = tmp_path / "MDES"
+    elsewhere = tmp_path / "elsewhere"
+    d = write_hand_mde(root, "pick", "simulator", ["rod-in-box"])
+    write_hand_mde(elsewhere, "lift-and-drop", "simulator", ["rod-in-box"])
+    if what == "pair directory":  # a pair that resolves outside the set
+        os.symlink(elsewhere / "lift-and-drop__simulator", root / "lift-and-drop__simulator")
+        load = lambda: MDESet.load(root, "rod-in-box", complete=False)  # noqa: E731
+    else:
+        name = "meta.json" if what == "meta.json" else "weights.safetensors"
+        shutil.move(d / name, elsewhere / name)
+        os.symlink(elsewhere / name, d / name)
+        load = lambda: MDE.load(d)  # noqa: E731
+    with pytest.raises(MDELoadError, match="symbolic link") as e:
+        load()
+    assert "\n" not in str(e.value)
