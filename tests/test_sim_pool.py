@@ -52,7 +52,8 @@ def test_pool_and_in_process_predictions_are_identical(box_pool, task_name, skil
 
 def test_a_worker_killed_mid_batch_is_replaced_and_the_batch_completes(box_pool):
     task = Task("rod-in-box")
-    states, params = batch(task, 5, "pick", 6)
+    states, params = batch(task, 5, "pick", 5)
+    states, params = np.tile(states, (4, 1)), np.tile(params, (4, 1))  # long chunks: the kill lands inside one
     want = SimulatorModel(task).predict_batch("pick", states, params)
     victim = box_pool.workers[1].proc.pid
     threading.Timer(0.1, lambda: os.kill(victim, signal.SIGKILL)).start()  # while it predicts
