@@ -72,3 +72,13 @@ def test_model_pools_share_one_warm_simulator_pool_per_process():
     assert simulator_pool(task, 2) is first and all(w.proc.is_alive() for w in first.workers)
     assert isinstance(ModelPool(task).get("simulator"), SimulatorModel)  # default: in-process
     first.close()
+
+
+def test_a_worker_that_cannot_start_is_one_line_not_a_hang():
+    from types import SimpleNamespace
+
+    from planner.models.sim_pool import SimulatorPoolError
+
+    with pytest.raises(SimulatorPoolError, match="did not start") as e:
+        SimulatorPool(SimpleNamespace(name="no-such-task"), 2)  # the worker's Task() raises at start
+    assert "\n" not in str(e.value) and "--sim-workers 1" in str(e.value)

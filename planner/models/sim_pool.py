@@ -49,11 +49,15 @@ class _Worker:
         self.proc = ctx.Process(target=_serve, args=(child, task_name), daemon=True)
         self.proc.start()
         child.close()
-        self._expect("ready")
-
-    def _expect(self, what: str) -> None:
-        if not self.conn.poll(CHUNK_TIMEOUT_S) or self.conn.recv() != what:
-            raise EOFError("simulator worker did not start")
+        try:
+            ready = self.conn.poll(CHUNK_TIMEOUT_S) and self.conn.recv() == "ready"
+        except (OSError, EOFError):
+            ready = False
+        if not ready:
+            self.proc.kill()
+            self.proc.join(timeout=5)
+            raise SimulatorPoolError(f"a simulator worker for {task_name} did not start (exit code "
+                                     f"{self.proc.exitcode}); rerun with --sim-workers 1 to predict in-process")
 
     def close(self) -> None:
         try:
