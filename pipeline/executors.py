@@ -75,6 +75,25 @@ def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1
                 raise
 
 
+def hand_over(jobs: Iterator[tuple[int, Any]], handle: Callable[[int, Any], None]) -> None:
+    """Give every result of `run_jobs` to `handle` (which records it). A Ctrl-C usually lands while
+    the pool waits, and the pool then stops starting jobs and still hands over those that finish; one
+    that lands inside `handle` instead is passed into the pool, so the same happens."""
+    try:
+        for i, result in jobs:
+            handle(i, result)
+    except KeyboardInterrupt:
+        if getattr(jobs, "gi_frame", None) is not None:  # suspended at a yield: the pool has not seen it
+            try:
+                i, result = jobs.throw(KeyboardInterrupt())
+                handle(i, result)
+                for i, result in jobs:
+                    handle(i, result)
+            except KeyboardInterrupt:
+                pass
+        raise
+
+
 def _reachable(address: str) -> None:
     """ray.init on an unreachable address retries for minutes; a plain connect fails at once."""
     import socket

@@ -187,3 +187,20 @@ def test_a_real_ctrl_c_with_two_workers_records_every_finished_episode(tmp_path,
     again = subprocess.run(args, env=env, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     assert sorted(listed(run)) == list(range(40))
+
+
+def test_a_ctrl_c_inside_the_recording_still_hands_over_the_running_jobs():
+    # the interrupt lands while the first result is being recorded, not while the pool waits
+    from pipeline.executors import hand_over
+
+    got = []
+
+    def record(i, name):
+        got.append(name)
+        if len(got) == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        hand_over(run_jobs(_job(), [("fast", 0.0), ("slow", 1.5), ("later", 0.0), ("last", 0.0)], workers=2),
+                  record)
+    assert got[0] == "fast" and "slow" in got and len(got) == len(set(got))  # none lost, none twice

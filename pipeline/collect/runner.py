@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from pipeline.collect.episode import EpisodeSpec, collect_episode
-from pipeline.executors import check_executor, check_sim_workers, ensure_ray, run_jobs
+from pipeline.executors import check_executor, check_sim_workers, ensure_ray, hand_over, run_jobs
 from pipeline.recipe import CollectConfig
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
@@ -125,13 +125,16 @@ def collect(req: CollectRequest, *, progress: Reporter = SILENT) -> CollectSumma
     entries = list(v.good)
     new: list[dict] = []
     progress.start(f"collect {req.task}", len(todo))
-    for _, entry in run_jobs(collect_episode, todo, workers=req.workers, executor=req.executor,
-                             ray_address=req.ray_address):
+
+    def record(_: int, entry: dict) -> None:
         run.append(entry)  # only after the episode file is complete under its name
         new.append(entry)
         entries.append(entry)
         n_tr = sum(x["n_transitions"] for x in new)
         goals = sum(x["goal_reached"] for x in new)
         progress.advance(f"{n_tr} transitions, goal {goals}/{len(new)}")
+
+    hand_over(run_jobs(collect_episode, todo, workers=req.workers, executor=req.executor,
+                       ray_address=req.ray_address), record)
     entries.sort(key=lambda e: e["episode"])
     return CollectSummary(run_dir, v, sorted(new, key=lambda e: e["episode"]), entries)

@@ -12,7 +12,7 @@ from pipeline.evaluate.plots import plot_model_use, plot_planning_time, plot_suc
 from pipeline.evaluate.report import report_markdown
 from pipeline.evaluate.results import summarise
 from pipeline.evaluate.trial import TrialSpec, run_trial
-from pipeline.executors import check_executor, check_sim_workers, run_jobs
+from pipeline.executors import check_executor, check_sim_workers, hand_over, run_jobs
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.schemas import EvalInfo, validate
 from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, read_trials
@@ -70,12 +70,15 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
     done = {(t["task"], t["method"], t["seed"]) for t in trials}
     todo = [s for s in req.specs() if s.key not in done]
     progress.start(f"eval {req.task}", len(todo))
-    wins = 0
-    for _, trial in run_jobs(run_trial, todo, workers=req.workers, executor=req.executor,
-                             ray_address=req.ray_address):
+    wins = [0]
+
+    def record(_: int, trial: dict) -> None:
         append_trial(out, trial)
-        wins += trial["goal_reached"]
-        progress.advance(f"{trial['method']}: goal {wins} so far")
+        wins[0] += trial["goal_reached"]
+        progress.advance(f"{trial['method']}: goal {wins[0]} so far")
+
+    hand_over(run_jobs(run_trial, todo, workers=req.workers, executor=req.executor,
+                       ray_address=req.ray_address), record)
     return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed,
                                **mde_settings(Path(req.mdes_dir))})
 
