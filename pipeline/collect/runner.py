@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -15,6 +14,7 @@ from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
 from pipeline.seeds import job_seed
 from planner.errors import UserError
 from planner.methods import LEARNED, check_methods
+from planner.schema import is_count, is_number
 from planner.tasks import Task
 
 
@@ -41,17 +41,16 @@ class CollectRequest:
 
     def __post_init__(self) -> None:
         Task(self.task)  # validates the name
-        if not isinstance(self.episodes, int) or self.episodes < 1:
+        if not is_count(self.episodes, 1):
             raise UserError(f"--episodes must be at least 1, got {self.episodes}")
         check_executor(self.executor, self.workers)
         check_sim_workers(self.executor, self.workers, self.sim_workers)
         check_run_dir(self.run_dir)
         if self.mdes_dir is not None and not Path(self.mdes_dir).is_dir():
             raise UserError(f"MDE directory {self.mdes_dir} does not exist; give a directory written by `pipe train`")
-        if isinstance(self.first_index, bool) or not isinstance(self.first_index, int) or self.first_index < 0:
+        if not is_count(self.first_index):
             raise UserError(f"first episode number must be an integer >= 0, got {self.first_index!r}")
-        if not (isinstance(self.explore_band, (int, float)) and math.isfinite(self.explore_band)
-                and self.explore_band >= 0):
+        if not is_number(self.explore_band, 0):
             raise UserError(f"exploration band must be a finite number >= 0, got {self.explore_band!r}")
 
     @property

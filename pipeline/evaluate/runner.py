@@ -22,7 +22,7 @@ from planner.digest import sha256_file
 from planner.errors import UserError
 from planner.methods import check_methods
 from planner.planning import PlannerSettings
-from planner.schema import read_json_file
+from planner.schema import is_count, read_json_file
 from planner.tasks import Task
 
 EVAL_INFO = "eval.json"
@@ -45,7 +45,7 @@ class EvalRequest:
     def __post_init__(self) -> None:
         Task(self.task)
         self.methods = check_methods(self.methods, "--methods")
-        if not isinstance(self.trials, int) or self.trials < 1:
+        if not is_count(self.trials, 1):
             raise UserError(f"--trials must be at least 1, got {self.trials}")
         check_executor(self.executor, self.workers)
         check_sim_workers(self.executor, self.workers, self.sim_workers)
@@ -70,12 +70,13 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
     done = {(t["task"], t["method"], t["seed"]) for t in trials}
     todo = [s for s in req.specs() if s.key not in done]
     progress.start(f"eval {req.task}", len(todo))
-    wins = [0]
+    wins = 0
 
     def record(_: int, trial: dict) -> None:
+        nonlocal wins
         append_trial(out, trial)
-        wins[0] += trial["goal_reached"]
-        progress.advance(f"{trial['method']}: goal {wins[0]} so far")
+        wins += trial["goal_reached"]
+        progress.advance(f"{trial['method']}: goal {wins} so far")
 
     hand_over(run_jobs(run_trial, todo, workers=req.workers, executor=req.executor,
                        ray_address=req.ray_address), record)
