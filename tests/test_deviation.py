@@ -9,7 +9,7 @@ from conftest import make_state
 
 from planner import constants as C
 from planner.deviation import SUPPORTS, contact_deviation, paper_deviation, supports, wrong
-from pipeline.train.dmax import choose_dmax, dmax_per_task
+from pipeline.train.dmax import choose_dmax, dmax_per_task, min_rows_above_tolerance
 
 BOX_FLAT = C.BOX_FLOOR_THICK + C.ROD_HEIGHT / 2
 DRAWER_OPEN = (0.40, -0.02, 0.045)
@@ -85,6 +85,26 @@ def test_dmax_edge_cases():
     assert dmax["rod-in-drawer"] == C.DMAX["rod-in-drawer"]["pick"] and "no validation rows" in source["rod-in-drawer"]
     paper, _ = dmax_per_task("pick", np.array(["rod-in-box"]), np.array([0.5]), np.array([0.5]), "paper", 0.95)
     assert paper == {t: C.DMAX[t]["pick"] for t in C.TASKS}
+
+
+def test_capped_dmax_exceeds_the_tolerance_only_on_enough_accepted_rows():
+    # round 2 of the paper recipe in rounds: two right rows, then a wrong one; data puts dmax halfway
+    pred, dev = np.array([0.013, 0.077, 0.126]), np.array([0.01, 0.02, 0.2])
+    assert choose_dmax(pred, dev, 0.08, 0.95) == pytest.approx((0.077 + 0.126) / 2)
+    assert choose_dmax(pred, dev, 0.08, 0.95, capped=True) == 0.08
+    # below the tolerance the cap changes nothing
+    assert choose_dmax(np.array([0.01, 0.03]), np.array([0.0, 0.2]), 0.05, 0.95, capped=True) == pytest.approx(0.02)
+    # n right rows, then wrong ones: 18 accepted (18/19 < 95 %) is capped, 20 (19 right + 1 wrong) is not
+    for n, expect_cap in ((18, True), (19, False)):
+        p = np.concatenate([np.linspace(0.04, 0.09, n), np.linspace(0.12, 0.16, 5)])
+        d = np.concatenate([np.full(n, 0.01), np.full(5, 0.2)])
+        data = choose_dmax(p, d, 0.03, 0.95)
+        assert data == pytest.approx((0.09 + 0.12) / 2 if n == 18 else (0.12 + 0.13) / 2)
+        assert choose_dmax(p, d, 0.03, 0.95, capped=True) == (0.03 if expect_cap else data)
+    assert min_rows_above_tolerance(0.95) == 20 and min_rows_above_tolerance(0.9) == 10
+    assert min_rows_above_tolerance(1.0) == math.inf
+    dmax, source = dmax_per_task("lift-and-drop", np.array(["rod-in-box"] * 3), pred, dev, "capped", 0.95)
+    assert dmax["rod-in-box"] == 0.08 and ">= 20 accepted" in source["rod-in-box"]
 
 
 @pytest.mark.parametrize("section, line, word", [

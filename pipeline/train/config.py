@@ -30,7 +30,9 @@ class TrainConfig:
     patience: int = 20  # epochs without a val improvement before stopping (0: the first such epoch)
     min_delta: float = 0.0  # an improvement must beat the best val loss by more than this
     seed: int = 0
-    dmax: str = "data"  # "data": chosen on the validation split (pipeline.train.dmax); "paper": Table 5
+    # "data": chosen on the validation split (pipeline.train.dmax); "capped": the same, above Table 5
+    # only on enough accepted rows; "paper": Table 5
+    dmax: str = "data"
     dmax_precision: float = DMAX_PRECISION
     # "augmented": stop on EARLY_STOP_FRACTION of the augmented train rows (appendix §7.3);
     # "episodes": stop on the validation episodes' raw rows

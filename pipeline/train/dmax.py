@@ -12,6 +12,12 @@ on the paper recipe: taking the largest prediction of four right RodInBox valida
 0.138 m, trusted the pick-and-place model for drops after end grasps, which it predicts at
 0.134-0.167 m and gets wrong.) When not even the lowest row keeps the promise, dmax sits at the
 lowest prediction or the tolerance, whichever is lower: nothing like what was seen is trusted.
+
+Mode `capped` takes the same choice but lets it exceed the tolerance only when the accepted rows
+could show the precision target at all: at least 1 / (1 - target) of them (20 at 0.95), since with
+fewer a single wrong row among them is already below target. With fewer it is capped at the
+tolerance. (Measured on the paper recipe in three rounds: round 2 placed LiftAndDrop's dmax at
+0.102 m, halfway between two right validation rows and a wrong one, and trusted rim drops.)
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ import numpy as np
 from planner.constants import DMAX
 from planner.errors import UserError
 
-DMAX_MODES = ("data", "paper")
+DMAX_MODES = ("data", "paper", "capped")
 
 
 def check_dmax_settings(mode: str, precision: float) -> None:
@@ -34,7 +40,12 @@ def check_dmax_settings(mode: str, precision: float) -> None:
         raise UserError(f"dmax precision target must be in (0, 1], got {precision!r}")
 
 
-def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: float) -> float:
+def min_rows_above_tolerance(target: float) -> int:
+    """Accepted rows needed before a `capped` dmax may exceed the tolerance: 1 / (1 - target)."""
+    return math.inf if target >= 1 else math.ceil(1 / (1 - target) - 1e-9)
+
+
+def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: float, capped: bool = False) -> float:
     """The threshold for one task's rows (see the module docstring); needs at least one row."""
     pred = np.asarray(pred, dtype=np.float64).reshape(-1)
     right = np.asarray(deviation, dtype=np.float64).reshape(-1) < tol
@@ -49,7 +60,10 @@ def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: flo
     k = int(ok[-1])
     if k == len(p) - 1:
         return float(tol)
-    return float((p[k] + p[k + 1]) / 2)
+    chosen = float((p[k] + p[k + 1]) / 2)
+    if capped and k + 1 < min_rows_above_tolerance(target):
+        return min(chosen, float(tol))
+    return chosen
 
 
 def dmax_per_task(skill: str, tasks: np.ndarray, pred: np.ndarray, deviation: np.ndarray, mode: str,
@@ -65,6 +79,7 @@ def dmax_per_task(skill: str, tasks: np.ndarray, pred: np.ndarray, deviation: np
         elif not mask.any():
             out[task], source[task] = float(DMAX[task][skill]), "paper (Table 5): no validation rows of this task"
         else:
-            out[task] = choose_dmax(pred[mask], deviation[mask], DMAX[task][skill], precision)
-            source[task] = f"data: precision >= {precision} on {int(mask.sum())} validation rows"
+            out[task] = choose_dmax(pred[mask], deviation[mask], DMAX[task][skill], precision, mode == "capped")
+            cap = f", above the tolerance only on >= {min_rows_above_tolerance(precision)} accepted" if mode == "capped" else ""
+            source[task] = f"data: precision >= {precision} on {int(mask.sum())} validation rows{cap}"
     return out, source
