@@ -7,6 +7,7 @@ they finish (with their index), so callers record progress and write outputs in 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import itertools
 import multiprocessing as mp
 import os
 from collections.abc import Callable, Iterator, Sequence
@@ -25,28 +26,33 @@ def check_executor(executor: str, workers: int) -> None:
 
 
 def check_sim_workers(executor: str, workers: int, sim_workers: int) -> None:
-    """Simulator workers are local processes: with `workers` jobs at once, each job's pool adds
-    `sim_workers` busy processes, and more of them than cores only queue for the same cores."""
+    """Local simulator workers are processes: with `workers` jobs at once, each job's pool adds
+    `sim_workers` busy processes, and more of them than cores only queue for the same cores. On Ray
+    they are actors, and the cluster's CPUs bound the jobs in flight instead (`_run_ray`)."""
     cores = os.cpu_count() or 1
     if sim_workers < 1:
         raise UserError(f"--sim-workers must be at least 1, got {sim_workers}")
-    if sim_workers > 1 and executor == "ray":
-        raise UserError("--sim-workers runs local processes; with --executor ray scale with the cluster's "
-                        "workers instead (--sim-workers 1)")
-    if sim_workers > 1 and workers * sim_workers > cores:
+    if sim_workers > 1 and executor == "local" and workers * sim_workers > cores:
         raise UserError(f"--workers {workers} x --sim-workers {sim_workers} = {workers * sim_workers} busy "
                         f"processes on {cores} cores; keep their product at most {cores} "
                         f"(e.g. --workers 1 --sim-workers {cores})")
 
 
+def sim_backend(executor: str) -> str:
+    """Where a job's simulator workers run (planner.models.sim_pool.SIM_BACKENDS): as Ray actors when
+    the job itself runs on Ray, else as local processes."""
+    return "ray" if executor == "ray" else "process"
+
+
 def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1, executor: str = "local",
-             ray_address: str | None = None) -> Iterator[tuple[int, Any]]:
-    """Yield (index into specs, result) as jobs finish."""
+             ray_address: str | None = None, sim_workers: int = 1) -> Iterator[tuple[int, Any]]:
+    """Yield (index into specs, result) as jobs finish. `sim_workers` > 1 tells Ray how many
+    simulator actors each job starts."""
     check_executor(executor, workers)
     if not specs:
         return
     if executor == "ray":
-        yield from _run_ray(fn, specs, ray_address)
+        yield from _run_ray(fn, specs, ray_address, sim_workers)
     elif workers == 1:
         for i, spec in enumerate(specs):
             yield i, fn(spec)
@@ -137,18 +143,36 @@ def ensure_ray(address: str | None) -> bool:
     return True
 
 
-def _run_ray(fn, specs, address: str | None) -> Iterator[tuple[int, Any]]:
+def ray_jobs_in_flight(cluster_cpus: float, n_jobs: int, sim_workers: int) -> int:
+    """Jobs submitted at once. Without simulator actors Ray's own CPU accounting bounds the jobs
+    that run, so all are submitted. With them a job mostly waits on its actors (which ask for no CPU),
+    and Ray lends a waiting task's CPU to the next one: unbounded, every job would start at once, each
+    with its actors. So at most cluster CPUs // sim workers jobs are in flight."""
+    if sim_workers <= 1:
+        return n_jobs
+    return max(1, min(n_jobs, int(cluster_cpus) // sim_workers))
+
+
+def _run_ray(fn, specs, address: str | None, sim_workers: int = 1) -> Iterator[tuple[int, Any]]:
     import ray
 
     started_here = ensure_ray(address)
     try:
         remote = ray.remote(fn)
-        refs = {remote.remote(spec): i for i, spec in enumerate(specs)}
-        pending = list(refs)
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                yield refs[ref], ray.get(ref)
+        window = ray_jobs_in_flight(ray.cluster_resources().get("CPU", 1), len(specs), sim_workers)
+        waiting = iter(enumerate(specs))
+        refs: dict[Any, int] = {}
+
+        def submit(n: int) -> None:
+            for i, spec in itertools.islice(waiting, n):
+                refs[remote.remote(spec)] = i
+
+        submit(window)
+        while refs:
+            (ref,), _ = ray.wait(list(refs), num_returns=1)
+            i = refs.pop(ref)
+            submit(1)
+            yield i, ray.get(ref)
     finally:
         if started_here and ray_address(address) is None:
             ray.shutdown()

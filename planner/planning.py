@@ -45,19 +45,21 @@ class SearchModel:
 
 class ModelPool:
     """One instance of each model of a task for a job (the simulator keeps a warm client). With
-    `sim_workers` > 1 the simulator's predictions run in that many warm processes, shared by every
-    pool of the process (planner.models.sim_pool) and left running when this pool closes."""
+    `sim_workers` > 1 the simulator's predictions run in that many warm workers (local processes, or
+    Ray actors with `sim_backend` "ray"), shared by every pool of the process
+    (planner.models.sim_pool) and left running when this pool closes."""
 
-    def __init__(self, task: Task, sim_workers: int = 1) -> None:
+    def __init__(self, task: Task, sim_workers: int = 1, sim_backend: str = "process") -> None:
         self.task = task
         self.sim_workers = sim_workers
+        self.sim_backend = sim_backend
         self._models: dict[str, TransitionModel] = {}
 
     def get(self, name: str) -> TransitionModel:
         if name == "simulator" and self.sim_workers > 1:
             from planner.models.sim_pool import simulator_pool
 
-            return simulator_pool(self.task, self.sim_workers)
+            return simulator_pool(self.task, self.sim_workers, self.sim_backend)
         if name not in self._models:
             self._models[name] = make_model(name, self.task)
         return self._models[name]

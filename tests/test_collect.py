@@ -200,6 +200,15 @@ def test_ray_executor_gives_same_episodes_as_local(tmp_path: Path, recipe: Path,
     assert_same_episodes(run, reference_run)
 
 
+def test_ray_executor_with_simulator_actors_gives_same_episodes_as_local(tmp_path: Path, recipe: Path,
+                                                                        reference_run: Path) -> None:
+    # each job's simulator predictions on 2 Ray actors (planner.models.sim_actors)
+    import ray  # noqa: F401
+    run = tmp_path / "run"
+    collect(run, recipe, "--executor", "ray", "--sim-workers", "2")
+    assert_same_episodes(run, reference_run)
+
+
 # --------------------------------------------------------------------------- inspect and doctor
 
 

@@ -82,3 +82,69 @@ def test_a_worker_that_cannot_start_is_one_line_not_a_hang():
     with pytest.raises(SimulatorPoolError, match="did not start") as e:
         SimulatorPool(SimpleNamespace(name="no-such-task"), 2)  # the worker's Task() raises at start
     assert "\n" not in str(e.value) and "--sim-workers 1" in str(e.value)
+
+
+# --------------------------------------------------------------------------- Ray actors
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    import ray  # the test extra installs it: a missing Ray fails here, loudly
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_actors_give_the_in_process_predictions_and_replace_a_killed_actor(local_ray):
+    from planner.models.sim_actors import RaySimulatorPool
+
+    task = Task("rod-in-box")
+    states, params = batch(task, 5, "pick", 5)
+    local = SimulatorModel(task)
+    want = local.predict_batch("pick", states, params)
+    pool = RaySimulatorPool(task, 2)
+    try:
+        pool.predict_batch("pick", states[::-1], params[::-1])  # history in every actor first
+        np.testing.assert_array_equal(pool.predict_batch("pick", states, params), want)
+        assert pool.last_terminated == local.last_terminated
+        # an actor process killed while it predicts: replaced, and the batch still completes
+        long_s, long_p = np.tile(states, (4, 1)), np.tile(params, (4, 1))
+        victim = local_ray.get(pool.workers[1].pid.remote())
+        threading.Timer(0.5, lambda: os.kill(victim, signal.SIGKILL)).start()
+        got = pool.predict_batch("pick", long_s, long_p)
+        np.testing.assert_array_equal(got, np.tile(want, (4, 1)))
+        assert local_ray.get(pool.workers[1].pid.remote()) != victim
+    finally:
+        pool.close()
+        local.close()
+
+
+def test_simulator_pool_picks_its_backend(local_ray):
+    from planner.models.sim_actors import RaySimulatorPool
+
+    task = Task("rod-in-box")
+    with ModelPool(task, sim_workers=2, sim_backend="ray") as pool:
+        ray_pool = pool.get("simulator")
+    assert isinstance(ray_pool, RaySimulatorPool) and simulator_pool(task, 2, "ray") is ray_pool
+    assert isinstance(simulator_pool(task, 2), SimulatorPool) and simulator_pool(task, 2) is not ray_pool
+    ray_pool.close()
+    simulator_pool(task, 2).close()
+
+
+def test_sim_workers_bounds_follow_the_executor(monkeypatch):
+    from pipeline.executors import check_sim_workers, ray_jobs_in_flight, sim_backend
+    from planner.errors import UserError
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    check_sim_workers("local", 1, 2)
+    with pytest.raises(UserError, match="--workers 2 x --sim-workers 2 = 4 busy processes on 2 cores"):
+        check_sim_workers("local", 2, 2)
+    check_sim_workers("ray", 2, 4)  # the cluster's CPUs bound the jobs in flight instead
+    with pytest.raises(UserError, match="at least 1"):
+        check_sim_workers("ray", 1, 0)
+    assert sim_backend("ray") == "ray" and sim_backend("local") == "process"
+    # without actors every job is submitted (Ray's CPU accounting bounds them); with them CPUs // S
+    assert ray_jobs_in_flight(8, 100, 1) == 100
+    assert ray_jobs_in_flight(8, 100, 2) == 4 and ray_jobs_in_flight(8.0, 100, 3) == 2
+    assert ray_jobs_in_flight(2, 100, 4) == 1 and ray_jobs_in_flight(8, 3, 2) == 3

@@ -27,14 +27,14 @@ def package_version() -> str:
         return "unknown"
 
 
-def model_pool(task: str, sim_workers: int = 1) -> ModelPool:
+def model_pool(task: str, sim_workers: int = 1, sim_backend: str = "process") -> ModelPool:
     """A fresh set of the task's models for one job (an episode or a trial), closed when it ends.
     Jobs never share an in-process model: while the model's box could move, a rollout depended
     slightly on the rollouts before it in its client, and a pool kept per worker made an episode's
     plan depend on which episodes its worker had run before (RodInDrawer, 1 against 2 workers). The
     simulator workers of `sim_workers` > 1 are shared (planner.models.sim_pool): their predictions
     are checked to be independent of what they predicted before (tests/test_sim_pool.py)."""
-    return ModelPool(Task(task), sim_workers)
+    return ModelPool(Task(task), sim_workers, sim_backend)
 
 
 def load_mdes(mdes_dir: str | None, task: str):
@@ -63,7 +63,8 @@ class EpisodeSpec:
     mdes_dir: str | None = None
     explore_band: float = 0.0  # > 0: plan with the MDEs' dmax widened by this factor (MDESet.widened)
     round: int | None = None  # the collection round (pipe reproduce --rounds), None for one-shot
-    sim_workers: int = 1  # processes for the simulator's predictions (planner.models.sim_pool)
+    sim_workers: int = 1  # workers for the simulator's predictions (planner.models.sim_pool)
+    sim_backend: str = "process"  # where they run: "process", or "ray" (actors) when the job runs on Ray
 
     @property
     def extra(self) -> dict:
@@ -91,7 +92,7 @@ def predict_all(pool: ModelPool, task: Task, skill: str, before: State, params, 
 
 def collect_episode(spec: EpisodeSpec) -> dict:
     """Run one episode and write its file; returns its manifest entry."""
-    with model_pool(spec.task, spec.sim_workers) as pool:
+    with model_pool(spec.task, spec.sim_workers, spec.sim_backend) as pool:
         return _collect_episode(spec, pool)
 
 

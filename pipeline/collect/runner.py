@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from pipeline.collect.episode import EpisodeSpec, collect_episode
-from pipeline.executors import check_executor, check_sim_workers, ensure_ray, hand_over, run_jobs
+from pipeline.executors import check_executor, check_sim_workers, ensure_ray, hand_over, run_jobs, sim_backend
 from pipeline.recipe import CollectConfig
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
@@ -87,6 +87,7 @@ class CollectRequest:
             base_seed=self.seed, recipe=self.recipe_name,
             mdes_dir=None if self.mdes_dir is None else str(Path(self.mdes_dir).resolve()),
             explore_band=explore, round=self.round, sim_workers=self.sim_workers,
+            sim_backend=sim_backend(self.executor),
         )
 
 
@@ -134,6 +135,6 @@ def collect(req: CollectRequest, *, progress: Reporter = SILENT) -> CollectSumma
         progress.advance(f"{n_tr} transitions, goal {goals}/{len(new)}")
 
     hand_over(run_jobs(collect_episode, todo, workers=req.workers, executor=req.executor,
-                       ray_address=req.ray_address), record)
+                       ray_address=req.ray_address, sim_workers=req.sim_workers), record)
     entries.sort(key=lambda e: e["episode"])
     return CollectSummary(run_dir, v, sorted(new, key=lambda e: e["episode"]), entries)

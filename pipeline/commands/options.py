@@ -32,9 +32,10 @@ def count(default: Any, name: str, help: str, minimum: int = 1) -> Any:
 
 def sim_workers(default: Any = None) -> Any:
     return typer.Option(default, "--sim-workers", min=1, help=(
-        "Processes for each plan's simulator predictions (the candidates of one expansion run at once); "
-        "the same plans, faster. Keep --workers x --sim-workers at most the number of cores "
-        "(default: the recipe's, else 1)."))
+        "Workers for each plan's simulator predictions (the candidates of one expansion run at once); "
+        "the same plans, faster. Local processes: keep --workers x --sim-workers at most the number of "
+        "cores. With --executor ray they are Ray actors, and at most cluster CPUs // --sim-workers jobs "
+        "run at once (default: the recipe's, else 1)."))
 
 
 def check_out_dir(value: Path | None) -> Path | None:

@@ -12,7 +12,7 @@ from pipeline.evaluate.plots import plot_model_use, plot_planning_time, plot_suc
 from pipeline.evaluate.report import report_markdown
 from pipeline.evaluate.results import summarise
 from pipeline.evaluate.trial import TrialSpec, run_trial
-from pipeline.executors import check_executor, check_sim_workers, hand_over, run_jobs
+from pipeline.executors import check_executor, check_sim_workers, hand_over, run_jobs, sim_backend
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.schemas import EvalInfo, validate
 from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, read_trials
@@ -57,7 +57,8 @@ class EvalRequest:
 
     def specs(self) -> list[TrialSpec]:
         return [TrialSpec(self.task, m, i, job_seed(self.seed, "eval", self.task, i), self.planner,
-                          str(Path(self.mdes_dir).resolve()), sim_workers=self.sim_workers)
+                          str(Path(self.mdes_dir).resolve()), sim_workers=self.sim_workers,
+                          sim_backend=sim_backend(self.executor))
                 for i in range(self.trials) for m in self.methods]
 
 
@@ -79,7 +80,7 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
         progress.advance(f"{trial['method']}: goal {wins} so far")
 
     hand_over(run_jobs(run_trial, todo, workers=req.workers, executor=req.executor,
-                       ray_address=req.ray_address), record)
+                       ray_address=req.ray_address, sim_workers=req.sim_workers), record)
     return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed,
                                **mde_settings(Path(req.mdes_dir))})
 

@@ -22,7 +22,8 @@ class TrialSpec:
     planner: PlannerSettings
     mdes_dir: str | None
     record_tree: bool = True
-    sim_workers: int = 1  # processes for the simulator's predictions (planner.models.sim_pool)
+    sim_workers: int = 1  # workers for the simulator's predictions (planner.models.sim_pool)
+    sim_backend: str = "process"  # where they run: "process", or "ray" (actors) when the job runs on Ray
 
     @property
     def key(self) -> tuple[str, str, int]:
@@ -51,7 +52,7 @@ def judge_steps(pool, task: Task, execution) -> list[dict]:
 
 def run_trial(spec: TrialSpec) -> dict:
     """Plan, execute, and report: one line of trials.jsonl."""
-    with model_pool(spec.task, spec.sim_workers) as pool:
+    with model_pool(spec.task, spec.sim_workers, spec.sim_backend) as pool:
         return _run_trial(spec, pool)
 
 

@@ -1,11 +1,12 @@
-"""The simulator model spread over warm processes: one batch of predictions (the parameter candidates
+"""The simulator model spread over warm workers: one batch of predictions (the parameter candidates
 of one expansion) split into contiguous chunks, one per worker, run at once.
 
 Every prediction starts from the same clean reset of its client (SimulatorModel._clean_reset), so a
 prediction does not depend on the ones its process made before: the pool gives the in-process model's
 predictions bit for bit (tests/test_sim_pool.py). Workers are started once per process and task
 (`simulator_pool`) and kept for every later plan; a worker that dies is replaced and its chunk sent
-again, once.
+again, once. Workers are local processes, or Ray actors (planner.models.sim_actors) when the jobs
+themselves run on Ray.
 """
 
 from __future__ import annotations
@@ -27,6 +28,12 @@ class SimulatorPoolError(UserError):
     """A simulator worker failed twice on the same chunk."""
 
 
+def predict_chunk(model, skill: str, states: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, list[bool]]:
+    """What a worker answers for one chunk: its predictions and which rollouts terminated."""
+    out = model.predict_batch(skill, states, params)
+    return out, list(model.last_terminated)
+
+
 def _serve(conn: Connection, task_name: str) -> None:
     """A worker: one warm SimulatorModel, predicting the chunks it is sent until told to stop."""
     from planner.models.simulator import SimulatorModel
@@ -37,10 +44,75 @@ def _serve(conn: Connection, task_name: str) -> None:
         msg = conn.recv()
         if msg is None:
             break
-        skill, states, params = msg
-        out = model.predict_batch(skill, states, params)
-        conn.send((out, list(model.last_terminated)))
+        conn.send(predict_chunk(model, *msg))
     model.close()
+
+
+class WorkerLost(Exception):
+    """A worker's answer did not come: it died, hung past CHUNK_TIMEOUT_S or could not be reached."""
+
+
+class ChunkedPool:
+    """The simulator model (name "simulator") with each batch split over warm workers; the transport
+    (local processes here, Ray actors in planner.models.sim_actors) is the subclass's."""
+
+    name = "simulator"
+
+    def __init__(self, task: Task, workers: int) -> None:
+        if workers < 2:
+            raise ValueError("a simulator pool needs at least 2 workers; use SimulatorModel in-process")
+        self.task = task
+        self.workers = [self._start() for _ in range(workers)]
+        self.last_terminated: list[bool] = []
+
+    # the transport: start a worker, send it a chunk, wait for its answer, stop it
+    def _start(self):
+        raise NotImplementedError
+
+    def _submit(self, worker, skill: str, states: np.ndarray, params: np.ndarray):
+        raise NotImplementedError
+
+    def _answer(self, worker, handle) -> tuple[np.ndarray, list[bool]]:
+        """The chunk's predictions and terminations, or WorkerLost."""
+        raise NotImplementedError
+
+    def _stop(self, worker, *, kill: bool) -> None:
+        raise NotImplementedError
+
+    def _replace(self, i: int) -> None:
+        self._stop(self.workers[i], kill=True)
+        self.workers[i] = self._start()
+
+    def predict_batch(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
+        states = np.atleast_2d(np.asarray(states, dtype=np.float64))
+        params = np.atleast_2d(np.asarray(params, dtype=np.float64))
+        chunks = [c for c in np.array_split(np.arange(len(states)), len(self.workers)) if len(c)]
+        results: dict[int, tuple[np.ndarray, list[bool]]] = {}
+        pending = list(range(len(chunks)))
+        for attempt in range(2):
+            handles = {i: self._submit(self.workers[i], skill, states[chunks[i]], params[chunks[i]]) for i in pending}
+            failed = []
+            for i in pending:
+                try:
+                    results[i] = self._answer(self.workers[i], handles[i])
+                except WorkerLost:
+                    failed.append(i)
+            if not failed:
+                break
+            if attempt == 1:
+                raise SimulatorPoolError(f"simulator worker {failed[0]} failed twice on a batch of {skill} "
+                                         f"predictions; rerun with --sim-workers 1 to predict in-process")
+            for i in failed:
+                self._replace(i)
+            pending = failed
+        out = np.concatenate([results[i][0] for i in range(len(chunks))])
+        self.last_terminated = [t for i in range(len(chunks)) for t in results[i][1]]
+        return out
+
+    def close(self) -> None:
+        for w in self.workers:
+            self._stop(w, kill=False)
+        self.workers = []
 
 
 class _Worker:
@@ -59,86 +131,62 @@ class _Worker:
             raise SimulatorPoolError(f"a simulator worker for {task_name} did not start (exit code "
                                      f"{self.proc.exitcode}); rerun with --sim-workers 1 to predict in-process")
 
-    def close(self) -> None:
-        try:
-            self.conn.send(None)
-        except (OSError, EOFError):
-            pass
-        self.proc.join(timeout=5)
-        if self.proc.is_alive():
-            self.proc.kill()
-        self.conn.close()
 
-
-class SimulatorPool:
-    """The simulator model (name "simulator") with its predictions spread over `workers` processes."""
-
-    name = "simulator"
+class SimulatorPool(ChunkedPool):
+    """The pool's workers as local processes (spawned: no inherited pybullet clients)."""
 
     def __init__(self, task: Task, workers: int) -> None:
-        if workers < 2:
-            raise ValueError("a simulator pool needs at least 2 workers; use SimulatorModel in-process")
-        self.task = task
-        self._ctx = mp.get_context("spawn")  # clean workers: no inherited pybullet clients
-        self.workers = [_Worker(self._ctx, task.name) for _ in range(workers)]
-        self.last_terminated: list[bool] = []
+        self._ctx = mp.get_context("spawn")
+        super().__init__(task, workers)
 
-    def _replace(self, i: int) -> None:
-        old = self.workers[i]
-        if old.proc.is_alive():
-            old.proc.kill()
-        old.proc.join(timeout=5)
-        old.conn.close()
-        self.workers[i] = _Worker(self._ctx, self.task.name)
+    def _start(self) -> _Worker:
+        return _Worker(self._ctx, self.task.name)
 
-    def predict_batch(self, skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
-        states = np.atleast_2d(np.asarray(states, dtype=np.float64))
-        params = np.atleast_2d(np.asarray(params, dtype=np.float64))
-        chunks = [c for c in np.array_split(np.arange(len(states)), len(self.workers)) if len(c)]
-        results: dict[int, tuple[np.ndarray, list[bool]]] = {}
-        pending = list(range(len(chunks)))
-        for attempt in range(2):
-            for i in pending:
-                try:
-                    self.workers[i].conn.send((skill, states[chunks[i]], params[chunks[i]]))
-                except (OSError, EOFError):
-                    pass  # a dead worker: noticed below, when its answer does not come
-            failed = []
-            for i in pending:
-                w = self.workers[i]
-                try:
-                    if not w.conn.poll(CHUNK_TIMEOUT_S):
-                        raise EOFError("timed out")
-                    results[i] = w.conn.recv()
-                except (OSError, EOFError):
-                    failed.append(i)
-            if not failed:
-                break
-            if attempt == 1:
-                raise SimulatorPoolError(f"simulator worker {failed[0]} failed twice on a batch of {skill} "
-                                         f"predictions; rerun with --sim-workers 1 to predict in-process")
-            for i in failed:
-                self._replace(i)
-            pending = failed
-        out = np.concatenate([results[i][0] for i in range(len(chunks))])
-        self.last_terminated = [t for i in range(len(chunks)) for t in results[i][1]]
-        return out
+    def _submit(self, worker: _Worker, skill: str, states: np.ndarray, params: np.ndarray) -> None:
+        try:
+            worker.conn.send((skill, states, params))
+        except (OSError, EOFError):
+            pass  # a dead worker: noticed when its answer does not come
 
-    def close(self) -> None:
-        for w in self.workers:
-            w.close()
-        self.workers = []
+    def _answer(self, worker: _Worker, handle: None) -> tuple[np.ndarray, list[bool]]:
+        try:
+            if not worker.conn.poll(CHUNK_TIMEOUT_S):
+                raise WorkerLost("timed out")
+            return worker.conn.recv()
+        except (OSError, EOFError) as e:
+            raise WorkerLost(str(e)) from None
+
+    def _stop(self, worker: _Worker, *, kill: bool) -> None:
+        if not kill:
+            try:
+                worker.conn.send(None)
+            except (OSError, EOFError):
+                pass
+            worker.proc.join(timeout=5)
+        if worker.proc.is_alive():
+            worker.proc.kill()
+        worker.proc.join(timeout=5)
+        worker.conn.close()
 
 
-_POOLS: dict[tuple[str, int], SimulatorPool] = {}
+# where a pool's workers run: local processes, or Ray actors when the jobs run on Ray
+SIM_BACKENDS = ("process", "ray")
+_POOLS: dict[tuple[str, int, str], ChunkedPool] = {}
 
 
-def simulator_pool(task: Task, workers: int) -> SimulatorPool:
-    """The process's pool for a task and worker count, started on first use and kept for later plans."""
-    key = (task.name, workers)
+def simulator_pool(task: Task, workers: int, backend: str = "process") -> ChunkedPool:
+    """The process's pool for a task, worker count and backend, started on first use and kept for
+    later plans."""
+    key = (task.name, workers, backend)
     pool = _POOLS.get(key)
     if pool is None or not pool.workers:
-        pool = _POOLS[key] = SimulatorPool(task, workers)
+        if backend == "ray":
+            from planner.models.sim_actors import RaySimulatorPool
+
+            pool = RaySimulatorPool(task, workers)
+        else:
+            pool = SimulatorPool(task, workers)
+        _POOLS[key] = pool
     return pool
 
 
