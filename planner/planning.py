@@ -47,7 +47,7 @@ class ModelPool:
     """One instance of each model of a task for a job (the simulator keeps a warm client). With
     `sim_workers` > 1 the simulator's predictions run in that many warm workers (local processes, or
     Ray actors with `sim_backend` "ray"), shared by every pool of the process
-    (planner.models.sim_pool) and left running when this pool closes."""
+    (planner.models.sim_pools) and left running when this pool closes."""
 
     def __init__(self, task: Task, sim_workers: int = 1, sim_backend: str = "process") -> None:
         self.task = task
@@ -57,7 +57,7 @@ class ModelPool:
 
     def get(self, name: str) -> TransitionModel:
         if name == "simulator" and self.sim_workers > 1:
-            from planner.models.sim_pool import simulator_pool
+            from planner.models.sim_pools import simulator_pool
 
             return simulator_pool(self.task, self.sim_workers, self.sim_backend)
         if name not in self._models:

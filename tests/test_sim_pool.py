@@ -10,7 +10,8 @@ import threading
 import numpy as np
 import pytest
 
-from planner.models.sim_pool import SimulatorPool, simulator_pool
+from planner.models.sim_pool import SimulatorPool
+from planner.models.sim_pools import simulator_pool
 from planner.models.simulator import SimulatorModel
 from planner.planning import ModelPool
 from planner.skills import generate

@@ -32,7 +32,7 @@ def model_pool(task: str, sim_workers: int = 1, sim_backend: str = "process") ->
     Jobs never share an in-process model: while the model's box could move, a rollout depended
     slightly on the rollouts before it in its client, and a pool kept per worker made an episode's
     plan depend on which episodes its worker had run before (RodInDrawer, 1 against 2 workers). The
-    simulator workers of `sim_workers` > 1 are shared (planner.models.sim_pool): their predictions
+    simulator workers of `sim_workers` > 1 are shared (planner.models.sim_pools): their predictions
     are checked to be independent of what they predicted before (tests/test_sim_pool.py)."""
     return ModelPool(Task(task), sim_workers, sim_backend)
 

@@ -4,14 +4,13 @@ of one expansion) split into contiguous chunks, one per worker, run at once.
 Every prediction starts from the same clean reset of its client (SimulatorModel._clean_reset), so a
 prediction does not depend on the ones its process made before: the pool gives the in-process model's
 predictions bit for bit (tests/test_sim_pool.py). Workers are started once per process and task
-(`simulator_pool`) and kept for every later plan; a worker that dies is replaced and its chunk sent
+(planner.models.sim_pools) and kept for every later plan; a worker that dies is replaced and its chunk sent
 again, once. Workers are local processes, or Ray actors (planner.models.sim_actors) when the jobs
 themselves run on Ray.
 """
 
 from __future__ import annotations
 
-import atexit
 import multiprocessing as mp
 from multiprocessing.connection import Connection
 
@@ -167,31 +166,3 @@ class SimulatorPool(ChunkedPool):
             worker.proc.kill()
         worker.proc.join(timeout=5)
         worker.conn.close()
-
-
-# where a pool's workers run: local processes, or Ray actors when the jobs run on Ray
-SIM_BACKENDS = ("process", "ray")
-_POOLS: dict[tuple[str, int, str], ChunkedPool] = {}
-
-
-def simulator_pool(task: Task, workers: int, backend: str = "process") -> ChunkedPool:
-    """The process's pool for a task, worker count and backend, started on first use and kept for
-    later plans."""
-    key = (task.name, workers, backend)
-    pool = _POOLS.get(key)
-    if pool is None or not pool.workers:
-        if backend == "ray":
-            from planner.models.sim_actors import RaySimulatorPool
-
-            pool = RaySimulatorPool(task, workers)
-        else:
-            pool = SimulatorPool(task, workers)
-        _POOLS[key] = pool
-    return pool
-
-
-@atexit.register
-def _close_pools() -> None:
-    for pool in _POOLS.values():
-        pool.close()
-    _POOLS.clear()
