@@ -3,6 +3,7 @@ with the simulator in-process against a pool of simulator workers.
 
     ./run python benchmarks/planning.py --mdes out/small/mdes [--seeds 5] [--task rod-in-box]
     ./run python benchmarks/planning.py --sim-workers 2 [--seeds 5]      # 1 against 2 simulator workers
+    ./run python benchmarks/planning.py --sim-workers 2 --sim-backend ray  # the workers as Ray actors
 
 Without --mdes, ours and one-queue run with every precondition true (they then trust the fastest
 model everywhere), which says little; give the MDEs of a reproduction.
@@ -29,10 +30,16 @@ def main() -> None:
     ap.add_argument("--max-expansions", type=int, default=200)
     ap.add_argument("--sim-workers", type=int, default=None,
                     help="compare simulator-only planning with the simulator in-process and in this many workers")
+    ap.add_argument("--sim-backend", choices=("process", "ray"), default="process",
+                    help="the workers as local processes or as Ray actors (on a local Ray started here)")
     args = ap.parse_args()
     settings = PlannerSettings(timeout_s=300.0, max_expansions=args.max_expansions)
     if args.sim_workers:
-        return compare_sim_workers(args.task or TASKS, args.seeds, settings, args.sim_workers)
+        if args.sim_backend == "ray":
+            import ray
+
+            ray.init(include_dashboard=False, log_to_driver=False)
+        return compare_sim_workers(args.task or TASKS, args.seeds, settings, args.sim_workers, args.sim_backend)
     print(f"{'task':<14} {'method':<16} {'found':>6} {'median s':>10} {'p90 s':>8} {'ratio to sim-only':>18}")
     for name in args.task or TASKS:
         task = Task(name)
@@ -60,14 +67,14 @@ def main() -> None:
         pool.close()
 
 
-def compare_sim_workers(tasks, seeds: int, settings: PlannerSettings, workers: int) -> None:
-    """Simulator-only plans from the same starts with 1 and `workers` simulator processes: the same
-    plans (checked), and the median planning time of each with their ratio."""
+def compare_sim_workers(tasks, seeds: int, settings: PlannerSettings, workers: int, backend: str) -> None:
+    """Simulator-only plans from the same starts with 1 and `workers` simulator workers (processes or
+    Ray actors): the same plans (checked), and the median planning time of each with their ratio."""
     print(f"{'task':<14} {'seeds':>5} {'1 worker: median s':>19} {f'{workers} workers: median s':>20} {'speed-up':>9}")
     for name in tasks:
         task = Task(name)
         times: dict[int, list[float]] = {1: [], workers: []}
-        with PybulletWorld(record=False) as world, ModelPool(task) as one, ModelPool(task, workers) as many:
+        with PybulletWorld(record=False) as world, ModelPool(task) as one, ModelPool(task, workers, backend) as many:
             many.get("simulator")  # start the workers before the clock runs, as a long job would
             for i in range(seeds):
                 seed = job_seed(0, "eval", name, i)
