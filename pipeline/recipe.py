@@ -86,6 +86,9 @@ class RoundsConfig:
 
     rounds: int = 1
     explore_band: float = 0.5  # exploring episodes trust a model up to (1 + band) x dmax
+    # "widen": exploring episodes trust a model below (1 + band) x dmax; "boundary": only within
+    # [(1 - band), (1 + band)) x dmax, so their fast queues plan through the uncertain transitions
+    explore: str = "widen"
     one_shot: bool = False  # also collect the same budgets in one shot, for comparison
 
     def __post_init__(self) -> None:
@@ -93,6 +96,8 @@ class RoundsConfig:
             raise RecipeError(f"rounds.rounds must be an integer >= 1, got {self.rounds!r}")
         if not is_number(self.explore_band, 0, 10):
             raise RecipeError(f"rounds.explore_band must be a number in [0, 10], got {self.explore_band!r}")
+        if self.explore not in C.EXPLORE_RULES:
+            raise RecipeError(f"rounds.explore must be one of {', '.join(C.EXPLORE_RULES)}, got {self.explore!r}")
         if not isinstance(self.one_shot, bool):
             raise RecipeError(f"rounds.one_shot must be true or false, got {self.one_shot!r}")
 

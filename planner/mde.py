@@ -177,6 +177,8 @@ class MDESet:
     task: str
     mdes: dict[tuple[str, str], MDE]
     dmax: dict[tuple[str, str], float]  # per (skill, model); pairs without an MDE are absent
+    # trusted only at or above this (collection's boundary exploration, `near_boundary`); else none
+    floor: dict[tuple[str, str], float] = field(default_factory=dict)
 
     @classmethod
     def load(cls, mdes_dir: str | os.PathLike, task: str, dmax: Mapping[str, float] | None = None, *,
@@ -253,6 +255,19 @@ class MDESet:
             raise ValueError(f"exploration band must be a finite number >= 0, got {band!r}")
         return MDESet(task=self.task, mdes=self.mdes, dmax={k: v * (1.0 + band) for k, v in self.dmax.items()})
 
+    def exploring(self, rule: str, band: float) -> "MDESet":
+        """The MDEs an exploring episode plans with (planner.constants.EXPLORE_RULES)."""
+        return self.near_boundary(band) if rule == "boundary" else self.widened(band)
+
+    def near_boundary(self, band: float) -> "MDESet":
+        """The same MDEs trusting a model only where they predict within a band around dmax,
+        [(1 - band) dmax, (1 + band) dmax): collection's exploration that seeks the boundary. The
+        transitions a model is sure of fall to the slower models, so the fast queues can only plan
+        through the uncertain ones, and the plan found first executes them."""
+        wide = self.widened(band)
+        wide.floor = {k: max(0.0, v * (1.0 - band)) for k, v in self.dmax.items()}
+        return wide
+
     def get(self, skill: str, model: str) -> MDE | None:
         return self.mdes.get((skill, model))
 
@@ -262,8 +277,13 @@ class MDESet:
         return None if mde is None else mde.predict(features(states, params))
 
     def precondition(self, skill: str, model: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
-        """MDE(s, a) < dmax per row (N,) bool; all True when the pair has no MDE (as in the original)."""
+        """MDE(s, a) < dmax per row (N,) bool (and >= its floor, if any); all True when the pair has no
+        MDE (as in the original)."""
         mde = self.mdes.get((skill, model))
         if mde is None:
             return np.ones(np.atleast_2d(np.asarray(states)).shape[0], dtype=bool)
-        return mde.predict(features(states, params)) < self.dmax[(skill, model)]
+        pred = mde.predict(features(states, params))
+        ok = pred < self.dmax[(skill, model)]
+        if (skill, model) in self.floor:
+            ok &= pred >= self.floor[(skill, model)]
+        return ok

@@ -228,6 +228,31 @@ def test_widened_trusts_up_to_one_plus_band_times_dmax(tmp_path):
             ms.widened(bad)
 
 
+def test_boundary_exploration_trusts_only_the_band_around_dmax():
+    from planner.state import STATE_DIM
+
+    class Fixed:  # an MDE predicting given deviations, one per row
+        def __init__(self, values):
+            self.values = np.asarray(values, dtype=np.float64)
+
+        def predict(self, feats):
+            assert len(feats) == len(self.values)
+            return self.values
+
+    pred = [0.0, 0.019, 0.02, 0.039, 0.04, 0.059, 0.06, 0.1]
+    ms = MDESet(task="rod-in-box", mdes={("pick", "simulator"): Fixed(pred)}, dmax={("pick", "simulator"): 0.04})
+    states, params = np.zeros((len(pred), STATE_DIM)), np.zeros((len(pred), 4))
+    assert ms.precondition("pick", "simulator", states, params).tolist() == [True] * 4 + [False] * 4
+    wide = ms.exploring("widen", 0.5)  # below 1.5 x dmax
+    assert wide.precondition("pick", "simulator", states, params).tolist() == [True] * 6 + [False] * 2
+    near = ms.exploring("boundary", 0.5)  # within [0.5, 1.5) x dmax: the sure ones fall to slower models
+    assert near.dmax[("pick", "simulator")] == pytest.approx(0.06) and near.floor[("pick", "simulator")] == pytest.approx(0.02)
+    assert near.precondition("pick", "simulator", states, params).tolist() == [False, False, True, True, True, True,
+                                                                             False, False]
+    assert ms.floor == {} and near.mdes is ms.mdes  # the planner's own set is untouched
+    assert ms.exploring("boundary", 2.0).floor[("pick", "simulator")] == 0.0  # a floor never below 0
+
+
 @pytest.mark.parametrize("what", ["pair directory", "meta.json", "weights"])
 def test_links_out_of_an_mde_set_are_refused(tmp_path, what):
     import os

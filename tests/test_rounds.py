@@ -2,6 +2,7 @@
 and the split and budget rules it rests on."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -18,6 +19,22 @@ def test_round_sizes_split_the_budget_evenly_earlier_rounds_larger():
     assert sum(round_sizes(43, 7)) == 43
     with pytest.raises(UserError, match="rounds"):
         round_sizes(2, 3)
+
+
+def test_the_exploration_rule_is_checked_and_recorded_only_when_not_the_default():
+    from pipeline.collect.runner import CollectRequest
+    from pipeline.recipe import RecipeError, parse_recipe
+
+    assert parse_recipe({"rounds": {"explore": "boundary"}}, "r.toml").rounds.explore == "boundary"
+    with pytest.raises(RecipeError, match="rounds.explore must be one of widen, boundary, got 'seek'"):
+        parse_recipe({"rounds": {"explore": "seek"}}, "r.toml")
+    rec = parse_recipe({}, "r.toml")
+    base = dict(run_dir=Path("/nonexistent/run"), task="rod-in-box", episodes=2, seed=1, config=rec.collect,
+                recipe_name="r", round=1, explore_band=0.5)
+    assert "explore" not in CollectRequest(**base).identity()  # runs made before the choice still resume
+    assert CollectRequest(**base, explore="boundary").identity()["explore"] == "boundary"
+    with pytest.raises(UserError, match="exploration rule"):
+        CollectRequest(**base, explore="seek")
 
 
 def test_extend_split_keeps_pinned_episodes_and_splits_the_new_ones():

@@ -61,7 +61,8 @@ class EpisodeSpec:
     base_seed: int
     recipe: str
     mdes_dir: str | None = None
-    explore_band: float = 0.0  # > 0: plan with the MDEs' dmax widened by this factor (MDESet.widened)
+    explore_band: float = 0.0  # > 0: plan with the MDEs' exploring thresholds (MDESet.exploring)
+    explore: str = "widen"  # how (planner.constants.EXPLORE_RULES)
     round: int | None = None  # the collection round (pipe reproduce --rounds), None for one-shot
     sim_workers: int = 1  # workers for the simulator's predictions (planner.models.sim_pool)
     sim_backend: str = "process"  # where they run: "process", or "ray" (actors) when the job runs on Ray
@@ -71,7 +72,8 @@ class EpisodeSpec:
         """What a round records in the manifest and the metadata: the round and the MDEs that planned."""
         if self.round is None:
             return {}
-        return {"round": self.round, "mdes": self.mdes_dir, "explore_band": self.explore_band}
+        rule = {"explore": self.explore} if self.explore_band > 0 else {}
+        return {"round": self.round, "mdes": self.mdes_dir, "explore_band": self.explore_band, **rule}
 
     @property
     def file(self) -> str:
@@ -100,7 +102,7 @@ def _collect_episode(spec: EpisodeSpec, pool: ModelPool) -> dict:
     task = Task(spec.task)
     pre = load_mdes(spec.mdes_dir, spec.task)
     if pre is not None and spec.explore_band > 0:
-        pre = pre.widened(spec.explore_band)
+        pre = pre.exploring(spec.explore, spec.explore_band)
     t_wall = time.perf_counter()
     with PybulletWorld(record=True) as world:
         start = world.reset(task, spec.seed)

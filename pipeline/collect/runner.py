@@ -12,6 +12,7 @@ from pipeline.recipe import CollectConfig
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
 from pipeline.seeds import job_seed
+from planner.constants import EXPLORE_RULES
 from planner.errors import UserError
 from planner.methods import LEARNED, check_methods
 from planner.schema import is_count, is_number
@@ -36,6 +37,7 @@ class CollectRequest:
     first_index: int = 0
     rotation: tuple[str, ...] | None = None
     explore_band: float = 0.0
+    explore: str = "widen"  # planner.constants.EXPLORE_RULES
     round: int | None = None
     sim_workers: int = 1  # processes for each plan's simulator predictions: the same episodes, faster
 
@@ -52,6 +54,8 @@ class CollectRequest:
             raise UserError(f"first episode number must be an integer >= 0, got {self.first_index!r}")
         if not is_number(self.explore_band, 0):
             raise UserError(f"exploration band must be a finite number >= 0, got {self.explore_band!r}")
+        if self.explore not in EXPLORE_RULES:
+            raise UserError(f"exploration rule must be one of {', '.join(EXPLORE_RULES)}, got {self.explore!r}")
 
     @property
     def methods(self) -> tuple[str, ...]:
@@ -66,8 +70,10 @@ class CollectRequest:
 
     def identity(self) -> dict:
         """What fixes the episodes: a rerun must agree on all of it to resume."""
+        # the default rule is left out, so runs made before there was a choice still resume
+        rule = {} if self.explore == "widen" else {"explore": self.explore}
         rounds = {} if self.round is None else {
-            "round": self.round, "first_index": self.first_index, "explore_band": self.explore_band}
+            "round": self.round, "first_index": self.first_index, "explore_band": self.explore_band, **rule}
         return {
             "task": self.task, "seed": self.seed, "methods": list(self.methods),
             "planner": asdict(self.config.planner),  # every setting, the drop-yaw spread among them
@@ -86,7 +92,7 @@ class CollectRequest:
             planner=self.config.planner,
             base_seed=self.seed, recipe=self.recipe_name,
             mdes_dir=None if self.mdes_dir is None else str(Path(self.mdes_dir).resolve()),
-            explore_band=explore, round=self.round, sim_workers=self.sim_workers,
+            explore_band=explore, explore=self.explore, round=self.round, sim_workers=self.sim_workers,
             sim_backend=sim_backend(self.executor),
         )
 
