@@ -253,7 +253,8 @@ class MDESet:
         executing them tells which side of the boundary is right."""
         if not (np.isfinite(band) and band >= 0):
             raise ValueError(f"exploration band must be a finite number >= 0, got {band!r}")
-        return MDESet(task=self.task, mdes=self.mdes, dmax={k: v * (1.0 + band) for k, v in self.dmax.items()})
+        # by band x |dmax|: a dmax chosen below every validation row may be <= 0
+        return MDESet(task=self.task, mdes=self.mdes, dmax={k: v + band * abs(v) for k, v in self.dmax.items()})
 
     def exploring(self, rule: str, band: float) -> "MDESet":
         """The MDEs an exploring episode plans with (planner.constants.EXPLORE_RULES)."""
@@ -265,7 +266,7 @@ class MDESet:
         transitions a model is sure of fall to the slower models, so the fast queues can only plan
         through the uncertain ones, and the plan found first executes them."""
         wide = self.widened(band)
-        wide.floor = {k: max(0.0, v * (1.0 - band)) for k, v in self.dmax.items()}
+        wide.floor = {k: max(0.0, v - band * abs(v)) for k, v in self.dmax.items()}
         return wide
 
     def get(self, skill: str, model: str) -> MDE | None:

@@ -13,7 +13,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validat
 
 from planner.constants import MODELS, SKILLS
 from planner.features import feature_names
-from planner.schema import Finite, Positive, Sha256, TaskName, one_of
+from planner.schema import Finite, Sha256, TaskName, one_of
 
 MAX_HIDDEN = 4096  # units per hidden layer; the paper's MDE has 64
 MAX_LAYERS = 32  # hidden layers; the paper's MDE has 2
@@ -61,7 +61,8 @@ class MDEMeta(_Strict):
     scaler: Scaler
     architecture: Architecture
     weights: Weights = Field(default_factory=Weights)
-    dmax: dict[TaskName, Positive] | None = None
+    # any finite threshold: one chosen below every validation row may be <= 0 (pipeline.train.dmax)
+    dmax: dict[TaskName, Finite] | None = None
 
     @model_validator(mode="after")
     def _fits_the_features(self) -> "MDEMeta":

@@ -228,6 +228,22 @@ def test_widened_trusts_up_to_one_plus_band_times_dmax(tmp_path):
             ms.widened(bad)
 
 
+def test_a_dmax_below_every_validation_row_may_be_negative_and_loads(tmp_path):
+    # found in a run: the lowest validation prediction (-0.0018 m) was a wrong row, and the meta
+    # schema refused the dmax `pipe train` had just written
+    from pipeline.train.dmax import choose_dmax
+
+    d = choose_dmax(np.array([-0.0018, 0.02]), np.array([0.2, 0.0]), 0.05, 0.95)
+    assert d == pytest.approx(-0.0018)
+    write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    edit_meta(tmp_path / "pick__simulator", lambda m: m.update(dmax={"rod-in-box": d}))
+    ms = MDESet.load(tmp_path, "rod-in-box", complete=False)
+    assert ms.dmax[("pick", "simulator")] == pytest.approx(d)
+    # widening moves a negative threshold up by band x |dmax|, never down
+    assert ms.widened(0.5).dmax[("pick", "simulator")] == pytest.approx(-0.0009)
+    assert ms.near_boundary(0.5).floor[("pick", "simulator")] == 0.0  # above its dmax: nothing trusted
+
+
 def test_boundary_exploration_trusts_only_the_band_around_dmax():
     from planner.state import STATE_DIM
 

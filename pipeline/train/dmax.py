@@ -11,7 +11,9 @@ at the tolerance: a few right rows cannot show how far the MDE may be trusted be
 on the paper recipe: taking the largest prediction of four right RodInBox validation rows instead,
 0.138 m, trusted the pick-and-place model for drops after end grasps, which it predicts at
 0.134-0.167 m and gets wrong.) When not even the lowest row keeps the promise, dmax sits at the
-lowest prediction or the tolerance, whichever is lower: nothing like what was seen is trusted.
+lowest prediction or the tolerance, whichever is lower: nothing like what was seen is trusted. That
+can be <= 0, where the MDE predicts a negative deviation for a wrong row: the threshold stays there
+rather than at some small positive number, which would trust that very row.
 
 Mode `capped` takes the same choice but lets it exceed the tolerance only when the accepted rows
 could show the precision target at all: at least 1 / (1 - target) of them (20 at 0.95), since with
