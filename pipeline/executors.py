@@ -39,8 +39,8 @@ def check_sim_workers(executor: str, workers: int, sim_workers: int) -> None:
 
 
 def sim_backend(executor: str) -> str:
-    """Where a job's simulator workers run (planner.models.sim_pool.SIM_BACKENDS): as Ray actors when
-    the job itself runs on Ray, else as local processes."""
+    """Where a job's simulator workers run (planner.models.sim_pools.simulator_pool): as Ray actors
+    when the job itself runs on Ray, else as local processes."""
     return "ray" if executor == "ray" else "process"
 
 

@@ -171,7 +171,7 @@ def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[d
 
 def rounds_report(summary: dict) -> str:
     lines = [f"# Collection in rounds: recipe {summary['recipe']}, {summary['rounds']} rounds, "
-             f"exploration band {summary['explore_band']:g} ({summary.get('explore', 'widen')})", "",
+             f"exploration band {summary['explore_band']:g} ({summary['explore']})", "",
              "ours after each round, trained on every round's episodes so far, on the recipe's held-out "
              "seeds; one-shot rows (if any) train on the same number of episodes collected at once.", "",
              "| collection | round | training episodes | task | success | 95 % CI | trusted and wrong | "

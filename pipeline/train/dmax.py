@@ -42,7 +42,7 @@ def check_dmax_settings(mode: str, precision: float) -> None:
         raise UserError(f"dmax precision target must be in (0, 1], got {precision!r}")
 
 
-def min_rows_above_tolerance(target: float) -> int:
+def min_rows_above_tolerance(target: float) -> float:
     """Accepted rows needed before a `capped` dmax may exceed the tolerance: 1 / (1 - target)."""
     return math.inf if target >= 1 else math.ceil(1 / (1 - target) - 1e-9)
 

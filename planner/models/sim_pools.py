@@ -9,14 +9,12 @@ from planner.models.sim_actors import RaySimulatorPool  # imports Ray only when 
 from planner.models.sim_pool import ChunkedPool, SimulatorPool
 from planner.tasks import Task
 
-# where a pool's workers run: local processes, or Ray actors when the jobs run on Ray
-SIM_BACKENDS = ("process", "ray")
 _POOLS: dict[tuple[str, int, str], ChunkedPool] = {}
 
 
 def simulator_pool(task: Task, workers: int, backend: str = "process") -> ChunkedPool:
-    """The process's pool for a task, worker count and backend, started on first use and kept for
-    later plans."""
+    """The process's pool for a task, worker count and backend ("ray": Ray actors, when the jobs run on
+    Ray; else local processes), started on first use and kept for later plans."""
     key = (task.name, workers, backend)
     pool = _POOLS.get(key)
     if pool is None or not pool.workers:
