@@ -14,7 +14,7 @@ from planner import constants as C
 from planner.schema import is_count, is_number
 from planner.domain import PlannerSettings
 from planner.errors import UserError
-from planner.methods import check_methods
+from planner.methods import LEARNED, check_methods
 
 DATASETS_DIR = Path(__file__).resolve().parents[1] / "datasets"
 COLLECT_METHODS = ("simulator-only", "analytical-only", "random-model")
@@ -89,6 +89,10 @@ class RoundsConfig:
     # "widen": exploring episodes trust a model below (1 + band) x dmax; "boundary": only within
     # [(1 - band), (1 + band)) x dmax, so their fast queues plan through the uncertain transitions
     explore: str = "widen"
+    # planning modes in rotation in rounds k >= 1: ours (with round k-1's MDEs; every other ours
+    # episode explores) and any baselines kept beside it, whose failures label where a cheap model
+    # is wrong (one-shot collection learns its boundaries from those)
+    methods: tuple[str, ...] = (LEARNED,)
     one_shot: bool = False  # also collect the same budgets in one shot, for comparison
 
     def __post_init__(self) -> None:
@@ -98,6 +102,10 @@ class RoundsConfig:
             raise RecipeError(f"rounds.explore_band must be a number in [0, 10], got {self.explore_band!r}")
         if self.explore not in C.EXPLORE_RULES:
             raise RecipeError(f"rounds.explore must be one of {', '.join(C.EXPLORE_RULES)}, got {self.explore!r}")
+        methods = _methods(self.methods, "rounds.methods")
+        if LEARNED not in methods:
+            raise RecipeError(f"rounds.methods must include {LEARNED!r}, who plans the later rounds; got {list(methods)}")
+        object.__setattr__(self, "methods", methods)
         if not isinstance(self.one_shot, bool):
             raise RecipeError(f"rounds.one_shot must be true or false, got {self.one_shot!r}")
 

@@ -1,8 +1,8 @@
 """`pipe reproduce --rounds K`: collection in rounds, each round planned with the MDEs of the one before.
 
 Round 0 collects as one-shot collection does (the recipe's planning modes in rotation). Round k >= 1
-collects its share of the budget by planning with `ours` and round k-1's MDEs; every other episode
-explores: it plans with each precondition's dmax widened by the recipe's `explore_band`
+collects its share of the budget by planning with `ours` and round k-1's MDEs, in rotation with any
+baselines the recipe keeps (`rounds.methods`); every other episode of ours explores: it plans with each precondition's dmax widened by the recipe's `explore_band`
 (planner.mde.MDESet.widened), so its plan may take transitions just past the boundary, where the MDE
 is least sure, and executing them labels that region for every model; with `explore = "boundary"`
 a model is trusted only within the band around dmax (MDESet.near_boundary), so the fast queues can
@@ -90,11 +90,12 @@ def _collect_round(plan: RoundsPlan, k: int, mdes: Path | None, workers: int, pr
     lay = plan.layout(k)
     for t in plan.tasks:
         n = plan.sizes(t)[k]
-        say(f"round {k}: collect {t}: {n} episodes" + ("" if mdes is None else f", planned by {LEARNED}"))
+        say(f"round {k}: collect {t}: {n} episodes" + (
+            "" if mdes is None else f", planned by {', '.join(plan.recipe.rounds.methods)} in rotation"))
         collect(CollectRequest(
             run_dir=lay.run(t), task=t, episodes=n, seed=plan.recipe.seed, workers=workers,
             config=plan.recipe.collect, recipe_name=plan.recipe.name, mdes_dir=mdes,
-            first_index=plan.first(t, k), rotation=None if mdes is None else (LEARNED,),
+            first_index=plan.first(t, k), rotation=None if mdes is None else plan.recipe.rounds.methods,
             explore_band=0.0 if mdes is None else plan.recipe.rounds.explore_band,
             explore=plan.recipe.rounds.explore, round=k,
             sim_workers=plan.recipe.collect.sim_workers,
@@ -138,7 +139,8 @@ def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool =
     if one_shot:
         rows += _one_shot(plan, workers, progress, say)
     summary = {"recipe": recipe.name, "seed": recipe.seed, "rounds": rounds,
-               "explore_band": recipe.rounds.explore_band, "explore": recipe.rounds.explore, "points": rows}
+               "explore_band": recipe.rounds.explore_band, "explore": recipe.rounds.explore,
+               "methods": list(recipe.rounds.methods), "points": rows}
     atomic.write_json(plan.out / ROUNDS_FILE, summary)
     plot_curve(rows, plan.out / "rounds.png", series="collection", trusted_and_wrong=True)
     atomic.write_bytes(plan.out / "report.md", rounds_report(summary).encode())
@@ -171,7 +173,8 @@ def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[d
 
 def rounds_report(summary: dict) -> str:
     lines = [f"# Collection in rounds: recipe {summary['recipe']}, {summary['rounds']} rounds, "
-             f"exploration band {summary['explore_band']:g} ({summary['explore']})", "",
+             f"exploration band {summary['explore_band']:g} ({summary['explore']}), later rounds planned by "
+             f"{', '.join(summary['methods'])}", "",
              "ours after each round, trained on every round's episodes so far, on the recipe's held-out "
              "seeds; one-shot rows (if any) train on the same number of episodes collected at once.", "",
              "| collection | round | training episodes | task | success | 95 % CI | trusted and wrong | "

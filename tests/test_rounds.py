@@ -37,6 +37,35 @@ def test_the_exploration_rule_is_checked_and_recorded_only_when_not_the_default(
         CollectRequest(**base, explore="seek")
 
 
+def test_later_rounds_may_keep_baselines_beside_ours_and_ours_explores_every_other_turn():
+    from pipeline.collect.runner import CollectRequest
+    from pipeline.recipe import RecipeError, parse_recipe
+
+    assert parse_recipe({}, "r.toml").rounds.methods == ("ours",)
+    rec = parse_recipe({"rounds": {"methods": ["ours", "random-model"]}}, "r.toml")
+    assert rec.rounds.methods == ("ours", "random-model")
+    with pytest.raises(RecipeError, match="rounds.methods must include 'ours'"):
+        parse_recipe({"rounds": {"methods": ["random-model"]}}, "r.toml")
+    with pytest.raises(RecipeError, match="rounds.methods: unknown method 'oracle'"):
+        parse_recipe({"rounds": {"methods": ["ours", "oracle"]}}, "r.toml")
+
+    def plan(rotation, first):
+        req = CollectRequest(run_dir=Path("/nonexistent/run"), task="rod-in-box", episodes=8, seed=1,
+                             config=rec.collect, recipe_name="r", round=1, explore_band=0.5,
+                             first_index=first, rotation=rotation)
+        return [(s.method, s.explore_band) for s in map(req.spec, req.indices)]
+
+    # ours alone: the odd-numbered episodes explore, as before there was a choice
+    assert plan(("ours",), 9) == [("ours", 0.5 if i % 2 else 0.0) for i in range(9, 17)]
+    # with a baseline: the modes alternate by episode number, and every other episode of ours explores
+    mixed = plan(("ours", "random-model"), 9)
+    assert [m for m, _ in mixed] == ["random-model", "ours"] * 4
+    assert [b for m, b in mixed if m == "ours"] == [0.5, 0.0, 0.5, 0.0]  # episodes 10, 12, 14, 16
+    assert all(b == 0.0 for m, b in mixed if m != "ours")
+    two = plan(("ours", "ours", "random-model"), 0)  # ours' turns 0, 1 | 2, 3 | 4, 5 | ...
+    assert [b for m, b in two if m == "ours"] == [0.0, 0.5, 0.0, 0.5, 0.0, 0.5]
+
+
 def test_extend_split_keeps_pinned_episodes_and_splits_the_new_ones():
     first = {f"box/episode_{i:06d}": "rod-in-box" for i in range(9)}
     pinned = split_episodes(first, seed=5).of()

@@ -33,7 +33,7 @@ class CollectRequest:
     mdes_dir: Path | None = None
     # collection rounds (pipeline.rounds): episode numbers start here (seeds follow the number, so a
     # round's episodes start where one-shot collection's episodes of the same numbers do), the
-    # planning modes in rotation, and ours' exploration on every other episode
+    # planning modes in rotation, and ours' exploration on every other episode of ours
     first_index: int = 0
     rotation: tuple[str, ...] | None = None
     explore_band: float = 0.0
@@ -83,8 +83,12 @@ class CollectRequest:
 
     def spec(self, index: int) -> EpisodeSpec:
         # by the episode's number, so a numbered episode plans as one-shot collection's would
-        method = self.methods[index % len(self.methods)]
-        explore = self.explore_band if method == LEARNED and index % 2 == 1 else 0.0
+        methods = self.methods
+        method = methods[index % len(methods)]
+        # every other episode of ours explores, counted by ours' turns in the rotation (with ours
+        # alone in it, the odd-numbered episodes)
+        turn = (index // len(methods)) * methods.count(LEARNED) + methods[:index % len(methods)].count(LEARNED)
+        explore = self.explore_band if method == LEARNED and turn % 2 == 1 else 0.0
         return EpisodeSpec(
             run_dir=str(self.run_dir), index=index, task=self.task,
             seed=job_seed(self.seed, "collect", self.task, index),
