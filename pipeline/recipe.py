@@ -31,6 +31,20 @@ def _methods(value, where: str) -> tuple[str, ...]:
         raise RecipeError(str(e)) from None
 
 
+def _rotation(value, key: str):
+    """A rotation of planning modes: one list for every task, or a table of lists by task."""
+    if isinstance(value, dict):
+        bad = set(value) - set(C.TASKS)
+        if bad:
+            raise RecipeError(f"{key}: unknown tasks {sorted(bad)}")
+        return {t: _methods(m, f"{key}.{t}") for t, m in value.items()}
+    return _methods(value, key)
+
+
+def _rotation_for(value, task: str, default: tuple[str, ...]) -> tuple[str, ...]:
+    return value.get(task, default) if isinstance(value, dict) else value
+
+
 @dataclass(frozen=True)
 class CollectConfig:
     episodes: dict[str, int] = field(default_factory=lambda: {t: 4 for t in C.TASKS})
@@ -49,20 +63,12 @@ class CollectConfig:
                 raise RecipeError(f"collect.episodes: unknown task {t!r}; choose from {', '.join(C.TASKS)}")
             if not is_count(n, 1):
                 raise RecipeError(f"collect.episodes.{t} must be an integer >= 1, got {n!r}")
-        if isinstance(self.methods, dict):
-            bad = set(self.methods) - set(C.TASKS)
-            if bad:
-                raise RecipeError(f"collect.methods: unknown tasks {sorted(bad)}")
-            object.__setattr__(self, "methods", {t: _methods(m, f"collect.methods.{t}") for t, m in self.methods.items()})
-        else:
-            object.__setattr__(self, "methods", _methods(self.methods, "collect.methods"))
+        object.__setattr__(self, "methods", _rotation(self.methods, "collect.methods"))
         if not is_count(self.sim_workers, 1):
             raise RecipeError(f"collect.sim_workers must be an integer >= 1, got {self.sim_workers!r}")
 
     def methods_for(self, task: str) -> tuple[str, ...]:
-        if isinstance(self.methods, dict):
-            return self.methods.get(task, COLLECT_METHODS)
-        return self.methods
+        return _rotation_for(self.methods, task, COLLECT_METHODS)
 
 
 @dataclass(frozen=True)
@@ -89,10 +95,11 @@ class RoundsConfig:
     # "widen": exploring episodes trust a model below (1 + band) x dmax; "boundary": only within
     # [(1 - band), (1 + band)) x dmax, so their fast queues plan through the uncertain transitions
     explore: str = "widen"
-    # planning modes in rotation in rounds k >= 1: ours (with round k-1's MDEs; every other ours
-    # episode explores) and any baselines kept beside it, whose failures label where a cheap model
-    # is wrong (one-shot collection learns its boundaries from those)
-    methods: tuple[str, ...] = (LEARNED,)
+    # planning modes in rotation in rounds k >= 1, one list for every task or a table by task: ours
+    # (with round k-1's MDEs; every other ours episode explores) and any baselines kept beside it,
+    # whose failures label where a cheap model is wrong (one-shot collection learns its boundaries
+    # from those)
+    methods: tuple[str, ...] | dict[str, tuple[str, ...]] = (LEARNED,)
     one_shot: bool = False  # also collect the same budgets in one shot, for comparison
 
     def __post_init__(self) -> None:
@@ -102,12 +109,18 @@ class RoundsConfig:
             raise RecipeError(f"rounds.explore_band must be a number in [0, 10], got {self.explore_band!r}")
         if self.explore not in C.EXPLORE_RULES:
             raise RecipeError(f"rounds.explore must be one of {', '.join(C.EXPLORE_RULES)}, got {self.explore!r}")
-        methods = _methods(self.methods, "rounds.methods")
-        if LEARNED not in methods:
-            raise RecipeError(f"rounds.methods must include {LEARNED!r}, who plans the later rounds; got {list(methods)}")
+        methods = _rotation(self.methods, "rounds.methods")
+        keyed = {f"rounds.methods.{t}": m for t, m in methods.items()} if isinstance(methods, dict) else {
+            "rounds.methods": methods}
+        for key, rotation in keyed.items():
+            if LEARNED not in rotation:
+                raise RecipeError(f"{key} must include {LEARNED!r}, who plans the later rounds; got {list(rotation)}")
         object.__setattr__(self, "methods", methods)
         if not isinstance(self.one_shot, bool):
             raise RecipeError(f"rounds.one_shot must be true or false, got {self.one_shot!r}")
+
+    def methods_for(self, task: str) -> tuple[str, ...]:
+        return _rotation_for(self.methods, task, (LEARNED,))
 
 
 @dataclass(frozen=True)

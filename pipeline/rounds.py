@@ -2,12 +2,12 @@
 
 Round 0 collects as one-shot collection does (the recipe's planning modes in rotation). Round k >= 1
 collects its share of the budget by planning with `ours` and round k-1's MDEs, in rotation with any
-baselines the recipe keeps (`rounds.methods`); every other episode of ours explores: it plans with each precondition's dmax widened by the recipe's `explore_band`
+baselines the recipe keeps (`rounds.methods`, per task); every other episode of ours explores: it
+plans with each precondition's dmax widened by the recipe's `explore_band`
 (planner.mde.MDESet.widened), so its plan may take transitions just past the boundary, where the MDE
 is least sure, and executing them labels that region for every model; with `explore = "boundary"`
 a model is trusted only within the band around dmax (MDESet.near_boundary), so the fast queues can
-only plan through those transitions. Episodes are numbered across
-rounds and seeded by their number, so round k's episode n starts where one-shot collection's
+only plan through those transitions. Episodes are numbered across rounds and seeded by their number, so round k's episode n starts where one-shot collection's
 episode n does. After each round the MDEs are retrained on every round's episodes, earlier episodes
 keeping their splits (pipeline.augment.splits.extend_split), and `ours` is evaluated on the
 recipe's held-out seeds.
@@ -91,11 +91,11 @@ def _collect_round(plan: RoundsPlan, k: int, mdes: Path | None, workers: int, pr
     for t in plan.tasks:
         n = plan.sizes(t)[k]
         say(f"round {k}: collect {t}: {n} episodes" + (
-            "" if mdes is None else f", planned by {', '.join(plan.recipe.rounds.methods)} in rotation"))
+            "" if mdes is None else f", planned by {', '.join(plan.recipe.rounds.methods_for(t))} in rotation"))
         collect(CollectRequest(
             run_dir=lay.run(t), task=t, episodes=n, seed=plan.recipe.seed, workers=workers,
             config=plan.recipe.collect, recipe_name=plan.recipe.name, mdes_dir=mdes,
-            first_index=plan.first(t, k), rotation=None if mdes is None else plan.recipe.rounds.methods,
+            first_index=plan.first(t, k), rotation=None if mdes is None else plan.recipe.rounds.methods_for(t),
             explore_band=0.0 if mdes is None else plan.recipe.rounds.explore_band,
             explore=plan.recipe.rounds.explore, round=k,
             sim_workers=plan.recipe.collect.sim_workers,
@@ -140,7 +140,7 @@ def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool =
         rows += _one_shot(plan, workers, progress, say)
     summary = {"recipe": recipe.name, "seed": recipe.seed, "rounds": rounds,
                "explore_band": recipe.rounds.explore_band, "explore": recipe.rounds.explore,
-               "methods": list(recipe.rounds.methods), "points": rows}
+               "methods": {t: list(recipe.rounds.methods_for(t)) for t in plan.tasks}, "points": rows}
     atomic.write_json(plan.out / ROUNDS_FILE, summary)
     plot_curve(rows, plan.out / "rounds.png", series="collection", trusted_and_wrong=True)
     atomic.write_bytes(plan.out / "report.md", rounds_report(summary).encode())
@@ -173,8 +173,9 @@ def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[d
 
 def rounds_report(summary: dict) -> str:
     lines = [f"# Collection in rounds: recipe {summary['recipe']}, {summary['rounds']} rounds, "
-             f"exploration band {summary['explore_band']:g} ({summary['explore']}), later rounds planned by "
-             f"{', '.join(summary['methods'])}", "",
+             f"exploration band {summary['explore_band']:g} ({summary['explore']})", "",
+             "Later rounds planned by " + "; ".join(f"{t}: {', '.join(m)}" for t, m in summary["methods"].items())
+             + " (in rotation).", "",
              "ours after each round, trained on every round's episodes so far, on the recipe's held-out "
              "seeds; one-shot rows (if any) train on the same number of episodes collected at once.", "",
              "| collection | round | training episodes | task | success | 95 % CI | trusted and wrong | "

@@ -48,6 +48,12 @@ def test_later_rounds_may_keep_baselines_beside_ours_and_ours_explores_every_oth
         parse_recipe({"rounds": {"methods": ["random-model"]}}, "r.toml")
     with pytest.raises(RecipeError, match="rounds.methods: unknown method 'oracle'"):
         parse_recipe({"rounds": {"methods": ["ours", "oracle"]}}, "r.toml")
+    by_task = parse_recipe({"rounds": {"methods": {"rod-in-drawer": ["ours", "random-model"]}}}, "r.toml").rounds
+    assert by_task.methods_for("rod-in-drawer") == ("ours", "random-model") and by_task.methods_for("rod-in-box") == ("ours",)
+    with pytest.raises(RecipeError, match="rounds.methods.rod-in-box must include 'ours'"):
+        parse_recipe({"rounds": {"methods": {"rod-in-box": ["simulator-only"]}}}, "r.toml")
+    with pytest.raises(RecipeError, match=r"rounds.methods: unknown tasks \['rod-in-cup'\]"):
+        parse_recipe({"rounds": {"methods": {"rod-in-cup": ["ours"]}}}, "r.toml")
 
     def plan(rotation, first):
         req = CollectRequest(run_dir=Path("/nonexistent/run"), task="rod-in-box", episodes=8, seed=1,
