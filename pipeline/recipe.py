@@ -34,6 +34,8 @@ def _methods(value, where: str) -> tuple[str, ...]:
 def _rotation(value, key: str):
     """A rotation of planning modes: one list for every task, or a table of lists by task."""
     if isinstance(value, dict):
+        if not value:
+            raise RecipeError(f"{key}: an empty table; give a list of planning modes, or a table of lists by task")
         bad = set(value) - set(C.TASKS)
         if bad:
             raise RecipeError(f"{key}: unknown tasks {sorted(bad)}")

@@ -52,6 +52,8 @@ def test_later_rounds_may_keep_baselines_beside_ours_and_ours_explores_every_oth
     assert by_task.methods_for("rod-in-drawer") == ("ours", "random-model") and by_task.methods_for("rod-in-box") == ("ours",)
     with pytest.raises(RecipeError, match="rounds.methods.rod-in-box must include 'ours'"):
         parse_recipe({"rounds": {"methods": {"rod-in-box": ["simulator-only"]}}}, "r.toml")
+    with pytest.raises(RecipeError, match="rounds.methods: an empty table"):
+        parse_recipe({"rounds": {"methods": {}}}, "r.toml")
     with pytest.raises(RecipeError, match=r"rounds.methods: unknown tasks \['rod-in-cup'\]"):
         parse_recipe({"rounds": {"methods": {"rod-in-cup": ["ours"]}}}, "r.toml")
 
