@@ -1,5 +1,6 @@
 """Jobs for process-pool tests: top-level and light, so spawned workers import them quickly."""
 
+import os
 import time
 
 
@@ -14,14 +15,15 @@ def finish_or_interrupt(spec: tuple[str, float]) -> str:
 
 def slow_fake_episode(spec):
     """collect's episode job without the world: a real episode file after a short wait, and its
-    manifest entry (for a real Ctrl-C arriving while two workers are busy)."""
+    manifest entry (for a real Ctrl-C arriving while two workers are busy). Episodes after the fourth
+    wait FAKE_EPISODE_TAIL_S when set, so a loaded machine cannot finish the run before the signal."""
     from pathlib import Path
 
     from test_view import make_episode
 
     from pipeline.runs.schemas import episode_file
 
-    time.sleep(0.3)
+    time.sleep(0.3 if spec.index < 4 else float(os.environ.get("FAKE_EPISODE_TAIL_S", "0.3")))
     sha = make_episode(Path(spec.run_dir) / episode_file(spec.index), spec.task, seed=spec.index)
     return {"episode": spec.index, "file": episode_file(spec.index), "task": spec.task, "seed": spec.seed,
             "planner": spec.method, "n_transitions": 2, "plan_found": True, "goal_reached": False, "sha256": sha}
