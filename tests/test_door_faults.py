@@ -168,9 +168,12 @@ def test_a_real_ctrl_c_with_two_workers_records_every_finished_episode(tmp_path,
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tests.parent), str(tests)]))
     args = [sys.executable, "-c", DRIVER, "collect", "--task", TASK, "--episodes", "40", "--workers", "2",
             "--out", str(run), "--quiet"]
-    # the signal comes once 3 episodes are listed; the rest take 3 s each, so it finds workers busy
-    p = subprocess.Popen(args, env=dict(env, FAKE_EPISODE_TAIL_S="3"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
+    # the signal comes once 3 episodes are listed; the rest take 3 s each, so it finds workers busy.
+    # The command starts with SIGINT at its default, as a shell starts it: a process that ignores
+    # SIGINT passes that on to its children, and a pytest worker may have come to ignore it
+    p = subprocess.Popen(args, env=dict(env, FAKE_EPISODE_TAIL_S="3"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not ((run / MANIFEST).is_file() and len(listed(run)) >= 3):
         time.sleep(0.05)
