@@ -31,16 +31,20 @@ def _methods(value, where: str) -> tuple[str, ...]:
         raise RecipeError(str(e)) from None
 
 
-def _rotation(value, key: str):
-    """A rotation of planning modes: one list for every task, or a table of lists by task."""
+def _rotation(value, key: str, required: str | None = None):
+    """A rotation of planning modes: one list for every task, or a table of lists by task; each list
+    must hold `required` when given."""
     if isinstance(value, dict):
         if not value:
             raise RecipeError(f"{key}: an empty table; give a list of planning modes, or a table of lists by task")
         bad = set(value) - set(C.TASKS)
         if bad:
             raise RecipeError(f"{key}: unknown tasks {sorted(bad)}")
-        return {t: _methods(m, f"{key}.{t}") for t, m in value.items()}
-    return _methods(value, key)
+        return {t: _rotation(m, f"{key}.{t}", required) for t, m in value.items()}
+    methods = _methods(value, key)
+    if required is not None and required not in methods:
+        raise RecipeError(f"{key} must include {required!r}, who plans the later rounds; got {list(methods)}")
+    return methods
 
 
 def _rotation_for(value, task: str, default: tuple[str, ...]) -> tuple[str, ...]:
@@ -111,13 +115,7 @@ class RoundsConfig:
             raise RecipeError(f"rounds.explore_band must be a number in [0, 10], got {self.explore_band!r}")
         if self.explore not in C.EXPLORE_RULES:
             raise RecipeError(f"rounds.explore must be one of {', '.join(C.EXPLORE_RULES)}, got {self.explore!r}")
-        methods = _rotation(self.methods, "rounds.methods")
-        keyed = {f"rounds.methods.{t}": m for t, m in methods.items()} if isinstance(methods, dict) else {
-            "rounds.methods": methods}
-        for key, rotation in keyed.items():
-            if LEARNED not in rotation:
-                raise RecipeError(f"{key} must include {LEARNED!r}, who plans the later rounds; got {list(rotation)}")
-        object.__setattr__(self, "methods", methods)
+        object.__setattr__(self, "methods", _rotation(self.methods, "rounds.methods", required=LEARNED))
         if not isinstance(self.one_shot, bool):
             raise RecipeError(f"rounds.one_shot must be true or false, got {self.one_shot!r}")
 

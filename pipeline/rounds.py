@@ -7,10 +7,10 @@ plans with each precondition's dmax widened by the recipe's `explore_band`
 (planner.mde.MDESet.widened), so its plan may take transitions just past the boundary, where the MDE
 is least sure, and executing them labels that region for every model; with `explore = "boundary"`
 a model is trusted only within the band around dmax (MDESet.near_boundary), so the fast queues can
-only plan through those transitions. Episodes are numbered across rounds and seeded by their number, so round k's episode n starts where one-shot collection's
-episode n does. After each round the MDEs are retrained on every round's episodes, earlier episodes
-keeping their splits (pipeline.augment.splits.extend_split), and `ours` is evaluated on the
-recipe's held-out seeds.
+only plan through those transitions. Episodes are numbered across rounds and seeded by their
+number, so round k's episode n starts where one-shot collection's episode n does. After each round
+the MDEs are retrained on every round's episodes, earlier episodes keeping their splits
+(pipeline.augment.splits.extend_split), and `ours` is evaluated on the recipe's held-out seeds.
 
     OUT/ROUND_k/runs/<task>/   that round's episodes (the usual run format; the manifest records the
                                round, the MDEs that planned each episode and its exploration band)
@@ -90,12 +90,13 @@ def _collect_round(plan: RoundsPlan, k: int, mdes: Path | None, workers: int, pr
     lay = plan.layout(k)
     for t in plan.tasks:
         n = plan.sizes(t)[k]
+        rotation = None if mdes is None else plan.recipe.rounds.methods_for(t)  # round 0: the recipe's
         say(f"round {k}: collect {t}: {n} episodes" + (
-            "" if mdes is None else f", planned by {', '.join(plan.recipe.rounds.methods_for(t))} in rotation"))
+            "" if rotation is None else f", planned by {', '.join(rotation)} in rotation"))
         collect(CollectRequest(
             run_dir=lay.run(t), task=t, episodes=n, seed=plan.recipe.seed, workers=workers,
             config=plan.recipe.collect, recipe_name=plan.recipe.name, mdes_dir=mdes,
-            first_index=plan.first(t, k), rotation=None if mdes is None else plan.recipe.rounds.methods_for(t),
+            first_index=plan.first(t, k), rotation=rotation,
             explore_band=0.0 if mdes is None else plan.recipe.rounds.explore_band,
             explore=plan.recipe.rounds.explore, round=k,
             sim_workers=plan.recipe.collect.sim_workers,
