@@ -170,6 +170,31 @@ class MDE:
         return h[:, 0] * self.y_std + self.y_mean
 
 
+def _inside(root: Path) -> None:
+    """The directories of an MDE set lie inside it: a link could lead anywhere."""
+    for p in root.iterdir():
+        if p.is_symlink() and p.is_dir():
+            raise MDELoadError(f"{p} is a symbolic link to {p.resolve()}; the directories of an MDE set "
+                               f"must lie inside it (copy the directory, or retrain with `pipe train`)")
+
+
+def task_mdes_dir(mdes_dir: str | os.PathLike, task: str) -> Path:
+    """The directory of `task`'s MDEs in an MDE set written by `pipe train`: `<mdes_dir>/<task>/` when it
+    trained one set per task (`per_task`), else `mdes_dir` itself, whose MDEs pool every task."""
+    root = Path(mdes_dir)
+    if not root.is_dir():
+        raise MDELoadError(f"MDE directory {root} not found; run `pipe train` or pass the right --mdes dir")
+    _inside(root)
+    per_task = sorted(t for t in TASKS if (root / t).is_dir())
+    if not per_task:
+        return root
+    if task not in per_task:
+        raise MDELoadError(f"{root} holds MDEs trained per task for {', '.join(per_task)} only, not {task}; "
+                           f"train with {task} episodes or use another MDE dir")
+    _inside(root / task)
+    return root / task
+
+
 @dataclass
 class MDESet:
     """The MDEs the planner uses for one task, with that task's dmax per skill."""
@@ -183,7 +208,8 @@ class MDESet:
     @classmethod
     def load(cls, mdes_dir: str | os.PathLike, task: str, dmax: Mapping[str, float] | None = None, *,
              complete: bool = True) -> "MDESet":
-        """Load every `<skill>__<model>/` MDE under `mdes_dir` for planning `task`.
+        """Load every `<skill>__<model>/` MDE of `task` under `mdes_dir` (or its `<task>/`, see
+        `task_mdes_dir`) for planning `task`.
 
         With `complete` (planning with ours/one-queue), every (skill, model) pair the task plans
         with (TASK_SKILLS x TASK_MODELS, the pairs `pipe train` writes for it) must have an MDE:
@@ -196,13 +222,7 @@ class MDESet:
         """
         if task not in TASKS:
             raise MDELoadError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
-        root = Path(mdes_dir)
-        if not root.is_dir():
-            raise MDELoadError(f"MDE directory {root} not found; run `pipe train` or pass the right --mdes dir")
-        for p in root.iterdir():
-            if p.is_symlink() and p.is_dir():
-                raise MDELoadError(f"{p} is a symbolic link to {p.resolve()}; the pair directories of an MDE set "
-                                   f"must lie inside it (copy the directory, or retrain with `pipe train`)")
+        root = task_mdes_dir(mdes_dir, task)
         dirs = sorted(p for p in root.iterdir() if p.is_dir() and (p / META_FILE).is_file())
         if not dirs:
             raise MDELoadError(f"no MDEs (<skill>__<model>/{META_FILE}) in {root}; run `pipe train` first")

@@ -50,7 +50,9 @@ def synthetic_episode(i: int, n: int = 8) -> EpisodeTransitions:
         ang = rng.uniform(0, 2 * np.pi)
         s[0:4] = [s[4] + r * np.cos(ang), s[5] + r * np.sin(ang), 0.2, 0]
         a = np.array([s[4], s[5], 0.0115, s[7] + np.pi / 2])
-        preds = [ModelPrediction("analytical-pick-place", s.copy(), known_deviation(s), 0.0)]
+        predicted = s.copy()
+        predicted[0] += known_deviation(s)  # the label is the `paper` deviation of this prediction
+        preds = [ModelPrediction("analytical-pick-place", predicted, known_deviation(s), 0.0)]
         ts.append(Transition(k, "pick", a, s, s.copy(), True, 1.0, k, k + 1, preds))
     return EpisodeTransitions(f"ep{i:03d}", "rod-in-box", ts)
 
@@ -197,7 +199,8 @@ def test_outputs_meta_and_plots(trained):
     assert meta["schema_version"] == SCHEMA_VERSION
     assert meta["feature_names"] == list(feature_names("pick"))
     assert meta["tasks"] == ["rod-in-box"]
-    assert meta["dmax"] == {"rod-in-box": DMAX["rod-in-box"]["pick"]}
+    # chosen on the validation rows, between the right rows' 0.002 m and the wrong rows' 0.10 m
+    assert meta["dmax_source"]["rod-in-box"].startswith("data") and 0.002 < meta["dmax"]["rod-in-box"] < 0.10
     assert meta["dataset_hash"] == ds["content_hash"] == metrics["dataset_hash"]
     assert len(meta["scaler"]["features"]["mean"]) == 7 and len(meta["scaler"]["target"]["std"]) == 1
     assert meta["hyperparameters"]["lr"] == 5e-3 and meta["hyperparameters"]["patience"] == 20
@@ -302,9 +305,11 @@ def test_weights_file_holds_the_best_epoch_not_the_last(trained):
     pdir = root / "MDES" / name
     best, meta = load_mlp(pdir, "best")
     last, _ = load_mlp(pdir, "last")
-    # the standardised validation loss of each file, computed here from the table and the meta's scalers
-    val = load_table(root / "DATA", name)
-    val = val[val["split"] == "val"]
+    # the standardised early-stopping loss of each file (on 5 % of the augmented train rows, drawn from
+    # the pair's seed), computed here from the table and the meta's scalers
+    train = load_table(root / "DATA", name)
+    train = train[train["split"] == "train"]
+    val = train[early_stop_rows(len(train), m["seed"])]
     sc = meta["scaler"]
     x = (val[list(feature_names("pick"))].to_numpy() - np.array(sc["features"]["mean"])) / np.array(sc["features"]["std"])
     y = (val["deviation"].to_numpy() - sc["target"]["mean"][0]) / sc["target"]["std"][0]

@@ -17,7 +17,8 @@ from pipeline.commands.progress import progress_bars
 @app.command("train", short_help="Train the MDEs from the tables.")
 def train_cmd(
     data: Path = typer.Argument(..., help="Dataset directory written by `pipe augment`."),
-    out: Path = options.out_dir(..., help="MDE directory: <skill>__<model>/ (weights, meta.json), metrics.json, plots/."),
+    out: Path = options.out_dir(..., help="MDE directory: <skill>__<model>/ (weights, meta.json), metrics.json, plots/ (with --per-task, "
+                                  "the same under <task>/)."),
     pairs: Optional[list[str]] = typer.Option(None, "--pairs", help="Only these pairs, e.g. pick__simulator "
                                               "(repeat the option); default all."),
     seed: int = options.seed(0, help="Training seed (weights are identical for a seed)."),
@@ -39,21 +40,27 @@ def train_cmd(
                                                  "'episodes': the validation episodes (overrides the recipe; "
                                                  "default augmented). dmax is chosen on the validation "
                                                  "episodes either way."),
+    per_task: Optional[bool] = typer.Option(None, "--per-task/--pooled", help="--per-task: one MDE per task, "
+                                            "skill and model, each trained on its task's rows only, in "
+                                            "OUT/<task>/<skill>__<model>/; --pooled: one per skill and model on "
+                                            "every task's rows, as the paper (overrides the recipe's "
+                                            "train.per_task; default pooled)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
-    """Train one MDE per (skill, model): an MLP (2 x 64 ReLU, Adam lr 5e-3, weight decay 5e-3) on the
+    """Train one MDE per (skill, model), or per task, skill and model with --per-task: an MLP (2 x 64 ReLU, Adam lr 5e-3, weight decay 5e-3) on the
     asymmetric loss (3x on underestimates), early stopping on 5 % of the augmented train rows; report test metrics and
     the precision/recall of the precondition at the skill's dmax."""
     from pipeline.augment.tables import read_dataset
     from pipeline.recipe import load_recipe
-    from pipeline.train.trainer import TrainConfig, train_all
+    from pipeline.train.trainer import TrainConfig, resolve_pairs, train_all, training_units
 
     base = load_recipe(recipe).train if recipe else TrainConfig()
     config = options.overrides(base, seed=seed, max_epochs=max_epochs, patience=patience, dmax=dmax,
-                               dmax_precision=dmax_precision, early_stopping=early_stopping)
-    n_pairs = len(pairs) if pairs else len(read_dataset(data)["pairs"])
+                               dmax_precision=dmax_precision, early_stopping=early_stopping, per_task=per_task)
+    dataset = read_dataset(data)
+    names = resolve_pairs(pairs, dataset, data)
     with progress_bars(quiet) as progress:
-        progress.start("train", n_pairs)
+        progress.start("train", len(training_units(dataset, names, config.per_task)))
 
         def done(pair: str, m: dict) -> None:
             progress.advance(f"{pair}: test MAE {m.get('test_mae_cm', float('nan')):.2f} cm")

@@ -86,8 +86,9 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
 
 
 def mdes_digest(mdes_dir: Path) -> str:
-    """sha256 over what every pair directory predicts with: its weights, and the meta.json fields the
-    planner loads (planner/mde_meta.py; not the training's timings, which change on every retraining)."""
+    """sha256 over what every pair directory of one task's MDEs (planner.mde.task_mdes_dir) predicts
+    with: its weights, and the meta.json fields the planner loads (planner/mde_meta.py; not the
+    training's timings, which change on every retraining)."""
     from planner.mde import META_FILE, WEIGHTS_FILE, read_meta
     from planner.mde_meta import MDEMeta
 
@@ -101,7 +102,10 @@ def mdes_digest(mdes_dir: Path) -> str:
 
 
 def identity(req: EvalRequest) -> dict:
-    return {"seed": req.seed, "planner": asdict(req.planner), "mdes_digest": mdes_digest(Path(req.mdes_dir))}
+    from planner.mde import task_mdes_dir
+
+    return {"seed": req.seed, "planner": asdict(req.planner),
+            "mdes_digest": mdes_digest(task_mdes_dir(req.mdes_dir, req.task))}
 
 
 def check_identity(out: Path, req: EvalRequest, has_trials: bool) -> None:
@@ -125,10 +129,11 @@ def check_identity(out: Path, req: EvalRequest, has_trials: bool) -> None:
 
 
 def mde_settings(mdes_dir: Path) -> dict:
-    """The deviation measure and dmax rule the MDEs were trained with (from any pair's meta.json)."""
+    """The deviation measure and dmax rule the MDEs were trained with (from any pair's meta.json, pooled
+    or per task) and the test metrics of every pair."""
     from planner.mde import META_FILE
 
-    for meta_path in sorted(mdes_dir.glob(f"*/{META_FILE}")):
+    for meta_path in sorted(mdes_dir.glob(f"*/{META_FILE}")) + sorted(mdes_dir.glob(f"*/*/{META_FILE}")):
         try:
             meta = json.loads(meta_path.read_text())
             hp = meta.get("hyperparameters", {})

@@ -37,6 +37,10 @@ class TrainConfig:
     # "augmented": stop on EARLY_STOP_FRACTION of the augmented train rows (appendix §7.3);
     # "episodes": stop on the validation episodes' raw rows
     early_stopping: str = "augmented"
+    # False: one MDE per (skill, model) on every task's rows, as the paper's; True: one per task, skill
+    # and model, each on its task's rows only (MDES/<task>/<skill>__<model>/), so that one task's
+    # episodes cannot move another task's preconditions (the MDE features carry no task)
+    per_task: bool = False
 
     def __post_init__(self) -> None:
         check_dmax_settings(self.dmax, self.dmax_precision)
@@ -51,6 +55,8 @@ class TrainConfig:
                 raise TrainError(f"{name} must be a finite number >= 0, got {v!r}")
         if self.lr == 0 or self.c1 == 0 or self.c2 == 0:
             raise TrainError("lr, c1 and c2 must be > 0")
+        if not isinstance(self.per_task, bool):
+            raise TrainError(f"per_task must be true or false, got {self.per_task!r}")
         if not is_count(self.seed):
             raise TrainError(f"seed must be an integer >= 0, got {self.seed!r}")
 

@@ -1,4 +1,4 @@
-"""Train one MDE per (skill, model) table: standardise, Adam, asymmetric loss, early stopping.
+"""Train one MDE per (skill, model) table (or per task, skill and model): standardise, Adam, asymmetric loss, early stopping.
 
 Determinism: every pair trains under its own seed derived from (seed, pair name),
 inside a context that fixes torch's global RNG, deterministic algorithms and one
@@ -29,9 +29,9 @@ from pipeline.train.io import LAST_FILE, WEIGHTS_FILE, save_weights, write_meta
 from pipeline.train.loss import asymmetric_loss, error_metrics
 from pipeline.train.model import Scaler, make_mlp
 from pipeline.train.plots import plot_learning_curve
-from planner.constants import DMAX, EARLY_STOP_FRACTION, SCHEMA_VERSION
+from planner.constants import DMAX, EARLY_STOP_FRACTION, SCHEMA_VERSION, TASKS
 from planner.features import feature_names
-from planner.mde import META_KIND
+from planner.mde import META_FILE, META_KIND
 from planner.pairs import pair_name, split_pair_name
 from planner.state import layout
 
@@ -244,7 +244,7 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
     return PairResult(res, metrics, sorted(set(df["task"].astype(str))), dmax, dmax_source)
 
 
-def _resolve_pairs(requested: Iterable[str | tuple[str, str]] | None, dataset: dict, data_dir: Path) -> list[str]:
+def resolve_pairs(requested: Iterable[str | tuple[str, str]] | None, dataset: dict, data_dir: Path) -> list[str]:
     available = sorted(dataset["pairs"])
     if requested is None:
         return available
@@ -290,6 +290,27 @@ def _meta(name: str, skill: str, model: str, result: PairResult, config: TrainCo
     }
 
 
+def training_units(dataset: dict, names: list[str], per_task: bool) -> list[tuple[str | None, str]]:
+    """(task, pair) of each MDE `train_all` writes: task None for an MDE pooled over every task's rows,
+    else one per task whose rows the pair's table holds (tasks in planner.constants.TASKS order)."""
+    if not per_task:
+        return [(None, n) for n in names]
+    return [(t, n) for t in TASKS for n in names if t in dataset["pairs"][n]["tasks"]]
+
+
+def _check_layout(out: Path, per_task: bool) -> None:
+    """One MDE directory holds one layout: pooled pair dirs, or one dir of pairs per task."""
+    if not out.is_dir():
+        return
+    pooled = any((p / META_FILE).is_file() for p in out.iterdir() if p.is_dir())
+    by_task = [t for t in TASKS if (out / t).is_dir()]
+    if per_task and pooled:
+        raise TrainError(f"{out} holds MDEs pooled over the tasks; train per task into another --out")
+    if not per_task and by_task:
+        raise TrainError(f"{out} holds MDEs trained per task ({', '.join(by_task)}); train pooled MDEs into "
+                         f"another --out, or train with per_task")
+
+
 def train_all(
     data_dir: str | os.PathLike,
     out_dir: str | os.PathLike,
@@ -302,8 +323,10 @@ def train_all(
 ) -> dict:
     """Train the MDEs of `data_dir` (default: every pair) into `out_dir`; returns metrics.json's content.
 
-    `progress(pair, metrics)` is called after each pair (for a CLI's live output).
-    Metrics of pairs trained earlier on the same dataset are kept in metrics.json.
+    Pooled (the default) writes `<skill>__<model>/` per pair; with `config.per_task`, each task's rows
+    train their own MDEs in `<task>/<skill>__<model>/`, with a metrics.json per task, and the top
+    metrics.json names them `<task>/<skill>__<model>`. `progress(name, metrics)` is called after each
+    MDE (for a CLI's live output). Metrics of pairs trained earlier on the same dataset are kept.
     """
     data_dir, out = Path(data_dir), Path(out_dir)
     config = replace(config or TrainConfig(), seed=seed)
@@ -311,18 +334,27 @@ def train_all(
         dataset = read_dataset(data_dir)
     except DatasetError as e:
         raise TrainError(str(e)) from None
-    names = _resolve_pairs(pairs, dataset, data_dir)
+    names = resolve_pairs(pairs, dataset, data_dir)
+    _check_layout(out, config.per_task)
     t_all = time.perf_counter()
-    results: dict[str, dict] = {}
-    for name in names:
+    tables: dict[str, pd.DataFrame] = {}
+    results: dict[Path, dict[str, dict]] = {}
+    for task, name in training_units(dataset, names, config.per_task):
         skill, model = split_pair_name(name)
+        if name not in tables:
+            try:
+                tables[name] = load_table(data_dir, name, dataset)
+            except (DatasetError, OSError) as e:
+                raise TrainError(f"cannot read the table of {name}: {e}") from None
+        df = tables[name] if task is None else tables[name][tables[name]["task"] == task]
+        label = name if task is None else f"{task}/{name}"
+        pair_cfg = replace(config, seed=pair_seed(seed, label))
         try:
-            df = load_table(data_dir, name, dataset)
-        except (DatasetError, OSError) as e:
-            raise TrainError(f"cannot read the table of {name}: {e}") from None
-        pair_cfg = replace(config, seed=pair_seed(seed, name))
-        result = train_pair(df, skill, model, pair_cfg)
-        pdir = out / name
+            result = train_pair(df, skill, model, pair_cfg)
+        except TrainError as e:
+            raise TrainError(f"{e} ({task} rows)" if task else str(e)) from None
+        set_dir = out if task is None else out / task
+        pdir = set_dir / name
         pdir.mkdir(parents=True, exist_ok=True)
         sha = {
             WEIGHTS_FILE: save_weights(pdir / WEIGHTS_FILE, result.fit.best_state),
@@ -332,20 +364,24 @@ def train_all(
         if plots:
             plot_learning_curve(result.fit.train_loss, result.fit.val_loss,
                                 result.fit.best_epoch if result.fit.val_loss else None,
-                                out / PLOTS_DIR / f"{name}.png", title=name)
-        results[name] = {**result.metrics, "seed": pair_cfg.seed, "tasks": result.tasks}
+                                set_dir / PLOTS_DIR / f"{name}.png", title=label)
+        results.setdefault(set_dir, {})[name] = {**result.metrics, "seed": pair_cfg.seed, "tasks": result.tasks}
         if progress is not None:
-            progress(name, results[name])
-    merged = _previous_pairs(out, dataset["content_hash"], keep_out=set(results))
-    merged.update(results)
-    metrics = {
-        "schema_version": SCHEMA_VERSION,
-        "dataset_hash": dataset["content_hash"],
-        "seed": seed,
-        "hyperparameters": {k: v for k, v in asdict(config).items() if k != "seed"},
-        "pairs": dict(sorted(merged.items())),
-        "total_time_s": time.perf_counter() - t_all,
-    }
+            progress(label, results[set_dir][name])
+    common = {"schema_version": SCHEMA_VERSION, "dataset_hash": dataset["content_hash"], "seed": seed,
+              "hyperparameters": {k: v for k, v in asdict(config).items() if k != "seed"}}
+    sets = [out] if not config.per_task else [out / t for t in TASKS if (out / t).is_dir() or out / t in results]
+    merged: dict[str, dict] = {}
+    for set_dir in sets:
+        pairs_here = _previous_pairs(set_dir, dataset["content_hash"], keep_out=set(results.get(set_dir, {})))
+        pairs_here.update(results.get(set_dir, {}))
+        if config.per_task:
+            write_json({**common, "task": set_dir.name, "pairs": dict(sorted(pairs_here.items()))},
+                       set_dir / METRICS_FILE)
+            merged.update({f"{set_dir.name}/{k}": v for k, v in pairs_here.items()})
+        else:
+            merged = pairs_here
+    metrics = {**common, "pairs": dict(sorted(merged.items())), "total_time_s": time.perf_counter() - t_all}
     write_json(metrics, out / METRICS_FILE)
     return metrics
 

@@ -1,0 +1,117 @@
+"""MDEs trained per task (`train.per_task`): each task's rows train their own MDEs, in <task>/, and the
+planner, the evaluation and the recipe find them there."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from pipeline.augment.config import AugmentConfig
+from pipeline.augment.tables import build_tables
+from pipeline.recipe import RecipeError, parse_recipe
+from pipeline.train.trainer import TrainConfig, TrainError, pair_seed, train_all
+from planner.mde import MDELoadError, MDESet, task_mdes_dir
+from planner.features import features
+from test_train import FAR, synthetic_episode
+
+PAIR = "pick__analytical-pick-place"
+BOX, DRAWER = "rod-in-box", "rod-in-drawer"
+WRONG = 0.10  # the drawer episodes' model is this wrong everywhere; the box episodes' only far from a rod
+CONFIG = TrainConfig(max_epochs=150, per_task=True)
+
+
+def drawer_episode(i: int):
+    ep = synthetic_episode(1000 + i)
+    for t in ep.transitions:
+        t.predictions[0].predicted = t.state_after.copy()
+        t.predictions[0].predicted[0] += WRONG
+        t.predictions[0].deviation = WRONG
+    ep.task = DRAWER
+    return ep
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("per_task")
+    episodes = [synthetic_episode(i) for i in range(30)] + [drawer_episode(i) for i in range(30)]
+    build_tables(episodes, root / "DATA", AugmentConfig(seed=0, n_noise=2))
+    return root / "DATA"
+
+
+@pytest.fixture(scope="module")
+def per_task(data, tmp_path_factory):
+    out = tmp_path_factory.mktemp("mdes") / "MDES"
+    return out, train_all(data, out, seed=3, config=CONFIG, plots=False)
+
+
+def near_far_rows(n: int = 200):
+    """States with the gripper 1 cm (near) or 15 cm (far) from rod0, rod1 far away."""
+    states = np.array([t.state_before for i in range(10) for t in synthetic_episode(500 + i).transitions])[:n]
+    params = np.array([t.params for i in range(10) for t in synthetic_episode(500 + i).transitions])[:n]
+    d = np.linalg.norm(states[:, 0:2] - states[:, 4:6], axis=1)
+    near = d < FAR
+    return states, params, near
+
+
+def test_each_task_trains_its_own_mdes_on_its_own_rows(per_task):
+    out, metrics = per_task
+    assert sorted(metrics["pairs"]) == [f"{BOX}/{PAIR}", f"{DRAWER}/{PAIR}"]
+    for task in (BOX, DRAWER):
+        meta = json.loads((out / task / PAIR / "meta.json").read_text())
+        assert meta["tasks"] == [task]
+        assert metrics["pairs"][f"{task}/{PAIR}"]["seed"] == pair_seed(3, f"{task}/{PAIR}")
+        here = json.loads((out / task / "metrics.json").read_text())
+        assert here["task"] == task and list(here["pairs"]) == [PAIR]
+        assert task_mdes_dir(out, task) == out / task
+    assert not (out / PAIR).exists()
+
+
+def test_a_task_mde_learns_its_task_not_the_other(per_task, data, tmp_path):
+    out, _ = per_task
+    states, params, near = near_far_rows()
+    box = MDESet.load(out, BOX, complete=False).get("pick", "analytical-pick-place")
+    drawer = MDESet.load(out, DRAWER, complete=False).get("pick", "analytical-pick-place")
+    x = features(states, params)
+    # box: right near a rod, wrong far from it; drawer: wrong everywhere
+    assert np.median(box.predict(x[near])) < 0.03 and np.median(box.predict(x[~near])) > 0.07
+    assert np.median(drawer.predict(x[near])) > 0.07 and np.median(drawer.predict(x[~near])) > 0.07
+    # pooled, the drawer rows pull the box near-rod predictions up (the same rows, one network)
+    pooled = train_all(data, tmp_path / "pooled", seed=3, config=replace(CONFIG, per_task=False), plots=False)
+    assert list(pooled["pairs"]) == [PAIR]
+    both = MDESet.load(tmp_path / "pooled", BOX, complete=False).get("pick", "analytical-pick-place")
+    assert np.median(both.predict(x[near])) > np.median(box.predict(x[near])) + 0.02
+
+
+def test_one_layout_per_mde_directory(per_task, data, tmp_path):
+    out, _ = per_task
+    with pytest.raises(TrainError, match="trained per task"):
+        train_all(data, out, seed=3, config=replace(CONFIG, per_task=False, max_epochs=2), plots=False)
+    pooled = tmp_path / "pooled"
+    train_all(data, pooled, seed=3, config=replace(CONFIG, per_task=False, max_epochs=2), plots=False)
+    with pytest.raises(TrainError, match="pooled over the tasks"):
+        train_all(data, pooled, seed=3, config=replace(CONFIG, max_epochs=2), plots=False)
+    assert task_mdes_dir(pooled, BOX) == pooled
+
+
+def test_a_task_without_its_own_mdes_is_refused_in_one_line(data, tmp_path):
+    out = tmp_path / "MDES"
+    train_all(data, out, seed=3, config=replace(CONFIG, max_epochs=2), plots=False)
+    import shutil
+
+    shutil.rmtree(out / DRAWER)
+    with pytest.raises(MDELoadError, match=f"trained per task for {BOX} only, not {DRAWER}") as e:
+        MDESet.load(out, DRAWER, complete=False)
+    assert "\n" not in str(e.value)
+    (out / DRAWER).symlink_to(out / BOX)
+    with pytest.raises(MDELoadError, match="symbolic link"):
+        MDESet.load(out, DRAWER, complete=False)
+
+
+def test_recipe_key_per_task():
+    assert parse_recipe({"train": {"per_task": True}}, "r.toml").train.per_task is True
+    assert parse_recipe({}, "r.toml").train.per_task is False
+    with pytest.raises(RecipeError, match="per_task must be true or false"):
+        parse_recipe({"train": {"per_task": "yes"}}, "r.toml")
