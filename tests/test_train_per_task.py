@@ -14,6 +14,7 @@ from pipeline.augment.tables import build_tables
 from pipeline.recipe import RecipeError, parse_recipe
 from pipeline.train.trainer import TrainConfig, TrainError, pair_seed, train_all
 from planner.mde import MDELoadError, MDESet, task_mdes_dir
+from planner.errors import UserError
 from planner.features import features
 from test_train import FAR, synthetic_episode
 
@@ -115,3 +116,31 @@ def test_recipe_key_per_task():
     assert parse_recipe({}, "r.toml").train.per_task is False
     with pytest.raises(RecipeError, match="per_task must be true or false"):
         parse_recipe({"train": {"per_task": "yes"}}, "r.toml")
+
+
+def test_evaluation_reads_the_task_dir_and_resumes_on_its_own_mdes(tmp_path, monkeypatch):
+    import shutil
+
+    from pipeline.evaluate import runner
+    from test_results import fake_eval
+
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    per_task = tmp_path / "PER_TASK"
+    shutil.copytree(req.mdes_dir, per_task / BOX)
+    req = runner.EvalRequest(BOX, per_task, 3, tmp_path / "EVAL", methods=("ours",), seed=4)
+    runner.evaluate(req)
+    info = json.loads((req.out / runner.EVAL_INFO).read_text())
+    assert info["tasks"][BOX]["mdes_digest"] == runner.mdes_digest(per_task / BOX) \
+        == runner.mdes_digest(tmp_path / "MDES")
+    # another task's MDEs beside it do not change this task's identity: the resume runs nothing
+    shutil.copytree(per_task / BOX, per_task / DRAWER)
+    ran.clear()
+    runner.evaluate(runner.EvalRequest(BOX, per_task, 3, tmp_path / "EVAL", methods=("ours",), seed=4))
+    assert ran == []
+    # but other MDEs of this task do
+    meta_path = per_task / BOX / "pick__simulator" / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    meta["scaler"]["target"]["mean"] = [0.5]
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(UserError, match="other MDEs"):
+        runner.evaluate(runner.EvalRequest(BOX, per_task, 3, tmp_path / "EVAL", methods=("ours",), seed=4))
