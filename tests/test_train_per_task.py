@@ -144,3 +144,18 @@ def test_evaluation_reads_the_task_dir_and_resumes_on_its_own_mdes(tmp_path, mon
     meta_path.write_text(json.dumps(meta))
     with pytest.raises(UserError, match="other MDEs"):
         runner.evaluate(runner.EvalRequest(BOX, per_task, 3, tmp_path / "EVAL", methods=("ours",), seed=4))
+
+
+def test_the_command_trains_per_task_and_refuses_to_mix_layouts(data, tmp_path, monkeypatch, capsys):
+    from cli_helpers import assert_one_line, run_cli
+
+    monkeypatch.setenv("COLUMNS", "200")  # the summary table on one line per MDE
+    out = tmp_path / "MDES"
+    code, text = run_cli(monkeypatch, capsys, "train", str(data), "--out", str(out), "--per-task",
+                         "--max-epochs", "2", "--quiet")
+    assert code == 0, text
+    assert f"{BOX}/{PAIR}" in text and f"{DRAWER}/{PAIR}" in text  # the summary table names each MDE
+    assert (out / BOX / PAIR / "meta.json").is_file() and (out / DRAWER / PAIR / "meta.json").is_file()
+    code, text = run_cli(monkeypatch, capsys, "train", str(data), "--out", str(out), "--pooled",
+                         "--max-epochs", "2", "--quiet")
+    assert_one_line(code, text, 2, str(out), "trained per task")
