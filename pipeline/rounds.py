@@ -141,7 +141,8 @@ def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool =
         rows += _one_shot(plan, workers, progress, say)
     summary = {"recipe": recipe.name, "seed": recipe.seed, "rounds": rounds,
                "explore_band": recipe.rounds.explore_band, "explore": recipe.rounds.explore,
-               "methods": {t: list(recipe.rounds.methods_for(t)) for t in plan.tasks}, "points": rows}
+               "methods": {t: list(recipe.rounds.methods_for(t)) for t in plan.tasks},
+               "per_task_mdes": recipe.train.per_task, "points": rows}
     atomic.write_json(plan.out / ROUNDS_FILE, summary)
     plot_curve(rows, plan.out / "rounds.png", series="collection", trusted_and_wrong=True)
     atomic.write_bytes(plan.out / "report.md", rounds_report(summary).encode())
@@ -176,7 +177,9 @@ def rounds_report(summary: dict) -> str:
     lines = [f"# Collection in rounds: recipe {summary['recipe']}, {summary['rounds']} rounds, "
              f"exploration band {summary['explore_band']:g} ({summary['explore']})", "",
              "Later rounds planned by " + "; ".join(f"{t}: {', '.join(m)}" for t, m in summary["methods"].items())
-             + " (in rotation).", "",
+             + " (in rotation). MDEs: " + ("one per task, skill and model" if summary.get("per_task_mdes")
+                                             else "one per skill and model, pooled over the tasks (the paper's)")
+             + ".", "",
              "ours after each round, trained on every round's episodes so far, on the recipe's held-out "
              "seeds; one-shot rows (if any) train on the same number of episodes collected at once.", "",
              "| collection | round | training episodes | task | success | 95 % CI | trusted and wrong | "

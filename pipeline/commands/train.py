@@ -17,8 +17,8 @@ from pipeline.commands.progress import progress_bars
 @app.command("train", short_help="Train the MDEs from the tables.")
 def train_cmd(
     data: Path = typer.Argument(..., help="Dataset directory written by `pipe augment`."),
-    out: Path = options.out_dir(..., help="MDE directory: <skill>__<model>/ (weights, meta.json), metrics.json, plots/ (with --per-task, "
-                                  "the same under <task>/)."),
+    out: Path = options.out_dir(..., help="MDE directory: <skill>__<model>/ (weights, meta.json), metrics.json, "
+                                "plots/ (with --per-task, the same under <task>/)."),
     pairs: Optional[list[str]] = typer.Option(None, "--pairs", help="Only these pairs, e.g. pick__simulator "
                                               "(repeat the option); default all."),
     seed: int = options.seed(0, help="Training seed (weights are identical for a seed)."),
@@ -47,9 +47,10 @@ def train_cmd(
                                             "train.per_task; default pooled)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
-    """Train one MDE per (skill, model), or per task, skill and model with --per-task: an MLP (2 x 64 ReLU, Adam lr 5e-3, weight decay 5e-3) on the
-    asymmetric loss (3x on underestimates), early stopping on 5 % of the augmented train rows; report test metrics and
-    the precision/recall of the precondition at the skill's dmax."""
+    """Train one MDE per (skill, model), or per task, skill and model with --per-task: an MLP (2 x 64
+    ReLU, Adam lr 5e-3, weight decay 5e-3) on the asymmetric loss (3x on underestimates), early stopping
+    on 5 % of the augmented train rows; report test metrics and the precision/recall of the precondition
+    at the skill's dmax."""
     from pipeline.augment.tables import read_dataset
     from pipeline.recipe import load_recipe
     from pipeline.train.trainer import TrainConfig, resolve_pairs, train_all, training_units

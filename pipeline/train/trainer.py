@@ -1,4 +1,5 @@
-"""Train one MDE per (skill, model) table (or per task, skill and model): standardise, Adam, asymmetric loss, early stopping.
+"""Train one MDE per (skill, model) table, or per task, skill and model: standardise, Adam, asymmetric
+loss, early stopping.
 
 Determinism: every pair trains under its own seed derived from (seed, pair name),
 inside a context that fixes torch's global RNG, deterministic algorithms and one
