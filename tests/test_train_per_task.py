@@ -64,6 +64,7 @@ def test_each_task_trains_its_own_mdes_on_its_own_rows(per_task):
         meta = json.loads((out / task / PAIR / "meta.json").read_text())
         assert meta["tasks"] == [task]
         assert metrics["pairs"][f"{task}/{PAIR}"]["seed"] == pair_seed(3, f"{task}/{PAIR}")
+        assert list(metrics["pairs"][f"{task}/{PAIR}"]["dmax"]) == [task]  # only the task it was trained for
         here = json.loads((out / task / "metrics.json").read_text())
         assert here["task"] == task and list(here["pairs"]) == [PAIR]
         assert task_mdes_dir(out, task) == out / task

@@ -215,6 +215,7 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
     test_dmax = np.array([dmax.get(t, np.nan) for t in test_tasks], dtype=np.float64)
     m = error_metrics(pred, y_test, test_dmax, row_dmax(test_tasks, skill), config.c1, config.c2)
     rates = precondition_rates(pred, parts["test"]["wrong"].to_numpy(bool), test_dmax) if "wrong" in df else {}
+    tasks = sorted(set(df["task"].astype(str)))
     observed = df.loc[df["augmentation"] == "none", "deviation"].to_numpy(np.float64) if "augmentation" in df else xy["train"][1]
     metrics = {
         "skill": skill,
@@ -236,13 +237,13 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
         "recall": m["recall"],
         "n_precondition": m["n_precondition"],
         "test_preconditions": rates,
-        "dmax": dmax,
+        "dmax": {t: v for t, v in dmax.items() if t in tasks},  # of the tasks whose rows trained it
         "deviation_mean_cm": float(observed.mean() * 100) if observed.size else None,
         "deviation_std_cm": float(observed.std() * 100) if observed.size else None,
         "train_time_s": elapsed,
         "warnings": res.warnings,
     }
-    return PairResult(res, metrics, sorted(set(df["task"].astype(str))), dmax, dmax_source)
+    return PairResult(res, metrics, tasks, dmax, dmax_source)
 
 
 def resolve_pairs(requested: Iterable[str | tuple[str, str]] | None, dataset: dict, data_dir: Path) -> list[str]:
