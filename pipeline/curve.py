@@ -89,7 +89,7 @@ def plot_curve(rows: list[dict], path: Path, series: str = "method", trusted_and
     metrics = [("success_rate", "success rate (95 % Wilson)")]
     if trusted_and_wrong:
         metrics.append(("trusted_and_wrong_rate", "trusted and wrong"))
-    fig = Figure(figsize=(4.8 * max(1, len(tasks)), 3.6 * len(metrics)))
+    fig = Figure(figsize=(4.8 * max(1, len(tasks)), 3.6 * len(metrics)), layout="constrained")  # no overlaps
     for m, (key, label) in enumerate(metrics):
         for i, task in enumerate(tasks):
             ax = fig.add_subplot(len(metrics), len(tasks), m * len(tasks) + i + 1)
