@@ -178,6 +178,12 @@ def _inside(root: Path) -> None:
                                f"must lie inside it (copy the directory, or retrain with `pipe train`)")
 
 
+def per_task_sets(mdes_dir: str | os.PathLike) -> list[str]:
+    """The tasks with a `<task>/` set of their own under an MDE directory (`pipe train --per-task`), in
+    TASKS order; none for pooled MDEs."""
+    return [t for t in TASKS if (Path(mdes_dir) / t).is_dir()]
+
+
 def task_mdes_dir(mdes_dir: str | os.PathLike, task: str) -> Path:
     """The directory of `task`'s MDEs in an MDE set written by `pipe train`: `<mdes_dir>/<task>/` when it
     trained one set per task (`per_task`), else `mdes_dir` itself, whose MDEs pool every task."""
@@ -185,7 +191,7 @@ def task_mdes_dir(mdes_dir: str | os.PathLike, task: str) -> Path:
     if not root.is_dir():
         raise MDELoadError(f"MDE directory {root} not found; run `pipe train` or pass the right --mdes dir")
     _inside(root)
-    per_task = sorted(t for t in TASKS if (root / t).is_dir())
+    per_task = per_task_sets(root)
     if not per_task:
         return root
     if task not in per_task:

@@ -32,7 +32,7 @@ from pipeline.train.model import Scaler, make_mlp
 from pipeline.train.plots import plot_learning_curve
 from planner.constants import DMAX, EARLY_STOP_FRACTION, SCHEMA_VERSION, TASKS
 from planner.features import feature_names
-from planner.mde import META_FILE, META_KIND
+from planner.mde import META_FILE, META_KIND, per_task_sets
 from planner.pairs import pair_name, split_pair_name
 from planner.state import layout
 
@@ -305,7 +305,7 @@ def _check_layout(out: Path, per_task: bool) -> None:
     if not out.is_dir():
         return
     pooled = any((p / META_FILE).is_file() for p in out.iterdir() if p.is_dir())
-    by_task = [t for t in TASKS if (out / t).is_dir()]
+    by_task = per_task_sets(out)
     if per_task and pooled:
         raise TrainError(f"{out} holds MDEs pooled over the tasks; train per task into another --out")
     if not per_task and by_task:
@@ -372,7 +372,7 @@ def train_all(
             progress(label, results[set_dir][name])
     common = {"schema_version": SCHEMA_VERSION, "dataset_hash": dataset["content_hash"], "seed": seed,
               "hyperparameters": {k: v for k, v in asdict(config).items() if k != "seed"}}
-    sets = [out] if not config.per_task else [out / t for t in TASKS if (out / t).is_dir() or out / t in results]
+    sets = [out / t for t in per_task_sets(out)] if config.per_task else [out]  # every trained set's dir exists
     merged: dict[str, dict] = {}
     for set_dir in sets:
         pairs_here = _previous_pairs(set_dir, dataset["content_hash"], keep_out=set(results.get(set_dir, {})))
