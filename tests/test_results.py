@@ -142,9 +142,10 @@ def test_report_markdown_rows():
     # one row per (task, method) in the results table, and one in the model-use table beneath it
     results_rows = [line for line in lines if line.startswith("| ") and line.count("|") == 11
                     and not line.startswith("| method")]
-    use_rows = [line for line in lines if line.startswith("| ") and line.count("|") == 6
+    use_rows = [line for line in lines if line.startswith("| ") and line.count("|") == 7
                 and not line.startswith("| method")]
     assert len(results_rows) == 3 and len(use_rows) == 3
+    assert any("| of those, another model right |" in line for line in lines if line.startswith("| method"))
 
 
 def test_report_markdown_paper_columns_for_a_method_without_paper_numbers():
@@ -275,6 +276,7 @@ def test_judged_steps_count_trusted_and_wrong_and_distrusted_and_right_by_hand()
     assert got == {
         "executed_steps": 4, "trusted_and_wrong": 2, "trusted_and_wrong_rate": 0.5,
         "trusted_and_wrong_ci95": [0.15, 0.85],  # Wilson 2/4: 0.5 -+ 0.349962, to 4 places
+        "trusted_and_wrong_avoidable": 1,  # the drawer model's step (the simulator was right); not the last
         "distrusted_faster": 5, "distrusted_and_right": 2, "distrusted_and_right_rate": 0.4,
         "per_model": {"analytical-drawer": {"steps": 1, "wrong": 1}, "analytical-pick-place": {"steps": 1, "wrong": 0},
                       "simulator": {"steps": 2, "wrong": 1}},

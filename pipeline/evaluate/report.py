@@ -63,8 +63,8 @@ def report_markdown(results: dict, meta: dict) -> str:
                   "from the observed state before a step puts a rod on another support than observed after it, "
                   "or misses by the task's tolerance):", "",
                   "| method | steps planned per model, by skill | executed steps | planned-with model wrong "
-                  "(trusted and wrong) | faster models right (distrusted and right) |",
-                  "|---|---|---|---|---|"]
+                  "(trusted and wrong) | of those, another model right | faster models right (distrusted and right) |",
+                  "|---|---|---|---|---|---|"]
         for method, r in per.items():
             use = "; ".join(f"{skill}: " + ", ".join(f"{m} {v:.0%}" for m, v in shares.items())
                             for skill, shares in r.get("model_use_per_skill", {}).items()) or "-"
@@ -74,7 +74,8 @@ def report_markdown(results: dict, meta: dict) -> str:
                 f"[{j['trusted_and_wrong_ci95'][0]:.3f}, {j['trusted_and_wrong_ci95'][1]:.3f}]")
             dr = "-" if j.get("distrusted_and_right_rate") is None else (
                 f"{j['distrusted_and_right']}/{j['distrusted_faster']} = {j['distrusted_and_right_rate']:.3f}")
-            lines.append(f"| {method} | {use} | {j.get('executed_steps', 0)} | {tw} | {dr} |")
+            avoidable = "-" if j.get("trusted_and_wrong_rate") is None else str(j["trusted_and_wrong_avoidable"])
+            lines.append(f"| {method} | {use} | {j.get('executed_steps', 0)} | {tw} | {avoidable} | {dr} |")
         lines.append("")
     lines += _test_split_section(meta.get("mde_metrics") or {})
     lines += ["The paper's numbers are real-robot results with 10 trials per method (the authors' public data); "

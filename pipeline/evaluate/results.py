@@ -73,10 +73,14 @@ def model_use(trials: list[dict]) -> dict[str, dict[str, float]]:
 def judged_steps(trials: list[dict], task: str) -> dict:
     """On the executed steps: how often the model a step was planned with was wrong (for ours and
     one-queue: trusted and wrong), and how often the faster models it was not planned with would
-    have been right (distrusted and right). Models run slowest to fastest in TASK_MODELS."""
+    have been right (distrusted and right). A trusted-and-wrong step is avoidable when another model
+    was right on it: choosing models better could have mended it, where a step no model got right
+    could only have been mended by other skill parameters. Models run slowest to fastest in TASK_MODELS."""
     order = TASK_MODELS[task]
     steps = [s for t in trials for s in t.get("executed", []) if "models" in s]
-    used_wrong = sum(bool(s["models"][s["model"]]["wrong"]) for s in steps if s["model"] in s["models"])
+    wrong_steps = [s for s in steps if s["model"] in s["models"] and s["models"][s["model"]]["wrong"]]
+    used_wrong = len(wrong_steps)
+    avoidable = sum(any(not v["wrong"] for v in s["models"].values()) for s in wrong_steps)
     faster = [(s, m) for s in steps for m in order[order.index(s["model"]) + 1:]] if steps else []
     right_faster = sum(not s["models"][m]["wrong"] for s, m in faster if m in s["models"])
     per_model: dict[str, dict[str, int]] = defaultdict(lambda: {"steps": 0, "wrong": 0})
@@ -88,6 +92,7 @@ def judged_steps(trials: list[dict], task: str) -> dict:
         "trusted_and_wrong": used_wrong,
         "trusted_and_wrong_rate": used_wrong / len(steps) if steps else None,
         "trusted_and_wrong_ci95": [round(x, 4) for x in wilson_interval(used_wrong, len(steps))],
+        "trusted_and_wrong_avoidable": avoidable,
         "distrusted_faster": len(faster),
         "distrusted_and_right": right_faster,
         "distrusted_and_right_rate": right_faster / len(faster) if faster else None,
