@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from conftest import write_recipe
+from run_helpers import fingerprints, manifest_content
 
 from pipeline.runs import format as episode_format
 from pipeline.runs.reader import read_episode, read_frames
@@ -22,13 +23,11 @@ from pipeline.runs.writer import write_episode
 from planner.digest import sha256_file
 from pipeline.runs.manifest import EPISODES, MANIFEST, read_manifest
 from pipeline.runs.run_dir import BROKEN
-from pipeline.inspect import episode_fingerprint
 from planner.constants import SCHEMA_VERSION
 
 PIPE = str(Path(sys.executable).with_name("pipe"))
 TASK = "rod-in-box"
 N_EPISODES = 3
-TIMING_MANIFEST_KEYS = ("sha256", "wall_time_s", "planning_time_s")  # differ between identical episodes
 # The expansion limit, not the clock, ends every search: a time limit would make the episodes depend
 # on how busy the machine is, and these tests compare episodes bit for bit.
 RECIPE = """\
@@ -52,17 +51,6 @@ def collect(run: Path, recipe: Path, *extra: str) -> None:
     # a hang guard, not a speed bound: a local Ray starting beside a parallel test run takes minutes
     r = pipe(*collect_args(run, recipe, *extra), timeout=600)
     assert r.returncode == 0, r.stderr
-
-
-def fingerprints(run: Path) -> dict[str, str]:
-    return {p.name: episode_fingerprint(p) for p in sorted((run / EPISODES).glob("*.mcap"))}
-
-
-def manifest_content(run: Path) -> list[dict]:
-    entries, bad = read_manifest(run)
-    assert bad == 0
-    return sorted(({k: v for k, v in e.items() if k not in TIMING_MANIFEST_KEYS} for e in entries),
-                  key=lambda e: e["episode"])
 
 
 def assert_same_episodes(run: Path, reference: Path) -> None:

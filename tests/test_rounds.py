@@ -1,10 +1,12 @@
 """Collection in rounds: the small recipe in 2 rounds end to end (killed in round 1 and resumed),
 and the split and budget rules it rests on."""
 
+import dataclasses
 import json
 from pathlib import Path
 
 import pytest
+from run_helpers import fingerprints, manifest_content
 
 from pipeline import rounds as rounds_mod
 from pipeline.augment.splits import SPLITS, extend_split, split_episodes
@@ -12,6 +14,8 @@ from pipeline.recipe import load_recipe
 from pipeline.rounds import ROUND_FILE, reproduce_rounds, round_sizes
 from pipeline.runs.manifest import read_manifest
 from planner.errors import UserError
+
+TASK = "rod-in-box"
 
 
 def test_round_sizes_split_the_budget_evenly_earlier_rounds_larger():
@@ -147,6 +151,29 @@ def test_rounds_collect_the_budget_with_ours_and_record_who_planned(two_rounds):
     rows = summary["points"]
     assert {(r["round"], r["task"]) for r in rows} == {(k, t) for k in (0, 1) for t in recipe.collect.episodes}
     assert all(r["method"] == "ours" and r["trials"] == recipe.eval.trials for r in rows)
+
+
+def test_a_round_planned_with_mdes_gives_the_same_episodes_on_1_and_2_workers(two_rounds, tmp_path):
+    recipe, out, _, _, _ = two_rounds
+    # the expansion limit, not the clock, ends every search, so the episodes can be compared bit for
+    # bit; RodInBox alone keeps the test short (each task's episodes are collected independently)
+    planner = dataclasses.replace(recipe.collect.planner, timeout_s=3600.0)
+    box = {TASK: recipe.collect.episodes[TASK]}
+    recipe = dataclasses.replace(recipe, collect=dataclasses.replace(recipe.collect, planner=planner, episodes=box))
+    runs = {}
+    for workers in (1, 2):
+        plan = rounds_mod.RoundsPlan(recipe, tmp_path / f"workers_{workers}", 2)
+        rounds_mod._collect_round(plan, 1, out / "ROUND_0" / "mdes", workers, rounds_mod.SILENT, lambda msg: None)
+        runs[workers] = {t: plan.layout(1).run(t) for t in plan.tasks}
+    for t, run in runs[1].items():
+        entries = manifest_content(run)
+        assert [e["episode"] for e in entries] == list(range(rounds_mod.round_sizes(box[TASK], 2)[0], box[TASK]))
+        # ours planned with round 0's MDEs, exploring every other episode, and executed skills
+        assert {e["planner"] for e in entries} == {"ours"} and {e["explore_band"] for e in entries} == {
+            0.0, recipe.rounds.explore_band}
+        assert sum(e["n_transitions"] for e in entries) > 0
+        assert fingerprints(runs[2][t]) == fingerprints(run) != {}
+        assert manifest_content(runs[2][t]) == entries
 
 
 def test_round_1_trains_on_both_rounds_with_round_0_splits_kept(two_rounds):
