@@ -15,7 +15,7 @@ from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import check_executor, check_sim_workers, hand_over, run_jobs, sim_backend
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.schemas import EvalInfo, validate
-from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, read_trials
+from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, latest_trials, read_trials
 from pipeline.seeds import job_seed
 from planner.constants import METHODS, SCHEMA_VERSION
 from planner.digest import sha256_file
@@ -147,10 +147,7 @@ def mde_settings(mdes_dir: Path) -> dict:
 
 def write_outputs(out: Path, meta: dict) -> dict:
     """results.json, report.md and plots from every trial in the directory."""
-    trials = read_trials(out)
-    # one line per (task, method, seed): the last one wins if a trial was recorded twice
-    unique = {(t["task"], t["method"], t["seed"]): t for t in trials}
-    trials = list(unique.values())
+    trials = latest_trials(out)
     results = summarise(trials)
     atomic.write_json(out / "results.json", results)
     atomic.write_bytes(out / "report.md", report_markdown(results, meta).encode())

@@ -32,6 +32,12 @@ def read_trials(out: Path) -> list[dict]:
     return trials
 
 
+def latest_trials(out: Path) -> list[dict]:
+    """The trials of an evaluation directory, one per (task, method, seed): the last line wins if a
+    trial was recorded twice."""
+    return list({(t["task"], t["method"], t["seed"]): t for t in read_trials(out)}.values())
+
+
 def drop_cut_line(out: Path) -> bool:
     """Rewrite trials.jsonl without a last line cut by a crash (before appending to it again, so the
     cut line never ends up between whole ones); True if there was one."""

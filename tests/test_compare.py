@@ -1,0 +1,108 @@
+"""`pipe compare`: the exact tests against textbook values, the pairing of two evaluations by seed,
+and the door (missing or damaged evaluation directories, nothing shared) as one line and exit 2."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from cli_helpers import assert_one_line, run_cli
+
+from pipeline.evaluate.compare import binomial_two_sided, compare_trials, fisher_two_sided
+from pipeline.runs.trials import TRIALS
+
+BOX = "rod-in-box"
+SIM, PP = "simulator", "analytical-pick-place"
+
+
+@pytest.mark.parametrize(("k", "n", "p"), [
+    (0, 5, 2 / 32),  # all five discordant pairs one way: 2 * (1/2)^5
+    (5, 5, 2 / 32),
+    (2, 10, 2 * (1 + 10 + 45) / 1024),
+    (1, 2, 1.0),  # the smaller tail is more than half: capped at 1
+    (0, 0, 1.0),  # no discordant pair: no evidence
+    (0, 1, 1.0),
+])
+def test_mcnemar_exact_by_hand(k, n, p):
+    assert binomial_two_sided(k, n) == pytest.approx(p, abs=1e-12)
+
+
+@pytest.mark.parametrize(("table", "p"), [
+    # Fisher's tea-tasting table: two-sided p = (1 + 16 + 16 + 1) / 70
+    ((3, 1, 1, 3), 34 / 70),
+    # the textbook 2 x 2 example of Fisher's exact test (e.g. Wikipedia, "Fisher's exact test"): 0.002759
+    ((1, 9, 11, 3), 0.0027594),
+    ((0, 10, 0, 10), 1.0),  # no wrong step on either side
+    ((5, 0, 0, 5), 2 / math.comb(10, 5)),  # the two most extreme tables of ten
+])
+def test_fisher_exact_by_hand(table, p):
+    got = fisher_two_sided(*table)
+    assert got == pytest.approx(p, abs=1e-6)
+    a, b, c, d = table
+    assert fisher_two_sided(c, d, a, b) == pytest.approx(got, abs=1e-12)  # which side is A does not matter
+    assert fisher_two_sided(a, c, b, d) == pytest.approx(got, abs=1e-12)  # nor which margin is the row
+
+
+def step(model: str, wrong: dict[str, bool]) -> dict:
+    return {"skill": "pick", "model": model, "models": {m: {"wrong": w} for m, w in wrong.items()}}
+
+
+def trial(seed: int, goal: bool, t: float, executed: list[dict], method: str = "ours") -> dict:
+    return {"task": BOX, "method": method, "seed": seed, "trial": seed // 10, "plan_found": True,
+            "goal_reached": goal, "planning_time_s": t, "model_evals": {}, "plan": [], "executed": executed}
+
+
+def test_two_evaluations_pair_by_seed_by_hand():
+    right = step(PP, {SIM: False, PP: False})
+    a = [trial(10, True, 1.0, [right]), trial(20, False, 2.0, [step(PP, {SIM: False, PP: True})]),
+         trial(30, False, 3.0, [step(SIM, {SIM: True, PP: True})]), trial(40, True, 4.0, [right]),
+         trial(90, True, 9.0, [right])]  # only A ran trial 9: left out
+    b = [trial(10, False, 0.5, [step(PP, {SIM: True, PP: True})]), trial(20, True, 0.1, [right]),
+         trial(30, True, 0.2, [right]), trial(40, True, 0.3, [right]),
+         trial(10, True, 0.1, [], method="simulator-only")]  # A did not run this method: no row
+    [row] = compare_trials(a, b)
+    assert (row["task"], row["method"], row["trials"]) == (BOX, "ours", 4)
+    assert row["successes"] == [2, 3]
+    assert (row["only_a_succeeded"], row["only_b_succeeded"]) == (1, 2)
+    assert row["failed_only_in_a"] == [2, 3] and row["failed_only_in_b"] == [1]  # trial numbers
+    assert row["success_p"] == pytest.approx(1.0)  # 1 against 2 discordant pairs
+    assert row["executed_steps"] == [4, 4] and row["trusted_and_wrong"] == [2, 1]
+    assert row["trusted_and_wrong_avoidable"] == [1, 0]  # trial 2's wrong Pick: the simulator was right
+    assert row["trusted_and_wrong_p"] == pytest.approx(fisher_two_sided(2, 2, 1, 3))
+    assert row["planning_time_s_median"] == [2.5, 0.25]
+    assert compare_trials(a, []) == [] and compare_trials([], b) == []
+
+
+def write_eval(path, trials: list[dict]) -> None:
+    path.mkdir(parents=True)
+    (path / TRIALS).write_text("".join(json.dumps(t) + "\n" for t in trials))
+
+
+def test_pipe_compare_prints_the_pairs(tmp_path, monkeypatch, capsys):
+    right, wrong = step(PP, {SIM: False, PP: False}), step(PP, {SIM: True, PP: True})
+    write_eval(tmp_path / "A", [trial(s, s != 30, 1.0, [wrong if s == 30 else right]) for s in (10, 20, 30)])
+    write_eval(tmp_path / "B", [trial(s, True, 0.5, [right]) for s in (10, 20, 30)])
+    code, out = run_cli(monkeypatch, capsys, "compare", str(tmp_path / "A"), str(tmp_path / "B"), "--json")
+    assert code == 0, out
+    [row] = json.loads(out)["rows"]
+    assert row["successes"] == [2, 3] and row["failed_only_in_a"] == [3] and row["trusted_and_wrong"] == [1, 0]
+    code, out = run_cli(monkeypatch, capsys, "compare", str(tmp_path / "A"), str(tmp_path / "B"))
+    assert code == 0 and "2/3" in out and "3/3" in out and "only A failed trials 3" in out
+
+
+def test_pipe_compare_refuses_what_it_cannot_pair(tmp_path, monkeypatch, capsys):
+    write_eval(tmp_path / "A", [trial(10, True, 1.0, [])])
+    write_eval(tmp_path / "B", [trial(20, True, 1.0, [])])
+    (tmp_path / "empty").mkdir()
+    cases = [
+        ((tmp_path / "nowhere", tmp_path / "A"), ("nowhere", "does not exist", "pipe eval")),
+        ((tmp_path / "A", tmp_path / "empty"), ("empty", TRIALS, "pipe eval")),
+        ((tmp_path / "A", tmp_path / "B"), ("share no trial", "--seed")),
+    ]
+    for (a, b), words in cases:
+        code, out = run_cli(monkeypatch, capsys, "compare", str(a), str(b))
+        assert_one_line(code, out, 2, *words)
+    (tmp_path / "B" / TRIALS).write_text('{"task": "rod-in-box"}\n')  # a line its schema refuses
+    code, out = run_cli(monkeypatch, capsys, "compare", str(tmp_path / "A"), str(tmp_path / "B"))
+    assert_one_line(code, out, 2, TRIALS, "line 1")
