@@ -28,10 +28,12 @@ from pathlib import Path
 from pipeline import atomic
 from pipeline.collect.runner import CollectRequest, collect
 from pipeline.curve import episode_index, plot_curve, point_rows
+from pipeline.evaluate.compare import compare_trials
 from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
 from pipeline.reproduce import ReproduceLayout, augment_stage, eval_stage, recipe_tasks, train_stage
 from pipeline.runs.schemas import RoundInfo, validate
+from pipeline.runs.trials import latest_trials
 from planner.errors import UserError
 from planner.methods import LEARNED
 from planner.schema import read_json_file
@@ -137,12 +139,14 @@ def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool =
         pinned = {e: s for s, eps in finished["splits"].items() for e in eps}
         rows += finished["rows"]
         mdes = lay.mdes
+    paired: list[dict] = []
     if one_shot:
         rows += _one_shot(plan, workers, progress, say)
+        paired = _paired_with_one_shot(plan)
     summary = {"recipe": recipe.name, "seed": recipe.seed, "rounds": rounds,
                "explore_band": recipe.rounds.explore_band, "explore": recipe.rounds.explore,
                "methods": {t: list(recipe.rounds.methods_for(t)) for t in plan.tasks},
-               "per_task_mdes": recipe.train.per_task, "points": rows}
+               "per_task_mdes": recipe.train.per_task, "points": rows, "paired": paired}
     atomic.write_json(plan.out / ROUNDS_FILE, summary)
     plot_curve(rows, plan.out / "rounds.png", series="collection", trusted_and_wrong=True)
     atomic.write_bytes(plan.out / "report.md", rounds_report(summary).encode())
@@ -173,6 +177,14 @@ def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[d
     return rows
 
 
+def _paired_with_one_shot(plan: RoundsPlan) -> list[dict]:
+    """ours after each round k >= 1 against one-shot collection of the same budget, trial by trial on
+    the same held-out seeds (pipeline.evaluate.compare; A is one-shot, B rounds)."""
+    return [dict(row, round=k) for k in range(1, plan.rounds)
+            for row in compare_trials(latest_trials(ReproduceLayout(plan.out / "ONE_SHOT" / f"size_{k}").eval),
+                                      latest_trials(plan.layout(k).eval))]
+
+
 def rounds_report(summary: dict) -> str:
     lines = [f"# Collection in rounds: recipe {summary['recipe']}, {summary['rounds']} rounds, "
              f"exploration band {summary['explore_band']:g} ({summary['explore']})", "",
@@ -190,5 +202,17 @@ def rounds_report(summary: dict) -> str:
         lines.append(f"| {r['collection']} | {r.get('round', '-')} | {r['total_episodes']} | {r['task']} | "
                      f"{r['successes']}/{r['trials']} | [{lo:.2f}, {hi:.2f}] | {tw} | "
                      f"{r['planning_time_s_median']:.3f} |")
+    if summary.get("paired"):
+        lines += ["", "## Rounds against one-shot collection, trial by trial", "",
+                  "The same held-out trials planned with each collection's MDEs at the same budget. p: two-sided "
+                  "exact tests (success: McNemar on the trials only one collection reached the goal on; trusted "
+                  "and wrong: Fisher on those steps and the rest). In brackets: wrong steps another model got right.",
+                  "", "| round | task | trials | success one-shot | success rounds | p | trusted and wrong one-shot | "
+                  "trusted and wrong rounds | p |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in summary["paired"]:
+            (s1, s2), (w1, w2), (n1, n2) = r["successes"], r["trusted_and_wrong"], r["executed_steps"]
+            x1, x2 = r["trusted_and_wrong_avoidable"]
+            lines.append(f"| {r['round']} | {r['task']} | {r['trials']} | {s1} | {s2} | {r['success_p']:.2g} | "
+                         f"{w1}/{n1} ({x1}) | {w2}/{n2} ({x2}) | {r['trusted_and_wrong_p']:.2g} |")
     lines += ["", "Plot: `rounds.png`.", ""]
     return "\n".join(lines)

@@ -10,6 +10,7 @@ from run_helpers import fingerprints, manifest_content
 
 from pipeline import rounds as rounds_mod
 from pipeline.augment.splits import SPLITS, extend_split, split_episodes
+from pipeline.evaluate.compare import binomial_two_sided
 from pipeline.recipe import load_recipe
 from pipeline.rounds import ROUND_FILE, reproduce_rounds, round_sizes
 from pipeline.runs.manifest import read_manifest
@@ -102,7 +103,8 @@ class _Killed(Exception):
 
 @pytest.fixture(scope="module")
 def two_rounds(tmp_path_factory, job_workers):
-    """The small recipe in 2 rounds; the first attempt dies in round 1's training, the rerun resumes."""
+    """The small recipe in 2 rounds; the first attempt dies in round 1's training, the rerun resumes
+    and also collects the same budget in one shot for the comparison."""
     out = tmp_path_factory.mktemp("rounds")
     recipe = load_recipe("small")
     real_train = rounds_mod.train_stage
@@ -119,7 +121,7 @@ def two_rounds(tmp_path_factory, job_workers):
     with pytest.raises(_Killed):
         reproduce_rounds(recipe, out, 2, workers=job_workers)
     round0 = {p: p.stat().st_mtime_ns for p in (out / "ROUND_0").rglob("*") if p.is_file()}
-    summary = reproduce_rounds(recipe, out, 2, workers=job_workers)
+    summary = reproduce_rounds(recipe, out, 2, one_shot=True, workers=job_workers)
     mp.undo()
     return recipe, out, summary, round0, calls
 
@@ -129,7 +131,8 @@ def test_a_killed_run_resumes_in_its_round_and_leaves_earlier_rounds_untouched(t
     assert round0 and (out / "ROUND_0" / ROUND_FILE) in round0
     after = {p: p.stat().st_mtime_ns for p in (out / "ROUND_0").rglob("*") if p.is_file()}
     assert after == round0  # not one file of round 0 rewritten
-    assert [("ROUND_0" in str(c), "ROUND_1" in str(c)) for c in calls] == [(True, False), (False, True), (False, True)]
+    assert [("ROUND_0" in str(c), "ROUND_1" in str(c)) for c in calls] == [(True, False), (False, True), (False, True),
+                                                                         (False, False)]  # then one-shot's
 
 
 def test_rounds_collect_the_budget_with_ours_and_record_who_planned(two_rounds):
@@ -149,8 +152,27 @@ def test_rounds_collect_the_budget_with_ours_and_record_who_planned(two_rounds):
     report = (out / "report.md").read_text()
     assert "| rounds | 1 |" in report
     rows = summary["points"]
-    assert {(r["round"], r["task"]) for r in rows} == {(k, t) for k in (0, 1) for t in recipe.collect.episodes}
+    assert {(r["collection"], r["round"], r["task"]) for r in rows} == {
+        (c, k, t) for c in ("rounds", "one-shot") for k in (0, 1) for t in recipe.collect.episodes}
     assert all(r["method"] == "ours" and r["trials"] == recipe.eval.trials for r in rows)
+
+
+def test_one_shot_collects_the_same_budget_and_is_compared_trial_by_trial(two_rounds):
+    recipe, out, summary, _, _ = two_rounds
+    for task, total in recipe.collect.episodes.items():
+        e, _ = read_manifest(out / "ONE_SHOT" / "runs" / task)
+        first = round_sizes(total, 2)[0]  # round 0's episodes are shared; one-shot collects the rest
+        assert sorted(x["episode"] for x in e) == list(range(first, total))
+        assert all(x["planner"] in recipe.collect.methods_for(task) for x in e)
+    points = {(r["collection"], r["round"], r["task"]): r for r in summary["points"]}
+    paired = summary["paired"]
+    assert {(r["round"], r["task"], r["method"]) for r in paired} == {(1, t, "ours") for t in recipe.collect.episodes}
+    for r in paired:  # A is one-shot, B rounds: the same counts as each collection's own evaluation
+        assert r["trials"] == recipe.eval.trials
+        assert r["successes"] == [points[(c, 1, r["task"])]["successes"] for c in ("one-shot", "rounds")]
+        assert r["success_p"] == binomial_two_sided(r["only_a_succeeded"], r["only_a_succeeded"] + r["only_b_succeeded"])
+    report = (out / "report.md").read_text()
+    assert "trial by trial" in report and sum(line.startswith("| 1 | rod-in-") for line in report.splitlines()) == 2
 
 
 def test_a_round_planned_with_mdes_gives_the_same_episodes_on_1_and_2_workers(two_rounds, tmp_path):
