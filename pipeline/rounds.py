@@ -28,7 +28,7 @@ from pathlib import Path
 from pipeline import atomic
 from pipeline.collect.runner import CollectRequest, collect
 from pipeline.curve import episode_index, plot_curve, point_rows
-from pipeline.evaluate.compare import compare_trials
+from pipeline.evaluate.compare import compare_trials, trusted_and_wrong_text
 from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
 from pipeline.reproduce import ReproduceLayout, augment_stage, eval_stage, recipe_tasks, train_stage
@@ -86,6 +86,14 @@ class RoundsPlan:
 
     def layout(self, k: int) -> ReproduceLayout:
         return ReproduceLayout(self.out / f"ROUND_{k}")
+
+    @property
+    def one_shot_root(self) -> Path:
+        return self.out / "ONE_SHOT"
+
+    def one_shot_layout(self, k: int) -> ReproduceLayout:
+        """One-shot collection's tables, MDEs and evaluation at round k's budget."""
+        return ReproduceLayout(self.one_shot_root / f"size_{k}")
 
 
 def _collect_round(plan: RoundsPlan, k: int, mdes: Path | None, workers: int, progress: Reporter, say) -> None:
@@ -156,7 +164,7 @@ def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool =
 def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[dict]:
     """The same budgets collected in one shot: round 0's episodes, then the recipe's rotation for the
     rest (episodes of the same numbers and seeds); MDEs on each budget's prefix, ours evaluated."""
-    root = plan.out / "ONE_SHOT"
+    root = plan.one_shot_root
     rest = {t: sum(plan.sizes(t)) - plan.sizes(t)[0] for t in plan.tasks}
     for t in plan.tasks:
         if rest[t]:
@@ -171,7 +179,7 @@ def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[d
     for k in range(1, plan.rounds):
         budget = plan.budget(k)
         say(f"one-shot: train on {budget} episodes, evaluate {LEARNED}")
-        _, results = _learn_and_eval(plan, root / f"size_{k}", runs, None,
+        _, results = _learn_and_eval(plan, plan.one_shot_layout(k).root, runs, None,
                                      lambda e, b=budget: episode_index(e) < b[e.task], workers, progress, say)
         rows += point_rows(results, budget, collection="one-shot", round=k)
     return rows
@@ -181,7 +189,7 @@ def _paired_with_one_shot(plan: RoundsPlan) -> list[dict]:
     """ours after each round k >= 1 against one-shot collection of the same budget, trial by trial on
     the same held-out seeds (pipeline.evaluate.compare; A is one-shot, B rounds)."""
     return [dict(row, round=k) for k in range(1, plan.rounds)
-            for row in compare_trials(latest_trials(ReproduceLayout(plan.out / "ONE_SHOT" / f"size_{k}").eval),
+            for row in compare_trials(latest_trials(plan.one_shot_layout(k).eval),
                                       latest_trials(plan.layout(k).eval))]
 
 
@@ -210,9 +218,9 @@ def rounds_report(summary: dict) -> str:
                   "", "| round | task | trials | success one-shot | success rounds | p | trusted and wrong one-shot | "
                   "trusted and wrong rounds | p |", "|---|---|---|---|---|---|---|---|---|"]
         for r in summary["paired"]:
-            (s1, s2), (w1, w2), (n1, n2) = r["successes"], r["trusted_and_wrong"], r["executed_steps"]
-            x1, x2 = r["trusted_and_wrong_avoidable"]
+            s1, s2 = r["successes"]
             lines.append(f"| {r['round']} | {r['task']} | {r['trials']} | {s1} | {s2} | {r['success_p']:.2g} | "
-                         f"{w1}/{n1} ({x1}) | {w2}/{n2} ({x2}) | {r['trusted_and_wrong_p']:.2g} |")
+                         f"{trusted_and_wrong_text(r, 0)} | {trusted_and_wrong_text(r, 1)} | "
+                         f"{r['trusted_and_wrong_p']:.2g} |")
     lines += ["", "Plot: `rounds.png`.", ""]
     return "\n".join(lines)

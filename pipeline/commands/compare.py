@@ -25,7 +25,7 @@ def compare_cmd(
     steps trusted and wrong (and of those, steps another model got right), with Fisher's exact test;
     and median planning time. A p-value well above 0.05 says the two are not told apart by these
     trials: run more (`pipe eval --trials N` on the same --out resumes)."""
-    from pipeline.evaluate.compare import compare_trials, evaluation_trials, require_shared
+    from pipeline.evaluate.compare import compare_trials, evaluation_trials, require_shared, trusted_and_wrong_text
 
     rows = require_shared(compare_trials(evaluation_trials(a), evaluation_trials(b)), str(a), str(b))
     if as_json:
@@ -39,15 +39,15 @@ def compare_cmd(
     for r in rows:
         for i, side in enumerate("AB"):
             n, k = r["trials"], r["successes"][i]
-            wrong = f"{r['trusted_and_wrong'][i]}/{r['executed_steps'][i]} ({r['trusted_and_wrong_avoidable'][i]})"
             table.add_row(r["task"] if i == 0 else "", r["method"] if i == 0 else "", side, f"{k}/{n}",
-                          str(len(r[f"failed_only_in_{side.lower()}"])), wrong,
+                          str(len(r[f"failed_only_in_{side.lower()}"])), trusted_and_wrong_text(r, i),
                           f"{r['planning_time_s_median'][i]:.3f}")
         table.add_row("", "", "p", f"{r['success_p']:.2g}", "", f"{r['trusted_and_wrong_p']:.2g}", "",
                       end_section=True)
-    Console().print(table)
+    console = Console()
+    console.print(table)
     for r in rows:
         for side in ("a", "b"):
             if r[f"failed_only_in_{side}"]:
-                Console().print(f"{r['task']} {r['method']}: only {side.upper()} failed trials "
+                console.print(f"{r['task']} {r['method']}: only {side.upper()} failed trials "
                                 f"{', '.join(map(str, sorted(r[f'failed_only_in_{side}'])))}")

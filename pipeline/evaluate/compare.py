@@ -105,6 +105,12 @@ def compare_trials(a: list[dict], b: list[dict]) -> list[dict]:
     return rows
 
 
+def trusted_and_wrong_text(row: dict, side: int) -> str:
+    """A row's trusted-and-wrong steps of side 0 (A) or 1 (B): wrong/executed (avoidable)."""
+    return (f"{row['trusted_and_wrong'][side]}/{row['executed_steps'][side]} "
+            f"({row['trusted_and_wrong_avoidable'][side]})")
+
+
 def require_shared(rows: list[dict], a: str, b: str) -> list[dict]:
     """The rows, or one line saying why there is nothing to compare."""
     if not rows:
