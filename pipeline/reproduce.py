@@ -22,8 +22,12 @@ from planner.constants import TASKS
 class ReproduceLayout:
     root: Path
 
+    @property
+    def runs(self) -> Path:
+        return self.root / "runs"
+
     def run(self, task: str) -> Path:
-        return self.root / "runs" / task
+        return self.runs / task
 
     @property
     def data(self) -> Path:

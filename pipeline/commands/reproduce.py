@@ -60,7 +60,9 @@ def reproduce_cmd(
         e = s.entries
         table.add_row(f"collect {task}", str(s.run_dir), f"{len(e)} episodes, {sum(x['n_transitions'] for x in e)} "
                       f"transitions, goal {sum(x['goal_reached'] for x in e)}/{len(e)}", "")
-    table.add_row("", "", "", f"{result.stage_seconds['collect']:.0f}")
+    episodes = sum(len(s.entries) for s in result.collected.values())
+    table.add_row("collect, all tasks", str(result.layout.runs), f"{episodes} episodes",
+                  f"{result.stage_seconds['collect']:.0f}")
     table.add_row("augment", str(result.layout.data), f"{len(result.dataset.get('pairs', {}))} tables",
                   f"{result.stage_seconds['augment']:.0f}")
     table.add_row("train", str(result.layout.mdes), f"{len(result.metrics.get('pairs', {}))} MDEs",
