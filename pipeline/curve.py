@@ -22,6 +22,8 @@ from pipeline.reproduce import ReproduceLayout, augment_stage, collect_stage, ev
 from planner.errors import UserError
 
 CURVE_FILE = "curve.json"
+SERIES_MARKERS = ("o", "s", "^", "D", "v")
+SERIES_LINES = ("-", "--", ":", "-.")
 
 
 def episode_index(ep: EpisodeTransitions) -> int:
@@ -78,6 +80,7 @@ def point_rows(results: dict, episodes: dict[str, int], **extra) -> list[dict]:
                          "task": task, "method": method, "trials": r["trials"], "successes": r["successes"],
                          "success_rate": r["success_rate"], "success_ci95": r["success_ci95"],
                          "trusted_and_wrong_rate": j.get("trusted_and_wrong_rate"),
+                         "trusted_and_wrong_ci95": j.get("trusted_and_wrong_ci95"),
                          "planning_time_s_median": r["planning_time_s"]["median"]})
     return rows
 
@@ -88,26 +91,32 @@ def plot_curve(rows: list[dict], path: Path, series: str = "method", trusted_and
     tasks = sorted({r["task"] for r in rows})
     metrics = [("success_rate", "success rate (95 % Wilson)")]
     if trusted_and_wrong:
-        metrics.append(("trusted_and_wrong_rate", "trusted and wrong"))
+        metrics.append(("trusted_and_wrong_rate", "trusted and wrong (95 % Wilson)"))
     fig = Figure(figsize=(4.8 * max(1, len(tasks)), 3.6 * len(metrics)), layout="constrained")  # no overlaps
     for m, (key, label) in enumerate(metrics):
         for i, task in enumerate(tasks):
             ax = fig.add_subplot(len(metrics), len(tasks), m * len(tasks) + i + 1)
-            for name in sorted({r[series] for r in rows if r["task"] == task}):
-                pts = sorted((r for r in rows if r["task"] == task and r[series] == name and r[key] is not None),
-                             key=lambda r: r["total_episodes"])
-                x = [r["total_episodes"] for r in pts]
+            here = [r for r in rows if r["task"] == task and r[key] is not None]
+            names = sorted({r[series] for r in here})
+            xs = [r["total_episodes"] for r in here] or [0]
+            # series side by side, so that equal points (common at a tie) do not hide each other
+            step = 0.015 * max(1, max(xs) - min(xs))
+            for j, name in enumerate(names):
+                pts = sorted((r for r in here if r[series] == name), key=lambda r: r["total_episodes"])
+                x = [r["total_episodes"] + (j - (len(names) - 1) / 2) * step for r in pts]
                 y = [r[key] for r in pts]
-                if key == "success_rate":
-                    lo = [r["success_rate"] - r["success_ci95"][0] for r in pts]
-                    hi = [r["success_ci95"][1] - r["success_rate"] for r in pts]
-                    ax.errorbar(x, y, yerr=[lo, hi], marker="o", capsize=3, label=name)
-                else:
-                    ax.plot(x, y, marker="o", label=name)
+                style = {"marker": SERIES_MARKERS[j % len(SERIES_MARKERS)], "capsize": 3, "label": name,
+                         "linestyle": SERIES_LINES[j % len(SERIES_LINES)]}
+                ci = key.removesuffix("_rate") + "_ci95"
+                if all(r.get(ci) for r in pts):
+                    yerr = [[r[key] - r[ci][0] for r in pts], [r[ci][1] - r[key] for r in pts]]
+                    ax.errorbar(x, y, yerr=yerr, **style)
+                else:  # rows written before the interval was recorded
+                    ax.errorbar(x, y, **style)
             ax.set_ylim(0, 1.05 if key == "success_rate" else None)
             ax.set_xlabel("training episodes (both tasks)")
             ax.set_ylabel(label)
             ax.set_title(task)
-            ax.legend(loc="lower right" if key == "success_rate" else "upper right")
+            ax.legend(loc="best")
     path.parent.mkdir(parents=True, exist_ok=True)
     save_figure(fig, path)

@@ -173,6 +173,8 @@ class CurveRow(_Strict):
     success_rate: NonNegative
     success_ci95: list[NonNegative] = Field(min_length=2, max_length=2)
     trusted_and_wrong_rate: NonNegative | None
+    # absent in rounds written before it was recorded, so that they still resume
+    trusted_and_wrong_ci95: list[NonNegative] | None = Field(default=None, min_length=2, max_length=2)
     planning_time_s_median: NonNegative | None
 
 
