@@ -219,3 +219,18 @@ def test_a_damaged_round_file_is_one_line_naming_the_fix(two_rounds, tmp_path):
             rounds_mod.read_round(bad)
     bad.write_text(json.dumps(good))
     assert rounds_mod.read_round(bad) == good
+
+
+def test_a_rounds_row_carries_the_trusted_and_wrong_interval_and_rows_without_it_still_read(two_rounds, tmp_path):
+    _, out, _, _, _ = two_rounds
+    good = json.loads((out / "ROUND_0" / ROUND_FILE).read_text())
+    judged = [r for r in good["rows"] if r["trusted_and_wrong_rate"] is not None]
+    assert judged and all(lo <= r["trusted_and_wrong_rate"] <= hi for r in judged
+                          for lo, hi in [r["trusted_and_wrong_ci95"]])
+    path = tmp_path / ROUND_FILE
+    earlier = {**good, "rows": [{k: v for k, v in r.items() if k != "trusted_and_wrong_ci95"} for r in good["rows"]]}
+    path.write_text(json.dumps(earlier))
+    assert rounds_mod.read_round(path) == earlier  # a round finished before the interval was recorded resumes
+    path.write_text(json.dumps({**good, "rows": [{**good["rows"][0], "trusted_and_wrong_ci95": [0.1]}]}))
+    with pytest.raises(UserError, match="delete .*round.json"):
+        rounds_mod.read_round(path)
