@@ -89,11 +89,11 @@ def plot_curve(rows: list[dict], path: Path, series: str = "method", trusted_and
     """Success (and, with `trusted_and_wrong`, that rate below it) against training episodes, one
     panel per task and one line per value of `series`."""
     tasks = sorted({r["task"] for r in rows})
-    metrics = [("success_rate", "success rate (95 % Wilson)")]
+    metrics = [("success_rate", "success_ci95", "success rate (95 % Wilson)")]
     if trusted_and_wrong:
-        metrics.append(("trusted_and_wrong_rate", "trusted and wrong (95 % Wilson)"))
+        metrics.append(("trusted_and_wrong_rate", "trusted_and_wrong_ci95", "trusted and wrong (95 % Wilson)"))
     fig = Figure(figsize=(4.8 * max(1, len(tasks)), 3.6 * len(metrics)), layout="constrained")  # no overlaps
-    for m, (key, label) in enumerate(metrics):
+    for m, (key, ci, label) in enumerate(metrics):
         for i, task in enumerate(tasks):
             ax = fig.add_subplot(len(metrics), len(tasks), m * len(tasks) + i + 1)
             here = [r for r in rows if r["task"] == task and r[key] is not None]
@@ -107,7 +107,6 @@ def plot_curve(rows: list[dict], path: Path, series: str = "method", trusted_and
                 y = [r[key] for r in pts]
                 style = {"marker": SERIES_MARKERS[j % len(SERIES_MARKERS)], "capsize": 3, "label": name,
                          "linestyle": SERIES_LINES[j % len(SERIES_LINES)]}
-                ci = key.removesuffix("_rate") + "_ci95"
                 if all(r.get(ci) for r in pts):
                     yerr = [[r[key] - r[ci][0] for r in pts], [r[ci][1] - r[key] for r in pts]]
                     ax.errorbar(x, y, yerr=yerr, **style)
