@@ -79,6 +79,20 @@ def test_later_rounds_may_keep_baselines_beside_ours_and_ours_explores_every_oth
     assert [b for m, b in two if m == "ours"] == [0.0, 0.5, 0.0, 0.5, 0.0, 0.5]
 
 
+def test_the_paper_rounds_recipe_is_the_paper_budget_in_three_rounds_with_a_baseline_kept_in_the_drawer():
+    from pipeline.recipe import DATASETS_DIR
+
+    paper, rounds = load_recipe("paper"), load_recipe("paper-rounds")
+    assert rounds.collect == paper.collect and rounds.augment == paper.augment and rounds.seed == paper.seed
+    assert rounds.rounds.rounds == 3 and rounds.rounds.one_shot and rounds.rounds.explore_band == 1.0
+    assert rounds.train.dmax == "capped" and rounds.train.per_task
+    kept = {t: rounds.rounds.methods_for(t) for t in paper.collect.episodes}
+    assert kept == {"rod-in-box": ("ours",), "rod-in-drawer": ("ours", "random-model")}
+    # every built-in recipe reads, and each names itself after its file
+    for path in DATASETS_DIR.glob("*.toml"):
+        assert load_recipe(path.stem).name == path.stem
+
+
 def test_extend_split_keeps_pinned_episodes_and_splits_the_new_ones():
     first = {f"box/episode_{i:06d}": "rod-in-box" for i in range(9)}
     pinned = split_episodes(first, seed=5).of()
