@@ -26,8 +26,13 @@ SERIES_MARKERS = ("o", "s", "^", "D", "v")
 SERIES_LINES = ("-", "--", ":", "-.")
 
 
+def episode_number(episode_id: str) -> int:
+    """The number of an episode id `<run>/episode_000012` (pipeline.augment.runs)."""
+    return int(episode_id.rsplit("_", 1)[1])
+
+
 def episode_index(ep: EpisodeTransitions) -> int:
-    return int(ep.episode.rsplit("_", 1)[1])
+    return episode_number(ep.episode)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,8 @@ the MDEs are retrained on every round's episodes, earlier episodes keeping their
     OUT/ROUND_k/data|mdes|eval the tables, MDEs and evaluation after round k
     OUT/ROUND_k/round.json     written last: a finished round, skipped on resume
     OUT/ONE_SHOT/              with `one_shot`: the same budgets collected in one shot, for comparison
-    OUT/rounds.json, OUT/rounds.png, OUT/report.md
+    OUT/rounds.json, OUT/rounds.png, OUT/report.md (with the labels each round's episodes gave,
+                               pipeline.round_labels)
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from pipeline.evaluate.compare import compare_trials, trusted_and_wrong_text
 from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
 from pipeline.reproduce import ReproduceLayout, augment_stage, eval_stage, recipe_tasks, train_stage
+from pipeline.round_labels import labels_table, round_labels
 from pipeline.runs.schemas import RoundInfo, validate
 from pipeline.runs.trials import latest_trials
 from planner.errors import UserError
@@ -154,7 +156,8 @@ def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool =
     summary = {"recipe": recipe.name, "seed": recipe.seed, "rounds": rounds,
                "explore_band": recipe.rounds.explore_band, "explore": recipe.rounds.explore,
                "methods": {t: list(recipe.rounds.methods_for(t)) for t in plan.tasks},
-               "per_task_mdes": recipe.train.per_task, "points": rows, "paired": paired}
+               "per_task_mdes": recipe.train.per_task, "points": rows, "paired": paired,
+               "labels": _labels(plan, one_shot)}
     atomic.write_json(plan.out / ROUNDS_FILE, summary)
     plot_curve(rows, plan.out / "rounds.png", series="collection", trusted_and_wrong=True)
     atomic.write_bytes(plan.out / "report.md", rounds_report(summary).encode())
@@ -183,6 +186,17 @@ def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[d
                                      lambda e, b=budget: episode_index(e) < b[e.task], workers, progress, say)
         rows += point_rows(results, budget, collection="one-shot", round=k)
     return rows
+
+
+def _labels(plan: RoundsPlan, one_shot: bool) -> list[dict]:
+    """Each round's labels, from the last round's dataset (every round's episodes); one-shot's from
+    its full budget's dataset, counted by the same episode numbers (round 0's are the same episodes)."""
+    firsts = {t: [plan.first(t, k) for k in range(plan.rounds + 1)] for t in plan.tasks}
+    last = plan.rounds - 1
+    labels = round_labels(plan.layout(last).data, firsts, "rounds")
+    if one_shot and last > 0:
+        labels += round_labels(plan.one_shot_layout(last).data, firsts, "one-shot")
+    return labels
 
 
 def _paired_with_one_shot(plan: RoundsPlan) -> list[dict]:
@@ -222,5 +236,12 @@ def rounds_report(summary: dict) -> str:
             lines.append(f"| {r['round']} | {r['task']} | {r['trials']} | {s1} | {s2} | {r['success_p']:.2g} | "
                          f"{trusted_and_wrong_text(r, 0)} | {trusted_and_wrong_text(r, 1)} | "
                          f"{r['trusted_and_wrong_p']:.2g} |")
+    if summary.get("labels"):
+        lines += ["", "## Labels the episodes of each round gave", "",
+                  "Per task, skill and model: transitions of that round's episodes whose prediction was wrong, of "
+                  "all its transitions (each labels every model). One-shot's columns count its episodes of the same "
+                  "numbers. A later round with no wrong label where earlier ones had some sends its episodes only "
+                  "where the MDEs already trust the model: the retrained MDEs learn that region from fewer failures.",
+                  "", *labels_table(summary["labels"])]
     lines += ["", "Plot: `rounds.png`.", ""]
     return "\n".join(lines)

@@ -248,3 +248,26 @@ def test_a_rounds_row_carries_the_trusted_and_wrong_interval_and_rows_without_it
     path.write_text(json.dumps({**good, "rows": [{**good["rows"][0], "trusted_and_wrong_ci95": [0.1]}]}))
     with pytest.raises(UserError, match="delete .*round.json"):
         rounds_mod.read_round(path)
+
+
+def test_each_rounds_labels_are_its_episodes_transitions_for_every_model_and_the_report_shows_them(two_rounds):
+    from pipeline.augment.tables import load_table
+
+    recipe, out, summary, _, _ = two_rounds
+    labels = summary["labels"]
+    runs = {("rounds", 0): out / "ROUND_0" / "runs", ("rounds", 1): out / "ROUND_1" / "runs",
+            ("one-shot", 0): out / "ROUND_0" / "runs", ("one-shot", 1): out / "ONE_SHOT" / "runs"}
+    assert {(r["collection"], r["round"]) for r in labels} == set(runs)
+    for r in labels:  # every transition of the round's episodes labels each of the task's models once
+        entries, _ = read_manifest(runs[(r["collection"], r["round"])] / r["task"])
+        assert r["labels"] == sum(e["skills"].count(r["skill"]) for e in entries) and 0 <= r["wrong"] <= r["labels"]
+    data = {"rounds": out / "ROUND_1" / "data", "one-shot": out / "ONE_SHOT" / "size_1" / "data"}
+    for (coll, task, skill, model) in {(r["collection"], r["task"], r["skill"], r["model"]) for r in labels}:
+        table = load_table(data[coll], f"{skill}__{model}")
+        observed = table[(table["augmentation"] == "none") & (table["task"] == task)]
+        assert sum(r["wrong"] for r in labels if (r["collection"], r["task"], r["skill"], r["model"])
+                   == (coll, task, skill, model)) == int(observed["wrong"].sum())
+    report = (out / "report.md").read_text()
+    assert "## Labels the episodes of each round gave" in report
+    r = labels[0]
+    assert f"| {r['task']} | {r['skill']} | {r['model']} | {r['collection']} | {r['wrong']}/{r['labels']} |" in report
