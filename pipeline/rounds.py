@@ -240,8 +240,8 @@ def rounds_report(summary: dict) -> str:
         lines += ["", "## Labels the episodes of each round gave", "",
                   "Per task, skill and model: transitions of that round's episodes whose prediction was wrong, of "
                   "all its transitions (each labels every model). One-shot's columns count its episodes of the same "
-                  "numbers. A later round with no wrong label where earlier ones had some sends its episodes only "
-                  "where the MDEs already trust the model: the retrained MDEs learn that region from fewer failures.",
+                  "numbers. A later round with no wrong label where earlier ones had some went only where the model "
+                  "is right: MDEs retrained on it learn the failure region from the earlier rounds' labels alone.",
                   "", *labels_table(summary["labels"])]
     lines += ["", "Plot: `rounds.png`.", ""]
     return "\n".join(lines)
