@@ -14,7 +14,6 @@ from pathlib import Path
 
 from pipeline.augment.tables import load_table, read_dataset
 from pipeline.curve import episode_number
-from planner.pairs import split_pair_name
 
 
 @dataclass(frozen=True)
@@ -33,16 +32,17 @@ def round_labels(data_dir: Path, firsts: dict[str, list[int]], collection: str) 
     episodes numbered firsts[task][k] up to (not including) firsts[task][k + 1]."""
     dataset = read_dataset(data_dir)
     out = []
-    for name in sorted(dataset["pairs"]):
-        skill, model = split_pair_name(name)
+    for name, pair in sorted(dataset["pairs"].items()):
         table = load_table(data_dir, name, dataset)
         observed = table[table["augmentation"] == "none"]
-        numbers = observed["source_episode"].map(episode_number)
         for task in sorted(set(observed["task"]) & set(firsts)):
+            mine = observed[observed["task"] == task]
+            numbers = mine["source_episode"].map(episode_number)
             bounds = firsts[task]
             for k in range(len(bounds) - 1):
-                rows = observed[(observed["task"] == task) & (numbers >= bounds[k]) & (numbers < bounds[k + 1])]
-                out.append(asdict(RoundLabels(collection, task, skill, model, k, len(rows), int(rows["wrong"].sum()))))
+                rows = mine[(numbers >= bounds[k]) & (numbers < bounds[k + 1])]
+                out.append(asdict(RoundLabels(collection, task, pair["skill"], pair["model"], k, len(rows),
+                                              int(rows["wrong"].sum()))))
     return out
 
 
