@@ -99,8 +99,12 @@ class RoundsConfig:
     rounds: int = 1
     explore_band: float = 0.5  # exploring episodes trust a model up to (1 + band) x dmax
     # "widen": exploring episodes trust a model below (1 + band) x dmax; "boundary": only within
-    # [(1 - band), (1 + band)) x dmax, so their fast queues plan through the uncertain transitions
+    # [(1 - band), (1 + band)) x dmax, so their fast queues plan through the uncertain transitions;
+    # "disagreement": only where the round's committee of MDE sets disagrees (no band)
     explore: str = "widen"
+    # MDE sets trained after each round on the same episodes, with training seeds seed, seed + 1, ...:
+    # the first is the round's MDEs, the rest join them in the committee of "disagreement"
+    committee: int = 1
     # planning modes in rotation in rounds k >= 1, one list for every task or a table by task: ours
     # (with round k-1's MDEs; every other ours episode explores) and any baselines kept beside it,
     # whose failures label where a cheap model is wrong (one-shot collection learns its boundaries
@@ -115,6 +119,11 @@ class RoundsConfig:
             raise RecipeError(f"rounds.explore_band must be a number in [0, 10], got {self.explore_band!r}")
         if self.explore not in C.EXPLORE_RULES:
             raise RecipeError(f"rounds.explore must be one of {', '.join(C.EXPLORE_RULES)}, got {self.explore!r}")
+        if not is_count(self.committee, 1):
+            raise RecipeError(f"rounds.committee must be an integer >= 1, got {self.committee!r}")
+        if (self.explore == C.DISAGREEMENT) != (self.committee > 1):
+            raise RecipeError(f"rounds.explore = \"{C.DISAGREEMENT}\" needs rounds.committee >= 2 and only it uses a "
+                              f"committee; got explore {self.explore!r} with committee {self.committee}")
         object.__setattr__(self, "methods", _rotation(self.methods, "rounds.methods", required=LEARNED))
         if not isinstance(self.one_shot, bool):
             raise RecipeError(f"rounds.one_shot must be true or false, got {self.one_shot!r}")

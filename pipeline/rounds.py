@@ -7,7 +7,10 @@ plans with each precondition's dmax widened by the recipe's `explore_band`
 (planner.mde.MDESet.widened), so its plan may take transitions just past the boundary, where the MDE
 is least sure, and executing them labels that region for every model; with `explore = "boundary"`
 a model is trusted only within the band around dmax (MDESet.near_boundary), so the fast queues can
-only plan through those transitions. Episodes are numbered across rounds and seeded by their
+only plan through those transitions; with `explore = "disagreement"` a model is trusted only where
+the round's committee (its MDEs and `committee - 1` more trained on the same episodes with the next
+training seeds, OUT/ROUND_k/committee/) disagrees on the precondition (planner.mde.Committee).
+Episodes are numbered across rounds and seeded by their
 number, so round k's episode n starts where one-shot collection's episode n does. After each round
 the MDEs are retrained on every round's episodes, earlier episodes keeping their splits
 (pipeline.augment.splits.extend_split), and `ours` is evaluated on the recipe's held-out seeds.
@@ -15,6 +18,7 @@ the MDEs are retrained on every round's episodes, earlier episodes keeping their
     OUT/ROUND_k/runs/<task>/   that round's episodes (the usual run format; the manifest records the
                                round, the MDEs that planned each episode and its exploration band)
     OUT/ROUND_k/data|mdes|eval the tables, MDEs and evaluation after round k
+    OUT/ROUND_k/committee/seed_<s>/  with a committee: the other members, for round k+1's exploration
     OUT/ROUND_k/round.json     written last: a finished round, skipped on resume
     OUT/ONE_SHOT/              with `one_shot`: the same budgets collected in one shot, for comparison
     OUT/rounds.json, OUT/rounds.png, OUT/report.md (with the labels each round's episodes gave,
@@ -36,6 +40,7 @@ from pipeline.reproduce import ReproduceLayout, augment_stage, eval_stage, recip
 from pipeline.round_labels import labels_table, round_labels
 from pipeline.runs.schemas import RoundInfo, validate
 from pipeline.runs.trials import latest_trials
+from pipeline.train.trainer import METRICS_FILE, train_all
 from planner.errors import UserError
 from planner.methods import LEARNED
 from planner.schema import read_json_file
@@ -89,6 +94,11 @@ class RoundsPlan:
     def layout(self, k: int) -> ReproduceLayout:
         return ReproduceLayout(self.out / f"ROUND_{k}")
 
+    def committee(self, k: int) -> list[Path]:
+        """The MDE sets beside round k's MDEs in its committee, by training seed (none without one)."""
+        seeds = [self.recipe.seed + i for i in range(1, self.recipe.rounds.committee)]
+        return [self.layout(k).root / "committee" / f"seed_{s}" for s in seeds]
+
     @property
     def one_shot_root(self) -> Path:
         return self.out / "ONE_SHOT"
@@ -96,6 +106,17 @@ class RoundsPlan:
     def one_shot_layout(self, k: int) -> ReproduceLayout:
         """One-shot collection's tables, MDEs and evaluation at round k's budget."""
         return ReproduceLayout(self.one_shot_root / f"size_{k}")
+
+
+def _train_committee(plan: RoundsPlan, k: int, say) -> None:
+    """Round k's other committee members: its MDEs' training on the same tables, with the next seeds.
+    Trained when round k+1 needs them (the last round's would plan nothing); a member whose
+    metrics.json (written last) exists is finished and kept, so a killed run resumes here."""
+    for i, out in enumerate(plan.committee(k), start=1):
+        if (out / METRICS_FILE).is_file():
+            continue
+        say(f"round {k}: train committee member {i + 1} of {plan.recipe.rounds.committee} (seed {plan.recipe.seed + i})")
+        train_all(plan.layout(k).data, out, seed=plan.recipe.seed + i, config=plan.recipe.train_config(), plots=False)
 
 
 def _collect_round(plan: RoundsPlan, k: int, mdes: Path | None, workers: int, progress: Reporter, say) -> None:
@@ -110,7 +131,8 @@ def _collect_round(plan: RoundsPlan, k: int, mdes: Path | None, workers: int, pr
             config=plan.recipe.collect, recipe_name=plan.recipe.name, mdes_dir=mdes,
             first_index=plan.first(t, k), rotation=rotation,
             explore_band=0.0 if mdes is None else plan.recipe.rounds.explore_band,
-            explore=plan.recipe.rounds.explore, round=k,
+            explore=plan.recipe.rounds.explore, committee=() if mdes is None else tuple(plan.committee(k - 1)),
+            round=k,
             sim_workers=plan.recipe.collect.sim_workers,
         ), progress=progress)
 
@@ -139,6 +161,8 @@ def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool =
             finished = read_round(done)
             say(f"round {k}: done earlier")
         else:
+            if k > 0:
+                _train_committee(plan, k - 1, say)
             _collect_round(plan, k, mdes, workers, progress, say)
             runs = [plan.layout(j).run(t) for j in range(k + 1) for t in plan.tasks]
             say(f"round {k}: train on {plan.budget(k)} episodes, evaluate {LEARNED}")
@@ -155,6 +179,7 @@ def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool =
         paired = _paired_with_one_shot(plan)
     summary = {"recipe": recipe.name, "seed": recipe.seed, "rounds": rounds,
                "explore_band": recipe.rounds.explore_band, "explore": recipe.rounds.explore,
+               "committee": recipe.rounds.committee,
                "methods": {t: list(recipe.rounds.methods_for(t)) for t in plan.tasks},
                "per_task_mdes": recipe.train.per_task, "points": rows, "paired": paired,
                "labels": _labels(plan, one_shot)}
@@ -209,7 +234,9 @@ def _paired_with_one_shot(plan: RoundsPlan) -> list[dict]:
 
 def rounds_report(summary: dict) -> str:
     lines = [f"# Collection in rounds: recipe {summary['recipe']}, {summary['rounds']} rounds, "
-             f"exploration band {summary['explore_band']:g} ({summary['explore']})", "",
+             + (f"exploration by the disagreement of a committee of {summary['committee']} MDE sets"
+                if summary.get("committee", 1) > 1 else
+                f"exploration band {summary['explore_band']:g} ({summary['explore']})"), "",
              "Later rounds planned by " + "; ".join(f"{t}: {', '.join(m)}" for t, m in summary["methods"].items())
              + " (in rotation). MDEs: " + ("one per task, skill and model" if summary.get("per_task_mdes")
                                              else "one per skill and model, pooled over the tasks (the paper's)")

@@ -132,8 +132,11 @@ DMAX = {
 CONTACT_PENALTY = 0.10
 DEVIATIONS = ("paper", "contact")
 # How collection's exploring episodes use the MDEs (planner.mde.MDESet.exploring): "widen" trusts a
-# model up to (1 + band) x dmax, "boundary" only within [(1 - band), (1 + band)) x dmax.
-EXPLORE_RULES = ("widen", "boundary")
+# model up to (1 + band) x dmax, "boundary" only within [(1 - band), (1 + band)) x dmax,
+# "disagreement" only where a committee of MDE sets trained with different seeds disagrees on the
+# precondition (planner.mde.Committee; no band).
+EXPLORE_RULES = ("widen", "boundary", "disagreement")
+DISAGREEMENT = "disagreement"
 # Precision target of data-chosen dmax: MDE < dmax must mean deviation < tolerance this often on
 # the validation split.
 DMAX_PRECISION = 0.95

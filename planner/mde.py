@@ -314,3 +314,27 @@ class MDESet:
         if (skill, model) in self.floor:
             ok &= pred >= self.floor[(skill, model)]
         return ok
+
+
+@dataclass(frozen=True)
+class Committee:
+    """Several MDE sets of one task, trained on the same episodes with different seeds, trusting a
+    model only where they disagree on its precondition (some hold, some not): collection's
+    exploration by query-by-committee. Where the members agree the data already decides; where they
+    disagree the few training rows leave the boundary open, so the fast queues plan only through those
+    transitions, and executing them labels that region for every model. Each member keeps its own
+    dmax (chosen by its own training). A pair without an MDE is trusted everywhere, as in MDESet."""
+
+    members: tuple[MDESet, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.members) < 2:
+            raise ValueError(f"a committee needs at least 2 MDE sets, got {len(self.members)}")
+        if len({m.task for m in self.members}) != 1:
+            raise ValueError(f"a committee's MDE sets plan one task, got {sorted({m.task for m in self.members})}")
+
+    def precondition(self, skill: str, model: str, states: np.ndarray, params: np.ndarray) -> np.ndarray:
+        if any((skill, model) not in m for m in self.members):
+            return np.ones(np.atleast_2d(np.asarray(states)).shape[0], dtype=bool)
+        votes = np.stack([m.precondition(skill, model, states, params) for m in self.members])
+        return votes.any(axis=0) & ~votes.all(axis=0)

@@ -31,7 +31,7 @@ def test_the_exploration_rule_is_checked_and_recorded_only_when_not_the_default(
     from pipeline.recipe import RecipeError, parse_recipe
 
     assert parse_recipe({"rounds": {"explore": "boundary"}}, "r.toml").rounds.explore == "boundary"
-    with pytest.raises(RecipeError, match="rounds.explore must be one of widen, boundary, got 'seek'"):
+    with pytest.raises(RecipeError, match="rounds.explore must be one of widen, boundary, disagreement, got 'seek'"):
         parse_recipe({"rounds": {"explore": "seek"}}, "r.toml")
     rec = parse_recipe({}, "r.toml")
     base = dict(run_dir=Path("/nonexistent/run"), task="rod-in-box", episodes=2, seed=1, config=rec.collect,

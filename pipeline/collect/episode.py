@@ -63,6 +63,7 @@ class EpisodeSpec:
     mdes_dir: str | None = None
     explore_band: float = 0.0  # > 0: plan with the MDEs' exploring thresholds (MDESet.exploring)
     explore: str = "widen"  # how (planner.constants.EXPLORE_RULES)
+    committee: tuple[str, ...] = ()  # MDE dirs beside mdes_dir: plan with their disagreement (Committee)
     round: int | None = None  # the collection round (pipe reproduce --rounds), None for one-shot
     sim_workers: int = 1  # workers for the simulator's predictions (planner.models.sim_pool)
     sim_backend: str = "process"  # where they run: "process", or "ray" (actors) when the job runs on Ray
@@ -72,7 +73,9 @@ class EpisodeSpec:
         """What a round records in the manifest and the metadata: the round and the MDEs that planned."""
         if self.round is None:
             return {}
-        rule = {"explore": self.explore} if self.explore_band > 0 else {}
+        rule = {"explore": self.explore} if self.explore_band > 0 or self.committee else {}
+        if self.committee:
+            rule["committee"] = list(self.committee)
         return {"round": self.round, "mdes": self.mdes_dir, "explore_band": self.explore_band, **rule}
 
     @property
@@ -101,7 +104,11 @@ def collect_episode(spec: EpisodeSpec) -> dict:
 def _collect_episode(spec: EpisodeSpec, pool: ModelPool) -> dict:
     task = Task(spec.task)
     pre = load_mdes(spec.mdes_dir, spec.task)
-    if pre is not None and spec.explore_band > 0:
+    if pre is not None and spec.committee:
+        from planner.mde import Committee
+
+        pre = Committee((pre, *(load_mdes(d, spec.task) for d in spec.committee)))
+    elif pre is not None and spec.explore_band > 0:
         pre = pre.exploring(spec.explore, spec.explore_band)
     t_wall = time.perf_counter()
     with PybulletWorld(record=True) as world:

@@ -12,7 +12,7 @@ from pipeline.recipe import CollectConfig
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
 from pipeline.seeds import job_seed
-from planner.constants import EXPLORE_RULES
+from planner.constants import DISAGREEMENT, EXPLORE_RULES
 from planner.errors import UserError
 from planner.methods import LEARNED, check_methods
 from planner.schema import is_count, is_number
@@ -38,6 +38,8 @@ class CollectRequest:
     rotation: tuple[str, ...] | None = None
     explore_band: float = 0.0
     explore: str = "widen"  # planner.constants.EXPLORE_RULES
+    # with "disagreement": the MDE dirs that join `mdes_dir` in the committee (planner.mde.Committee)
+    committee: tuple[Path, ...] = ()
     round: int | None = None
     sim_workers: int = 1  # processes for each plan's simulator predictions: the same episodes, faster
 
@@ -56,6 +58,13 @@ class CollectRequest:
             raise UserError(f"exploration band must be a finite number >= 0, got {self.explore_band!r}")
         if self.explore not in EXPLORE_RULES:
             raise UserError(f"exploration rule must be one of {', '.join(EXPLORE_RULES)}, got {self.explore!r}")
+        self.committee = tuple(Path(d) for d in self.committee)
+        if self.mdes_dir is not None and (self.explore == DISAGREEMENT) != bool(self.committee):
+            raise UserError(f"exploration by {DISAGREEMENT} needs a committee of MDE dirs beside --mdes, and only it "
+                            f"uses one; got rule {self.explore!r} with {len(self.committee)} other MDE dirs")
+        for d in self.committee:
+            if not d.is_dir():
+                raise UserError(f"committee MDE directory {d} does not exist; give directories written by `pipe train`")
 
     @property
     def methods(self) -> tuple[str, ...]:
@@ -72,6 +81,8 @@ class CollectRequest:
         """What fixes the episodes: a rerun must agree on all of it to resume."""
         # the default rule is left out, so runs made before there was a choice still resume
         rule = {} if self.explore == "widen" else {"explore": self.explore}
+        if self.committee:
+            rule["committee"] = [str(d.resolve()) for d in self.committee]
         rounds = {} if self.round is None else {
             "round": self.round, "first_index": self.first_index, "explore_band": self.explore_band, **rule}
         return {
@@ -88,7 +99,9 @@ class CollectRequest:
         # every other episode of ours explores, counted by ours' turns in the rotation (with ours
         # alone in it, the odd-numbered episodes)
         turn = (index // len(methods)) * methods.count(LEARNED) + methods[:index % len(methods)].count(LEARNED)
-        explore = self.explore_band if method == LEARNED and turn % 2 == 1 else 0.0
+        explores = method == LEARNED and turn % 2 == 1
+        committee = tuple(str(d.resolve()) for d in self.committee) if explores else ()
+        explore = self.explore_band if explores and not committee else 0.0  # a committee needs no band
         return EpisodeSpec(
             run_dir=str(self.run_dir), index=index, task=self.task,
             seed=job_seed(self.seed, "collect", self.task, index),
@@ -96,7 +109,8 @@ class CollectRequest:
             planner=self.config.planner,
             base_seed=self.seed, recipe=self.recipe_name,
             mdes_dir=None if self.mdes_dir is None else str(Path(self.mdes_dir).resolve()),
-            explore_band=explore, explore=self.explore, round=self.round, sim_workers=self.sim_workers,
+            explore_band=explore, explore=self.explore, committee=committee, round=self.round,
+            sim_workers=self.sim_workers,
             sim_backend=sim_backend(self.executor),
         )
 
