@@ -269,6 +269,40 @@ def test_boundary_exploration_trusts_only_the_band_around_dmax():
     assert ms.exploring("boundary", 2.0).floor[("pick", "simulator")] == 0.0  # a floor never below 0
 
 
+def test_a_committee_trusts_a_model_only_where_its_members_disagree():
+    from planner.mde import Committee
+    from planner.state import STATE_DIM
+
+    class Fixed:  # an MDE predicting given deviations, one per row
+        def __init__(self, values):
+            self.values = np.asarray(values, dtype=np.float64)
+
+        def predict(self, feats):
+            return self.values
+
+    pair = ("pick", "analytical-pick-place")
+
+    def member(pred, dmax):
+        return MDESet(task="rod-in-box", mdes={pair: Fixed(pred)}, dmax={pair: dmax})
+
+    # rows: all members trust, none does, one of three does, two of three do (each with its own dmax)
+    a, b, c = member([0.01, 0.09, 0.01, 0.01], 0.04), member([0.01, 0.09, 0.05, 0.01], 0.04), member(
+        [0.02, 0.09, 0.05, 0.05], 0.06)
+    committee = Committee((a, b, c))
+    states, params = np.zeros((4, STATE_DIM)), np.zeros((4, 4))
+    assert [m.precondition(*pair, states, params).tolist() for m in (a, b, c)] == [
+        [True, False, True, True], [True, False, False, True], [True, False, True, True]]
+    assert committee.precondition(*pair, states, params).tolist() == [False, False, True, False]
+    assert Committee((a, member([0.05, 0.01, 0.01, 0.05], 0.04))).precondition(
+        *pair, states, params).tolist() == [True, True, False, True]
+    # a pair some member has no MDE for is trusted everywhere, as in an MDE set
+    assert committee.precondition("lift-and-drop", "simulator", states, params).tolist() == [True] * 4
+    with pytest.raises(ValueError, match="at least 2"):
+        Committee((a,))
+    with pytest.raises(ValueError, match="one task"):
+        Committee((a, MDESet(task="rod-in-drawer", mdes={}, dmax={})))
+
+
 @pytest.mark.parametrize("what", ["pair directory", "meta.json", "weights"])
 def test_links_out_of_an_mde_set_are_refused(tmp_path, what):
     import os

@@ -42,6 +42,39 @@ def test_the_exploration_rule_is_checked_and_recorded_only_when_not_the_default(
         CollectRequest(**base, explore="seek")
 
 
+def test_exploration_by_disagreement_needs_a_committee_and_gives_it_to_the_exploring_episodes(tmp_path):
+    from pipeline.collect.runner import CollectRequest
+    from pipeline.recipe import RecipeError, parse_recipe
+
+    rec = parse_recipe({"rounds": {"explore": "disagreement", "committee": 3}}, "r.toml")
+    assert (rec.rounds.explore, rec.rounds.committee) == ("disagreement", 3)
+    for bad in ({"explore": "disagreement"}, {"committee": 2}, {"explore": "boundary", "committee": 2}):
+        with pytest.raises(RecipeError, match='rounds.explore = "disagreement" needs rounds.committee >= 2'):
+            parse_recipe({"rounds": bad}, "r.toml")
+    with pytest.raises(RecipeError, match="rounds.committee must be an integer >= 1, got 0"):
+        parse_recipe({"rounds": {"committee": 0}}, "r.toml")
+    mdes, members = tmp_path / "mdes", [tmp_path / "seed_1", tmp_path / "seed_2"]
+    for d in (mdes, *members):
+        d.mkdir()
+    base = dict(run_dir=tmp_path / "run", task="rod-in-box", episodes=4, seed=1, config=rec.collect,
+                recipe_name="r", round=1, explore_band=0.5, explore="disagreement", mdes_dir=mdes, rotation=("ours",))
+    req = CollectRequest(**base, committee=tuple(members))
+    assert req.identity()["explore"] == "disagreement"
+    assert req.identity()["committee"] == [str(d.resolve()) for d in members]
+    specs = [req.spec(i) for i in req.indices]
+    # every other episode explores, with the committee and no band; its manifest entry says so
+    assert [(s.explore_band, len(s.committee)) for s in specs] == [(0.0, 0), (0.0, 2)] * 2
+    assert specs[1].extra == {"round": 1, "mdes": str(mdes.resolve()), "explore_band": 0.0,
+                              "explore": "disagreement", "committee": [str(d.resolve()) for d in members]}
+    assert "committee" not in specs[0].extra and "explore" not in specs[0].extra
+    with pytest.raises(UserError, match="needs a committee of MDE dirs beside --mdes"):
+        CollectRequest(**base)
+    with pytest.raises(UserError, match="only it uses one"):
+        CollectRequest(**{**base, "explore": "widen"}, committee=tuple(members))
+    with pytest.raises(UserError, match="committee MDE directory .*seed_9 does not exist"):
+        CollectRequest(**base, committee=(tmp_path / "seed_9",))
+
+
 def test_later_rounds_may_keep_baselines_beside_ours_and_ours_explores_every_other_turn():
     from pipeline.collect.runner import CollectRequest
     from pipeline.recipe import RecipeError, parse_recipe
@@ -210,6 +243,35 @@ def test_a_round_planned_with_mdes_gives_the_same_episodes_on_1_and_2_workers(tw
         assert sum(e["n_transitions"] for e in entries) > 0
         assert fingerprints(runs[2][t]) == fingerprints(run) != {}
         assert manifest_content(runs[2][t]) == entries
+
+
+def test_a_committee_is_trained_once_beside_the_rounds_mdes_and_plans_the_exploring_episodes(two_rounds, tmp_path):
+    import shutil
+
+    from pipeline.train.trainer import METRICS_FILE
+
+    recipe, out, _, _, _ = two_rounds
+    recipe = dataclasses.replace(
+        recipe, collect=dataclasses.replace(recipe.collect, episodes={TASK: 4}),
+        rounds=dataclasses.replace(recipe.rounds, explore="disagreement", committee=2))
+    plan = rounds_mod.RoundsPlan(recipe, tmp_path, 2)
+    shutil.copytree(out / "ROUND_0" / "data", plan.layout(0).data)
+    said = []
+    rounds_mod._train_committee(plan, 0, said.append)
+    [member] = plan.committee(0)
+    assert member == tmp_path / "ROUND_0" / "committee" / f"seed_{recipe.seed + 1}" and said
+    assert json.loads((member / METRICS_FILE).read_text())["seed"] == recipe.seed + 1
+    pair = "lift-and-drop__analytical-pick-place"
+    assert (member / pair / "weights.safetensors").read_bytes() != (
+        out / "ROUND_0" / "mdes" / pair / "weights.safetensors").read_bytes()  # another seed, another MDE
+    files = {p: p.stat().st_mtime_ns for p in member.rglob("*") if p.is_file()}
+    rounds_mod._train_committee(plan, 0, said.append)  # a finished member is kept, not trained again
+    assert {p: p.stat().st_mtime_ns for p in member.rglob("*") if p.is_file()} == files and len(said) == 1
+    rounds_mod._collect_round(plan, 1, out / "ROUND_0" / "mdes", 1, rounds_mod.SILENT, lambda msg: None)
+    entries, _ = read_manifest(plan.layout(1).run(TASK))
+    assert [(e["episode"], e.get("explore"), e.get("committee")) for e in entries] == [
+        (2, None, None), (3, "disagreement", [str(member.resolve())])]
+    assert all(e["mdes"] == str((out / "ROUND_0" / "mdes").resolve()) for e in entries)
 
 
 def test_round_1_trains_on_both_rounds_with_round_0_splits_kept(two_rounds):
