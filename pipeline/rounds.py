@@ -16,7 +16,7 @@ the MDEs are retrained on every round's episodes, earlier episodes keeping their
 (pipeline.augment.splits.extend_split), and `ours` is evaluated on the recipe's held-out seeds.
 
     OUT/ROUND_k/runs/<task>/   that round's episodes (the usual run format; the manifest records the
-                               round, the MDEs that planned each episode and its exploration band)
+                               round, the MDEs that planned each episode, its band or committee)
     OUT/ROUND_k/data|mdes|eval the tables, MDEs and evaluation after round k
     OUT/ROUND_k/committee/seed_<s>/  with a committee: the other members, for round k+1's exploration
     OUT/ROUND_k/round.json     written last: a finished round, skipped on resume
