@@ -121,6 +121,10 @@ def test_the_paper_rounds_recipe_is_the_paper_budget_in_three_rounds_with_a_base
     assert rounds.train.dmax == "capped" and rounds.train.per_task
     kept = {t: rounds.rounds.methods_for(t) for t in paper.collect.episodes}
     assert kept == {"rod-in-box": ("ours",), "rod-in-drawer": ("ours", "random-model")}
+    committee = load_recipe("paper-rounds-committee")  # the same, exploring where three MDE sets disagree
+    assert dataclasses.replace(committee, name=rounds.name, source=rounds.source, rounds=rounds.rounds) == rounds
+    assert dataclasses.replace(committee.rounds, explore="widen", committee=1, explore_band=1.0) == rounds.rounds
+    assert (committee.rounds.explore, committee.rounds.committee) == ("disagreement", 3)
     # every built-in recipe reads, and each names itself after its file
     for path in DATASETS_DIR.glob("*.toml"):
         assert load_recipe(path.stem).name == path.stem
