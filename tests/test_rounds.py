@@ -276,6 +276,9 @@ def test_a_committee_is_trained_once_beside_the_rounds_mdes_and_plans_the_explor
     assert [(e["episode"], e.get("explore"), e.get("committee")) for e in entries] == [
         (2, None, None), (3, "disagreement", [str(member.resolve())])]
     assert all(e["mdes"] == str((out / "ROUND_0" / "mdes").resolve()) for e in entries)
+    summary = {"recipe": "r", "rounds": 2, "explore_band": 0.5, "explore": "disagreement", "committee": 2,
+               "methods": {TASK: ["ours"]}, "per_task_mdes": False, "points": []}
+    assert "exploration by the disagreement of a committee of 2 MDE sets" in rounds_mod.rounds_report(summary)
 
 
 def test_round_1_trains_on_both_rounds_with_round_0_splits_kept(two_rounds):
