@@ -255,8 +255,10 @@ def test_a_committee_is_trained_once_beside_the_rounds_mdes_and_plans_the_explor
     from pipeline.train.trainer import METRICS_FILE
 
     recipe, out, _, _, _ = two_rounds
+    # the expansion limit, not the clock, ends every search, so 1 and 2 workers can be compared bit for bit
+    planner = dataclasses.replace(recipe.collect.planner, timeout_s=3600.0)
     recipe = dataclasses.replace(
-        recipe, collect=dataclasses.replace(recipe.collect, episodes={TASK: 4}),
+        recipe, collect=dataclasses.replace(recipe.collect, episodes={TASK: 4}, planner=planner),
         rounds=dataclasses.replace(recipe.rounds, explore="disagreement", committee=2))
     plan = rounds_mod.RoundsPlan(recipe, tmp_path, 2)
     shutil.copytree(out / "ROUND_0" / "data", plan.layout(0).data)
@@ -276,6 +278,11 @@ def test_a_committee_is_trained_once_beside_the_rounds_mdes_and_plans_the_explor
     assert [(e["episode"], e.get("explore"), e.get("committee")) for e in entries] == [
         (2, None, None), (3, "disagreement", [str(member.resolve())])]
     assert all(e["mdes"] == str((out / "ROUND_0" / "mdes").resolve()) for e in entries)
+    run = plan.layout(1).run(TASK)
+    first = (fingerprints(run), manifest_content(run))
+    shutil.rmtree(plan.layout(1).root)
+    rounds_mod._collect_round(plan, 1, out / "ROUND_0" / "mdes", 2, rounds_mod.SILENT, lambda msg: None)
+    assert (fingerprints(run), manifest_content(run)) == first and first[0]  # the same episodes on 2 workers
     summary = {"recipe": "r", "rounds": 2, "explore_band": 0.5, "explore": "disagreement", "committee": 2,
                "methods": {TASK: ["ours"]}, "per_task_mdes": False, "points": []}
     assert "exploration by the disagreement of a committee of 2 MDE sets" in rounds_mod.rounds_report(summary)
