@@ -94,10 +94,14 @@ class RoundsPlan:
     def layout(self, k: int) -> ReproduceLayout:
         return ReproduceLayout(self.out / f"ROUND_{k}")
 
+    @property
+    def committee_seeds(self) -> list[int]:
+        """Training seeds of the committee members beside each round's MDEs (seed + 1, ...)."""
+        return [self.recipe.seed + i for i in range(1, self.recipe.rounds.committee)]
+
     def committee(self, k: int) -> list[Path]:
         """The MDE sets beside round k's MDEs in its committee, by training seed (none without one)."""
-        seeds = [self.recipe.seed + i for i in range(1, self.recipe.rounds.committee)]
-        return [self.layout(k).root / "committee" / f"seed_{s}" for s in seeds]
+        return [self.layout(k).root / "committee" / f"seed_{s}" for s in self.committee_seeds]
 
     @property
     def one_shot_root(self) -> Path:
@@ -112,11 +116,11 @@ def _train_committee(plan: RoundsPlan, k: int, say) -> None:
     """Round k's other committee members: its MDEs' training on the same tables, with the next seeds.
     Trained when round k+1 needs them (the last round's would plan nothing); a member whose
     metrics.json (written last) exists is finished and kept, so a killed run resumes here."""
-    for i, out in enumerate(plan.committee(k), start=1):
+    for member, (seed, out) in enumerate(zip(plan.committee_seeds, plan.committee(k)), start=2):
         if (out / METRICS_FILE).is_file():
             continue
-        say(f"round {k}: train committee member {i + 1} of {plan.recipe.rounds.committee} (seed {plan.recipe.seed + i})")
-        train_all(plan.layout(k).data, out, seed=plan.recipe.seed + i, config=plan.recipe.train_config(), plots=False)
+        say(f"round {k}: train committee member {member} of {plan.recipe.rounds.committee} (seed {seed})")
+        train_all(plan.layout(k).data, out, seed=seed, config=plan.recipe.train_config(), plots=False)
 
 
 def _collect_round(plan: RoundsPlan, k: int, mdes: Path | None, workers: int, progress: Reporter, say) -> None:
