@@ -124,3 +124,12 @@ def test_world_run_bad_skill_and_parameters():
                            "--params", "0.9,0.1,0.01,0"), "workspace")
     assert_user_error(pipe("world", "run", "--task", "rod-in-box", "--seed", "0", "--skill", "open-drawer",
                            "--params", "0.41,0.13,0.055,1.57,-0.02"), "open-drawer")
+
+
+def test_a_command_stopped_at_its_door_prints_its_error_alone(tmp_path):
+    """The progress display starts with the first piece of work, so nothing (not even an empty line)
+    goes to stdout before a door's error."""
+    for args in (("view", tmp_path / "nope"), ("export-bag", tmp_path / "nope", "--out", tmp_path / "bag")):
+        res = pipe(*args)
+        assert_user_error(res, "nope")
+        assert res.stdout == "", (args, res.stdout)

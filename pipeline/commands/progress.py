@@ -11,13 +11,18 @@ from pipeline.reporting import SILENT, Reporter
 
 
 class _Bars:
-    """One bar per piece of work, `label [====] n/N info elapsed`."""
+    """One bar per piece of work, `label [====] n/N info elapsed`. The display starts with the first
+    bar, so a command that stops at its door (a bad path, a bad recipe) prints its error alone."""
 
     def __init__(self, bar: Progress) -> None:
         self.bar = bar
         self.task: TaskID | None = None
+        self.started = False
 
     def start(self, label: str, total: int) -> None:
+        if not self.started:
+            self.bar.start()
+            self.started = True
         self.task = self.bar.add_task(label, total=total, info="")
 
     def advance(self, info: str = "") -> None:
@@ -31,6 +36,10 @@ def progress_bars(quiet: bool = False) -> Iterator[Reporter]:
     if quiet:
         yield SILENT
         return
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("{task.fields[info]}"), TimeElapsedColumn()) as bar:
-        yield _Bars(bar)
+    bars = _Bars(Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                          TextColumn("{task.fields[info]}"), TimeElapsedColumn()))
+    try:
+        yield bars
+    finally:
+        if bars.started:
+            bars.bar.stop()
