@@ -116,6 +116,24 @@ def test_frames_are_recorded_at_25_hz():
 def test_seed_must_be_an_integer(world):
     with pytest.raises(ValueError):
         world.reset(Task("rod-in-box"), "3")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="profile_seed"):
+        world.reset(Task("rod-in-box"), 3, profile_seed=1.5)  # type: ignore[arg-type]
+
+
+def test_a_start_replayed_under_another_seeds_physics_profile(world):
+    """profile_seed swaps the physics profile alone: the start and its observation noise stay the
+    seed's, and the profile is the other seed's."""
+    task = Task("rod-in-box")
+    own = world.reset(task, 3, profile_seed=3)
+    own_profile = world.profile
+    same = world.reset(task, 3)
+    assert world.profile == own_profile
+    np.testing.assert_array_equal(own.vec, same.vec)
+    world.reset(task, 8)
+    other_profile = world.profile
+    mixed = world.reset(task, 3, profile_seed=8)
+    assert world.profile == other_profile != own_profile
+    np.testing.assert_allclose(mixed.vec, own.vec, atol=0.01)  # the same rods, up to settling
 
 
 def test_world_refuses_use_before_reset_and_after_close():
