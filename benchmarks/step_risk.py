@@ -32,6 +32,7 @@ import numpy as np
 from pipeline.collect.episode import model_pool
 from pipeline.evaluate.trial import judge_steps
 from pipeline.runs.trials import latest_trials
+from pipeline.train.loss import largest_trusted_risk
 from planner import constants as C
 from planner.deviation import tolerance
 from planner.planning import execute_plan
@@ -43,15 +44,6 @@ from planner.world.world import PybulletWorld
 def trusted_wrong(trial: dict) -> list[int]:
     """Indexes of the trial's executed steps whose planned model was wrong."""
     return [i for i, e in enumerate(trial["executed"]) if e["models"][e["model"]]["wrong"]]
-
-
-def largest_trusted_risk(dmax: float, y_right: float, y_wrong: float,
-                         c1: float = C.LOSS_C1_UNDER, c2: float = C.LOSS_C2_OVER) -> float:
-    """The chance p of a deviation y_wrong (else y_right) at which the loss's expectile equals dmax:
-    a perfectly learned MDE trusts every step with a smaller chance of being wrong."""
-    tau = c1 / (c1 + c2)
-    below, above = (1 - tau) * (dmax - y_right), tau * (y_wrong - dmax)
-    return below / (above + below)
 
 
 def replay(task: Task, trial: dict, profile_seeds: list[int]) -> list[tuple[list[dict], bool]]:

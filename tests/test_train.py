@@ -15,12 +15,12 @@ from pipeline.augment.source import EpisodeTransitions
 from pipeline.augment.config import AugmentConfig
 from pipeline.augment.tables import build_tables, load_table
 from pipeline.train.io import CheckpointError, load_mlp, load_weights, save_weights
-from pipeline.train.loss import asymmetric_loss, asymmetric_loss_np, error_metrics
+from pipeline.train.loss import asymmetric_loss, asymmetric_loss_np, error_metrics, largest_trusted_risk
 from pipeline.train.model import make_mlp
 from pipeline.train.trainer import (
     TrainConfig, TrainError, deterministic_torch, early_stop_rows, fit, pair_seed, summary_rows, train_all, train_pair,
 )
-from planner.constants import DMAX, SCHEMA_VERSION
+from planner.constants import LOSS_C1_UNDER, LOSS_C2_OVER, SCHEMA_VERSION
 from planner.features import feature_names
 from planner.digest import sha256_file
 from planner.mde import MDE, MDELoadError
@@ -75,6 +75,23 @@ def test_asymmetric_loss_weights_underestimates():
     assert under.item() == pytest.approx(3.0 * 0.25 / 2)
     assert over.item() == pytest.approx(1.0 * 0.25 / 2)
     assert asymmetric_loss_np([0.5, 1.0], [1.0, 1.0]) == pytest.approx(under.item())
+
+
+@pytest.mark.parametrize("dmax, y_right, y_wrong", [(0.08, 0.019, 0.155), (0.03, 0.005, 0.12), (0.05, 0.0, 0.2)])
+def test_the_largest_trusted_risk_puts_the_losss_best_constant_at_dmax(dmax, y_right, y_wrong):
+    """With a step wrong at the largest trusted risk p*, the constant that minimises the loss over
+    its outcomes is dmax: below p* it is under dmax (trusted), above it over."""
+    p = largest_trusted_risk(dmax, y_right, y_wrong)
+    grid = np.linspace(0.0, 0.25, 250001)
+
+    def best_constant(risk: float) -> float:
+        loss = (risk * (LOSS_C1_UNDER * np.maximum(y_wrong - grid, 0) ** 2 + LOSS_C2_OVER * np.maximum(grid - y_wrong, 0) ** 2)
+                + (1 - risk) * (LOSS_C1_UNDER * np.maximum(y_right - grid, 0) ** 2 + LOSS_C2_OVER * np.maximum(grid - y_right, 0) ** 2))
+        return float(grid[np.argmin(loss)])
+
+    assert 0 < p < 1
+    assert best_constant(p) == pytest.approx(dmax, abs=2e-6)
+    assert best_constant(0.9 * p) < dmax < best_constant(1.1 * p)
 
 
 def test_error_metrics_precision_recall_with_row_dmax():

@@ -29,6 +29,19 @@ def asymmetric_loss_np(pred: np.ndarray, target: np.ndarray, c1: float = LOSS_C1
     return float(c1 * np.mean(np.maximum(target - pred, 0) ** 2) + c2 * np.mean(np.maximum(pred - target, 0) ** 2))
 
 
+def largest_trusted_risk(dmax: float, y_right: float, y_wrong: float,
+                         c1: float = LOSS_C1_UNDER, c2: float = LOSS_C2_OVER) -> float:
+    """The largest chance of being wrong that a perfectly learned MDE still puts under `dmax`.
+
+    The loss is minimised by the c1 / (c1 + c2) expectile of the deviation's distribution (0.75 for
+    3 and 1); an MDE sees the state and parameters, not the world's physics, so for a step that is
+    wrong (deviation y_wrong) with chance p and right (y_right) otherwise, it learns that expectile,
+    which reaches dmax only at this p."""
+    tau = c1 / (c1 + c2)
+    below, above = (1 - tau) * (dmax - y_right), tau * (y_wrong - dmax)
+    return below / (above + below)
+
+
 def _ratio(num: int, den: int) -> float | None:
     return None if den == 0 else num / den
 
