@@ -43,9 +43,14 @@ from planner.tasks import Task
 from planner.world.world import PybulletWorld
 
 
+def planned_wrong(step: dict) -> bool:
+    """Whether a judged step's planned model was wrong."""
+    return step["models"][step["model"]]["wrong"]
+
+
 def trusted_wrong(trial: dict) -> list[int]:
     """Indexes of the trial's executed steps whose planned model was wrong."""
-    return [i for i, e in enumerate(trial["executed"]) if e["models"][e["model"]]["wrong"]]
+    return [i for i, e in enumerate(trial["executed"]) if planned_wrong(e)]
 
 
 NUDGE_XY = (-0.004, 0.0, 0.004)  # metres added to a step's x and y parameters
@@ -90,14 +95,14 @@ def count(minimum: int):
 
 
 def any_wrong(judged: list[dict]) -> bool:
-    return any(e["models"][e["model"]]["wrong"] for e in judged)
+    return any(planned_wrong(e) for e in judged)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("eval_dir", type=Path, help="an evaluation directory written by `pipe eval --out`")
     ap.add_argument("--task", choices=C.TASKS, help="the task whose trials are replayed (default: the first trial's)")
-    ap.add_argument("--method", default="ours", help="the method whose trials are replayed")
+    ap.add_argument("--method", default="ours", choices=C.METHODS, help="the method whose trials are replayed")
     ap.add_argument("--profiles", type=count(1), default=20, help="worlds per trial: the profiles of this many trial seeds")
     ap.add_argument("--others", type=count(0), default=8, help="trials without a trusted-and-wrong step replayed too")
     ap.add_argument("--nudge", action="store_true", help="also replay each plan in its own world with one step's x "
