@@ -35,22 +35,23 @@ from pipeline.evaluate.trial import judge_steps
 from pipeline.runs.trials import latest_trials
 from pipeline.train.loss import largest_trusted_risk
 from planner import constants as C
-from planner.deviation import tolerance
+from planner.deviation import tolerance, with_contact_penalty
 from planner.errors import UserError
 from planner.planning import execute_plan
 from planner.records import PlanStep
+from planner.schema import is_count
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
 
 
-def planned_wrong(step: dict) -> bool:
-    """Whether a judged step's planned model was wrong."""
-    return step["models"][step["model"]]["wrong"]
+def planned(step: dict) -> dict:
+    """A judged step's verdict on the model it was planned with (wrong, deviation, contact_mismatches)."""
+    return step["models"][step["model"]]
 
 
 def trusted_wrong(trial: dict) -> list[int]:
     """Indexes of the trial's executed steps whose planned model was wrong."""
-    return [i for i, e in enumerate(trial["executed"]) if planned_wrong(e)]
+    return [i for i, e in enumerate(trial["executed"]) if planned(e)["wrong"]]
 
 
 NUDGE_XY = (-0.004, 0.0, 0.004)  # metres added to a step's x and y parameters
@@ -88,14 +89,14 @@ def count(minimum: int):
     """An argparse type: an integer >= minimum."""
     def integer(text: str) -> int:
         value = int(text)
-        if value < minimum:
+        if not is_count(value, minimum):
             raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
         return value
     return integer
 
 
 def any_wrong(judged: list[dict]) -> bool:
-    return any(planned_wrong(e) for e in judged)
+    return any(planned(e)["wrong"] for e in judged)
 
 
 def main() -> None:
@@ -135,8 +136,8 @@ def main() -> None:
             runs = replay(task, t["seed"], [(ps, steps) for ps in profile_seeds])
             for judged, _ in runs:
                 for e in judged:
-                    v = e["models"][e["model"]]
-                    deviations[(e["skill"], v["wrong"])].append(v["deviation"] + C.CONTACT_PENALTY * v["contact_mismatches"])
+                    v = planned(e)
+                    deviations[(e["skill"], v["wrong"])].append(with_contact_penalty(v["deviation"], v["contact_mismatches"]))
             bad, reached = sum(any_wrong(j) for j, _ in runs), sum(goal for _, goal in runs)
             line = f"{t['trial']:>6} {kind:<20} {bad:>20}/{len(runs):<5} {reached:>7}/{len(runs):<5}"
             if args.nudge:

@@ -78,8 +78,13 @@ def contact_mismatches(predicted: np.ndarray, observed: np.ndarray, task: str) -
     return (supports(predicted, task) != supports(observed, task)).sum(axis=-1)
 
 
+def with_contact_penalty(paper: np.ndarray | float, mismatches: np.ndarray | int) -> np.ndarray | float:
+    """The contact-aware deviation from its parts: the paper deviation and the rods on the wrong support."""
+    return paper + C.CONTACT_PENALTY * mismatches
+
+
 def contact_deviation(predicted: np.ndarray, observed: np.ndarray, task: str) -> np.ndarray:
-    return paper_deviation(predicted, observed) + C.CONTACT_PENALTY * contact_mismatches(predicted, observed, task)
+    return with_contact_penalty(paper_deviation(predicted, observed), contact_mismatches(predicted, observed, task))
 
 
 DEVIATIONS = {"paper": paper_deviation, "contact": contact_deviation}

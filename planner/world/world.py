@@ -113,15 +113,15 @@ class PybulletWorld:
         """A new episode: the start state and observation noise of `seed`, under the physics profile
         of `profile_seed` (by default `seed`'s own), so a plan can be replayed from its start in
         other worlds (benchmarks/step_risk.py)."""
-        for name, value in (("seed", seed), ("profile_seed", seed if profile_seed is None else profile_seed)):
+        profile_seed = seed if profile_seed is None else profile_seed
+        for name, value in (("seed", seed), ("profile_seed", profile_seed)):
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool):
                 raise ValueError(f"{name} must be an integer, got {value!r}")
         if self.phase is Phase.CLOSED:
             self._running("reset")
         self._disconnect()  # a new episode: a new scene
-        start_rng, profile_rng, obs_rng = seed_rngs(int(seed))
-        if profile_seed is not None:
-            profile_rng = seed_rngs(int(profile_seed))[1]
+        start_rng, _, obs_rng = seed_rngs(int(seed))
+        profile_rng = seed_rngs(int(profile_seed))[1]
         self.task = task
         self.profile: PhysicsProfile = self.ranges.draw(profile_rng)
         self._obs_rng = obs_rng
