@@ -125,6 +125,11 @@ def test_the_paper_rounds_recipe_is_the_paper_budget_in_three_rounds_with_a_base
     assert dataclasses.replace(committee, name=rounds.name, source=rounds.source, rounds=rounds.rounds) == rounds
     assert dataclasses.replace(committee.rounds, explore="widen", committee=1, explore_band=1.0) == rounds.rounds
     assert (committee.rounds.explore, committee.rounds.committee) == ("disagreement", 3)
+    kept_too = load_recipe("paper-rounds-committee-kept")  # the committee, analytical-only kept in RodInBox's rounds
+    assert dataclasses.replace(kept_too, name=committee.name, source=committee.source, rounds=committee.rounds) == committee
+    assert kept_too.rounds.methods_for("rod-in-box") == ("ours", "analytical-only")
+    assert kept_too.rounds.methods_for("rod-in-drawer") == committee.rounds.methods_for("rod-in-drawer")
+    assert dataclasses.replace(kept_too.rounds, methods=committee.rounds.methods) == committee.rounds
     # every built-in recipe reads, and each names itself after its file
     for path in DATASETS_DIR.glob("*.toml"):
         assert load_recipe(path.stem).name == path.stem
