@@ -28,6 +28,8 @@ from rich.table import Table
 from pipeline.runs.reader import read_episode, read_frames
 from pipeline.runs.writer import write_episode
 from pipeline.runs.manifest import read_manifest
+from planner.constants import TASKS
+from arguments import count  # benchmarks/ is on the path when a script runs
 
 PIPE = str(Path(sys.executable).with_name("pipe"))
 
@@ -83,8 +85,8 @@ def time_shares(run: Path, scratch: Path) -> tuple[float, dict[str, float]]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--task", default="rod-in-box")
-    ap.add_argument("--episodes", type=int, default=12)
+    ap.add_argument("--task", default="rod-in-box", choices=TASKS, help="the task whose episodes are collected")
+    ap.add_argument("--episodes", type=count(1), default=12, help="episodes collected by each of the two runs")
     ap.add_argument("--recipe", default="small", help="recipe name or TOML file (planning modes and limits)")
     args = ap.parse_args()
     console = Console()

@@ -19,13 +19,13 @@ import struct
 
 import numpy as np
 
+from planner.constants import TASKS
 from planner.models.simulator import SimulatorModel
 from planner.reference_plan import run_reference_plan
 from planner.skills import generate
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
-
-TASKS = ("rod-in-box", "rod-in-drawer")
+from arguments import count  # benchmarks/ is on the path when a script runs
 
 
 def _floats(xs) -> bytes:
@@ -105,7 +105,7 @@ def simulator_fingerprints(seeds: int) -> dict[str, str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--seeds", type=count(1), default=3, help="episode seeds whose states and predictions are hashed")
     ap.add_argument("--out", default=None, help="write the fingerprints as JSON here")
     ap.add_argument("--compare", default=None, help="a JSON file from an earlier run to compare with")
     args = ap.parse_args()

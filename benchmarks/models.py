@@ -38,7 +38,8 @@ from planner.world.sync import write_state
 from planner.skills import generate
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
-from timed_bullet import TimedBullet  # benchmarks/ is on the path when a script runs
+from arguments import count  # benchmarks/ is on the path when a script runs
+from timed_bullet import TimedBullet
 
 PRECONDITION_TARGET_S = 0.2e-3  # median of MDESet.precondition on a batch of 64 (was a test, now measured here)
 
@@ -139,8 +140,8 @@ def _t(t: float) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--states", type=int, default=6, help="seeds whose reference-plan states are used")
-    ap.add_argument("--repeat", type=int, default=1, help="passes over the simulator's states")
+    ap.add_argument("--states", type=count(1), default=6, help="seeds whose reference-plan states are used")
+    ap.add_argument("--repeat", type=count(1), default=1, help="passes over the simulator's states")
     args = ap.parse_args()
     print(f"{'task':<14} {'skill':<14} {'model':<22} {'per prediction':>15} {'floor':>9} {'x floor':>8} "
           f"{'physics':>9} {'x physics':>10}")

@@ -20,15 +20,16 @@ from planner.constants import METHODS, TASKS
 from planner.planning import ModelPool, PlannerSettings, plan_from
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
+from arguments import count  # benchmarks/ is on the path when a script runs
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--mdes", type=Path, default=None)
-    ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--task", choices=TASKS, action="append")
-    ap.add_argument("--max-expansions", type=int, default=200)
-    ap.add_argument("--sim-workers", type=int, default=None,
+    ap.add_argument("--mdes", type=Path, default=None, help="trained MDEs (`pipe train --out`); without them every precondition is true")
+    ap.add_argument("--seeds", type=count(1), default=5, help="trial seeds planned per task and method")
+    ap.add_argument("--task", choices=TASKS, action="append", help="only this task (repeatable; default: both)")
+    ap.add_argument("--max-expansions", type=count(1), default=200, help="the planner's expansion budget per plan")
+    ap.add_argument("--sim-workers", type=count(1), default=None,
                     help="compare simulator-only planning with the simulator in-process and in this many workers")
     ap.add_argument("--sim-backend", choices=("process", "ray"), default="process",
                     help="the workers as local processes or as Ray actors (on a local Ray started here)")

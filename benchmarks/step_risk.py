@@ -39,9 +39,9 @@ from planner.deviation import tolerance, with_contact_penalty
 from planner.errors import UserError
 from planner.planning import execute_plan
 from planner.records import PlanStep
-from planner.schema import is_count
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
+from arguments import count  # benchmarks/ is on the path when a script runs
 
 
 def planned(step: dict) -> dict:
@@ -83,16 +83,6 @@ def replay(task: Task, seed: int, runs: list[tuple[int, list[PlanStep]]]) -> lis
             execution = execute_plan(world, task, start, steps)
             out.append((judge_steps(pool, task, execution), execution.goal_reached))
     return out
-
-
-def count(minimum: int):
-    """An argparse type: an integer >= minimum."""
-    def integer(text: str) -> int:
-        value = int(text)
-        if not is_count(value, minimum):
-            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
-        return value
-    return integer
 
 
 def any_wrong(judged: list[dict]) -> bool:

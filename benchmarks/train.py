@@ -38,6 +38,7 @@ from planner.features import features
 from planner.mde import MDESet
 from planner.records import ModelPrediction, Transition
 from planner.state import STATE_DIM, State
+from arguments import count  # benchmarks/ is on the path when a script runs
 
 BOX_PLAN = ("pick", "lift-and-drop", "pick", "lift-and-drop")
 DRAWER_PLAN = ("open-drawer", "open-drawer", "pick", "lift-and-drop", "pick", "lift-and-drop", "pick", "lift-and-drop")
@@ -114,8 +115,8 @@ def time_precondition(mdes: MDESet, skill: str, model: str, n: int = 64, reps: i
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n-noise", type=int, default=AugmentConfig().n_noise)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--n-noise", type=count(0), default=AugmentConfig().n_noise, help="noisy copies of each transition")
+    ap.add_argument("--seed", type=count(0), default=0, help="seed of the synthetic episodes, augmentation and training")
     ap.add_argument("--out", type=Path, default=None, help="keep outputs here (default: a temp dir)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:

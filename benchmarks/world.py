@@ -25,7 +25,8 @@ from planner.reference_plan import run_reference_plan
 from planner.tasks import Task
 from planner.world.bullet import p
 from planner.world.world import PybulletWorld
-from timed_bullet import TimedBullet  # benchmarks/ is on the path when a script runs
+from arguments import count  # benchmarks/ is on the path when a script runs
+from timed_bullet import TimedBullet
 
 
 class _TimedWorld(PybulletWorld):
@@ -45,7 +46,7 @@ class _TimedWorld(PybulletWorld):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--seeds", type=count(1), default=5, help="episode seeds whose reference plans are executed per task")
     args = ap.parse_args()
     print(f"{'task':<15} {'skill':<15} {'runs':>4} {'median wall s':>14} {'median sim s':>13}")
     for name in ("rod-in-box", "rod-in-drawer"):
