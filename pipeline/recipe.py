@@ -208,14 +208,18 @@ def parse_recipe(raw: dict, source: str) -> Recipe:
     ), source)
 
 
+def builtin_recipes() -> list[str]:
+    """The names of the built-in recipes: datasets/<name>.toml."""
+    return sorted(p.stem for p in DATASETS_DIR.glob("*.toml"))
+
+
 def load_recipe(spec: str | Path) -> Recipe:
-    """A built-in recipe by name (`small`, `paper`) or a TOML file."""
+    """A built-in recipe by name (`builtin_recipes()`) or a TOML file."""
     path = Path(spec)
     if not path.suffix and not path.exists():
         path = DATASETS_DIR / f"{spec}.toml"
     if not path.is_file():
-        builtin = ", ".join(sorted(p.stem for p in DATASETS_DIR.glob("*.toml")))
-        raise RecipeError(f"recipe {spec!r} not found: give a TOML file or one of: {builtin}")
+        raise RecipeError(f"recipe {spec!r} not found: give a TOML file or one of: {', '.join(builtin_recipes())}")
     try:
         raw = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:

@@ -12,17 +12,19 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pipeline.runs.format import TF_MIN_RATE_HZ
 from planner.constants import TASK_SKILLS
 from planner.errors import UserError
 from planner.skills import check_params
 from planner.tasks import Task
+from planner.world.world import RECORD_HZ
 
 POSE_KEYS = ("ee", "rod0", "rod1", "drawer")
 GRIPPER_KEY = "gripper"
 TIME_SOURCES = ("log", "header")
-# /tf of an episode must be sampled at >= 20 Hz (DESIGN.md); 25 Hz is what the world records.
-MIN_FRAME_RATE_HZ = 20.0
-DEFAULT_FRAME_RATE_HZ = 25.0
+# A run's /tf is sampled at >= TF_MIN_RATE_HZ (the episode file contract); by default an import samples
+# the robot's poses at the rate the world records.
+DEFAULT_FRAME_RATE_HZ = RECORD_HZ
 DEFAULT_MAX_POSE_AGE_S = 1.0
 _TOP_KEYS = {"task", "time", "max_pose_age_s", "frame_rate_hz", "topics", "skills"}
 
@@ -132,8 +134,8 @@ class Mapping:
             raise MappingError(f"{self._where}: time must be one of {', '.join(TIME_SOURCES)}, got {self.time_source!r}")
         if not (isinstance(self.max_pose_age_s, (int, float)) and self.max_pose_age_s > 0):
             raise MappingError(f"{self._where}: max_pose_age_s must be a positive number of seconds (inf disables the check)")
-        if not (isinstance(self.frame_rate_hz, (int, float)) and MIN_FRAME_RATE_HZ <= self.frame_rate_hz <= 1000):
-            raise MappingError(f"{self._where}: frame_rate_hz must be between {MIN_FRAME_RATE_HZ:g} and 1000")
+        if not (isinstance(self.frame_rate_hz, (int, float)) and TF_MIN_RATE_HZ <= self.frame_rate_hz <= 1000):
+            raise MappingError(f"{self._where}: frame_rate_hz must be between {TF_MIN_RATE_HZ:g} and 1000")
 
     @property
     def _where(self) -> str:

@@ -18,7 +18,7 @@ from pipeline.commands.progress import progress_bars
 def augment_cmd(
     runs: list[Path] = typer.Argument(..., help="Run directories written by `pipe collect` (or `pipe import-bag`)."),
     out: Path = options.out_dir(..., help="Dataset directory: tables/<skill>__<model>.parquet and dataset.json."),
-    recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: number of noisy copies."),
+    recipe: Optional[str] = options.recipe(None, "the number of noisy copies."),
     n_noise: Optional[int] = options.count(None, "--n-noise", minimum=0, help="Noisy copies of every training row "
                                           "(overrides the recipe; default 20)."),
     seed: int = options.seed(0, help="Seed of the episode split and of the noise."),

@@ -27,8 +27,7 @@ def collect_cmd(
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster with --executor ray: "
                                               "HOST:PORT, or auto (the cluster this machine belongs to); "
                                               "default $RAY_ADDRESS, else a local Ray starts."),
-    recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name (small, paper) or TOML file: planning "
-                                         "modes and planner limits."),
+    recipe: Optional[str] = options.recipe(None, "planning modes and planner limits."),
     mdes: Optional[Path] = typer.Option(None, "--mdes", help="MDEs from `pipe train`: the planner with them "
                                         "(method ours) joins the rotation of planning modes."),
     sim_workers: Optional[int] = options.sim_workers(),

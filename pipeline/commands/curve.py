@@ -16,8 +16,8 @@ from pipeline.commands.progress import progress_bars
 
 @app.command("learning-curve", short_help="Success against the number of training episodes.")
 def learning_curve_cmd(
-    recipe: str = typer.Option("large", "--recipe", help="Recipe whose collection is the largest point "
-                               "(default large: three times the paper's episodes)."),
+    recipe: str = options.recipe("large", "its collection is the largest point (large: three "
+                                                  "times the paper's episodes)."),
     out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/curve-<recipe>): "
                                        "runs/, size_*/ (data, mdes, eval), curve.json, curve.png."),
     fractions: str = typer.Option("0.167,0.333,0.667,1", "--fractions", help="Comma-separated shares of the "

@@ -27,7 +27,7 @@ def eval_cmd(
     workers: int = options.count(1, "--workers", help="Trials run at once (local process pool)."),
     executor: str = typer.Option("local", "--executor", help="local or ray."),
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster (HOST:PORT, or auto: the cluster this machine belongs to; default: $RAY_ADDRESS; with --executor ray)."),
-    recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: planner limits."),
+    recipe: Optional[str] = options.recipe(None, "planner limits."),
     timeout: Optional[float] = typer.Option(None, "--timeout", help="Planning time limit per trial in seconds "
                                             "(overrides the recipe; default 300)."),
     max_expansions: Optional[int] = options.count(None, "--max-expansions", help="Expansion limit per plan."),

@@ -5,6 +5,7 @@ any work starts (click's range check or the callback below raises a usage error,
 - `seed`: an integer >= 0 (seeds feed numpy's SeedSequence, which takes no negative entropy).
 - `count`: an integer >= 1 by default (episodes, trials, workers, epochs) or >= 0 (patience, noise).
 - `overrides`: a config with the options that were given; the defaults live in the config classes.
+- `recipe`: a built-in recipe's name or a TOML file; its help lists the built-in ones.
 - `sim_workers`: an integer >= 1, the simulator processes of each plan (planner.models.sim_pool).
 - `out_dir`: a directory the command may write: an existing directory, or a new one whose nearest
   existing parent is a writable directory; never an existing file.
@@ -30,12 +31,30 @@ def count(default: Any, name: str, help: str, minimum: int = 1) -> Any:
     return typer.Option(default, name, min=minimum, help=help)
 
 
+SIM_WORKERS_HELP = ("Workers for each plan's simulator predictions (the candidates of one expansion run at once); "
+                    "the same plans, faster.")
+
+
+def recipe(default: str | None, uses: str) -> Any:
+    """--recipe: a built-in recipe's name or a TOML file (checked when loaded: pipeline.recipe)."""
+    from pipeline.recipe import builtin_recipes
+
+    return typer.Option(default, "--recipe", help=f"A built-in recipe ({', '.join(builtin_recipes())}) or a "
+                        f"recipe TOML file: {uses}")
+
+
 def sim_workers(default: Any = None) -> Any:
+    """--sim-workers of the commands that run many plans (collect, eval): with --workers and --executor."""
     return typer.Option(default, "--sim-workers", min=1, help=(
-        "Workers for each plan's simulator predictions (the candidates of one expansion run at once); "
-        "the same plans, faster. Local processes: keep --workers x --sim-workers at most the number of "
+        SIM_WORKERS_HELP + " Local processes: keep --workers x --sim-workers at most the number of "
         "cores. With --executor ray they are Ray actors, and at most cluster CPUs // --sim-workers jobs "
         "run at once (default: the recipe's, else 1)."))
+
+
+def plan_sim_workers() -> Any:
+    """--sim-workers of `pipe plan`: one plan, local processes, at most the number of cores."""
+    return typer.Option(1, "--sim-workers", min=1, help=SIM_WORKERS_HELP + " Local processes, at most the number "
+                        "of cores.")
 
 
 def check_out_dir(value: Path | None) -> Path | None:

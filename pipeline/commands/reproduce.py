@@ -17,8 +17,8 @@ from pipeline.commands.progress import progress_bars
 
 @app.command("reproduce", short_help="Collect, augment, train and eval on a recipe (the whole loop).")
 def reproduce_cmd(
-    recipe: str = typer.Option("small", "--recipe", help="small (CI-sized), paper (26 + 17 trajectories, 100 "
-                               "trials per method), or a TOML file."),
+    recipe: str = options.recipe("small", "every stage's settings (small: CI-sized; paper: 26 + 17 "
+                                                  "trajectories, 100 trials per method)."),
     out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/<recipe name>): "
                                        "runs/<task>/, data/, mdes/, eval/."),
     workers: int = options.count(1, "--workers", help="Episodes and trials run at once (local process pool)."),

@@ -22,7 +22,7 @@ def train_cmd(
     pairs: Optional[list[str]] = typer.Option(None, "--pairs", help="Only these pairs, e.g. pick__simulator "
                                               "(repeat the option); default all."),
     seed: int = options.seed(0, help="Training seed (weights are identical for a seed)."),
-    recipe: Optional[str] = typer.Option(None, "--recipe", help="Recipe name or TOML file: epochs and patience."),
+    recipe: Optional[str] = options.recipe(None, "epochs, patience, dmax rule."),
     max_epochs: Optional[int] = options.count(None, "--max-epochs", help="Epoch limit (overrides the recipe)."),
     patience: Optional[int] = options.count(None, "--patience", minimum=0, help="Epochs without validation "
                                             "improvement before stopping; 0 stops at the first (overrides the "
@@ -36,7 +36,7 @@ def train_cmd(
                                                    "data-chosen dmax: MDE < dmax must mean deviation < the "
                                                    "task's tolerance this often (default 0.95)."),
     early_stopping: Optional[str] = typer.Option(None, "--early-stopping", help="Rows that decide early stopping: "
-                                                 "'augmented': 5 %% of the augmented train rows (appendix 7.3); "
+                                                 "'augmented': 5 % of the augmented train rows (appendix 7.3); "
                                                  "'episodes': the validation episodes (overrides the recipe; "
                                                  "default augmented). dmax is chosen on the validation "
                                                  "episodes either way."),

@@ -1,6 +1,6 @@
 """The episode file format: topics, names, limits, the one error type, metadata encoding.
 
-Layout (DESIGN.md "Files"): one ROS 2 MCAP per episode, profile `ros2`, every channel a `ros2msg`
+Layout: one ROS 2 MCAP per episode, profile `ros2`, every channel a `ros2msg`
 schema with `cdr` messages, so rosbags / Foxglove / `ros2 bag` read it without this project's code.
 Topics `/tf`, `/joint_states`, `/mde/transition`, `/mde/plan`; a metadata record `episode`. Log times
 are simulated time in ns from an episode base time of 0.
@@ -44,7 +44,7 @@ CHUNK_SIZE = 32 * 1024
 COMPRESSION = CompressionType.ZSTD
 # No record of ours comes near this; a lower bound than mcap's 4 GiB keeps garbage lengths cheap.
 RECORD_SIZE_LIMIT = 256 * 2**20
-TF_MIN_RATE_HZ = 20.0  # DESIGN.md: /tf at >= 20 Hz of simulated time during execution
+TF_MIN_RATE_HZ = 20.0  # the file contract: /tf at >= 20 Hz of simulated time during execution
 
 
 class EpisodeFileError(UserError):
