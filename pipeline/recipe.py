@@ -1,4 +1,10 @@
-"""Recipes: one TOML file that sizes every stage of a reproduction (datasets/small.toml, paper.toml)."""
+"""Recipes: one TOML file that sizes every stage of a reproduction (datasets/small.toml, paper.toml).
+
+A recipe may start from another: `extends = "paper-rounds"` (a built-in name, or a TOML file's path,
+relative to the extending file) takes that recipe's values, then this file's on top. Tables merge key
+by key ([train], [rounds], a `methods` or `episodes` table by task); any other value (a list, a
+string, a number) replaces the base's. `name` is never inherited: it is this file's, or its stem.
+"""
 
 from __future__ import annotations
 
@@ -213,15 +219,53 @@ def builtin_recipes() -> list[str]:
     return sorted(p.stem for p in DATASETS_DIR.glob("*.toml"))
 
 
-def load_recipe(spec: str | Path) -> Recipe:
-    """A built-in recipe by name (`builtin_recipes()`) or a TOML file."""
-    path = Path(spec)
+MAX_EXTENDS = 16  # far above any real chain of recipes; a longer one is a mistake
+
+
+def _recipe_path(spec: str | Path, folder: Path, where: str) -> Path:
+    """The file a recipe spec names: a path (relative to `folder`), else a built-in recipe's name."""
+    path = folder / spec
     if not path.suffix and not path.exists():
         path = DATASETS_DIR / f"{spec}.toml"
     if not path.is_file():
-        raise RecipeError(f"recipe {spec!r} not found: give a TOML file or one of: {', '.join(builtin_recipes())}")
+        raise RecipeError(f"{where}{spec!r} not found: give a TOML file or one of: {', '.join(builtin_recipes())}")
+    return path.resolve()
+
+
+def _read_toml(path: Path) -> dict:
     try:
-        raw = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise RecipeError(f"recipe {path}: not valid TOML ({e})") from None
-    return parse_recipe(raw, str(path))
+
+
+def merged(base: dict, top: dict) -> dict:
+    """`top` over `base`: tables merge key by key, any other value replaces."""
+    out = dict(base)
+    for key, value in top.items():
+        out[key] = merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def _resolved(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    """A recipe file's values with its `extends` chain applied; `name` stays this file's own."""
+    if path in seen:
+        raise RecipeError(f"recipe {path}: extends itself through {' -> '.join(p.name for p in (*seen, path))}")
+    if len(seen) >= MAX_EXTENDS:
+        raise RecipeError(f"recipe {path}: more than {MAX_EXTENDS} recipes in its extends chain")
+    raw = _read_toml(path)
+    base_spec = raw.pop("extends", None)
+    raw.setdefault("name", path.stem)
+    if base_spec is None:
+        return raw
+    if not isinstance(base_spec, str) or not base_spec:
+        raise RecipeError(f"recipe {path}: extends must be a recipe's name or a TOML file's path, got {base_spec!r}")
+    base = _resolved(_recipe_path(base_spec, path.parent, f"recipe {path}: extends "), (*seen, path))
+    base.pop("name")
+    return merged(base, raw)
+
+
+def load_recipe(spec: str | Path) -> Recipe:
+    """A built-in recipe by name (`builtin_recipes()`) or a TOML file, with its `extends` applied."""
+    path = _recipe_path(spec, Path.cwd(), "recipe ")
+    return parse_recipe(_resolved(path), str(path))

@@ -1,0 +1,74 @@
+"""Recipes that extend others: what is inherited, what replaces, and the errors of a broken chain."""
+
+import dataclasses
+
+import pytest
+
+from cli_helpers import assert_user_error, pipe
+from pipeline.recipe import RecipeError, load_recipe, merged
+
+
+def test_tables_merge_key_by_key_and_other_values_replace():
+    base = {"a": 1, "t": {"x": 1, "y": [1, 2], "u": {"p": 1, "q": 2}}, "l": [1]}
+    top = {"t": {"y": [3], "u": {"q": 5}}, "l": [2, 3], "b": 2}
+    assert merged(base, top) == {"a": 1, "b": 2, "l": [2, 3], "t": {"x": 1, "y": [3], "u": {"p": 1, "q": 5}}}
+    assert base == {"a": 1, "t": {"x": 1, "y": [1, 2], "u": {"p": 1, "q": 2}}, "l": [1]}  # untouched
+    assert merged({"t": [1]}, {"t": {"x": 1}}) == {"t": {"x": 1}}  # a table over a list replaces it
+
+
+def test_a_user_recipe_extends_a_built_in_one(tmp_path):
+    paper = load_recipe("paper")
+    mine = tmp_path / "mine.toml"
+    mine.write_text('extends = "paper"\n[collect]\nepisodes = { rod-in-box = 5 }\n[eval]\ntrials = 7\n'
+                    'methods = ["ours"]\n')
+    rec = load_recipe(str(mine))
+    assert rec.name == "mine"  # the file's own name, never the base's
+    assert rec.collect.episodes == {"rod-in-box": 5, "rod-in-drawer": 17}  # a table by task merges
+    assert rec.eval.trials == 7 and rec.eval.methods == ("ours",)  # a list replaces
+    assert rec.eval == dataclasses.replace(paper.eval, trials=7, methods=("ours",))  # the rest of [eval] kept
+    assert dataclasses.replace(rec, name=paper.name, source=paper.source, collect=paper.collect,
+                               eval=paper.eval) == paper  # every other section is paper's
+
+
+def test_the_built_in_chain_is_the_files_it_extends_plus_their_own_lines():
+    paper, large = load_recipe("paper"), load_recipe("large")
+    assert large.collect.episodes == {"rod-in-box": 78, "rod-in-drawer": 51}
+    assert dataclasses.replace(large, name=paper.name, source=paper.source,
+                               collect=dataclasses.replace(large.collect, episodes=paper.collect.episodes)) == paper
+
+
+def test_extends_is_relative_to_the_extending_file_and_chains(tmp_path, monkeypatch):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "base.toml").write_text('extends = "small"\nseed = 9\n[train]\npatience = 3\n')
+    (tmp_path / "sub" / "mid.toml").write_text('extends = "base.toml"\n[train]\nmax_epochs = 11\n')
+    monkeypatch.chdir(tmp_path)  # not the folder of the files
+    rec = load_recipe("sub/mid.toml")
+    assert (rec.name, rec.seed, rec.train.patience, rec.train.max_epochs) == ("mid", 9, 3, 11)
+    assert rec.collect == load_recipe("small").collect
+
+
+@pytest.mark.parametrize("files, words", [
+    ({"a.toml": 'extends = "b.toml"', "b.toml": 'extends = "a.toml"'}, ["extends itself", "a.toml -> b.toml -> a.toml"]),
+    ({"a.toml": 'extends = "a.toml"'}, ["extends itself"]),
+    ({"a.toml": 'extends = "no-such-recipe"'}, ["extends 'no-such-recipe' not found", "paper-rounds"]),
+    ({"a.toml": "extends = 3"}, ["extends must be a recipe's name or a TOML file's path, got 3"]),
+    ({"a.toml": 'extends = "b.toml"', "b.toml": "[train\n"}, ["b.toml: not valid TOML"]),
+    ({"a.toml": 'extends = "small"\n[train]\npatience = -1'}, ["a.toml [train]", "patience"]),
+])
+def test_a_broken_chain_is_one_line_naming_the_file(tmp_path, files, words):
+    for name, text in files.items():
+        (tmp_path / name).write_text(text + "\n")
+    with pytest.raises(RecipeError) as exc:
+        load_recipe(str(tmp_path / "a.toml"))
+    message = str(exc.value)
+    assert "\n" not in message
+    for w in words:
+        assert w in message, (w, message)
+
+
+def test_the_cli_refuses_a_recipe_that_extends_itself_before_any_work(tmp_path):
+    (tmp_path / "loop.toml").write_text('extends = "loop.toml"\n')
+    res = pipe("collect", "--task", "rod-in-box", "--episodes", "1", "--out", tmp_path / "run",
+               "--recipe", tmp_path / "loop.toml")
+    assert_user_error(res, "loop.toml", "extends itself")
+    assert not (tmp_path / "run").exists()
