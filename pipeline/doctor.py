@@ -27,7 +27,7 @@ from pipeline.runs.reader import read_episode, read_episode_metadata
 from pipeline.runs.salvage import salvage_episode
 from planner.digest import sha256_file
 from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest, read_manifest
-from pipeline.runs.run_dir import BROKEN, RUN_INFO, files_on_disk, is_run_dir, read_run_info
+from pipeline.runs.run_dir import BROKEN, RUN_INFO, files_on_disk, free_name, is_run_dir, read_run_info
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 
@@ -194,7 +194,7 @@ def diagnose(run_dir: Path | str) -> DoctorReport:
         if rel not in listed:
             report.findings.append(_error("unlisted", rel, "on disk but not in the manifest, so augment refuses "
                                           "the run (an interrupted collection? rerun `pipe collect` with the same "
-                                          "settings to record it, or move the file out of the run)"))
+                                          "settings: it moves the file to broken/ and collects the episode again)"))
     for tmp in sorted((run_dir / EPISODES).glob(f"*{atomic.TMP_SUFFIX}")):
         report.findings.append(_warning("temporary", tmp.relative_to(run_dir).as_posix(),
                                         "left by an interrupted write; `pipe collect` removes it"))
@@ -202,15 +202,6 @@ def diagnose(run_dir: Path | str) -> DoctorReport:
 
 
 # --------------------------------------------------------------------------- repair
-
-
-def _free_name(path: Path) -> Path:
-    """`path`, or `path.1`, `path.2`, ... so an earlier repair's original is never overwritten."""
-    candidate, n = path, 0
-    while candidate.exists():
-        n += 1
-        candidate = path.with_name(f"{path.name}.{n}")
-    return candidate
 
 
 def _rewrite_manifest(run_dir: Path, updates: dict[str, dict]) -> None:
@@ -249,7 +240,7 @@ def _salvage_one(run_dir: Path, entry: dict) -> tuple[Repair, dict]:
             with contextlib.suppress(OSError):
                 broken.rmdir()
         raise
-    orig = _free_name(broken / (path.name + ORIG_SUFFIX))
+    orig = free_name(broken / (path.name + ORIG_SUFFIX))
     os.replace(path, orig)
     os.replace(salvaged, path)
     atomic.fsync_dir(broken)

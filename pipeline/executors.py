@@ -18,11 +18,13 @@ from planner.errors import UserError
 EXECUTORS = ("local", "ray")
 
 
-def check_executor(executor: str, workers: int) -> None:
+def check_executor(executor: str, workers: int, ray_address: str | None = None) -> None:
     if executor not in EXECUTORS:
         raise UserError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
     if workers < 1:
         raise UserError(f"--workers must be at least 1, got {workers}")
+    if ray_address is not None and executor != "ray":  # it would be ignored: the jobs would run here
+        raise UserError(f"--ray-address {ray_address} needs --executor ray; without it the jobs run on this machine")
 
 
 def check_sim_workers(executor: str, workers: int, sim_workers: int) -> None:
@@ -48,7 +50,7 @@ def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1
              ray_address: str | None = None, sim_workers: int = 1) -> Iterator[tuple[int, Any]]:
     """Yield (index into specs, result) as jobs finish. `sim_workers` > 1 tells Ray how many
     simulator actors each job starts."""
-    check_executor(executor, workers)
+    check_executor(executor, workers, ray_address)
     if not specs:
         return
     if executor == "ray":

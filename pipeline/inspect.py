@@ -19,7 +19,7 @@ import numpy as np
 from pipeline.runs.format import Episode, EpisodeFileError, dumps
 from pipeline.runs.reader import read_episode, read_frames
 from pipeline.runs.manifest import EPISODES, MANIFEST
-from pipeline.runs.run_dir import EPISODE_SUFFIX, RUN_INFO, files_on_disk, is_run_dir
+from pipeline.runs.run_dir import EPISODE_SUFFIX, RUN_INFO, check_run_info_if_present, files_on_disk, is_run_dir
 from planner.errors import UserError
 from planner.constants import TASKS
 from planner.deviation import contact_deviation, contact_mismatches
@@ -84,6 +84,7 @@ def _resolve(path: Path) -> tuple[str, list[Path]]:
     if path.is_dir():
         if not is_run_dir(path):
             raise UserError(f"{path} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/)")
+        check_run_info_if_present(path)
         return "run", files_on_disk(path)
     if path.suffix != EPISODE_SUFFIX:
         raise UserError(f"{path} is neither a run directory nor an {EPISODE_SUFFIX} episode file")

@@ -8,6 +8,7 @@ string, a number) replaces the base's. `name` is never inherited: it is this fil
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import tomllib
@@ -181,8 +182,14 @@ def _section(raw: dict, key: str, where: str) -> dict:
 
 
 def _build(cls, raw: dict, where: str, *, no_seed: bool = False):
+    if not isinstance(raw, dict):
+        raise RecipeError(f"{where}: must be a table of keys, got {raw!r}")
     if no_seed and "seed" in raw:
         raise RecipeError(f"{where}: no seed here; the recipe's top-level seed seeds every stage")
+    keys = [f.name for f in dataclasses.fields(cls) if f.init and not (no_seed and f.name == "seed")]
+    unknown = sorted(set(raw) - set(keys))
+    if unknown:
+        raise RecipeError(f"{where}: unknown key {unknown[0]!r}; the keys here are {', '.join(keys)}")
     try:
         return cls(**raw)
     except TypeError as e:

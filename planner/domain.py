@@ -34,7 +34,7 @@ class PlannerSettings:
 
     def __post_init__(self) -> None:
         if not (is_number(self.timeout_s, finite=False) and self.timeout_s > 0):  # inf: expansions alone limit
-            raise UserError(f"planner timeout must be positive, got {self.timeout_s!r}")
+            raise UserError(f"planner timeout must be a positive number of seconds, got {self.timeout_s!r}")
         if not is_count(self.max_expansions, 1):
             raise UserError(f"max expansions must be an integer >= 1, got {self.max_expansions!r}")
         if not is_count(self.params_per_skill, 1):

@@ -62,6 +62,8 @@ def method_spec(name: str) -> MethodSpec:
 
 def check_methods(names: Sequence[str], where: str = "methods") -> tuple[str, ...]:
     """A non-empty list of known method names, as a tuple; `where` names the option or recipe key."""
+    if isinstance(names, str) or not isinstance(names, Sequence):  # a string would be read letter by letter
+        raise MethodError(f"{where}: give a list of methods, e.g. [{names!r}], not {type(names).__name__} {names!r}")
     names = tuple(names)
     if not names:
         raise MethodError(f"{where}: no methods given; choose from {', '.join(METHODS)}")

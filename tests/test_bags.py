@@ -322,7 +322,16 @@ def test_append_adds_an_episode(box_run, tmp_path):
     mapping = write_text(tmp_path / "m.toml", BOX_MAPPING)
     with pytest.raises(UserError, match="already exists"):
         ImportRequest((bag,), mapping, copy)
-    import_bags(ImportRequest((bag,), mapping, copy, append=True))
+    # the same recording is imported once: by its path, by its content in a copy, or twice in one call
+    for again in ((bag,), (shutil.copy(bag, tmp_path / "copy.bag"),)):
+        with pytest.raises(UserError, match="already imported .episode 0 of"):
+            import_bags(ImportRequest(again, mapping, copy, append=True))
+    assert [e["episode"] for e in read_manifest(copy)[0]] == [0]  # nothing written
+    other = tmp_path / "other.bag"
+    other.write_bytes(Path(bag).read_bytes() + b"\0")  # another recording (a trailing byte no reader sees)
+    with pytest.raises(UserError, match="already imported .another of the bags given"):
+        import_bags(ImportRequest((other, other), mapping, copy, append=True))
+    import_bags(ImportRequest((other,), mapping, copy, append=True))
     entries, _ = read_manifest(copy)
     assert [e["episode"] for e in entries] == [0, 1]
     assert read_episode(copy / entries[1]["file"]).metadata["episode"] == 1

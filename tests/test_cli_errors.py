@@ -5,7 +5,7 @@ import shutil
 
 import numpy as np
 import pytest
-from cli_helpers import assert_user_error, pipe
+from cli_helpers import assert_one_line, assert_user_error, pipe, run_cli
 
 from planner.records import ModelPrediction, Transition
 
@@ -133,3 +133,28 @@ def test_a_command_stopped_at_its_door_prints_its_error_alone(tmp_path):
         res = pipe(*args)
         assert_user_error(res, "nope")
         assert res.stdout == "", (args, res.stdout)
+
+
+def test_options_that_would_be_ignored_are_refused(tmp_path):
+    assert_user_error(pipe("reproduce", "--one-shot", "--out", tmp_path / "r"), "--one-shot", "--rounds")
+    assert_user_error(pipe("collect", "--task", "rod-in-box", "--episodes", "1", "--out", tmp_path / "c",
+                           "--ray-address", "10.0.0.2:6379"), "--ray-address", "--executor ray")
+    assert not (tmp_path / "r").exists() and not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("marker, command", [
+    ("trials.jsonl", ["collect", "--task", "rod-in-box", "--episodes", "1"]),
+    ("run.json", ["eval", "--task", "rod-in-box", "--mdes", "mdes", "--trials", "1"]),
+    ("manifest.jsonl", ["augment", "somerun"]),
+    ("dataset.json", ["train", "data"]),
+    ("metrics.json", ["import-bag", "robot.bag", "--mapping", "map.toml", "--append"]),
+    ("episodes", ["eval", "--task", "rod-in-box", "--mdes", "mdes", "--trials", "1"]),
+])
+def test_a_stage_never_writes_into_another_stages_directory(tmp_path, monkeypatch, capsys, marker, command):
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / marker).mkdir() if marker == "episodes" else (other / marker).write_text("{}\n")
+    before = sorted(p.name for p in other.iterdir())
+    code, text = run_cli(monkeypatch, capsys, *command, "--out", str(other))
+    assert_one_line(code, text, 2, "--out", marker, "choose another --out")
+    assert sorted(p.name for p in other.iterdir()) == before

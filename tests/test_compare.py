@@ -63,6 +63,7 @@ def test_two_evaluations_pair_by_seed_by_hand():
          trial(10, True, 0.1, [], method="simulator-only")]  # A did not run this method: no row
     [row] = compare_trials(a, b)
     assert (row["task"], row["method"], row["trials"]) == (BOX, "ours", 4)
+    assert row["unshared"] == [1, 0]  # trial 9, said in the note below the table
     assert row["successes"] == [2, 3]
     assert (row["only_a_succeeded"], row["only_b_succeeded"]) == (1, 2)
     assert row["failed_only_in_a"] == [2, 3] and row["failed_only_in_b"] == [1]  # trial numbers
@@ -89,6 +90,10 @@ def test_pipe_compare_prints_the_pairs(tmp_path, monkeypatch, capsys):
     assert row["successes"] == [2, 3] and row["failed_only_in_a"] == [3] and row["trusted_and_wrong"] == [1, 0]
     code, out = run_cli(monkeypatch, capsys, "compare", str(tmp_path / "A"), str(tmp_path / "B"))
     assert code == 0 and "2/3" in out and "3/3" in out and "only A failed trials 3" in out
+    assert "left out" not in out  # both ran every trial
+    (tmp_path / "B" / TRIALS).write_text((tmp_path / "B" / TRIALS).read_text().rstrip("\n")[:-5])  # a cut last line
+    code, out = run_cli(monkeypatch, capsys, "compare", str(tmp_path / "A"), str(tmp_path / "B"))
+    assert code == 0 and "compared on the 2 trials both ran; left out 1 of A's and 0 of B's" in " ".join(out.split())
 
 
 def test_pipe_compare_refuses_what_it_cannot_pair(tmp_path, monkeypatch, capsys):

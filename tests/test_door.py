@@ -333,3 +333,68 @@ def test_plan_cli_refuses_incomplete_mdes(tmp_path, monkeypatch, capsys):
     root = make_mdes(tmp_path / "MDES")  # simulator pairs only
     code, text = run_cli(monkeypatch, capsys, "plan", "--task", TASK, "--seed", "0", "--mdes", str(root))
     one_line_exit_2(code, text, "analytical-pick-place")
+
+
+@pytest.mark.parametrize("how", ["manifest deleted", "manifest cut mid-line", "line dropped"])
+def test_collect_resume_moves_unlisted_files_aside_and_never_overwrites_them(run, how):
+    files = sorted((run / "episodes").glob("*.mcap"))
+    before = {p.name: p.read_bytes() for p in files}
+    if how == "manifest deleted":
+        (run / MANIFEST).unlink()
+    elif how == "manifest cut mid-line":
+        (run / MANIFEST).write_bytes((run / MANIFEST).read_bytes()[:100])
+    else:
+        write_lines(run, lines_of(run)[:1] + lines_of(run)[2:])
+    (run / "broken").mkdir()
+    (run / "broken" / "episode_000001.mcap").write_bytes(b"moved aside by an earlier run")
+    v = verify_run(run)  # what `pipe collect` does first when it resumes
+    listed = {e["file"].split("/")[-1] for e in v.good}
+    aside = {p.name: p.read_bytes() for p in (run / "broken").iterdir()}
+    assert aside.pop("episode_000001.mcap") == b"moved aside by an earlier run"  # never overwritten either
+    for name, data in before.items():  # every file is where the manifest lists it, or in broken/
+        if name in listed:
+            assert (run / "episodes" / name).read_bytes() == data
+        else:
+            assert data in aside.values() and not (run / "episodes" / name).exists()
+    assert len(listed) + len(aside) == len(before) and len(v.broken) == len(aside)
+
+
+def test_collect_with_missing_mdes_fails_before_the_run_is_made(tmp_path):
+    from cli_helpers import assert_user_error, pipe
+
+    (tmp_path / "empty").mkdir()
+    res = pipe("collect", "--task", TASK, "--episodes", "1", "--out", tmp_path / "new", "--recipe", "small",
+               "--mdes", tmp_path / "empty")
+    assert_user_error(res, "no MDEs", "pipe train")
+    assert not (tmp_path / "new").exists()  # so the same command without --mdes can start it
+
+
+@pytest.mark.parametrize("command", ["inspect", "augment", "export-bag", "view", "collect"])
+def test_every_reader_of_a_run_refuses_another_schema_version(run, command, monkeypatch, capsys, tmp_path):
+    info = json.loads((run / RUN_INFO).read_text())
+    (run / RUN_INFO).write_text(json.dumps({**info, "schema_version": SCHEMA_VERSION + 98}))
+    args = {"inspect": [str(run)], "augment": [str(run), "--out", str(tmp_path / "data"), "--quiet"],
+            "export-bag": [str(run), "--out", str(tmp_path / "bag")],
+            "view": [str(run), "--save", str(tmp_path / "v.rrd")],
+            "collect": ["--task", TASK, "--episodes", "1", "--out", str(run), "--recipe", "small"]}[command]
+    code, text = run_cli(monkeypatch, capsys, command, *args)
+    one_line_exit_2(code, text, "run.json", "schema version", str(SCHEMA_VERSION))
+    assert not any((tmp_path / x).exists() for x in ("data", "bag", "v.rrd"))
+
+
+@pytest.mark.parametrize("damage, words", [
+    ("changed file", ["episode_000001.mcap differs from its line", "pipe doctor"]),
+    ("bad line", ["manifest.jsonl line 2", "not valid JSON"]),
+])
+@pytest.mark.parametrize("command", ["view", "export-bag"])
+def test_view_and_export_refuse_a_damaged_run(run, command, damage, words, monkeypatch, capsys, tmp_path):
+    if damage == "changed file":
+        with open(run / "episodes" / "episode_000001.mcap", "ab") as f:
+            f.write(b"\0")
+    else:
+        text = (run / MANIFEST).read_text().splitlines()
+        (run / MANIFEST).write_text("\n".join([text[0], "{not json", *text[2:]]) + "\n")
+    out = tmp_path / ("v.rrd" if command == "view" else "bag")
+    code, text = run_cli(monkeypatch, capsys, command, str(run), "--save" if command == "view" else "--out", str(out))
+    one_line_exit_2(code, text, *words)
+    assert not out.exists()

@@ -72,3 +72,19 @@ def test_the_cli_refuses_a_recipe_that_extends_itself_before_any_work(tmp_path):
                "--recipe", tmp_path / "loop.toml")
     assert_user_error(res, "loop.toml", "extends itself")
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("text, words", [
+    ("[collect]\nepisode = 3", ["[collect]: unknown key 'episode'", "episodes, methods"]),
+    ("[collect.planner]\ntimeout = 3", ["[collect.planner]: unknown key 'timeout'", "timeout_s"]),
+    ("[rounds]\nround = 3", ["[rounds]: unknown key 'round'", "rounds, explore_band"]),
+    ("[train]\nseed = 3", ["[train]: no seed here"]),
+    ('[collect]\nmethods = "ours"', ["give a list of methods, e.g. ['ours']"]),
+    ('[collect]\nplanner = { timeout_s = "30" }', ["a positive number of seconds, got '30'"]),
+])
+def test_a_mistyped_recipe_key_or_value_names_the_key_and_what_is_allowed(tmp_path, text, words):
+    (tmp_path / "bad.toml").write_text(text + "\n")
+    with pytest.raises(RecipeError) as exc:
+        load_recipe(str(tmp_path / "bad.toml"))
+    for w in words:
+        assert w in str(exc.value), (w, str(exc.value))

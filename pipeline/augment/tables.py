@@ -23,15 +23,13 @@ from pipeline.augment.source import (
     DatasetError, EpisodeTransitions, PairRows, collect_rows,
 )
 from pipeline.augment.splits import SPLITS, extend_split, split_episodes
-from pipeline.runs.schemas import TABLES_DIR, Dataset, table_file, validate
+from pipeline.runs.schemas import DATASET_FILE, TABLES_DIR, Dataset, table_file, validate
 from pipeline.runs.table_schema import AUGMENTATIONS, table_columns, table_problem
 from planner.constants import SCHEMA_VERSION, TEST_FRACTION, VAL_FRACTION
 from planner.features import feature_names, features
 from planner.pairs import pair_name, split_pair_name
 from planner.schema import read_json_file
 from planner.state import layout
-
-DATASET_FILE = "dataset.json"
 
 
 def rows_to_frame(rows: PairRows, skill: str, split: np.ndarray) -> pd.DataFrame:

@@ -26,7 +26,7 @@ from pipeline.runs import typestore as tsm
 from pipeline.runs.format import TOPIC_TYPES, EpisodeFileError
 from pipeline.runs.manifest import EPISODES
 from pipeline.runs.reader import read_episode_metadata
-from pipeline.runs.run_dir import listed_episodes
+from pipeline.runs.run_dir import listed_episodes, not_a_dir
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 
@@ -44,7 +44,7 @@ class ExportRequest:
     def __post_init__(self) -> None:
         run, out = Path(self.run), Path(self.out)
         if not run.is_dir():
-            raise UserError(f"run directory {run} not found (give a directory written by `pipe collect` or `pipe import-bag`)")
+            raise UserError(f"{not_a_dir(run)}; give a directory written by `pipe collect` or `pipe import-bag`")
         if out.exists():
             raise UserError(f"{out} already exists; export-bag never overwrites, choose a new --out")
 

@@ -27,6 +27,7 @@ from pipeline.collect.episode import package_version, predict_all
 from pipeline.runs.manifest import EPISODES, RunError, read_manifest, write_manifest
 from pipeline.runs.run_dir import RunDir, episode_file, write_identity
 from pipeline.runs.writer import write_episode
+from planner.digest import sha256_tree
 from planner.errors import UserError
 from planner.records import Frame, PlanRecord, PlanStep, Transition
 from planner.skills import terminated
@@ -84,8 +85,10 @@ class ImportSummary:
     entries: list[dict] = field(default_factory=list)  # the manifest lines written now
 
 
-def build_episode(bag: Path, mapping: Mapping, mapping_path: Path, models: ModelSource, index: int) -> ImportedEpisode:
-    """Read one bag and turn its skills into transitions with every model's prediction (nothing written)."""
+def build_episode(bag: Path, mapping: Mapping, mapping_path: Path, models: ModelSource, index: int,
+                  source_sha256: str | None = None) -> ImportedEpisode:
+    """Read one bag and turn its skills into transitions with every model's prediction (nothing written);
+    `source_sha256`: the bag's content digest, recorded so that the recording is never imported twice."""
     data = read_bag(bag, mapping)
     task = Task(mapping.task)
     transitions: list[Transition] = []
@@ -109,7 +112,7 @@ def build_episode(bag: Path, mapping: Mapping, mapping_path: Path, models: Model
     )
     metadata = {
         "task": mapping.task, "seed": index, "episode": index, "planner": PLANNER, "source": SOURCE,
-        "source_bag": str(Path(bag).resolve()), "source_format": data.kind,
+        "source_bag": str(Path(bag).resolve()), "source_sha256": source_sha256, "source_format": data.kind,
         "mapping": mapping.to_dict(), "mapping_file": str(Path(mapping_path).resolve()),
         "time_origin_ns": data.start_ns, "package_version": package_version(),
         "plan_found": True, "goal_reached": goal, "world_profile": None,
@@ -125,7 +128,8 @@ def _write(run_dir: Path, index: int, ep: ImportedEpisode) -> dict:
     return {
         "episode": index, "file": file, "task": ep.metadata["task"], "seed": index, "planner": PLANNER,
         "n_transitions": len(ep.transitions), "plan_found": True, "goal_reached": ep.goal_reached,
-        "sha256": sha, "source_bag": ep.metadata["source_bag"], "skills": [t.skill for t in ep.transitions],
+        "sha256": sha, "source_bag": ep.metadata["source_bag"],
+        "source_sha256": ep.metadata["source_sha256"], "skills": [t.skill for t in ep.transitions],
     }
 
 
@@ -154,6 +158,28 @@ def _next_index(out: Path) -> int:
     return max((int(e["episode"]) for e in have), default=-1) + 1
 
 
+def _refuse_repeats(run_dir: Path | None, bags: list) -> list[str]:
+    """Each recording is imported once: twice, its transitions could land in train and test alike. A
+    recording is known by its path and by its content (a copy elsewhere is the same recording); returns
+    each bag's content digest."""
+    have: dict[str, int] = {}
+    for e in [] if run_dir is None else read_manifest(run_dir)[0]:
+        for key in ("source_bag", "source_sha256"):
+            if e.get(key):
+                have[e[key]] = e["episode"]
+    digests = []
+    for bag in bags:
+        source, digest = str(Path(bag).resolve()), sha256_tree(bag)
+        for known in (source, digest):
+            if known in have:
+                where = f"episode {have[known]} of {run_dir}" if have[known] >= 0 else "another of the bags given"
+                raise RunError(f"{bag} is already imported ({where}); each recording is imported once, so that "
+                               f"its transitions stay in one split")
+            have[known] = -1
+        digests.append(digest)
+    return digests
+
+
 def _append(run: RunDir, identity: dict, new: bool, episodes: list[ImportedEpisode]) -> list[dict]:
     if new:  # a non-empty directory that is no run yet
         write_identity(run.path, identity)
@@ -174,6 +200,7 @@ def import_bags(req: ImportRequest, *, models: ModelSource | None = None, progre
     if appending:
         new = run.check(identity)  # fail before the slow part
         first = _next_index(out)
+    digests = _refuse_repeats(out if appending else None, req.bags)
     own_pool = None
     if models is None:
         from planner.planning import ModelPool
@@ -183,7 +210,7 @@ def import_bags(req: ImportRequest, *, models: ModelSource | None = None, progre
     try:
         progress.start("import", len(req.bags))
         for i, bag in enumerate(req.bags):
-            episodes.append(build_episode(Path(bag), mapping, req.mapping_path, models, first + i))
+            episodes.append(build_episode(Path(bag), mapping, req.mapping_path, models, first + i, digests[i]))
             n = sum(len(e.transitions) for e in episodes)
             progress.advance(f"{Path(bag).name}: {n} transitions")
     finally:

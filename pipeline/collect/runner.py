@@ -6,7 +6,7 @@ from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from pipeline.collect.episode import EpisodeSpec, collect_episode
+from pipeline.collect.episode import EpisodeSpec, collect_episode, load_mdes
 from pipeline.executors import check_executor, check_sim_workers, ensure_ray, hand_over, run_jobs, sim_backend
 from pipeline.recipe import CollectConfig
 from pipeline.reporting import SILENT, Reporter
@@ -47,7 +47,7 @@ class CollectRequest:
         Task(self.task)  # validates the name
         if not is_count(self.episodes, 1):
             raise UserError(f"--episodes must be at least 1, got {self.episodes}")
-        check_executor(self.executor, self.workers)
+        check_executor(self.executor, self.workers, self.ray_address)
         check_sim_workers(self.executor, self.workers, self.sim_workers)
         check_run_dir(self.run_dir)
         if self.mdes_dir is not None and not Path(self.mdes_dir).is_dir():
@@ -141,6 +141,8 @@ class CollectSummary:
 def collect(req: CollectRequest, *, progress: Reporter = SILENT) -> CollectSummary:
     run_dir, run = req.run_dir, RunDir(req.run_dir)
     new_run = run.check(req.identity())
+    for mdes in (req.mdes_dir, *req.committee):  # a missing or damaged MDE set fails before the run is touched
+        load_mdes(None if mdes is None else str(mdes), req.task)
     if req.executor == "ray":
         ensure_ray(req.ray_address)  # fail before touching the run
     v = run.open(req.identity(), new_run)

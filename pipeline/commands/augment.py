@@ -17,7 +17,8 @@ from pipeline.commands.progress import progress_bars
 @app.command("augment", short_help="Build leak-free augmented tables from runs.")
 def augment_cmd(
     runs: list[Path] = typer.Argument(..., help="Run directories written by `pipe collect` (or `pipe import-bag`)."),
-    out: Path = options.out_dir(..., help="Dataset directory: tables/<skill>__<model>.parquet and dataset.json."),
+    out: Path = options.out_dir(..., help="Dataset directory: tables/<skill>__<model>.parquet and dataset.json.",
+                                kind="dataset"),
     recipe: Optional[str] = options.recipe(None, "the number of noisy copies."),
     n_noise: Optional[int] = options.count(None, "--n-noise", minimum=0, help="Noisy copies of every training row "
                                           "(overrides the recipe; default 20)."),

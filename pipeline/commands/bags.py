@@ -18,7 +18,7 @@ def import_bag_cmd(
     mapping: Path = typer.Option(..., "--mapping", help="TOML file naming the task, the pose/gripper topics and "
                                  "the skills (see docs/import-bag.md)."),
     out: Path = options.out_dir(..., help="Run directory to create (episodes/*.mcap, manifest.jsonl, run.json); "
-                             "it must not exist unless --append is given."),
+                             "it must not exist unless --append is given.", kind="run"),
     append: bool = typer.Option(False, "--append", help="Add the episodes to an existing imported run of the same "
                                 "task instead of refusing."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),

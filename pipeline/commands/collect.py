@@ -20,7 +20,7 @@ def collect_cmd(
     task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
     episodes: int = options.count(..., "--episodes", help="Number of episodes the run should hold; a rerun "
                                  "collects only the missing or broken ones."),
-    out: Path = options.out_dir(..., help="Run directory (created): episodes/*.mcap, manifest.jsonl, run.json."),
+    out: Path = options.out_dir(..., help="Run directory (created): episodes/*.mcap, manifest.jsonl, run.json.", kind="run"),
     seed: int = options.seed(0, help="Base seed; episode seeds come from (seed, task, index)."),
     workers: int = options.count(1, "--workers", help="Episodes run at once (local process pool)."),
     executor: str = typer.Option("local", "--executor", help="local (serial or process pool) or ray."),

@@ -47,6 +47,11 @@ def compare_cmd(
     console = Console()
     console.print(table)
     for r in rows:
+        if any(r["unshared"]):
+            console.print(f"[yellow]{r['task']} {r['method']}: compared on the {r['trials']} trials both ran; left "
+                          f"out {r['unshared'][0]} of A's and {r['unshared'][1]} of B's (an evaluation not "
+                          f"finished? rerun its `pipe eval` to complete it)[/yellow]")
+    for r in rows:
         for side in ("a", "b"):
             if r[f"failed_only_in_{side}"]:
                 console.print(f"{r['task']} {r['method']}: only {side.upper()} failed trials "

@@ -8,7 +8,7 @@ any work starts (click's range check or the callback below raises a usage error,
 - `recipe`: a built-in recipe's name or a TOML file; its help lists the built-in ones.
 - `sim_workers`: an integer >= 1, the simulator processes of each plan (planner.models.sim_pool).
 - `out_dir`: a directory the command may write: an existing directory, or a new one whose nearest
-  existing parent is a writable directory; never an existing file.
+  existing parent is a writable directory; never an existing file, nor another stage's directory.
 """
 
 from __future__ import annotations
@@ -57,13 +57,21 @@ def plan_sim_workers() -> Any:
                         "of cores.")
 
 
-def check_out_dir(value: Path | None) -> Path | None:
-    """`value` unchanged when it is (or can become) a writable directory; a usage error otherwise."""
+def check_out_dir(value: Path | None, kind: str | None = None) -> Path | None:
+    """`value` unchanged when it is (or can become) a writable directory, and, given the `kind` a stage
+    writes (pipeline.runs.kinds), holds no other stage's files; a usage error otherwise."""
     if value is None:
         return None
     path = Path(value)
     if path.exists() and not path.is_dir():
         raise typer.BadParameter(f"{path} is a file, not a directory; choose another --out")
+    if kind is not None and path.is_dir():
+        from pipeline.runs.kinds import NAMES, other_kind
+
+        found = other_kind(path, kind)
+        if found is not None:
+            raise typer.BadParameter(f"{path} is {NAMES[found[0]]} directory ({found[1]}), not {NAMES[kind]} "
+                                     f"one; choose another --out")
     existing = path
     while not existing.exists():
         if existing.parent == existing:
@@ -76,8 +84,9 @@ def check_out_dir(value: Path | None) -> Path | None:
     return value
 
 
-def out_dir(default: Any, help: str) -> Any:
-    return typer.Option(default, "--out", callback=check_out_dir, help=help)
+def out_dir(default: Any, help: str, kind: str | None = None) -> Any:
+    """--out: a writable directory; with `kind` (run, dataset, MDE, evaluation), not another stage's."""
+    return typer.Option(default, "--out", callback=lambda value: check_out_dir(value, kind), help=help)
 
 
 def overrides(config: T, **given: Any) -> T:

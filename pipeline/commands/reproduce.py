@@ -47,6 +47,9 @@ def reproduce_cmd(
     out = out or Path("out") / rec.name
     console = Console()
     plan = options.overrides(rec.rounds, rounds=rounds, one_shot=one_shot)
+    if one_shot and plan.rounds == 1:  # nothing to compare one-shot collection with
+        raise typer.BadParameter(f"needs rounds to compare with: add --rounds K (K >= 2); the recipe "
+                                 f"{rec.name} collects in one round", param_hint="--one-shot")
     if plan.rounds > 1:
         _reproduce_rounds(rec, out, plan.rounds, plan.one_shot, workers, quiet, console)
         return

@@ -18,7 +18,7 @@ from pipeline.commands.progress import progress_bars
 def train_cmd(
     data: Path = typer.Argument(..., help="Dataset directory written by `pipe augment`."),
     out: Path = options.out_dir(..., help="MDE directory: <skill>__<model>/ (weights, meta.json), metrics.json, "
-                                "plots/ (with --per-task, the same under <task>/)."),
+                                "plots/ (with --per-task, the same under <task>/).", kind="MDE"),
     pairs: Optional[list[str]] = typer.Option(None, "--pairs", help="Only these pairs, e.g. pick__simulator "
                                               "(repeat the option); default all."),
     seed: int = options.seed(0, help="Training seed (weights are identical for a seed)."),

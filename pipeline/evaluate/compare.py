@@ -87,6 +87,8 @@ def compare_trials(a: list[dict], b: list[dict]) -> list[dict]:
             wb, nb = jb["trusted_and_wrong"], jb["executed_steps"]
             rows.append({
                 "task": task, "method": method, "trials": len(seeds),
+                # trials one side ran and the other did not (an unfinished evaluation): left out
+                "unshared": [len(sa) - len(seeds), len(sb) - len(seeds)],
                 "successes": [sum(goal_a), sum(goal_b)],
                 "success_ci95": [list(wilson_interval(sum(goal_a), len(seeds))),
                                  list(wilson_interval(sum(goal_b), len(seeds)))],

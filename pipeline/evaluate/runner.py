@@ -14,7 +14,7 @@ from pipeline.evaluate.results import summarise
 from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import check_executor, check_sim_workers, hand_over, run_jobs, sim_backend
 from pipeline.reporting import SILENT, Reporter
-from pipeline.runs.schemas import EvalInfo, validate
+from pipeline.runs.schemas import EVAL_INFO, RESULTS_FILE, EvalInfo, validate
 from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, latest_trials, read_trials
 from pipeline.seeds import job_seed
 from planner.constants import METHODS, SCHEMA_VERSION
@@ -24,8 +24,6 @@ from planner.methods import check_methods
 from planner.planning import PlannerSettings
 from planner.schema import is_count, read_json_file
 from planner.tasks import Task
-
-EVAL_INFO = "eval.json"
 
 
 @dataclass
@@ -47,7 +45,7 @@ class EvalRequest:
         self.methods = check_methods(self.methods, "--methods")
         if not is_count(self.trials, 1):
             raise UserError(f"--trials must be at least 1, got {self.trials}")
-        check_executor(self.executor, self.workers)
+        check_executor(self.executor, self.workers, self.ray_address)
         check_sim_workers(self.executor, self.workers, self.sim_workers)
         if self.out.exists() and not self.out.is_dir():
             raise UserError(f"{self.out} is a file, not an evaluation directory; choose another --out")
@@ -149,7 +147,7 @@ def write_outputs(out: Path, meta: dict) -> dict:
     """results.json, report.md and plots from every trial in the directory."""
     trials = latest_trials(out)
     results = summarise(trials)
-    atomic.write_json(out / "results.json", results)
+    atomic.write_json(out / RESULTS_FILE, results)
     atomic.write_bytes(out / "report.md", report_markdown(results, meta).encode())
     plots = out / "plots"
     plots.mkdir(exist_ok=True)

@@ -51,7 +51,7 @@ def describe_error(exc: BaseException) -> str:
         return "truncated, unfinished or corrupt (a record runs past the end of the file)"
     if type(exc).__module__.startswith("zstandard") or "zstd" in type(exc).__name__.lower():
         return f"compressed chunk is corrupt ({one_line(str(exc))})"
-    return f"{type(exc).__name__}: {one_line(str(exc))}"
+    return f"corrupt, or not an episode of this pipeline ({type(exc).__name__}: {one_line(str(exc))})"
 
 
 @contextlib.contextmanager

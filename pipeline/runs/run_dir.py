@@ -18,7 +18,7 @@ from pydantic import ValidationError
 from pipeline import atomic
 from pipeline.runs.format import EpisodeFileError
 from pipeline.runs.manifest import (
-    EPISODES, MANIFEST, RunError, append_entry, read_manifest, require_valid_lines, write_manifest,
+    EPISODES, MANIFEST, RunError, append_entry, parse_manifest, require_valid_lines, write_manifest,
 )
 from pipeline.runs.reader import read_episode_metadata
 from pipeline.runs.schemas import RunInfo, episode_file, schema_error
@@ -30,6 +30,11 @@ BROKEN = "broken"
 EPISODE_SUFFIX = ".mcap"
 
 
+def not_a_dir(path: Path) -> str:
+    """Why `path`, given where a run directory belongs, is none: it is missing, or a file."""
+    return f"{path} is a file, not a run directory" if path.exists() else f"run directory {path} does not exist"
+
+
 def is_run_dir(path: Path) -> bool:
     return path.is_dir() and any((path / name).exists() for name in (RUN_INFO, MANIFEST, EPISODES))
 
@@ -39,22 +44,34 @@ def files_on_disk(run_dir: Path) -> list[Path]:
     return sorted((Path(run_dir) / EPISODES).glob(f"*{EPISODE_SUFFIX}"))
 
 
+def check_run_info_if_present(run_dir: Path) -> None:
+    """A run.json, when the run has one, checked against its schema (this tool's version among it);
+    readers that also take a bare folder of episode files (inspect, view, export-bag) call it."""
+    if (Path(run_dir) / RUN_INFO).exists():
+        read_run_info(run_dir, "`pipe doctor RUN` lists its problems")
+
+
 def listed_episodes(run_dir: Path) -> list[tuple[int, Path]]:
     """(episode number, file) of a run, in order: from its manifest (the first line of a number
-    counts), or every episodes/*.mcap when it has none. A listed file that is missing is refused."""
+    counts), or every episodes/*.mcap when it has none. A run whose run.json or manifest is damaged, or
+    whose listed file is missing or differs from its line's sha256, is refused (`pipe doctor` says more)."""
     run_dir = Path(run_dir)
-    entries, _bad = read_manifest(run_dir)
-    if entries:
-        seen: dict[int, Path] = {}
-        for e in sorted(entries, key=lambda e: int(e["episode"])):
-            seen.setdefault(int(e["episode"]), run_dir / e["file"])
-        files = sorted(seen.items())
-    else:
-        files = list(enumerate(files_on_disk(run_dir)))
-    for _, path in files:
+    check_run_info_if_present(run_dir)
+    manifest = parse_manifest(run_dir)
+    if manifest.problems:
+        raise RunError(manifest.problems[0].message)
+    if not manifest.entries:
+        return list(enumerate(files_on_disk(run_dir)))
+    seen: dict[int, tuple[Path, str]] = {}
+    for e in sorted(manifest.entries, key=lambda e: int(e["episode"])):
+        seen.setdefault(int(e["episode"]), (run_dir / e["file"], e["sha256"]))
+    for path, sha in seen.values():
         if not path.is_file():
             raise RunError(f"{path} is listed in {run_dir / MANIFEST} but missing; run `pipe collect` to repair the run")
-    return files
+        if sha256_file(path) != sha:
+            raise RunError(f"{path} differs from its line in {run_dir / MANIFEST} (sha256): changed after it was "
+                           f"written; `pipe doctor {run_dir}` lists the run's problems")
+    return [(i, path) for i, (path, _) in sorted(seen.items())]
 
 
 def read_run_info(run_dir: Path, fix: str) -> dict:
@@ -85,10 +102,7 @@ def check_identity(run_dir: Path, identity: dict) -> bool:
         if (run_dir / MANIFEST).exists():
             raise RunError(f"{run_dir} has a manifest but no {RUN_INFO}: not a run of this tool; choose another --out")
         return True
-    have = read_run_info(run_dir, "choose another --out")
-    if have.get("schema_version") != SCHEMA_VERSION:
-        raise RunError(f"{run_dir} has schema version {have.get('schema_version')}, this tool writes "
-                       f"{SCHEMA_VERSION}; collect into a new --out")
+    have = read_run_info(run_dir, "choose another --out")  # this tool's schema version among the checks
     diffs = [k for k in identity if have.get(k) != identity[k]]
     if diffs:
         k = diffs[0]
@@ -101,10 +115,27 @@ def write_identity(run_dir: Path, identity: dict) -> None:
     atomic.write_json(run_dir / RUN_INFO, {"schema_version": SCHEMA_VERSION, **identity})
 
 
+def free_name(path: Path) -> Path:
+    """`path`, or `path.1`, `path.2`, ... so nothing moved aside earlier is ever overwritten."""
+    candidate, n = path, 0
+    while candidate.exists():
+        n += 1
+        candidate = path.with_name(f"{path.name}.{n}")
+    return candidate
+
+
+def move_aside(run_dir: Path, path: Path) -> Path:
+    """Move a file (or link) of the run into RUN/broken/ under a free name; never deletes."""
+    (run_dir / BROKEN).mkdir(exist_ok=True)
+    target = free_name(run_dir / BROKEN / path.name)
+    shutil.move(str(path), str(target))
+    return target
+
+
 @dataclass
 class Verification:
     good: list[dict] = field(default_factory=list)
-    broken: list[str] = field(default_factory=list)  # why each broken entry was dropped
+    broken: list[str] = field(default_factory=list)  # why each broken entry or unlisted file was moved aside
     unparsable_lines: int = 0
     removed_tmp: int = 0
 
@@ -143,8 +174,14 @@ def verify_run(run_dir: Path) -> Verification:
         else:
             v.broken.append(f"episode {e['episode']}: {reason}")
             if path.is_symlink() or path.is_file():
-                (run_dir / BROKEN).mkdir(exist_ok=True)
-                shutil.move(str(path), str(run_dir / BROKEN / path.name))
+                move_aside(run_dir, path)
+    # a file the manifest does not list (its line lost, or the manifest deleted) is never overwritten by
+    # the episode collected again under its name: it goes to broken/ as well
+    listed = {(Path(run_dir) / e["file"]).resolve() for e in v.good}
+    for path in files_on_disk(run_dir):
+        if path.resolve() not in listed:
+            v.broken.append(f"{path.relative_to(run_dir).as_posix()}: not in the manifest; moved to "
+                            f"{move_aside(run_dir, path).relative_to(run_dir).as_posix()}")
     if v.broken or v.unparsable_lines or len(v.good) != len(entries):
         write_manifest(run_dir, v.good)
     return v

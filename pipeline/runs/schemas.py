@@ -15,7 +15,7 @@ import posixpath
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from planner.constants import METHODS, MODELS, SKILLS
+from planner.constants import METHODS, MODELS, SCHEMA_VERSION, SKILLS
 from planner.pairs import pair_name
 from planner.schema import (  # noqa: F401  (SchemaError, schema_error, validate: used by the readers)
     Count, Finite, NonNegative, SchemaError, Sha256, TaskName, one_of, schema_error, validate,
@@ -73,6 +73,14 @@ class RunInfo(BaseModel):
     task: TaskName
     seed: int | None = Field(default=None, ge=0)
 
+    @field_validator("schema_version")
+    @classmethod
+    def _this_version(cls, v: int) -> int:  # every reader of a run refuses another version's episodes
+        if v != SCHEMA_VERSION:
+            raise ValueError(f"this tool reads schema version {SCHEMA_VERSION}; the run was written by another "
+                             f"version")
+        return v
+
 
 class _Strict(BaseModel):
     model_config = ConfigDict(strict=True, extra="allow")
@@ -100,6 +108,10 @@ class TrialLine(_Strict):
 
 
 TABLES_DIR = "tables"  # the folder of a dataset directory that holds its pair tables
+DATASET_FILE = "dataset.json"  # a dataset directory's description (`Dataset`), written last
+METRICS_FILE = "metrics.json"  # an MDE directory's training metrics, written last
+EVAL_INFO = "eval.json"  # an evaluation directory's identity: the MDEs and settings a resume must match
+RESULTS_FILE = "results.json"  # an evaluation directory's results per task and method
 SPLITS = ("train", "val", "test")
 
 

@@ -24,6 +24,7 @@ import pandas as pd
 import torch
 
 from pipeline.augment.tables import DatasetError, load_table, read_dataset, write_json
+from pipeline.runs.schemas import METRICS_FILE
 from pipeline.train.config import TrainConfig, TrainError
 from pipeline.train.dmax import dmax_per_task
 from pipeline.train.io import LAST_FILE, WEIGHTS_FILE, save_weights, write_meta
@@ -36,7 +37,6 @@ from planner.mde import META_FILE, META_KIND, per_task_sets
 from planner.pairs import pair_name, split_pair_name
 from planner.state import layout
 
-METRICS_FILE = "metrics.json"
 PLOTS_DIR = "plots"
 
 

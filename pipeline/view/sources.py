@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pipeline.runs.manifest import EPISODES, MANIFEST
-from pipeline.runs.run_dir import listed_episodes
+from pipeline.runs.run_dir import EPISODE_SUFFIX, listed_episodes
 from pipeline.runs.trials import TRIALS, read_trials
 from planner.errors import UserError
 
@@ -38,6 +38,9 @@ def resolve(path: Path) -> ViewSource:
     if not path.exists():
         raise UserError(f"{path} not found; give a run directory, an episode .mcap or an evaluation directory")
     if path.is_file():
+        if path.suffix != EPISODE_SUFFIX:
+            raise UserError(f"{path} is not an episode file ({EPISODE_SUFFIX}); give a run directory, an episode "
+                            f".mcap or an evaluation directory")
         return ViewSource(path, "episode", [EpisodeRef(path.stem, path)])
     has_run = (path / MANIFEST).is_file() or (path / EPISODES).is_dir()
     has_trials = (path / TRIALS).is_file()
