@@ -15,7 +15,7 @@ from typing import Annotated, Any
 
 from pydantic import AfterValidator, BaseModel, Field, ValidationError
 
-from planner.constants import TASKS
+from planner.constants import SCHEMA_VERSION, TASKS
 from planner.errors import UserError
 
 SHA256_PATTERN = r"^[0-9a-f]{64}$"
@@ -37,6 +37,16 @@ def one_of(names: tuple[str, ...], what: str):
 
 
 TaskName = one_of(TASKS, "task")
+
+
+def _this_version(v: int) -> int:
+    if v != SCHEMA_VERSION:
+        raise ValueError(f"this tool reads schema version {SCHEMA_VERSION}; the file was written by another version")
+    return v
+
+
+# schema_version of every file this project writes: its readers refuse another version's files
+ThisVersion = Annotated[int, AfterValidator(_this_version)]
 
 
 # The config dataclasses (recipes, CLI options) check their fields with these in __post_init__. A

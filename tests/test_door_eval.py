@@ -13,6 +13,7 @@ from test_results import fake_eval
 
 from pipeline.evaluate import runner
 from pipeline.runs.trials import TRIALS
+from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 
 
@@ -94,6 +95,21 @@ def test_a_damaged_eval_json_is_refused_with_one_line(tmp_path, monkeypatch):
     with pytest.raises(UserError) as e:
         runner.evaluate(req)
     assert "\n" not in str(e.value) and "eval.json" in str(e.value) and "seed" in str(e.value)
+
+
+def test_every_reader_of_an_evaluation_refuses_another_schema_version(tmp_path, monkeypatch, capsys):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    runner.evaluate(req)
+    info = json.loads((req.out / runner.EVAL_INFO).read_text())
+    (req.out / runner.EVAL_INFO).write_text(json.dumps({**info, "schema_version": SCHEMA_VERSION + 98}))
+    trials_before = (req.out / TRIALS).read_bytes()
+    with pytest.raises(UserError, match="schema version") as e:
+        runner.evaluate(req)  # a resume never appends to another version's trials
+    assert "\n" not in str(e.value) and (req.out / TRIALS).read_bytes() == trials_before
+    capsys.readouterr()  # what the evaluation printed
+    for command in (["compare", str(req.out), str(req.out)], ["view", str(req.out), "--save", str(tmp_path / "v.rrd")]):
+        code, text = run_cli(monkeypatch, capsys, *command)
+        one_line_exit_2(code, text, "eval.json", "schema version")
 
 
 def test_retrained_identical_mdes_resume(tmp_path, monkeypatch):

@@ -181,10 +181,6 @@ def read_dataset(data_dir: str | os.PathLike) -> dict:
     dataset = read_json_file(path, DatasetError, rebuild)
     if not isinstance(dataset, dict):
         raise DatasetError(f"{path} is not a JSON object; {rebuild}")
-    if dataset.get("schema_version") != SCHEMA_VERSION:
-        raise DatasetError(
-            f"{path} has schema_version {dataset.get('schema_version')!r}, expected {SCHEMA_VERSION}; rebuild it"
-        )
     validate(Dataset, dataset, path, rebuild, error=DatasetError)
     if dataset_hash(dataset) != dataset["content_hash"]:
         raise DatasetError(f"{path} was changed after `pipe augment` wrote it (its content_hash differs); {rebuild}")

@@ -14,15 +14,15 @@ from pipeline.evaluate.results import summarise
 from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import check_executor, check_sim_workers, hand_over, run_jobs, sim_backend
 from pipeline.reporting import SILENT, Reporter
-from pipeline.runs.schemas import EVAL_INFO, RESULTS_FILE, EvalInfo, validate
-from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, latest_trials, read_trials
+from pipeline.runs.schemas import EVAL_INFO, RESULTS_FILE
+from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, latest_trials, read_eval_info, read_trials
 from pipeline.seeds import job_seed
 from planner.constants import METHODS, SCHEMA_VERSION
 from planner.digest import sha256_file
 from planner.errors import UserError
 from planner.methods import check_methods
 from planner.planning import PlannerSettings
-from planner.schema import is_count, read_json_file
+from planner.schema import is_count
 from planner.tasks import Task
 
 
@@ -110,11 +110,8 @@ def check_identity(out: Path, req: EvalRequest, has_trials: bool) -> None:
     """Refuse to resume a task's trials made with other MDEs or settings; record the identity (in
     eval.json, before the first trial) when the task has no trials yet or none was recorded."""
     path = out / EVAL_INFO
-    info = {"schema_version": SCHEMA_VERSION, "tasks": {}}
-    if path.exists():
-        fix = f"choose another --out, or delete {path} and {out / TRIALS} to start afresh"
-        info = read_json_file(path, UserError, fix)
-        validate(EvalInfo, info, path, fix)
+    info = read_eval_info(out, f"choose another --out, or delete {path} and {out / TRIALS} to start afresh") or {
+        "schema_version": SCHEMA_VERSION, "tasks": {}}
     want = identity(req)
     have = info["tasks"].get(req.task)
     if has_trials and have is not None and have != want:

@@ -15,10 +15,10 @@ import posixpath
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from planner.constants import METHODS, MODELS, SCHEMA_VERSION, SKILLS
+from planner.constants import METHODS, MODELS, SKILLS
 from planner.pairs import pair_name
 from planner.schema import (  # noqa: F401  (SchemaError, schema_error, validate: used by the readers)
-    Count, Finite, NonNegative, SchemaError, Sha256, TaskName, one_of, schema_error, validate,
+    Count, Finite, NonNegative, SchemaError, Sha256, TaskName, ThisVersion, one_of, schema_error, validate,
 )
 
 EPISODES = "episodes"  # the folder of a run that holds its episode files
@@ -69,17 +69,9 @@ class RunInfo(BaseModel):
 
     model_config = ConfigDict(strict=True, extra="allow")
 
-    schema_version: int
+    schema_version: ThisVersion
     task: TaskName
     seed: int | None = Field(default=None, ge=0)
-
-    @field_validator("schema_version")
-    @classmethod
-    def _this_version(cls, v: int) -> int:  # every reader of a run refuses another version's episodes
-        if v != SCHEMA_VERSION:
-            raise ValueError(f"this tool reads schema version {SCHEMA_VERSION}; the run was written by another "
-                             f"version")
-        return v
 
 
 class _Strict(BaseModel):
@@ -143,7 +135,7 @@ class DatasetParameters(_Strict):
 class Dataset(_Strict):
     """dataset.json: what `pipe augment` built (pipeline/augment/tables.py); train reads it."""
 
-    schema_version: int
+    schema_version: ThisVersion
     parameters: DatasetParameters
     splits: dict[one_of(SPLITS, "split"), list[str]]
     episode_tasks: dict[str, TaskName]
@@ -169,7 +161,7 @@ class EvalTask(_Strict):
 class EvalInfo(_Strict):
     """eval.json: per task, the MDEs and settings its trials were made with (a resume must agree)."""
 
-    schema_version: int
+    schema_version: ThisVersion
     tasks: dict[TaskName, EvalTask]
 
 

@@ -6,9 +6,22 @@ import json
 from pathlib import Path
 
 from pipeline import atomic
-from pipeline.runs.schemas import SchemaError, TrialLine, validate
+from pipeline.runs.schemas import EVAL_INFO, EvalInfo, SchemaError, TrialLine, validate
+from planner.errors import UserError
+from planner.schema import read_json_file
 
 TRIALS = "trials.jsonl"
+EVAL_INFO_FIX = "evaluate again into a new --out with this version of `pipe eval`"
+
+
+def read_eval_info(out: Path, fix: str = EVAL_INFO_FIX) -> dict | None:
+    """eval.json checked against EvalInfo (this tool's schema version among it); None when absent."""
+    path = Path(out) / EVAL_INFO
+    if not path.exists():
+        return None
+    info = read_json_file(path, UserError, fix)
+    validate(EvalInfo, info, path, fix)
+    return info
 
 
 def read_trials(out: Path) -> list[dict]:
@@ -16,6 +29,7 @@ def read_trials(out: Path) -> list[dict]:
     crash while appending: it is skipped, and its trial runs again on resume (`drop_cut_line`). Any
     other line that does not parse, or breaks the TrialLine schema, is refused."""
     path = Path(out) / TRIALS
+    read_eval_info(out)  # the trials of another version's evaluation are refused with it
     if not path.exists():
         return []
     fix = "delete that line to run its trial again"
