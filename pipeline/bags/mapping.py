@@ -133,9 +133,11 @@ class Mapping:
         if self.time_source not in TIME_SOURCES:
             raise MappingError(f"{self._where}: time must be one of {', '.join(TIME_SOURCES)}, got {self.time_source!r}")
         if not (isinstance(self.max_pose_age_s, (int, float)) and self.max_pose_age_s > 0):
-            raise MappingError(f"{self._where}: max_pose_age_s must be a positive number of seconds (inf disables the check)")
+            raise MappingError(f"{self._where}: max_pose_age_s must be a positive number of seconds (inf disables the "
+                               f"check), got {self.max_pose_age_s!r}")
         if not (isinstance(self.frame_rate_hz, (int, float)) and TF_MIN_RATE_HZ <= self.frame_rate_hz <= 1000):
-            raise MappingError(f"{self._where}: frame_rate_hz must be between {TF_MIN_RATE_HZ:g} and 1000")
+            raise MappingError(f"{self._where}: frame_rate_hz must be a number of Hz between {TF_MIN_RATE_HZ:g} and "
+                               f"1000, got {self.frame_rate_hz!r}")
 
     @property
     def _where(self) -> str:
