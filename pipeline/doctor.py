@@ -27,6 +27,7 @@ from pipeline.runs.reader import read_episode, read_episode_metadata
 from pipeline.runs.salvage import salvage_episode
 from planner.digest import sha256_file
 from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest, read_manifest
+from pipeline.runs.kinds import NAMES, other_kind
 from pipeline.runs.run_dir import BROKEN, RUN_INFO, files_on_disk, free_name, is_run_dir, read_run_info
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
@@ -95,7 +96,11 @@ def require_run_dir(run_dir: Path) -> None:
     if not run_dir.is_dir():
         raise UserError(f"{run_dir} is a file, not a run directory; give the directory of `pipe collect --out`")
     if not is_run_dir(run_dir):
-        raise UserError(f"{run_dir} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/)")
+        runs = sorted(p for p in run_dir.glob("**/runs/*") if is_run_dir(p))[:4]  # a reproduction's
+        other = other_kind(run_dir, "run")
+        hint = (f"; its runs: {', '.join(map(str, runs))}" if runs else
+                f"; it is {NAMES[other[0]]} directory ({other[1]}), and doctor checks runs" if other else "")
+        raise UserError(f"{run_dir} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/){hint}")
 
 
 def _check_run_info(run_dir: Path) -> list[Finding]:
@@ -197,7 +202,8 @@ def diagnose(run_dir: Path | str) -> DoctorReport:
                                           "settings: it moves the file to broken/ and collects the episode again)"))
     for tmp in sorted((run_dir / EPISODES).glob(f"*{atomic.TMP_SUFFIX}")):
         report.findings.append(_warning("temporary", tmp.relative_to(run_dir).as_posix(),
-                                        "left by an interrupted write; `pipe collect` removes it"))
+                                        "left by an interrupted write; the next `pipe collect` (or `pipe import-bag "
+                                        "--append`) into the run removes it"))
     return report
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from pipeline.runs.format import Episode, EpisodeFileError, dumps
 from pipeline.runs.reader import read_episode, read_frames
-from pipeline.runs.manifest import EPISODES, MANIFEST
+from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest
 from pipeline.runs.run_dir import EPISODE_SUFFIX, RUN_INFO, check_run_info_if_present, files_on_disk, is_run_dir
 from planner.errors import UserError
 from planner.constants import TASKS
@@ -60,6 +60,9 @@ class InspectReport:
     transitions_per_skill: dict[str, int] = field(default_factory=dict)
     deviations: list[DeviationRow] = field(default_factory=list)
     unreadable: list[UnreadableFile] = field(default_factory=list)
+    # where a run's manifest and its files disagree (an interrupted collection, a hand edit): what
+    # augment, view and export-bag would refuse; `pipe doctor` says more
+    manifest_problems: list[str] = field(default_factory=list)
 
     @property
     def transitions(self) -> int:
@@ -153,7 +156,23 @@ def inspect_path(path: Path | str) -> InspectReport:
         _add_episode(report, acc, ep)
     report.transitions_per_skill = dict(sorted(report.transitions_per_skill.items()))
     report.deviations = _rows(acc)
+    if kind == "run":
+        report.manifest_problems = _manifest_problems(path, files)
     return report
+
+
+def _manifest_problems(run: Path, files: list[Path]) -> list[str]:
+    if not (run / MANIFEST).exists() and not (run / RUN_INFO).exists():
+        return []  # a bare folder of episode files: nothing to agree with
+    manifest = parse_manifest(run)
+    listed = {(run / e["file"]).resolve() for e in manifest.entries}
+    on_disk = {f.resolve() for f in files}
+    problems = [p.message for p in manifest.problems]
+    if on_disk - listed:
+        problems.append(f"{len(on_disk - listed)} episode file(s) not in {MANIFEST}")
+    if listed - on_disk:
+        problems.append(f"{len(listed - on_disk)} file(s) listed in {MANIFEST} but missing")
+    return problems
 
 
 def _strip_path(message: str, f: Path) -> str:

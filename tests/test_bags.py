@@ -331,7 +331,18 @@ def test_append_adds_an_episode(box_run, tmp_path):
     other.write_bytes(Path(bag).read_bytes() + b"\0")  # another recording (a trailing byte no reader sees)
     with pytest.raises(UserError, match="already imported .another of the bags given"):
         import_bags(ImportRequest((other, other), mapping, copy, append=True))
-    import_bags(ImportRequest((other,), mapping, copy, append=True))
+    from pipeline.bags import importer
+
+    def interrupted(*_):
+        raise KeyboardInterrupt  # after the episode file, before the manifest lists it
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(importer, "write_manifest", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            import_bags(ImportRequest((other,), mapping, copy, append=True))
+    assert [e["episode"] for e in read_manifest(copy)[0]] == [0]  # the run as it was
+    import_bags(ImportRequest((other,), mapping, copy, append=True))  # the same import again: not refused
+    assert (copy / "broken" / "episode_000001.mcap").is_file()  # the unlisted file of the first attempt
     entries, _ = read_manifest(copy)
     assert [e["episode"] for e in entries] == [0, 1]
     assert read_episode(copy / entries[1]["file"]).metadata["episode"] == 1

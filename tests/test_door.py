@@ -398,3 +398,26 @@ def test_view_and_export_refuse_a_damaged_run(run, command, damage, words, monke
     code, text = run_cli(monkeypatch, capsys, command, str(run), "--save" if command == "view" else "--out", str(out))
     one_line_exit_2(code, text, *words)
     assert not out.exists()
+
+
+def test_inspect_says_where_a_runs_manifest_and_files_disagree(run, monkeypatch, capsys):
+    code, text = run_cli(monkeypatch, capsys, "inspect", str(run))
+    assert code == 0 and "pipe doctor" not in text
+    write_lines(run, lines_of(run)[:2] + ['{"episode": 2, "fi'])  # a line cut by a crash
+    code, text = run_cli(monkeypatch, capsys, "inspect", str(run), "--json")
+    assert code == 1
+    report = json.loads(text.splitlines()[0])
+    assert report["episodes"] == 3 and len(report["manifest_problems"]) == 2
+    assert "line 3: not valid JSON" in report["manifest_problems"][0]
+    assert report["manifest_problems"][1] == "1 episode file(s) not in manifest.jsonl"
+
+
+def test_doctor_points_from_a_reproduction_or_another_stages_directory_to_the_runs(run, monkeypatch, capsys, tmp_path):
+    repro = tmp_path / "repro"
+    shutil.copytree(run, repro / "runs" / TASK)
+    code, text = run_cli(monkeypatch, capsys, "doctor", str(repro))
+    one_line_exit_2(code, text, "not a run directory", f"its runs: {repro / 'runs' / TASK}")
+    (tmp_path / "ev").mkdir()
+    (tmp_path / "ev" / "trials.jsonl").write_text("")
+    code, text = run_cli(monkeypatch, capsys, "doctor", str(tmp_path / "ev"))
+    one_line_exit_2(code, text, "an evaluation directory (trials.jsonl)")

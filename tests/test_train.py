@@ -416,3 +416,33 @@ def test_no_validation_rows_trains_to_max_epochs_with_a_warning():
     res = fit(x, y, x[:0], y[:0], TrainConfig(max_epochs=7, seed=0))
     assert res.epochs_run == 7 == res.best_epoch and not res.stopped_early
     assert res.warnings and all(torch.equal(res.best_state[k], res.last_state[k]) for k in res.best_state)
+
+
+def test_an_interrupted_training_resumes_where_it_stopped_with_the_same_bytes(two_pairs, tmp_path, monkeypatch):
+    from pipeline.train import trainer
+
+    fresh = train_all(two_pairs, tmp_path / "fresh", seed=3, config=QUICK, plots=False)
+    out = tmp_path / "MDES"
+
+    def stop_after_the_first(label, _metrics):
+        raise KeyboardInterrupt  # as Ctrl-C between two MDEs
+
+    with pytest.raises(KeyboardInterrupt):
+        train_all(two_pairs, out, seed=3, config=QUICK, plots=False, progress=stop_after_the_first)
+    on_disk = json.loads((out / "metrics.json").read_text())
+    assert list(on_disk["pairs"]) == [PAIRS[0]]  # it describes what was trained, nothing else
+    trained = []
+    real = trainer.train_pair
+    monkeypatch.setattr(trainer, "train_pair", lambda df, skill, model, cfg: trained.append(skill + model) or
+                        real(df, skill, model, cfg))
+    again = train_all(two_pairs, out, seed=3, config=QUICK, plots=False)
+    assert trained == ["picksimulator"]  # the finished MDE is kept, only the other one trains
+    assert all(weight_bytes(out, n) == weight_bytes(tmp_path / "fresh", n) for n in PAIRS)
+    assert {n: again["pairs"][n]["seed"] for n in PAIRS} == {n: fresh["pairs"][n]["seed"] for n in PAIRS}
+    trained.clear()
+    train_all(two_pairs, out, seed=4, config=QUICK, plots=False)  # other settings: both train again
+    assert len(trained) == 2
+    (out / PAIRS[0] / "weights.safetensors").write_bytes(b"damaged")
+    trained.clear()
+    train_all(two_pairs, out, seed=4, config=QUICK, plots=False)  # a damaged MDE is trained again
+    assert trained == ["pickanalytical-pick-place"]

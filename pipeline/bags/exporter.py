@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -119,15 +118,10 @@ def export_run(req: ExportRequest, *, progress: Reporter = SILENT) -> ExportSumm
     if not files:
         raise UserError(f"{req.run} holds no episodes (no manifest.jsonl entries, no {EPISODES}/*.mcap)")
     summary = ExportSummary(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     # The bag's .mcap is named after its folder, so the hidden parent gets the temporary name.
-    staging = out.parent / f".{out.name}.exporting-{os.getpid()}"
-    shutil.rmtree(staging, ignore_errors=True)
-    try:
-        staging.mkdir()
+    with atomic.staged_dir(out, "exporting") as staging:
         _write_bag(staging / out.name, Path(req.run), files, summary, progress)
+        atomic.fsync_tree(staging / out.name)  # rosbags' writer does not fsync
         os.rename(staging / out.name, out)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
     atomic.fsync_dir(out.parent)
     return summary

@@ -10,7 +10,6 @@ temporary name and renamed into place, so a failure leaves no RUN behind.
 from __future__ import annotations
 
 import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
@@ -25,7 +24,7 @@ from pipeline.bags.states import frames, state_at
 from pipeline.reporting import SILENT, Reporter
 from pipeline.collect.episode import package_version, predict_all
 from pipeline.runs.manifest import EPISODES, RunError, read_manifest, write_manifest
-from pipeline.runs.run_dir import RunDir, episode_file, write_identity
+from pipeline.runs.run_dir import RunDir, episode_file, verify_run, write_identity
 from pipeline.runs.writer import write_episode
 from planner.digest import sha256_tree
 from planner.errors import UserError
@@ -135,20 +134,13 @@ def _write(run_dir: Path, index: int, ep: ImportedEpisode) -> dict:
 
 def _write_new_run(out: Path, identity: dict, episodes: list[ImportedEpisode]) -> list[dict]:
     """Build the whole run under a hidden name, then rename: RUN appears complete or not at all."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.importing-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    try:
-        tmp.mkdir()
-        entries = [_write(tmp, int(ep.metadata["episode"]), ep) for ep in episodes]
+    with atomic.staged_dir(out, "importing") as tmp:
+        entries = [_write(tmp, int(ep.metadata["episode"]), ep) for ep in episodes]  # each file fsynced
         write_manifest(tmp, entries)
         write_identity(tmp, identity)
         if out.exists():
             out.rmdir()  # checked empty by the request
         os.rename(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     atomic.fsync_dir(out.parent)
     return entries
 
@@ -181,13 +173,14 @@ def _refuse_repeats(run_dir: Path | None, bags: list) -> list[str]:
 
 
 def _append(run: RunDir, identity: dict, new: bool, episodes: list[ImportedEpisode]) -> list[dict]:
+    """All or nothing, as for a new run: every episode file is written (each atomically), then one
+    manifest rewrite lists them all. An interrupted append leaves the manifest as it was; the files it
+    had written, unlisted, go to broken/ when the same import runs again."""
     if new:  # a non-empty directory that is no run yet
         write_identity(run.path, identity)
-    entries = []
-    for ep in episodes:
-        entry = _write(run.path, int(ep.metadata["episode"]), ep)  # atomic per file, then its manifest line
-        run.append(entry)
-        entries.append(entry)
+    kept = verify_run(run.path).good  # damaged or unlisted files of an earlier attempt: moved aside
+    entries = [_write(run.path, int(ep.metadata["episode"]), ep) for ep in episodes]
+    write_manifest(run.path, kept + entries)
     return entries
 
 

@@ -30,7 +30,7 @@ def inspect_cmd(
         print(json.dumps(report.to_dict()))
     else:
         _print(report)
-    if report.unreadable:
+    if report.unreadable or report.manifest_problems:
         raise typer.Exit(1)
 
 
@@ -48,6 +48,8 @@ def _print(report) -> None:
     rate = "-" if report.goal_rate is None else f"{report.goal_rate:.0%}"
     summary.add_row("goal reached", f"{report.goal_reached}/{n} ({rate})")
     console.print(summary)
+    for problem in report.manifest_problems:
+        Console(stderr=True).print(f"[yellow]{problem}; `pipe doctor {report.path}` says more[/yellow]")
     if report.deviations:
         dev = Table(title="deviation of each model's prediction from the observed next state (m)",
                     caption="paper: the paper's measure (mean, max); contact: + 0.1 m per rod on the wrong support; "

@@ -32,6 +32,7 @@ from pipeline.train.loss import asymmetric_loss, error_metrics
 from pipeline.train.model import Scaler, make_mlp
 from pipeline.train.plots import plot_learning_curve
 from planner.constants import DMAX, EARLY_STOP_FRACTION, SCHEMA_VERSION, TASKS
+from planner.digest import sha256_file
 from planner.features import feature_names
 from planner.mde import META_FILE, META_KIND, per_task_sets
 from planner.pairs import pair_name, split_pair_name
@@ -266,6 +267,25 @@ def resolve_pairs(requested: Iterable[str | tuple[str, str]] | None, dataset: di
     return list(dict.fromkeys(names))
 
 
+def hyperparameters(config: TrainConfig, base_seed: int) -> dict:
+    """What fixes an MDE's training besides its rows: recorded in meta.json, compared on resume."""
+    return {**asdict(config), "optimizer": "adam", "loss": "asymmetric (c1 under, c2 over)",
+            "standardised": ["features", "target"], "base_seed": base_seed}
+
+
+def finished_pair(pdir: Path, config: TrainConfig, dataset: dict, base_seed: int) -> dict | None:
+    """The meta.json of an MDE already trained in `pdir` with these settings on this dataset, its
+    weights intact (so a rerun keeps it instead of training it again: the same bytes); else None."""
+    try:
+        meta = json.loads((pdir / META_FILE).read_text())
+        same = (meta.get("schema_version") == SCHEMA_VERSION and meta.get("dataset_hash") == dataset["content_hash"]
+                and meta.get("hyperparameters") == hyperparameters(config, base_seed)
+                and all(sha256_file(pdir / f) == sha for f, sha in meta["weights"]["sha256"].items()))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    return meta if same else None
+
+
 def _meta(name: str, skill: str, model: str, result: PairResult, config: TrainConfig, dataset: dict, sha: dict,
           base_seed: int) -> dict:
     res = result.fit
@@ -283,8 +303,7 @@ def _meta(name: str, skill: str, model: str, result: PairResult, config: TrainCo
         "dmax": {t: v for t, v in result.dmax.items() if t in result.tasks},
         "dmax_source": {t: v for t, v in result.dmax_source.items() if t in result.tasks},
         "deviation": dataset.get("parameters", {}).get("deviation", "paper"),
-        "hyperparameters": {**asdict(config), "optimizer": "adam", "loss": "asymmetric (c1 under, c2 over)",
-                            "standardised": ["features", "target"], "base_seed": base_seed},
+        "hyperparameters": hyperparameters(config, base_seed),
         "dataset_hash": dataset["content_hash"],
         "state_layout": layout(),
         "weights": {"best": WEIGHTS_FILE, "last": LAST_FILE, "sha256": sha},
@@ -351,25 +370,38 @@ def train_all(
         df = tables[name] if task is None else tables[name][tables[name]["task"] == task]
         label = name if task is None else f"{task}/{name}"
         pair_cfg = replace(config, seed=pair_seed(seed, label))
-        try:
-            result = train_pair(df, skill, model, pair_cfg)
-        except TrainError as e:
-            raise TrainError(f"{e} ({task} rows)" if task else str(e)) from None
         set_dir = out if task is None else out / task
         pdir = set_dir / name
-        pdir.mkdir(parents=True, exist_ok=True)
-        sha = {
-            WEIGHTS_FILE: save_weights(pdir / WEIGHTS_FILE, result.fit.best_state),
-            LAST_FILE: save_weights(pdir / LAST_FILE, result.fit.last_state),
-        }
-        write_meta(pdir, _meta(name, skill, model, result, pair_cfg, dataset, sha, seed))  # last: marks the dir complete
-        if plots:
-            plot_learning_curve(result.fit.train_loss, result.fit.val_loss,
-                                result.fit.best_epoch if result.fit.val_loss else None,
-                                set_dir / PLOTS_DIR / f"{name}.png", title=label)
-        results.setdefault(set_dir, {})[name] = {**result.metrics, "seed": pair_cfg.seed, "tasks": result.tasks}
+        done = finished_pair(pdir, pair_cfg, dataset, seed)
+        if done is not None:  # trained before with these settings (an interrupted or repeated run)
+            results.setdefault(set_dir, {})[name] = {**done["metrics"], "seed": pair_cfg.seed, "tasks": done["tasks"]}
+        else:
+            try:
+                result = train_pair(df, skill, model, pair_cfg)
+            except TrainError as e:
+                raise TrainError(f"{e} ({task} rows)" if task else str(e)) from None
+            pdir.mkdir(parents=True, exist_ok=True)
+            sha = {
+                WEIGHTS_FILE: save_weights(pdir / WEIGHTS_FILE, result.fit.best_state),
+                LAST_FILE: save_weights(pdir / LAST_FILE, result.fit.last_state),
+            }
+            if plots:
+                plot_learning_curve(result.fit.train_loss, result.fit.val_loss,
+                                    result.fit.best_epoch if result.fit.val_loss else None,
+                                    set_dir / PLOTS_DIR / f"{name}.png", title=label)
+            write_meta(pdir, _meta(name, skill, model, result, pair_cfg, dataset, sha, seed))  # last: the dir is complete
+            results.setdefault(set_dir, {})[name] = {**result.metrics, "seed": pair_cfg.seed, "tasks": result.tasks}
+        # after every MDE, so that an interrupted run's metrics.json never describes weights it replaced
+        _write_metrics(out, config, dataset, seed, results, time.perf_counter() - t_all)
         if progress is not None:
             progress(label, results[set_dir][name])
+    return _write_metrics(out, config, dataset, seed, results, time.perf_counter() - t_all)
+
+
+def _write_metrics(out: Path, config: TrainConfig, dataset: dict, seed: int, results: dict[Path, dict[str, dict]],
+                   total_time_s: float) -> dict:
+    """metrics.json (and each task's with per-task MDEs): this call's pairs, and those of earlier calls
+    on the same dataset whose MDE dir still exists."""
     common = {"schema_version": SCHEMA_VERSION, "dataset_hash": dataset["content_hash"], "seed": seed,
               "hyperparameters": {k: v for k, v in asdict(config).items() if k != "seed"}}
     sets = [out / t for t in per_task_sets(out)] if config.per_task else [out]  # every trained set's dir exists
@@ -383,7 +415,7 @@ def train_all(
             merged.update({f"{set_dir.name}/{k}": v for k, v in pairs_here.items()})
         else:
             merged = pairs_here
-    metrics = {**common, "pairs": dict(sorted(merged.items())), "total_time_s": time.perf_counter() - t_all}
+    metrics = {**common, "pairs": dict(sorted(merged.items())), "total_time_s": total_time_s}
     write_json(metrics, out / METRICS_FILE)
     return metrics
 

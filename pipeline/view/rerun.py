@@ -14,6 +14,7 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
+from pipeline import atomic
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.format import EpisodeFileError
 from pipeline.runs.reader import read_episode, read_frames
@@ -142,5 +143,7 @@ def build_recording(req: ViewRequest, *, progress: Reporter = SILENT) -> ViewSum
         raise
     rec.disconnect()
     if tmp is not None and out is not None:
+        atomic.fsync_file(tmp)
         os.replace(tmp, out)
+        atomic.fsync_dir(out.parent)
     return summary
