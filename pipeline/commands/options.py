@@ -57,6 +57,13 @@ def plan_sim_workers() -> Any:
                         "of cores.")
 
 
+def reproduce_sim_workers() -> Any:
+    """--sim-workers of `pipe reproduce`: local processes beside --workers, for collection and eval."""
+    return typer.Option(None, "--sim-workers", min=1, help=SIM_WORKERS_HELP + " Local processes, for collection "
+                        "and evaluation: keep --workers x --sim-workers at most the number of cores (default: "
+                        "the recipe's, else 1).")
+
+
 def check_out_dir(value: Path | None, kind: str | None = None) -> Path | None:
     """`value` unchanged when it is (or can become) a writable directory, and, given the `kind` a stage
     writes (pipeline.runs.kinds), holds no other stage's files; a usage error otherwise."""
