@@ -22,7 +22,8 @@ def inspect_cmd(
     rates, and per skill and model the mean and max deviation of the model's prediction from the
     observed outcome (the paper's measure and the contact-aware one), how often it put a rod on the
     wrong support, and how often it was wrong (wrong support, or off by the task's tolerance).
-    Unreadable files of a run are listed and make the exit code 1."""
+    Unreadable files of a run, and a manifest that disagrees with the run's files (a cut line, a file
+    it does not list or lists but is missing), are listed and make the exit code 1."""
     from pipeline.inspect import inspect_path
 
     report = inspect_path(path)
