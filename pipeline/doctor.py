@@ -28,7 +28,7 @@ from pipeline.runs.salvage import salvage_episode
 from planner.digest import sha256_file
 from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest, read_manifest
 from pipeline.runs.kinds import NAMES, other_kind
-from pipeline.runs.run_dir import BROKEN, RUN_INFO, files_on_disk, free_name, is_run_dir, read_run_info
+from pipeline.runs.run_dir import BROKEN, RUN_INFO, free_name, is_run_dir, read_run_info, unlisted_files
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 
@@ -96,7 +96,8 @@ def require_run_dir(run_dir: Path) -> None:
     if not run_dir.is_dir():
         raise UserError(f"{run_dir} is a file, not a run directory; give the directory of `pipe collect --out`")
     if not is_run_dir(run_dir):
-        runs = sorted(p for p in run_dir.glob("**/runs/*") if is_run_dir(p))[:4]  # a reproduction's
+        runs = sorted(p for pattern in ("runs/*", "*/runs/*") for p in run_dir.glob(pattern)  # a reproduction's,
+                      if is_run_dir(p))[:4]  # or its rounds' (OUT/ROUND_k/runs/<task>)
         other = other_kind(run_dir, "run")
         hint = (f"; its runs: {', '.join(map(str, runs))}" if runs else
                 f"; it is {NAMES[other[0]]} directory ({other[1]}), and doctor checks runs" if other else "")
@@ -194,12 +195,11 @@ def diagnose(run_dir: Path | str) -> DoctorReport:
         listed.add(rel)
         report.files_checked += 1
         report.findings += _check_entry(run_dir, entry, task)
-    for path in files_on_disk(run_dir):
-        rel = path.relative_to(run_dir).as_posix()
-        if rel not in listed:
-            report.findings.append(_error("unlisted", rel, "on disk but not in the manifest, so augment refuses "
-                                          "the run (an interrupted collection? rerun `pipe collect` with the same "
-                                          "settings: it moves the file to broken/ and collects the episode again)"))
+    for path in unlisted_files(run_dir, entries):
+        report.findings.append(_error("unlisted", path.relative_to(run_dir).as_posix(), "on disk but not in the "
+                                      "manifest, so augment refuses the run (an interrupted collection? rerun `pipe "
+                                      "collect` with the same settings: it moves the file to broken/ and collects "
+                                      "the episode again)"))
     for tmp in sorted((run_dir / EPISODES).glob(f"*{atomic.TMP_SUFFIX}")):
         report.findings.append(_warning("temporary", tmp.relative_to(run_dir).as_posix(),
                                         "left by an interrupted write; the next `pipe collect` (or `pipe import-bag "

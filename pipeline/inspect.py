@@ -19,7 +19,9 @@ import numpy as np
 from pipeline.runs.format import Episode, EpisodeFileError, dumps
 from pipeline.runs.reader import read_episode, read_frames
 from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest
-from pipeline.runs.run_dir import EPISODE_SUFFIX, RUN_INFO, check_run_info_if_present, files_on_disk, is_run_dir
+from pipeline.runs.run_dir import (
+    EPISODE_SUFFIX, RUN_INFO, check_run_info_if_present, files_on_disk, is_run_dir, unlisted_files,
+)
 from planner.errors import UserError
 from planner.constants import TASKS
 from planner.deviation import contact_deviation, contact_mismatches
@@ -157,21 +159,21 @@ def inspect_path(path: Path | str) -> InspectReport:
     report.transitions_per_skill = dict(sorted(report.transitions_per_skill.items()))
     report.deviations = _rows(acc)
     if kind == "run":
-        report.manifest_problems = _manifest_problems(path, files)
+        report.manifest_problems = _manifest_problems(path)
     return report
 
 
-def _manifest_problems(run: Path, files: list[Path]) -> list[str]:
+def _manifest_problems(run: Path) -> list[str]:
     if not (run / MANIFEST).exists() and not (run / RUN_INFO).exists():
         return []  # a bare folder of episode files: nothing to agree with
     manifest = parse_manifest(run)
-    listed = {(run / e["file"]).resolve() for e in manifest.entries}
-    on_disk = {f.resolve() for f in files}
+    unlisted = unlisted_files(run, manifest.entries)
+    missing = {e["file"] for e in manifest.entries if not (run / e["file"]).is_file()}
     problems = [p.message for p in manifest.problems]
-    if on_disk - listed:
-        problems.append(f"{len(on_disk - listed)} episode file(s) not in {MANIFEST}")
-    if listed - on_disk:
-        problems.append(f"{len(listed - on_disk)} file(s) listed in {MANIFEST} but missing")
+    if unlisted:
+        problems.append(f"{len(unlisted)} episode file(s) not in {MANIFEST}")
+    if missing:
+        problems.append(f"{len(missing)} file(s) listed in {MANIFEST} but missing")
     return problems
 
 

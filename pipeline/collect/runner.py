@@ -142,7 +142,8 @@ def collect(req: CollectRequest, *, progress: Reporter = SILENT) -> CollectSumma
     run_dir, run = req.run_dir, RunDir(req.run_dir)
     new_run = run.check(req.identity())
     for mdes in (req.mdes_dir, *req.committee):  # a missing or damaged MDE set fails before the run is touched
-        load_mdes(None if mdes is None else str(mdes), req.task)
+        # keyed as the episodes load it (EpisodeSpec's resolved path), so a serial run loads each set once
+        load_mdes(None if mdes is None else str(Path(mdes).resolve()), req.task)
     if req.executor == "ray":
         ensure_ray(req.ray_address)  # fail before touching the run
     v = run.open(req.identity(), new_run)

@@ -44,6 +44,12 @@ def files_on_disk(run_dir: Path) -> list[Path]:
     return sorted((Path(run_dir) / EPISODES).glob(f"*{EPISODE_SUFFIX}"))
 
 
+def unlisted_files(run_dir: Path, entries: list[dict]) -> list[Path]:
+    """The episode files on disk that none of the manifest `entries` names (a line lost, the manifest gone)."""
+    listed = {e["file"] for e in entries}
+    return [p for p in files_on_disk(run_dir) if p.relative_to(run_dir).as_posix() not in listed]
+
+
 def check_run_info_if_present(run_dir: Path) -> None:
     """A run.json, when the run has one, checked against its schema (this tool's version among it);
     readers that also take a bare folder of episode files (inspect, view, export-bag) call it."""
@@ -177,11 +183,9 @@ def verify_run(run_dir: Path) -> Verification:
                 move_aside(run_dir, path)
     # a file the manifest does not list (its line lost, or the manifest deleted) is never overwritten by
     # the episode collected again under its name: it goes to broken/ as well
-    listed = {(Path(run_dir) / e["file"]).resolve() for e in v.good}
-    for path in files_on_disk(run_dir):
-        if path.resolve() not in listed:
-            v.broken.append(f"{path.relative_to(run_dir).as_posix()}: not in the manifest; moved to "
-                            f"{move_aside(run_dir, path).relative_to(run_dir).as_posix()}")
+    for path in unlisted_files(run_dir, v.good):
+        v.broken.append(f"{path.relative_to(run_dir).as_posix()}: not in the manifest; moved to "
+                        f"{move_aside(run_dir, path).relative_to(run_dir).as_posix()}")
     if v.broken or v.unparsable_lines or len(v.good) != len(entries):
         write_manifest(run_dir, v.good)
     return v
