@@ -16,7 +16,8 @@ fail (or time out: listed apart, since a loaded machine can slow a surviving mut
 - constants   an int n -> n + 1, a float x -> x + 1 (0.5 -> 1.5), True <-> False
 - calls       min <-> max
 
-Docstrings, strings, annotations and `raise` statements (their messages) are left alone.
+Docstrings, strings, annotations and `raise` statements (their messages) are left alone, and so is the
+size in `reshape(-1)`, since numpy reads every negative size alike.
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
                              "tests/test_models.py"),
     "pipeline/evaluate/results.py": ("tests/test_results.py",),
     "pipeline/augment/splits.py": ("tests/test_splits.py", "tests/test_augment.py"),
+    "pipeline/train/dmax.py": ("tests/test_dmax.py", "tests/test_mde_checks.py"),
+    "pipeline/train/loss.py": ("tests/test_loss.py",),
+    "pipeline/evaluate/compare.py": ("tests/test_compare.py",),
+    "pipeline/augment/augment.py": ("tests/test_augment.py",),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,
@@ -89,6 +94,10 @@ def _skipped_nodes(tree: ast.Module) -> set[int]:
             drop(node)
         if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets):
             drop(node)
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "reshape":
+            for arg in node.args:  # numpy reads any negative size as "infer": -1 -> -2 is the same program
+                if isinstance(arg, ast.UnaryOp) and isinstance(arg.op, ast.USub) and isinstance(arg.operand, ast.Constant):
+                    drop(arg.operand)
     return skip
 
 

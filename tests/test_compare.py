@@ -3,8 +3,10 @@ and the door (missing or damaged evaluation directories, nothing shared) as one 
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
+from fractions import Fraction
 
 import pytest
 from cli_helpers import assert_one_line, run_cli
@@ -44,6 +46,26 @@ def test_fisher_exact_by_hand(table, p):
     assert fisher_two_sided(a, c, b, d) == pytest.approx(got, abs=1e-12)  # nor which margin is the row
 
 
+
+def _exact_fisher(a: int, b: int, c: int, d: int) -> Fraction:
+    """The definition in exact rationals: the tables of these margins no more likely than (a, b, c, d)."""
+    row, col, n = a + b, a + c, a + b + c + d
+    prob = [Fraction(math.comb(row, x) * math.comb(n - row, col - x), math.comb(n, col))
+            for x in range(max(0, col - (c + d)), min(row, col) + 1)]
+    observed = Fraction(math.comb(row, a) * math.comb(n - row, col - a), math.comb(n, col))
+    return min(Fraction(1), sum(p for p in prob if p <= observed))
+
+
+def test_exact_tests_match_their_definitions_on_every_small_table():
+    for n in range(0, 13):
+        for k in range(n + 1):
+            tail = Fraction(sum(math.comb(n, i) for i in range(min(k, n - k) + 1)), 2 ** n)
+            assert binomial_two_sided(k, n) == pytest.approx(float(min(1, 2 * tail)), abs=1e-12)
+    for a, b, c, d in itertools.product(range(6), repeat=4):
+        got = fisher_two_sided(a, b, c, d)
+        assert got == pytest.approx(float(_exact_fisher(a, b, c, d)), abs=1e-12), (a, b, c, d)
+        assert 0 < got <= 1, (a, b, c, d)  # a sum of every table can round above 1: a p-value cannot
+
 def step(model: str, wrong: dict[str, bool]) -> dict:
     return {"skill": "pick", "model": model, "models": {m: {"wrong": w} for m, w in wrong.items()}}
 
@@ -74,6 +96,18 @@ def test_two_evaluations_pair_by_seed_by_hand():
     assert row["planning_time_s_median"] == [2.5, 0.25]
     assert compare_trials(a, []) == [] and compare_trials([], b) == []
 
+
+
+def test_a_clear_difference_gives_small_p_values():
+    # A reached the goal in 2 of 10 trials and trusted a wrong Pick in each; B in all 10, never wrong
+    wrong, right = step(PP, {SIM: False, PP: True}), step(PP, {SIM: False, PP: False})
+    a = [trial(s, s < 2, 1.0, [wrong]) for s in range(10)]
+    b = [trial(s, True, 1.0, [right]) for s in range(10)]
+    [row] = compare_trials(a, b)
+    assert (row["only_a_succeeded"], row["only_b_succeeded"]) == (0, 8)
+    assert row["success_p"] == pytest.approx(2 / 2 ** 8)
+    assert row["trusted_and_wrong"] == [10, 0] and row["executed_steps"] == [10, 10]
+    assert row["trusted_and_wrong_p"] == pytest.approx(2 / math.comb(20, 10))
 
 def write_eval(path, trials: list[dict]) -> None:
     path.mkdir(parents=True)

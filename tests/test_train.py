@@ -1,4 +1,4 @@
-"""Train stage: loss, early stopping, determinism, recovery of a known deviation, checkpoints, errors."""
+"""Train stage: early stopping, determinism, recovery of a known deviation, checkpoints, errors."""
 
 from __future__ import annotations
 
@@ -15,12 +15,12 @@ from pipeline.augment.source import EpisodeTransitions
 from pipeline.augment.config import AugmentConfig
 from pipeline.augment.tables import build_tables, load_table
 from pipeline.train.io import CheckpointError, load_mlp, load_weights, save_weights
-from pipeline.train.loss import asymmetric_loss, asymmetric_loss_np, error_metrics, largest_trusted_risk
+from pipeline.train.loss import asymmetric_loss
 from pipeline.train.model import make_mlp
 from pipeline.train.trainer import (
     TrainConfig, TrainError, deterministic_torch, early_stop_rows, fit, pair_seed, summary_rows, train_all, train_pair,
 )
-from planner.constants import LOSS_C1_UNDER, LOSS_C2_OVER, SCHEMA_VERSION
+from planner.constants import SCHEMA_VERSION
 from planner.features import feature_names
 from planner.digest import sha256_file
 from planner.mde import MDE, MDELoadError
@@ -63,47 +63,6 @@ def trained(tmp_path_factory):
     ds = build_tables([synthetic_episode(i) for i in range(40)], root / "DATA", AugmentConfig(seed=0, n_noise=3))
     metrics = train_all(root / "DATA", root / "MDES", seed=5)
     return root, ds, metrics
-
-
-# --- loss ---------------------------------------------------------------------------------
-
-
-def test_asymmetric_loss_weights_underestimates():
-    y = torch.tensor([1.0, 1.0])
-    under = asymmetric_loss(torch.tensor([0.5, 1.0]), y)  # predicted too low by 0.5 once
-    over = asymmetric_loss(torch.tensor([1.5, 1.0]), y)
-    assert under.item() == pytest.approx(3.0 * 0.25 / 2)
-    assert over.item() == pytest.approx(1.0 * 0.25 / 2)
-    assert asymmetric_loss_np([0.5, 1.0], [1.0, 1.0]) == pytest.approx(under.item())
-
-
-@pytest.mark.parametrize("dmax, y_right, y_wrong", [(0.08, 0.019, 0.155), (0.03, 0.005, 0.12), (0.05, 0.0, 0.2)])
-def test_the_largest_trusted_risk_puts_the_losss_best_constant_at_dmax(dmax, y_right, y_wrong):
-    """With a step wrong at the largest trusted risk p*, the constant that minimises the loss over
-    its outcomes is dmax: below p* it is under dmax (trusted), above it over."""
-    p = largest_trusted_risk(dmax, y_right, y_wrong)
-    grid = np.linspace(0.0, 0.25, 250001)
-
-    def best_constant(risk: float) -> float:
-        loss = (risk * (LOSS_C1_UNDER * np.maximum(y_wrong - grid, 0) ** 2 + LOSS_C2_OVER * np.maximum(grid - y_wrong, 0) ** 2)
-                + (1 - risk) * (LOSS_C1_UNDER * np.maximum(y_right - grid, 0) ** 2 + LOSS_C2_OVER * np.maximum(grid - y_right, 0) ** 2))
-        return float(grid[np.argmin(loss)])
-
-    assert 0 < p < 1
-    assert best_constant(p) == pytest.approx(dmax, abs=2e-6)
-    assert best_constant(0.9 * p) < dmax < best_constant(1.1 * p)
-
-
-def test_error_metrics_precision_recall_with_row_dmax():
-    true = np.array([0.01, 0.01, 0.05, 0.05, 0.05])
-    pred = np.array([0.01, 0.05, 0.01, 0.05, 0.04])
-    dmax = np.array([0.03, 0.03, 0.03, 0.03, 0.08])  # last row from a task with a looser dmax
-    m = error_metrics(pred, true, dmax)
-    # pred < dmax: rows 0, 2, 4; true < dmax: rows 0, 1, 4
-    assert m["precision"] == pytest.approx(2 / 3) and m["recall"] == pytest.approx(2 / 3)
-    assert m["frac_under_2cm"] == pytest.approx(1 / 5)  # row 2: true - pred = 4 cm
-    assert m["test_mae_cm"] == pytest.approx(np.mean(np.abs(true - pred)) * 100)
-    assert error_metrics(np.array([0.5]), np.array([0.5]), np.array([0.03]))["precision"] is None
 
 
 # --- fitting --------------------------------------------------------------------------------
