@@ -12,9 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.augment.augment import swap_rod_slots
+from pipeline.augment.augment import STATE_NOISE_COLUMNS, noisy_copies, param_sigmas, swap_rod_slots
 from pipeline.augment.config import NOISE_YAW_SIGMA, AugmentConfig
-from pipeline.augment.source import DatasetError, EpisodeTransitions
+from pipeline.augment.source import DatasetError, EpisodeTransitions, PairRows
 from pipeline.augment.splits import split_counts, split_episodes
 from pipeline.augment.tables import build_tables, load_table
 from pipeline.runs.table_schema import table_columns
@@ -115,7 +115,9 @@ def test_swap_is_an_involution_and_moves_the_right_columns():
     rng = np.random.default_rng(0)
     s = rng.normal(size=(50, STATE_DIM))
     a = rng.normal(size=(50, 4))
+    before = s.copy()
     w = swap_rod_slots(s)
+    assert np.array_equal(s, before)  # a copy: the observed rows are not touched
     assert np.array_equal(swap_rod_slots(w), s)
     assert np.array_equal(w[:, ROD0], s[:, ROD1]) and np.array_equal(w[:, ROD1], s[:, ROD0])
     others = np.r_[0:4, 12:STATE_DIM]
@@ -211,6 +213,38 @@ def test_noise_is_seeded_deterministic_and_sized(tmp_path):
     assert 0.008 < d.std() < 0.02
 
 
+
+def _rows(n: int) -> PairRows:
+    rng = np.random.default_rng(n)
+    return PairRows(rng.uniform(0.0, 0.5, (n, STATE_DIM)), rng.uniform(0.0, 0.5, (n, 4)), np.zeros(n),
+                    np.zeros(n, dtype=bool), np.full(n, "ep", dtype=object), np.arange(n),
+                    np.full(n, "rod-in-box", dtype=object), np.full(n, "none", dtype=object))
+
+
+@pytest.mark.parametrize("rows, copies", [(1, 1), (1, 3), (5, 1), (5, 0), (0, 2)])
+def test_noisy_copies_are_as_many_as_asked(rows, copies):
+    cfg = AugmentConfig()
+    out = noisy_copies(_rows(rows), "pick", copies, np.random.default_rng(0), cfg)
+    assert len(out) == rows * copies and out.states.shape == (rows * copies, STATE_DIM)
+    assert set(out.augmentation) <= {"noise"}
+
+
+def test_noise_is_centred_with_the_configured_spread():
+    cfg = AugmentConfig()
+    base = _rows(50)
+    out = noisy_copies(base, "pick", 200, np.random.default_rng(1), cfg)
+    cols = list(STATE_NOISE_COLUMNS)
+    ds = out.states[:, cols] - np.tile(base.states[:, cols], (200, 1))
+    da = out.params - np.tile(base.params, (200, 1))
+    n = len(out)
+    assert np.all(np.abs(ds.mean(axis=0)) < 4 * cfg.state_sigma / np.sqrt(n))
+    assert np.allclose(ds.std(axis=0), cfg.state_sigma, rtol=0.05)
+    sig = param_sigmas("pick", cfg)
+    assert np.all(np.abs(da.mean(axis=0)) < 4 * sig / np.sqrt(n))
+    assert np.allclose(da.std(axis=0), sig, rtol=0.05)
+    untouched = [i for i in range(STATE_DIM) if i not in cols]  # width, yaws, drawer: as observed
+    assert np.array_equal(out.states[:, untouched], np.tile(base.states[:, untouched], (200, 1)))
+
 def test_config_validation():
     with pytest.raises(ValueError):
         AugmentConfig(n_noise=-1)
@@ -247,8 +281,6 @@ def test_empty_episodes_do_not_take_a_split_slot(tmp_path):
 
 
 def test_param_sigmas_cover_every_skill():
-    from pipeline.augment.augment import param_sigmas
-
     cfg = AugmentConfig()
     for skill, names in SKILL_PARAMS.items():
         sig = param_sigmas(skill, cfg)
