@@ -34,3 +34,72 @@ def seconds(text: str) -> float:
     if not is_number(value, 0.0) or value == 0.0:
         raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got {text}")
     return value
+
+
+def json_file(text: str) -> dict:
+    """An argparse type: a readable JSON file holding an object; the object itself."""
+    import json
+    from pathlib import Path
+
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"{text} is not a file")
+    try:
+        value = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError) as e:
+        raise argparse.ArgumentTypeError(f"{text} is not valid JSON ({type(e).__name__})") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"{text} holds no JSON object")
+    return value
+
+
+def new_file(text: str) -> str:
+    """An argparse type: a file path that may be written (its folder exists, it is not a folder)."""
+    from pathlib import Path
+
+    path = Path(text)
+    if path.is_dir() or not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} cannot be written: a folder, or in no existing folder")
+    return text
+
+
+def out_folder(text: str) -> "Path":
+    """An argparse type: a folder to write into (existing, or new under an existing folder)."""
+    from pathlib import Path
+
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a file, not a folder")
+    if not path.exists() and not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} lies in no existing folder")
+    return path
+
+
+def mde_dir(text: str) -> "Path":
+    """An argparse type: a folder of MDEs written by `pipe train` (checked in full when loaded)."""
+    from pathlib import Path
+
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is not a folder of MDEs (`pipe train --out`)")
+    return path
+
+
+def recipe(text: str) -> str:
+    """An argparse type: a built-in recipe's name or a recipe file, loaded and checked."""
+    from pipeline.recipe import load_recipe
+    from planner.errors import UserError
+
+    try:
+        load_recipe(text)
+    except UserError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
+
+
+def indices(text: str) -> set[int]:
+    """An argparse type: comma-separated integers >= 0."""
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    if not parts or not all(p.isdigit() for p in parts):
+        raise argparse.ArgumentTypeError(f"must be comma-separated integers >= 0, got {text!r}")
+    return {int(p) for p in parts}

@@ -29,7 +29,7 @@ from pipeline.runs.reader import read_episode, read_frames
 from pipeline.runs.writer import write_episode
 from pipeline.runs.manifest import read_manifest
 from planner.constants import TASKS
-from arguments import count  # benchmarks/ is on the path when a script runs
+from arguments import count, recipe  # benchmarks/ is on the path when a script runs
 
 PIPE = str(Path(sys.executable).with_name("pipe"))
 
@@ -87,7 +87,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="rod-in-box", choices=TASKS, help="the task whose episodes are collected")
     ap.add_argument("--episodes", type=count(1), default=12, help="episodes collected by each of the two runs")
-    ap.add_argument("--recipe", default="small", help="recipe name or TOML file (planning modes and limits)")
+    ap.add_argument("--recipe", type=recipe, default="small", help="recipe name or TOML file (planning modes and limits)")
     args = ap.parse_args()
     console = Console()
     load0 = os.getloadavg()[0]

@@ -25,7 +25,7 @@ from planner.reference_plan import run_reference_plan
 from planner.skills import generate
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
-from arguments import count  # benchmarks/ is on the path when a script runs
+from arguments import count, json_file, new_file  # benchmarks/ is on the path when a script runs
 
 
 def _floats(xs) -> bytes:
@@ -106,8 +106,9 @@ def simulator_fingerprints(seeds: int) -> dict[str, str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seeds", type=count(1), default=3, help="episode seeds whose states and predictions are hashed")
-    ap.add_argument("--out", default=None, help="write the fingerprints as JSON here")
-    ap.add_argument("--compare", default=None, help="a JSON file from an earlier run to compare with")
+    ap.add_argument("--out", type=new_file, default=None, help="write the fingerprints as JSON here")
+    ap.add_argument("--compare", type=json_file, default=None, metavar="FILE",
+                    help="a JSON file from an earlier run to compare with (read before --out is written)")
     args = ap.parse_args()
     fp = {**simulator_fingerprints(args.seeds), **world_fingerprints(args.seeds)}
     for k, v in fp.items():
@@ -115,11 +116,10 @@ def main() -> None:
     if args.out:
         with open(args.out, "w") as f:
             json.dump(fp, f, indent=1, sort_keys=True)
-    if args.compare:
-        with open(args.compare) as f:
-            ref = json.load(f)
+    if args.compare is not None:
+        ref = args.compare
         diff = sorted(k for k in set(ref) | set(fp) if ref.get(k) != fp.get(k))
-        print(f"compared with {args.compare}: {len(fp) - len(diff)} of {len(set(ref) | set(fp))} equal")
+        print(f"compared with the reference: {len(fp) - len(diff)} of {len(set(ref) | set(fp))} equal")
         for k in diff:
             print(f"  DIFFERS {k}: {ref.get(k)} -> {fp.get(k)}")
         raise SystemExit(1 if diff else 0)

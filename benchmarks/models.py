@@ -121,7 +121,7 @@ def precondition_time(task: Task, pairs) -> float | None:
     with tempfile.TemporaryDirectory() as d:
         build_tables(eps, Path(d) / "data", AugmentConfig(seed=0, n_noise=2))
         train_all(Path(d) / "data", Path(d) / "mdes", seed=0, config=TrainConfig(max_epochs=3), plots=False)
-        mdes = MDESet.load(Path(d) / "mdes", task.name)
+        mdes = MDESet.load(Path(d) / "mdes", task.name, complete=False)  # one skill's MDEs are enough to time
         states = np.stack([pairs[i % len(pairs)][0] for i in range(64)])
         params = np.stack([pairs[i % len(pairs)][1] for i in range(64)])
         for _ in range(50):  # warm-up
@@ -151,6 +151,9 @@ def main() -> None:
         for model_name in task.models:
             model = make_model(model_name, task)
             for skill in task.skills:
+                if not pairs[skill]:  # the reference plans of these seeds never reached the skill
+                    print(f"{name:<14} {skill:<14} {model_name:<22} {'no states':>15} (give more --states)")
+                    continue
                 if isinstance(model, SimulatorModel):
                     t, floor, phys = simulator_floor(model, skill, pairs[skill], args.repeat)
                     extra = f"{_t(floor):>9} {t / floor:>7.2f}x {_t(phys):>9} {t / phys:>9.2f}x"
@@ -161,7 +164,7 @@ def main() -> None:
             close = getattr(model, "close", None)
             if close:
                 close()
-        pre = precondition_time(task, pairs[task.skills[0]])
+        pre = precondition_time(task, pairs[task.skills[0]]) if pairs[task.skills[0]] else None
         if pre is not None:
             verdict = "ok" if pre <= PRECONDITION_TARGET_S else "SLOWER than the 0.2 ms target"
             print(f"{name:<14} {'(precondition)':<14} {'MDE, batch of 64':<22} {pre * 1e3:>12.3f} ms  {verdict}")

@@ -33,7 +33,7 @@ import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from arguments import seconds  # benchmarks/ is on the path when a script runs
+from arguments import indices, new_file, seconds  # benchmarks/ is on the path when a script runs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -245,8 +245,8 @@ def main() -> None:
     ap.add_argument("--module", action="append", choices=list(MODULES), help="only this module (repeatable)")
     ap.add_argument("--timeout", type=seconds, default=120.0, help="seconds per mutant's test run")
     ap.add_argument("--list", action="store_true", help="list the mutants, run nothing")
-    ap.add_argument("--json", type=Path, help="write every mutant's outcome here")
-    ap.add_argument("--only", type=str, help="comma-separated mutant indices (with one --module)")
+    ap.add_argument("--json", type=new_file, help="write every mutant's outcome here")
+    ap.add_argument("--only", type=indices, help="comma-separated mutant indices (with one --module; see --list)")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args()
     modules = args.module or list(MODULES)
@@ -255,9 +255,13 @@ def main() -> None:
             for m, _ in mutants(module):
                 print(f"{module}:{m.line} #{m.index} {m.description}")
         return
-    only = {int(i) for i in args.only.split(",")} if args.only else None
-    if only is not None and len(modules) != 1:
-        raise SystemExit("--only needs exactly one --module")
+    only = args.only
+    if only is not None:
+        if len(modules) != 1:
+            ap.error("--only needs exactly one --module")
+        unknown = sorted(only - {m.index for m, _ in mutants(modules[0])})
+        if unknown:
+            ap.error(f"--only: {modules[0]} has no mutant {unknown[0]} (see --list)")
     results = run(modules, args.timeout, args.verbose, only)
     rows = summary(results)
     print(f"\n{'module':<32} {'mutants':>7} {'killed':>7} {'of which timeouts':>17} {'kill rate':>9}")
@@ -266,9 +270,10 @@ def main() -> None:
     total = sum(r["mutants"] for r in rows)
     killed = sum(r["killed"] for r in rows)
     if total:
-        print(f"{'all':<32} {total:>7} {killed:>7} {killed / total:>9.1%}")
+        timeouts = sum(r["timeouts"] for r in rows)
+        print(f"{'all':<32} {total:>7} {killed:>7} {timeouts:>17} {killed / total:>9.1%}")
     if args.json:
-        args.json.write_text(json.dumps({"summary": rows, "mutants": [asdict(m) for m in results]}, indent=2) + "\n")
+        Path(args.json).write_text(json.dumps({"summary": rows, "mutants": [asdict(m) for m in results]}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -20,12 +20,12 @@ from planner.constants import METHODS, TASKS
 from planner.planning import ModelPool, PlannerSettings, plan_from
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
-from arguments import count  # benchmarks/ is on the path when a script runs
+from arguments import count, mde_dir  # benchmarks/ is on the path when a script runs
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--mdes", type=Path, default=None, help="trained MDEs (`pipe train --out`); without them every precondition is true")
+    ap.add_argument("--mdes", type=mde_dir, default=None, help="trained MDEs (`pipe train --out`); without them every precondition is true")
     ap.add_argument("--seeds", type=count(1), default=5, help="trial seeds planned per task and method")
     ap.add_argument("--task", choices=TASKS, action="append", help="only this task (repeatable; default: both)")
     ap.add_argument("--max-expansions", type=count(1), default=200, help="the planner's expansion budget per plan")
@@ -48,7 +48,12 @@ def main() -> None:
         if args.mdes:
             from planner.mde import MDESet
 
-            pre = MDESet.load(args.mdes, name)
+            from planner.errors import UserError
+
+            try:
+                pre = MDESet.load(args.mdes, name)
+            except UserError as e:  # a damaged or incomplete set: one line, as pipe says it
+                ap.error(str(e))
         pool = ModelPool(task)
         times: dict[str, list[float]] = {m: [] for m in METHODS}
         found: dict[str, int] = {m: 0 for m in METHODS}

@@ -32,7 +32,7 @@ import numpy as np
 
 from pipeline.collect.episode import model_pool
 from pipeline.evaluate.trial import judge_steps
-from pipeline.runs.trials import latest_trials
+from pipeline.evaluate.compare import evaluation_trials
 from pipeline.train.loss import largest_trusted_risk
 from planner import constants as C
 from planner.deviation import tolerance, with_contact_penalty
@@ -101,8 +101,8 @@ def main() -> None:
                     "or the last step of a trial without one")
     args = ap.parse_args()
     try:
-        trials = [t for t in latest_trials(args.eval_dir) if t["method"] == args.method]
-    except UserError as e:  # a damaged trials.jsonl: the line and what to do
+        trials = [t for t in evaluation_trials(args.eval_dir) if t["method"] == args.method]
+    except UserError as e:  # no evaluation there, or a damaged trials.jsonl: the line and what to do
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
     task_name = args.task or (trials[0]["task"] if trials else None)

@@ -38,7 +38,7 @@ from planner.features import features
 from planner.mde import MDESet
 from planner.records import ModelPrediction, Transition
 from planner.state import STATE_DIM, State
-from arguments import count  # benchmarks/ is on the path when a script runs
+from arguments import count, out_folder  # benchmarks/ is on the path when a script runs
 
 BOX_PLAN = ("pick", "lift-and-drop", "pick", "lift-and-drop")
 DRAWER_PLAN = ("open-drawer", "open-drawer", "pick", "lift-and-drop", "pick", "lift-and-drop", "pick", "lift-and-drop")
@@ -117,7 +117,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-noise", type=count(0), default=AugmentConfig().n_noise, help="noisy copies of each transition")
     ap.add_argument("--seed", type=count(0), default=0, help="seed of the synthetic episodes, augmentation and training")
-    ap.add_argument("--out", type=Path, default=None, help="keep outputs here (default: a temp dir)")
+    ap.add_argument("--out", type=out_folder, default=None, help="keep outputs here (default: a temp dir)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = args.out or Path(tmp)

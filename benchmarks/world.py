@@ -2,9 +2,9 @@
 
     ./run python benchmarks/world.py [--seeds 5]
 
-Times are CPU seconds of this process (time.process_time), so that other work on a shared machine
-does not inflate them; pybullet in DIRECT mode is single-threaded. Per task it prints the step rate
-of
+The step rates are from CPU seconds of this process (time.process_time), so that other work on a
+shared machine does not inflate them; pybullet in DIRECT mode is single-threaded. The per-skill
+table gives each execution's wall time and simulated time. Per task it prints the step rate of
   bare physics       the scene after the last episode stepped alone (arm holding its pose);
   within skills      all steps of the reference plan over the whole time of the plan (reset, IK,
                      recording at 25 Hz included), as before;

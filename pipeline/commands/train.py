@@ -64,7 +64,7 @@ def train_cmd(
         progress.start("train", len(training_units(dataset, names, config.per_task)))
 
         def done(pair: str, m: dict) -> None:
-            progress.advance(f"{pair}: test MAE {m.get('test_mae_cm', float('nan')):.2f} cm")
+            progress.advance(f"{pair}: test MAE {_fmt(m.get('test_mae_cm'))} cm")  # None: no test rows
 
         metrics = train_all(data, out, pairs=pairs, seed=seed, config=config, progress=done)
     print_metrics(metrics, f"MDEs: {out}")
