@@ -160,3 +160,11 @@ def test_the_command_trains_per_task_and_refuses_to_mix_layouts(data, tmp_path, 
     code, text = run_cli(monkeypatch, capsys, "train", str(data), "--out", str(out), "--pooled",
                          "--max-epochs", "2", "--quiet")
     assert_one_line(code, text, 2, str(out), "trained per task")
+
+
+def test_the_progress_line_of_a_pair_without_test_rows():
+    # a task too small for a test episode of its own leaves its pair without test metrics
+    from pipeline.commands.train import progress_text
+
+    assert progress_text("rod-in-box/pick__simulator", {"test_mae_cm": None}) == "rod-in-box/pick__simulator: test MAE - cm"
+    assert progress_text("pick__simulator", {"test_mae_cm": 1.234}) == "pick__simulator: test MAE 1.23 cm"

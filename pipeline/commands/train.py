@@ -64,10 +64,15 @@ def train_cmd(
         progress.start("train", len(training_units(dataset, names, config.per_task)))
 
         def done(pair: str, m: dict) -> None:
-            progress.advance(f"{pair}: test MAE {_fmt(m.get('test_mae_cm'))} cm")  # None: no test rows
+            progress.advance(progress_text(pair, m))
 
         metrics = train_all(data, out, pairs=pairs, seed=seed, config=config, progress=done)
     print_metrics(metrics, f"MDEs: {out}")
+
+
+def progress_text(pair: str, metrics: dict) -> str:
+    """The progress line of a trained pair; a pair without test rows has no test MAE (None)."""
+    return f"{pair}: test MAE {_fmt(metrics.get('test_mae_cm'))} cm"
 
 
 def _fmt(v) -> str:
