@@ -218,7 +218,7 @@ def _rewrite_manifest(run_dir: Path, updates: dict[str, dict]) -> None:
     for line in path.read_text(encoding="utf-8", errors="surrogateescape").splitlines():
         try:
             entry = json.loads(line)
-        except json.JSONDecodeError:
+        except (ValueError, RecursionError):
             entry = None
         rel = entry.get("file") if isinstance(entry, dict) else None
         if rel in updates and rel not in done:

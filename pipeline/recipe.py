@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -24,6 +25,7 @@ from planner.errors import UserError
 from planner.methods import LEARNED, check_methods
 
 DATASETS_DIR = Path(__file__).resolve().parents[1] / "datasets"
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")  # a folder name: no '/', no '..', no hidden one
 COLLECT_METHODS = ("simulator-only", "analytical-only", "random-model")
 
 
@@ -151,8 +153,9 @@ class Recipe:
     source: str = ""  # where it was read from
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name:
-            raise RecipeError(f"name must be a non-empty string, got {self.name!r}")
+        if not isinstance(self.name, str) or not NAME_PATTERN.fullmatch(self.name):
+            raise RecipeError(f"name must be letters, digits, '.', '_' or '-' (it names the output folder "
+                              f"out/<name>), not starting with '.', got {self.name!r}")
         if not is_count(self.seed):
             raise RecipeError(f"seed must be an integer >= 0, got {self.seed!r}")
 
@@ -234,6 +237,8 @@ def _recipe_path(spec: str | Path, folder: Path, where: str) -> Path:
     path = folder / spec
     if not path.suffix and not path.exists():
         path = DATASETS_DIR / f"{spec}.toml"
+    if path.is_dir():
+        raise RecipeError(f"{where}{spec!r} is a folder: give a TOML file or one of: {', '.join(builtin_recipes())}")
     if not path.is_file():
         raise RecipeError(f"{where}{spec!r} not found: give a TOML file or one of: {', '.join(builtin_recipes())}")
     return path.resolve()
@@ -241,9 +246,9 @@ def _recipe_path(spec: str | Path, folder: Path, where: str) -> Path:
 
 def _read_toml(path: Path) -> dict:
     try:
-        return tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise RecipeError(f"recipe {path}: not valid TOML ({e})") from None
+        return tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM some editors write is no statement
+    except (ValueError, RecursionError) as e:  # TOMLDecodeError, UnicodeDecodeError, an int of > 4300 digits
+        raise RecipeError(f"recipe {path}: not valid TOML ({type(e).__name__}: {' '.join(str(e).split())[:120]})") from None
 
 
 def merged(base: dict, top: dict) -> dict:

@@ -116,6 +116,7 @@ TASK_MODELS = {
 QUEUE_WEIGHTS = {"rod-in-box": (10.0, 1.0), "rod-in-drawer": (10.0, 1.1, 1.0)}
 EPSILON = {"rod-in-box": 5.0, "rod-in-drawer": 10.0}
 PARAMS_PER_SKILL = 5
+MAX_PARAMS_PER_SKILL = 1000  # one expansion generates them all before the timeout is looked at
 PLANNER_TIMEOUT_S = 300.0
 PLANNER_MAX_EXPANSIONS = 10_000
 

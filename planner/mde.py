@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.constants import DMAX, SCHEMA_VERSION, TASK_MODELS, TASK_SKILLS, TASKS
+from planner.constants import SCHEMA_VERSION, TASK_MODELS, TASK_SKILLS, TASKS
 from planner.digest import sha256_file
 from planner.errors import UserError
 from planner.features import features
@@ -223,8 +223,8 @@ class MDESet:
 
         MDEs for a skill/model the task uses must have been trained on that task's
         data; MDEs for skills/models the task never uses are skipped. Each pair's dmax
-        is the one its meta.json records for the task (chosen by `pipe train`), else
-        the appendix value; `dmax` overrides both, keyed by skill or `<skill>__<model>`.
+        is the one its meta.json records for the task (chosen by `pipe train`; the schema
+        requires one per task); `dmax` overrides it, keyed by skill or `<skill>__<model>`.
         """
         if task not in TASKS:
             raise MDELoadError(f"unknown task {task!r}; expected one of {', '.join(TASKS)}")
@@ -257,17 +257,12 @@ class MDESet:
         table = {}
         for (skill, model), mde in mdes.items():
             key = pair_name(skill, model)
-            chosen = mde.meta.get("dmax")
             if key in overrides:
                 table[(skill, model)] = float(overrides[key])
             elif skill in overrides:
                 table[(skill, model)] = float(overrides[skill])
-            elif chosen and task in chosen:  # a dict of finite positive numbers (planner/mde_meta.py)
-                table[(skill, model)] = float(chosen[task])  # chosen by `pipe train` (data or Table 5)
-            elif skill in DMAX[task]:
-                table[(skill, model)] = float(DMAX[task][skill])
-            else:
-                raise MDELoadError(f"no dmax for skill {skill} in task {task}; pass one with dmax=")
+            else:  # chosen by `pipe train` (data or Table 5); its meta has one for each of its tasks
+                table[(skill, model)] = float(mde.meta["dmax"][task])
         return cls(task=task, mdes=mdes, dmax=table)
 
     def __contains__(self, pair: tuple[str, str]) -> bool:

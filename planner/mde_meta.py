@@ -19,9 +19,13 @@ MAX_HIDDEN = 4096  # units per hidden layer; the paper's MDE has 64
 MAX_LAYERS = 32  # hidden layers; the paper's MDE has 2
 
 
+MIN_STD, MAX_STD = 1e-12, 1e6  # a scaler's spread (pipe train leaves a column below MIN_STD unscaled)
+MAX_ABS_DMAX = 100.0  # metres; deviations are distances in the robot's workspace
+
+
 def _positive_std(values: list[float]) -> list[float]:
-    if any(v <= 0 for v in values):
-        raise ValueError("std must be positive (every feature is divided by it)")
+    if any(not MIN_STD <= v <= MAX_STD for v in values):
+        raise ValueError(f"std must be between {MIN_STD:g} and {MAX_STD:g} (every value is divided by it)")
     return values
 
 
@@ -61,8 +65,9 @@ class MDEMeta(_Strict):
     scaler: Scaler
     architecture: Architecture
     weights: Weights = Field(default_factory=Weights)
-    # any finite threshold: one chosen below every validation row may be <= 0 (pipeline.train.dmax)
-    dmax: dict[TaskName, Finite] | None = None
+    # one threshold per task it was trained for; one chosen below every validation row may be <= 0
+    # (pipeline.train.dmax)
+    dmax: dict[TaskName, Annotated[float, Field(allow_inf_nan=False, ge=-MAX_ABS_DMAX, le=MAX_ABS_DMAX)]]
 
     @model_validator(mode="after")
     def _fits_the_features(self) -> "MDEMeta":
@@ -75,4 +80,6 @@ class MDEMeta(_Strict):
             raise ValueError(f"scaler.features and architecture.in_dim must match the {n} features")
         if not len(sc.target.mean) == len(sc.target.std) == 1:
             raise ValueError("scaler.target must hold one mean and one std")
+        if set(self.dmax) != set(self.tasks):
+            raise ValueError(f"dmax must give one threshold for each of its tasks {self.tasks}, got {sorted(self.dmax)}")
         return self

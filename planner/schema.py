@@ -58,9 +58,15 @@ def is_count(v: Any, least: int = 0) -> bool:
 
 
 def is_number(v: Any, lo: float = -math.inf, hi: float = math.inf, *, finite: bool = True) -> bool:
-    """A real number (not a bool) in [lo, hi]; finite unless told otherwise; never NaN."""
-    return (not isinstance(v, bool) and isinstance(v, Real) and not math.isnan(v)
-            and (math.isfinite(v) or not finite) and lo <= v <= hi)
+    """A real number (not a bool) in [lo, hi]; finite unless told otherwise; never NaN. An integer too
+    large for a float is no number here (TOML and JSON can hold one)."""
+    if isinstance(v, bool) or not isinstance(v, Real):
+        return False
+    try:
+        x = float(v)
+    except OverflowError:
+        return False
+    return not math.isnan(x) and (math.isfinite(x) or not finite) and lo <= x <= hi
 
 
 class SchemaError(UserError):

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.constants import SCHEMA_VERSION
+from planner.constants import DMAX, SCHEMA_VERSION
 from planner.features import feature_names
 
 Y_MEAN = 0.0225
@@ -46,6 +46,7 @@ def write_hand_mde(root: Path, skill: str, model: str, tasks: list[str], y_mean:
             "feature_names": names,
             "scaler": {"features": {"mean": x_mean, "std": x_std}, "target": {"mean": [y_mean], "std": [Y_STD]}},
             "architecture": {"type": "mlp", "in_dim": n, "hidden": 3, "layers": 1, "activation": "relu"},
-            "weights": {"best": "weights.safetensors", "sha256": {"weights.safetensors": sha}}}
+            "weights": {"best": "weights.safetensors", "sha256": {"weights.safetensors": sha}},
+            "dmax": {t: DMAX[t].get(skill, 0.05) for t in tasks}}  # Table 5, as `pipe train --dmax paper` writes
     (d / "meta.json").write_text(json.dumps(meta))
     return d

@@ -130,11 +130,22 @@ def test_tensors_are_checked(tmp_path, case):
 
 @pytest.mark.parametrize(("path", "value"), [("scaler.features.std", [1.0] * 6 + [0.0]),
                                              ("scaler.features.std", [1.0] * 6 + [-1.0]),
-                                             ("scaler.target.std", [0.0]), ("scaler.target.std", [-0.5])])
-def test_scaler_std_must_be_positive(tmp_path, path, value):
+                                             ("scaler.features.std", [1.0] * 6 + [5e-324]),  # predictions NaN
+                                             ("scaler.target.std", [0.0]), ("scaler.target.std", [-0.5]),
+                                             ("scaler.target.std", [1e308])])  # every prediction trusted
+def test_scaler_std_must_be_in_range(tmp_path, path, value):
     d = write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
     edit_meta(d, lambda m: set_path(m, path, value))
-    with pytest.raises(MDELoadError, match="std must be positive"):
+    with pytest.raises(MDELoadError, match="std must be between"):
+        MDE.load(d)
+
+
+@pytest.mark.parametrize("dmax", [None, {}, {"rod-in-drawer": 0.03}, {"rod-in-box": 1e300}, "0.03"])
+def test_dmax_must_be_a_bounded_threshold_for_each_task(tmp_path, dmax):
+    # a meta without its dmax (or with a typo'd key) fell back on Table 5 without a word
+    d = write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"])
+    edit_meta(d, lambda m: m.update(dmax=dmax) if dmax is not None else m.pop("dmax"))
+    with pytest.raises(MDELoadError, match="dmax"):
         MDE.load(d)
 
 
@@ -179,13 +190,11 @@ def test_set_refusals(tmp_path):
     d.rename(renamed / "pick__analytical-pick-place")
     with pytest.raises(MDELoadError, match="meta.json is for pick__simulator"):
         MDESet.load(renamed, "rod-in-box", complete=False)
-    # an MDE for a skill the task has no dmax for: needs one passed in
-    nodmax = tmp_path / "c"
-    write_hand_mde(nodmax, "open-drawer", "simulator", ["rod-in-box"])
-    with pytest.raises(MDELoadError, match="no dmax for skill open-drawer"):
-        MDESet.load(nodmax, "rod-in-box", complete=False)
-    assert MDESet.load(nodmax, "rod-in-box", dmax={"open-drawer": 0.5}, complete=False).dmax == {("open-drawer", "simulator"): 0.5}
-    assert MDESet.load(nodmax, "rod-in-box", dmax={"open-drawer__simulator": 0.25}, complete=False).dmax == {
+    # a dmax passed in, by skill or by pair, overrides the meta's
+    other = tmp_path / "c"
+    write_hand_mde(other, "open-drawer", "simulator", ["rod-in-drawer"])
+    assert MDESet.load(other, "rod-in-drawer", dmax={"open-drawer": 0.5}, complete=False).dmax == {("open-drawer", "simulator"): 0.5}
+    assert MDESet.load(other, "rod-in-drawer", dmax={"open-drawer__simulator": 0.25}, complete=False).dmax == {
         ("open-drawer", "simulator"): 0.25}
 
 
@@ -207,14 +216,14 @@ def test_a_set_for_planning_must_hold_every_pair_its_task_plans_with(tmp_path):
     assert len(MDESet.load(tmp_path, "rod-in-box").mdes) == 4
 
 
-def test_dmax_comes_from_the_override_then_the_meta_then_table_5(tmp_path):
+def test_dmax_comes_from_the_override_then_the_meta(tmp_path):
     write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box", "rod-in-drawer"])
     write_hand_mde(tmp_path, "lift-and-drop", "simulator", ["rod-in-box", "rod-in-drawer"])
-    edit_meta(tmp_path / "pick__simulator", lambda m: m.update(dmax={"rod-in-box": 0.0123}))
+    edit_meta(tmp_path / "pick__simulator", lambda m: m["dmax"].update({"rod-in-box": 0.0123}))
     box = MDESet.load(tmp_path, "rod-in-box", complete=False)
-    assert box.dmax == {("pick", "simulator"): 0.0123, ("lift-and-drop", "simulator"): 0.08}  # meta, Table 5
+    assert box.dmax == {("pick", "simulator"): 0.0123, ("lift-and-drop", "simulator"): 0.08}  # each meta's
     drawer = MDESet.load(tmp_path, "rod-in-drawer", complete=False)
-    assert drawer.dmax == {("pick", "simulator"): 0.03, ("lift-and-drop", "simulator"): 0.05}  # no drawer value
+    assert drawer.dmax == {("pick", "simulator"): 0.03, ("lift-and-drop", "simulator"): 0.05}
     assert MDESet.load(tmp_path, "rod-in-box", dmax={"pick": 0.5}, complete=False).dmax[("pick", "simulator")] == 0.5
 
 

@@ -14,6 +14,7 @@ from planner.schema import is_count, is_number
 # Yaw parameters get angular noise, not the 3 cm of positions: 2 degrees, about twice the
 # perception noise on yaw, small next to the 5 degree yaw tolerance of the skills.
 NOISE_YAW_SIGMA = math.radians(2.0)
+MAX_NOISE_COPIES = 10_000  # the paper makes 20; more would hold every table in memory many times over
 
 
 def _check_seed(seed) -> None:
@@ -34,8 +35,8 @@ class AugmentConfig:
         _check_seed(self.seed)
         if self.deviation not in DEVIATIONS:
             raise UserError(f"unknown deviation {self.deviation!r}; choose one of {', '.join(DEVIATIONS)}")
-        if not is_count(self.n_noise):
-            raise UserError(f"n_noise must be an integer >= 0, got {self.n_noise!r}")
+        if not is_count(self.n_noise) or self.n_noise > MAX_NOISE_COPIES:
+            raise UserError(f"n_noise must be an integer from 0 to {MAX_NOISE_COPIES}, got {self.n_noise!r}")
         for name in ("state_sigma", "param_sigma", "yaw_sigma"):
             v = getattr(self, name)
             if not is_number(v, 0):

@@ -24,7 +24,7 @@ from pipeline.augment.source import (
 )
 from pipeline.augment.splits import SPLITS, extend_split, split_episodes
 from pipeline.runs.schemas import DATASET_FILE, TABLES_DIR, Dataset, table_file, validate
-from pipeline.runs.table_schema import AUGMENTATIONS, table_columns, table_problem
+from pipeline.runs.table_schema import AUGMENTATIONS, MAX_ABS_VALUE, table_columns, table_problem
 from planner.constants import SCHEMA_VERSION, TEST_FRACTION, VAL_FRACTION
 from planner.features import feature_names, features
 from planner.pairs import pair_name, split_pair_name
@@ -34,9 +34,11 @@ from planner.state import layout
 
 def rows_to_frame(rows: PairRows, skill: str, split: np.ndarray) -> pd.DataFrame:
     feats = features(rows.states, rows.params)
-    if not np.all(np.isfinite(feats)):
-        bad = rows.episode[~np.all(np.isfinite(feats), axis=1)][0]
-        raise DatasetError(f"episode {bad}: non-finite features; fix or drop that episode")
+    fits = np.all(np.abs(feats) <= MAX_ABS_VALUE, axis=1) & (np.abs(rows.deviation) <= MAX_ABS_VALUE)
+    if not np.all(fits):  # NaN fails the comparison too
+        bad = rows.episode[~fits][0]
+        raise DatasetError(f"episode {bad}: non-finite features or deviations, or beyond {MAX_ABS_VALUE:g} "
+                           f"(metres and radians expected); fix or drop that episode")
     data: dict[str, object] = {name: feats[:, i] for i, name in enumerate(feature_names(skill))}
     data.update(
         deviation=rows.deviation.astype(np.float64),

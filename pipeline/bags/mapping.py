@@ -251,7 +251,7 @@ def load_mapping(path: Path) -> Mapping:
     if not path.is_file():
         raise MappingError(f"mapping file {path} not found")
     try:
-        d = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        d = tomllib.loads(path.read_text(encoding="utf-8-sig"))
+    except (ValueError, RecursionError) as e:  # TOMLDecodeError, UnicodeDecodeError, an int of > 4300 digits
         raise MappingError(f"{path} is not valid TOML: {' '.join(str(e).split())}") from None
     return mapping_from_dict(d, str(path))

@@ -41,7 +41,7 @@ def learning_curve_cmd(
     except ValueError:
         raise UserError(f"--fractions must be comma-separated numbers, got {fractions!r}") from None
     chosen = check_methods([m.strip() for m in methods.split(",") if m.strip()], "--methods")
-    out = out or Path("out") / f"curve-{rec.name}"
+    out = out or options.check_out_dir(Path("out") / f"curve-{rec.name}")
     console = Console()
     with progress_bars(quiet) as progress:
         curve = learning_curve(rec, out, shares, chosen, workers=workers, progress=progress,

@@ -70,6 +70,16 @@ def check_out_dir(value: Path | None, kind: str | None = None) -> Path | None:
     if value is None:
         return None
     path = Path(value)
+    longest = max((len(os.fsencode(part)) for part in path.parts), default=0)
+    if longest > NAME_MAX:
+        raise typer.BadParameter(f"{path} has a name of {longest} bytes, more than file systems allow "
+                                 f"({NAME_MAX}); choose a shorter --out")
+    if Path(os.path.abspath(path)) == Path.cwd():  # also what an empty --out "" becomes
+        raise typer.BadParameter(f"{str(value) or '(empty)'} is the current directory; give a directory of "
+                                 "the stage's own, e.g. --out out/NAME")
+    if path.is_symlink() and not path.exists():
+        raise typer.BadParameter(f"{path} is a symbolic link to nothing (or to itself); remove it or choose "
+                                 "another --out")
     if path.exists() and not path.is_dir():
         raise typer.BadParameter(f"{path} is a file, not a directory; choose another --out")
     if kind is not None and path.is_dir():
@@ -89,6 +99,9 @@ def check_out_dir(value: Path | None, kind: str | None = None) -> Path | None:
     if not os.access(existing, os.W_OK | os.X_OK):
         raise typer.BadParameter(f"{existing} is not writable; choose another --out or fix its permissions")
     return value
+
+
+NAME_MAX = 255  # bytes in one name of a path, on Linux, macOS and Windows file systems alike
 
 
 def out_dir(default: Any, help: str, kind: str | None = None) -> Any:

@@ -44,7 +44,7 @@ def reproduce_cmd(
     if sim_workers:  # the option overrides both stages' recipe keys
         rec = replace(rec, collect=replace(rec.collect, sim_workers=sim_workers),
                       eval=replace(rec.eval, sim_workers=sim_workers))
-    out = out or Path("out") / rec.name
+    out = out or options.check_out_dir(Path("out") / rec.name)
     console = Console()
     plan = options.overrides(rec.rounds, rounds=rounds, one_shot=one_shot)
     if one_shot and plan.rounds == 1:  # nothing to compare one-shot collection with

@@ -46,7 +46,7 @@ def parse_manifest(run_dir: Path) -> Manifest:
             continue
         try:
             entry = json.loads(line)
-        except (json.JSONDecodeError, RecursionError):  # RecursionError: nested too deep to be a line
+        except (ValueError, RecursionError):  # not JSON, an int of > 4300 digits, or nested too deep to be a line
             problems.append(LineProblem(n, True, f"{path} line {n}: not valid JSON (a crash can cut the last "
                                         f"line); rerun `pipe collect` with the same settings to rewrite it"))
             continue

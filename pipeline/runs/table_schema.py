@@ -2,7 +2,7 @@
 
 `pipe augment` writes the tables (pipeline/augment/tables.py) and `pipe train` reads them through
 `check_table`, so a table that passed it holds exactly the columns, types and values training assumes:
-finite features, finite non-negative deviations, known splits, augmentations and tasks.
+finite features and non-negative deviations of bounded size, known splits, augmentations and tasks.
 """
 
 from __future__ import annotations
@@ -18,7 +18,11 @@ from planner.features import feature_names
 META_COLUMNS = ("deviation", "wrong", "split", "source_episode", "transition", "augmentation", "task")
 AUGMENTATIONS = ("none", "swap", "noise")
 
-_FINITE = pa.Check(lambda s: bool(np.isfinite(s.to_numpy(np.float64)).all()), error="finite")
+# Features and deviations are metres and radians: a value beyond this is a unit mistake or damage,
+# and would overflow the training's squares to inf (the scaler and loss square them).
+MAX_ABS_VALUE = 1e3
+_FINITE = pa.Check(lambda s: bool((np.abs(s.to_numpy(np.float64)) <= MAX_ABS_VALUE).all()),
+                   error=f"finite, at most {MAX_ABS_VALUE:g} in size")
 
 
 def table_columns(skill: str) -> tuple[str, ...]:

@@ -33,13 +33,13 @@ def read_trials(out: Path) -> list[dict]:
     if not path.exists():
         return []
     fix = "delete that line to run its trial again"
-    pieces = path.read_text(encoding="utf-8", errors="replace").split("\n")
+    pieces = path.read_bytes().split(b"\n")
     pieces.pop()  # after the last newline: empty, or a line cut while it was appended
     trials = []
     for n, line in enumerate(pieces, 1):
         try:  # a blank line is damage too: appends never write one
-            t = json.loads(line)
-        except (json.JSONDecodeError, RecursionError):
+            t = json.loads(line.decode("utf-8"))
+        except (ValueError, RecursionError):  # not UTF-8, not JSON, an int of > 4300 digits, nested too deep
             raise SchemaError(f"{path} line {n}: not valid JSON; {fix}") from None
         validate(TrialLine, t, path, fix, line=n)
         trials.append(t)

@@ -10,6 +10,7 @@ from planner.constants import (
     DMAX_PRECISION, EARLY_STOPPING, LOSS_C1_UNDER, LOSS_C2_OVER, MDE_HIDDEN, MDE_LAYERS, MDE_LR, MDE_WEIGHT_DECAY,
 )
 from planner.errors import UserError
+from planner.mde_meta import MAX_HIDDEN, MAX_LAYERS
 from planner.schema import is_count, is_number
 
 
@@ -49,6 +50,9 @@ class TrainConfig:
             v = getattr(self, name)
             if not is_count(v, least):
                 raise TrainError(f"{name} must be an integer >= {least}, got {v!r}")
+        for name, most in (("hidden", MAX_HIDDEN), ("layers", MAX_LAYERS)):  # what an MDE's loader accepts
+            if getattr(self, name) > most:
+                raise TrainError(f"{name} must be at most {most}, got {getattr(self, name)!r}")
         for name in ("lr", "weight_decay", "c1", "c2", "min_delta"):
             v = getattr(self, name)
             if not is_number(v, 0):

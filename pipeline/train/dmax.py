@@ -30,6 +30,7 @@ import numpy as np
 
 from planner.constants import DMAX
 from planner.errors import UserError
+from planner.schema import is_number
 
 DMAX_MODES = ("data", "paper", "capped")
 
@@ -37,8 +38,7 @@ DMAX_MODES = ("data", "paper", "capped")
 def check_dmax_settings(mode: str, precision: float) -> None:
     if mode not in DMAX_MODES:
         raise UserError(f"unknown dmax mode {mode!r}; choose one of {', '.join(DMAX_MODES)}")
-    if isinstance(precision, bool) or not isinstance(precision, (int, float)) or not (
-            math.isfinite(precision) and 0 < precision <= 1):
+    if not is_number(precision, 0, 1) or precision == 0:
         raise UserError(f"dmax precision target must be in (0, 1], got {precision!r}")
 
 

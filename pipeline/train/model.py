@@ -9,6 +9,7 @@ import torch
 from torch import nn
 
 from planner.constants import MDE_HIDDEN, MDE_LAYERS
+from planner.mde_meta import MIN_STD
 
 
 def make_mlp(in_dim: int, hidden: int = MDE_HIDDEN, layers: int = MDE_LAYERS) -> nn.Sequential:
@@ -46,7 +47,7 @@ class Scaler:
         mean = x.mean(axis=0)
         std = x.std(axis=0)
         # A constant column (e.g. a fixed yaw) would divide by zero; leave it unscaled.
-        std = np.where(std > 1e-12, std, 1.0)
+        std = np.where(std >= MIN_STD, std, 1.0)
         return cls(mean, std)
 
     def transform(self, x: np.ndarray) -> np.ndarray:
