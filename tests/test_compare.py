@@ -145,3 +145,13 @@ def test_pipe_compare_refuses_what_it_cannot_pair(tmp_path, monkeypatch, capsys)
     (tmp_path / "B" / TRIALS).write_text('{"task": "rod-in-box"}\n')  # a line its schema refuses
     code, out = run_cli(monkeypatch, capsys, "compare", str(tmp_path / "A"), str(tmp_path / "B"))
     assert_one_line(code, out, 2, TRIALS, "line 1")
+
+
+@pytest.mark.parametrize("line", [b'{"seed": 1, "task": "\xff"}', b'{"seed": ' + b"1" * 5001 + b"}"])
+def test_a_trial_line_not_utf8_or_with_a_huge_integer_is_refused(tmp_path, line):
+    from pipeline.evaluate.compare import evaluation_trials
+    from planner.errors import UserError
+
+    (tmp_path / TRIALS).write_bytes(line + b"\n")
+    with pytest.raises(UserError, match="line 1: not valid JSON"):
+        evaluation_trials(tmp_path)

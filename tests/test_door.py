@@ -421,3 +421,67 @@ def test_doctor_points_from_a_reproduction_or_another_stages_directory_to_the_ru
     (tmp_path / "ev" / "trials.jsonl").write_text("")
     code, text = run_cli(monkeypatch, capsys, "doctor", str(tmp_path / "ev"))
     one_line_exit_2(code, text, "an evaluation directory (trials.jsonl)")
+
+
+# --------------------------------------------------------------------------- found by a bad-input audit
+
+
+@pytest.mark.parametrize("out, words", [
+    ("", ("current directory",)), (".", ("current directory",)), ("sub/..", ("current directory",)),
+    ("x" * 300, ("255",)),
+])
+def test_out_that_is_no_directory_of_its_own_is_refused(tmp_path, monkeypatch, capsys, out, words):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub").mkdir()
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code, text = run_cli(monkeypatch, capsys, "train", str(tmp_path / "nothing"), "--out", out)
+    one_line_exit_2(code, text, "--out", *words)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+@pytest.mark.parametrize("target", ["nothing", "self"])
+def test_out_that_is_a_dangling_or_looping_link_is_refused(tmp_path, monkeypatch, capsys, target):
+    link = tmp_path / "link"
+    link.symlink_to(tmp_path / "nothing" if target == "nothing" else link)
+    code, text = run_cli(monkeypatch, capsys, "train", str(tmp_path / "nothing"), "--out", str(link))
+    one_line_exit_2(code, text, "--out", "symbolic link")
+
+
+@pytest.mark.parametrize("body, words", [
+    ('name = "../../escape"', ("name",)), ('name = "/tmp/abs"', ("name",)), ('name = ".hidden"', ("name",)),
+    (f"[rounds]\nexplore_band = {10 ** 400}", ("explore_band",)),
+    (f"seed = {'1' * 5001}", ("not valid TOML",)),
+    ("x = " + "[" * 5000 + "]" * 5000, ("not valid TOML",)),
+    ("[augment]\nn_noise = 1000000000000000000000000000000", ("n_noise",)),
+    ("[eval]\nplanner = { params_per_skill = 1000000 }", ("parameters per skill",)),
+    ("[train]\nhidden = 5000", ("hidden", "4096")),
+    ("[train]\nlayers = 40", ("layers", "32")),
+])
+def test_recipe_values_beyond_what_the_stages_can_use_are_one_line(tmp_path, monkeypatch, capsys, body, words):
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(f'extends = "small"\n{body}\n')
+    code, text = run_cli(monkeypatch, capsys, "reproduce", "--recipe", str(recipe), "--out", str(tmp_path / "o"))
+    one_line_exit_2(code, text, *words)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_recipe_with_a_byte_order_mark_reads(tmp_path):
+    from pipeline.recipe import load_recipe
+
+    recipe = tmp_path / "bom.toml"
+    recipe.write_bytes(b'\xef\xbb\xbfextends = "small"\n')
+    assert load_recipe(str(recipe)).name == "bom"
+
+
+def test_a_table_value_beyond_metres_and_radians_is_refused(tmp_path):
+    # 1e300 passed as finite, overflowed training to inf and left a meta.json no reader accepts
+    import pandas as pd
+
+    from pipeline.runs.table_schema import table_columns, table_problem
+
+    row = {c: 0.1 for c in table_columns("pick")}
+    row.update(wrong=False, split="train", source_episode="e", transition=0, augmentation="none", task=TASK)
+    df = pd.DataFrame([row]).astype({"transition": "int64"})
+    assert table_problem(df, "pick") is None
+    df.loc[0, "param_x"] = 1e300
+    assert "at most 1000" in table_problem(df, "pick")
