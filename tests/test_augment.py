@@ -302,3 +302,41 @@ def test_rebuild_removes_tables_of_pairs_no_longer_present(tmp_path):
     eps = [make_episode(i, models=("simulator",)) for i in range(5)]
     ds = build_tables(eps, tmp_path, AugmentConfig(seed=0, n_noise=0))
     assert sorted(p.stem for p in (tmp_path / "tables").glob("*.parquet")) == sorted(ds["pairs"])
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda d: d["splits"]["test"].append(d["splits"]["train"][0]), "both the train and the test split"),
+    (lambda d: d["parameters"].update(deviation="bogus"), "deviation"),
+    (lambda d: d["parameters"].update(n_noise="lots"), "n_noise"),
+])
+def test_dataset_json_edited_with_its_hash_recomputed_is_still_refused(built, tmp_path, edit, words):
+    import shutil
+
+    from pipeline.augment.tables import dataset_hash, read_dataset
+
+    out, _, _ = built
+    copy = tmp_path / "data"
+    shutil.copytree(out, copy)
+    d = json.loads((copy / "dataset.json").read_text())
+    edit(d)
+    d["content_hash"] = dataset_hash(d)
+    (copy / "dataset.json").write_text(json.dumps(d))
+    with pytest.raises(DatasetError, match=words):
+        read_dataset(copy)
+
+
+def test_a_pair_whose_recorded_tasks_differ_from_its_rows_is_refused(built, tmp_path):
+    # per-task training picks a task's rows by the tasks dataset.json lists for the pair
+    import shutil
+
+    from pipeline.augment.tables import dataset_hash
+
+    out, _, _ = built
+    copy = tmp_path / "data"
+    shutil.copytree(out, copy)
+    d = json.loads((copy / "dataset.json").read_text())
+    d["pairs"]["pick__simulator"]["tasks"] = ["rod-in-drawer"]
+    d["content_hash"] = dataset_hash(d)
+    (copy / "dataset.json").write_text(json.dumps(d))
+    with pytest.raises(DatasetError, match="holds rows of"):
+        load_table(copy, "pick__simulator")

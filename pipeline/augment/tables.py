@@ -208,4 +208,7 @@ def load_table(data_dir: str | os.PathLike, name: str, dataset: dict | None = No
     problem = table_problem(df, entry["skill"])
     if problem:
         raise DatasetError(f"{path} does not fit the table schema ({problem}); rebuild with `pipe augment`")
+    if sorted(set(df["task"])) != entry["tasks"]:  # per-task training picks its rows by these
+        raise DatasetError(f"{path} holds rows of {sorted(set(df['task']))}, {DATASET_FILE} says {entry['tasks']}; "
+                           f"rebuild with `pipe augment`")
     return df

@@ -15,7 +15,7 @@ import posixpath
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from planner.constants import METHODS, MODELS, SKILLS
+from planner.constants import DEVIATIONS, METHODS, MODELS, SKILLS
 from planner.pairs import pair_name
 from planner.schema import (  # noqa: F401  (SchemaError, schema_error, validate: used by the readers)
     Count, Finite, NonNegative, SchemaError, Sha256, TaskName, ThisVersion, one_of, schema_error, validate,
@@ -128,8 +128,9 @@ class DatasetPair(_Strict):
 
 
 class DatasetParameters(_Strict):
-    deviation: str
+    deviation: one_of(DEVIATIONS, "deviation measure")
     seed: int = Field(ge=0)
+    n_noise: int = Field(ge=0)
 
 
 class Dataset(_Strict):
@@ -147,6 +148,11 @@ class Dataset(_Strict):
         for name, p in self.pairs.items():
             if name != pair_name(p.skill, p.model):
                 raise ValueError(f"pair {name!r} holds {pair_name(p.skill, p.model)}; rebuild with `pipe augment`")
+        seen: dict[str, str] = {}
+        for split, episodes in self.splits.items():
+            for e in episodes:
+                if seen.setdefault(e, split) != split:  # the leak guard: an episode is in one split only
+                    raise ValueError(f"episode {e!r} is in both the {seen[e]} and the {split} split")
         return self
 
 
