@@ -33,9 +33,9 @@ class RecipeError(UserError):
     """A recipe that is missing or malformed."""
 
 
-def _methods(value, where: str) -> tuple[str, ...]:
+def _methods(value, where: str, unique: bool = False) -> tuple[str, ...]:
     try:
-        return check_methods(value, where)
+        return check_methods(value, where, unique)
     except UserError as e:
         raise RecipeError(str(e)) from None
 
@@ -96,7 +96,7 @@ class EvalConfig:
     def __post_init__(self) -> None:
         if not is_count(self.trials, 1):
             raise RecipeError(f"eval.trials must be an integer >= 1, got {self.trials!r}")
-        object.__setattr__(self, "methods", _methods(self.methods, "eval.methods"))
+        object.__setattr__(self, "methods", _methods(self.methods, "eval.methods", unique=True))
         if not is_count(self.sim_workers, 1):
             raise RecipeError(f"eval.sim_workers must be an integer >= 1, got {self.sim_workers!r}")
 

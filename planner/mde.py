@@ -180,8 +180,9 @@ def _inside(root: Path) -> None:
 
 def per_task_sets(mdes_dir: str | os.PathLike) -> list[str]:
     """The tasks with a `<task>/` set of their own under an MDE directory (`pipe train --per-task`), in
-    TASKS order; none for pooled MDEs."""
-    return [t for t in TASKS if (Path(mdes_dir) / t).is_dir()]
+    TASKS order; none for pooled MDEs. A task folder without any MDE in it is not a set (a stray
+    empty folder does not hide the pooled MDEs beside it)."""
+    return [t for t in TASKS if any((Path(mdes_dir) / t).glob(f"*/{META_FILE}"))]
 
 
 def task_mdes_dir(mdes_dir: str | os.PathLike, task: str) -> Path:
@@ -189,11 +190,15 @@ def task_mdes_dir(mdes_dir: str | os.PathLike, task: str) -> Path:
     trained one set per task (`per_task`), else `mdes_dir` itself, whose MDEs pool every task."""
     root = Path(mdes_dir)
     if not root.is_dir():
-        raise MDELoadError(f"MDE directory {root} not found; run `pipe train` or pass the right --mdes dir")
+        what = "is a file, not an MDE directory" if root.exists() else "not found"
+        raise MDELoadError(f"MDE directory {root} {what}; run `pipe train` or pass the right --mdes dir")
     _inside(root)
     per_task = per_task_sets(root)
     if not per_task:
         return root
+    if any(root.glob(f"*__*/{META_FILE}")):  # pipe train writes one layout or the other, never both
+        raise MDELoadError(f"{root} holds pooled MDEs and MDEs per task ({', '.join(per_task)}/) side by side; "
+                           f"keep one set (move the other away) or pass the right --mdes dir")
     if task not in per_task:
         raise MDELoadError(f"{root} holds MDEs trained per task for {', '.join(per_task)} only, not {task}; "
                            f"train with {task} episodes or use another MDE dir")

@@ -60,8 +60,9 @@ def method_spec(name: str) -> MethodSpec:
         raise MethodError(f"unknown method {name!r}; choose one of {', '.join(METHODS)}") from None
 
 
-def check_methods(names: Sequence[str], where: str = "methods") -> tuple[str, ...]:
-    """A non-empty list of known method names, as a tuple; `where` names the option or recipe key."""
+def check_methods(names: Sequence[str], where: str = "methods", unique: bool = False) -> tuple[str, ...]:
+    """A non-empty list of known method names, as a tuple; `where` names the option or recipe key.
+    `unique` for the methods an evaluation compares (a rotation may repeat one to weight it)."""
     if isinstance(names, str) or not isinstance(names, Sequence):  # a string would be read letter by letter
         raise MethodError(f"{where}: give a list of methods, e.g. [{names!r}], not {type(names).__name__} {names!r}")
     names = tuple(names)
@@ -72,4 +73,7 @@ def check_methods(names: Sequence[str], where: str = "methods") -> tuple[str, ..
             method_spec(n)
         except MethodError as e:
             raise MethodError(f"{where}: {e}") from None
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if unique and twice:  # each trial of that method would run twice
+        raise MethodError(f"{where}: {twice[0]!r} is given more than once")
     return names

@@ -12,7 +12,7 @@ import pytest
 from mde_helpers import FLOOR, write_hand_mde
 
 from planner.constants import SCHEMA_VERSION
-from planner.mde import MDE, MDELoadError, MDESet, read_meta
+from planner.mde import MDE, MDELoadError, MDESet, read_meta, task_mdes_dir
 
 
 def edit_meta(d: Path, change) -> None:
@@ -332,3 +332,31 @@ def test_links_out_of_an_mde_set_are_refused(tmp_path, what):
     with pytest.raises(MDELoadError, match="symbolic link") as e:
         load()
     assert "\n" not in str(e.value)
+
+
+def test_a_stray_empty_task_folder_does_not_hide_pooled_mdes(tmp_path):
+    write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box", "rod-in-drawer"])
+    (tmp_path / "rod-in-box").mkdir()
+    assert task_mdes_dir(tmp_path, "rod-in-box") == tmp_path
+    assert MDESet.load(tmp_path, "rod-in-drawer", complete=False).dmax
+
+
+def test_pooled_and_per_task_mdes_side_by_side_are_refused(tmp_path):
+    write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box", "rod-in-drawer"])
+    write_hand_mde(tmp_path / "rod-in-box", "pick", "simulator", ["rod-in-box"])
+    with pytest.raises(MDELoadError, match="side by side"):
+        task_mdes_dir(tmp_path, "rod-in-box")
+
+
+def test_an_mde_directory_that_is_a_file_says_so(tmp_path):
+    (tmp_path / "mdes").write_text("")
+    with pytest.raises(MDELoadError, match="is a file"):
+        task_mdes_dir(tmp_path / "mdes", "rod-in-box")
+
+
+def test_evaluated_methods_are_each_given_once_a_rotation_may_repeat():
+    from planner.methods import MethodError, check_methods
+
+    with pytest.raises(MethodError, match="more than once"):
+        check_methods(["ours", "ours"], "--methods", unique=True)
+    assert check_methods(["ours", "ours", "random-model"], "collect.methods") == ("ours", "ours", "random-model")

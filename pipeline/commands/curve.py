@@ -40,7 +40,7 @@ def learning_curve_cmd(
         shares = [float(x) for x in fractions.split(",") if x.strip()]
     except ValueError:
         raise UserError(f"--fractions must be comma-separated numbers, got {fractions!r}") from None
-    chosen = check_methods([m.strip() for m in methods.split(",") if m.strip()], "--methods")
+    chosen = check_methods([m.strip() for m in methods.split(",") if m.strip()], "--methods", unique=True)
     out = out or options.check_out_dir(Path("out") / f"curve-{rec.name}")
     console = Console()
     with progress_bars(quiet) as progress:

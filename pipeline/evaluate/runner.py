@@ -42,7 +42,7 @@ class EvalRequest:
 
     def __post_init__(self) -> None:
         Task(self.task)
-        self.methods = check_methods(self.methods, "--methods")
+        self.methods = check_methods(self.methods, "--methods", unique=True)
         if not is_count(self.trials, 1):
             raise UserError(f"--trials must be at least 1, got {self.trials}")
         check_executor(self.executor, self.workers, self.ray_address)
