@@ -128,6 +128,20 @@ def test_pipe_compare_prints_the_pairs(tmp_path, monkeypatch, capsys):
     (tmp_path / "B" / TRIALS).write_text((tmp_path / "B" / TRIALS).read_text().rstrip("\n")[:-5])  # a cut last line
     code, out = run_cli(monkeypatch, capsys, "compare", str(tmp_path / "A"), str(tmp_path / "B"))
     assert code == 0 and "compared on the 2 trials both ran; left out 1 of A's and 0 of B's" in " ".join(out.split())
+    assert "same evaluation" not in out and "not compared" not in out
+
+
+def test_pipe_compare_says_what_only_one_side_ran_and_a_directory_compared_with_itself(tmp_path, monkeypatch, capsys):
+    right = step(PP, {SIM: False, PP: False})
+    write_eval(tmp_path / "A", [trial(s, True, 1.0, [right]) for s in (10, 20)]
+               + [trial(10, True, 1.0, [right], method="simulator-only")])
+    write_eval(tmp_path / "B", [trial(s, True, 1.0, [right]) for s in (10, 20)])
+    code, out = run_cli(monkeypatch, capsys, "compare", str(tmp_path / "A"), str(tmp_path / "B"))
+    assert code == 0 and "only A ran rod-in-box simulator-only: not compared" in " ".join(out.split())
+    code, out = run_cli(monkeypatch, capsys, "compare", str(tmp_path / "A"), str(tmp_path / "B"), "--json")
+    assert json.loads(out)["only_in_a"] == [[BOX, "simulator-only"]] and json.loads(out)["only_in_b"] == []
+    code, out = run_cli(monkeypatch, capsys, "compare", str(tmp_path / "A"), str(tmp_path / "A"))
+    assert code == 0 and "A and B are the same evaluation directory" in " ".join(out.split())
 
 
 def test_pipe_compare_refuses_what_it_cannot_pair(tmp_path, monkeypatch, capsys):

@@ -27,9 +27,13 @@ def compare_cmd(
     trials: run more (`pipe eval --trials N` on the same --out resumes)."""
     from pipeline.evaluate.compare import compare_trials, evaluation_trials, require_shared, trusted_and_wrong_text
 
-    rows = require_shared(compare_trials(evaluation_trials(a), evaluation_trials(b)), str(a), str(b))
+    trials_a, trials_b = evaluation_trials(a), evaluation_trials(b)
+    rows = require_shared(compare_trials(trials_a, trials_b), str(a), str(b))
+    ran_a, ran_b = ({(t["task"], t["method"]) for t in ts} for ts in (trials_a, trials_b))
+    alone = {"a": sorted(ran_a - ran_b), "b": sorted(ran_b - ran_a)}  # no row: the other side never ran them
     if as_json:
-        print(json.dumps({"a": str(a), "b": str(b), "rows": rows}))
+        print(json.dumps({"a": str(a), "b": str(b), "rows": rows,
+                          "only_in_a": [list(k) for k in alone["a"]], "only_in_b": [list(k) for k in alone["b"]]}))
         return
     table = Table(title=f"A: {a}\nB: {b}", caption="p: two-sided exact tests (success: McNemar on the trials "
                   "one side alone failed; trusted and wrong: Fisher on those steps and the rest; in brackets, "
@@ -46,11 +50,18 @@ def compare_cmd(
                       end_section=True)
     console = Console()
     console.print(table)
+    if a.resolve() == b.resolve():
+        console.print("[yellow]A and B are the same evaluation directory[/yellow]")
+    for side, keys in alone.items():
+        if keys:
+            console.print(f"[yellow]only {side.upper()} ran {', '.join(f'{t} {m}' for t, m in keys)}: not "
+                          f"compared[/yellow]")
     for r in rows:
         if any(r["unshared"]):
-            console.print(f"[yellow]{r['task']} {r['method']}: compared on the {r['trials']} trials both ran; left "
-                          f"out {r['unshared'][0]} of A's and {r['unshared'][1]} of B's (an evaluation not "
-                          f"finished? rerun its `pipe eval` to complete it)[/yellow]")
+            n = r["trials"]
+            console.print(f"[yellow]{r['task']} {r['method']}: compared on the {n} trial{'s' * (n != 1)} both ran; "
+                          f"left out {r['unshared'][0]} of A's and {r['unshared'][1]} of B's (run with other "
+                          f"--trials, or not finished: rerun its `pipe eval` to complete it)[/yellow]")
     for r in rows:
         for side in ("a", "b"):
             if r[f"failed_only_in_{side}"]:
