@@ -20,8 +20,8 @@ def eval_cmd(
     task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
     mdes: Path = typer.Option(..., "--mdes", help="MDE directory written by `pipe train` (for ours and one-queue)."),
     trials: int = options.count(..., "--trials", help="Held-out start states; every method plans from each."),
-    out: Path = options.out_dir(..., help="Evaluation directory: trials.jsonl, results.json, report.md, plots/, and eval.json (the MDEs and "
-                                "settings a resumed evaluation must match).",
+    out: Path = options.out_dir(..., help="Evaluation directory: trials.jsonl, results.json, report.md, plots/, "
+                                "and eval.json (the MDEs and settings a resumed evaluation must match).",
                                 kind="evaluation"),
     methods: Optional[list[str]] = typer.Option(None, "--methods", help=f"Methods to run (repeat the option); "
                                                 f"default all: {', '.join(METHODS)}."),
