@@ -86,7 +86,8 @@ def time_shares(run: Path, scratch: Path) -> tuple[float, dict[str, float]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="rod-in-box", choices=TASKS, help="the task whose episodes are collected")
-    ap.add_argument("--episodes", type=count(1), default=12, help="episodes collected by each of the two runs")
+    ap.add_argument("--episodes", type=count(2), default=12, help="episodes collected by each of the two runs "
+                    "(at least 2: one episode cannot be shared by two workers)")
     ap.add_argument("--recipe", type=recipe, default="small", help="recipe name or TOML file (planning modes and limits)")
     args = ap.parse_args()
     console = Console()

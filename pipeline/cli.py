@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
 from pipeline.commands.app import app
 from planner.errors import UserError
 
+LOG_COLUMNS = 160  # width of the tables when the output is not a terminal
 INTERRUPTED = 130  # the shell's code for a command stopped by SIGINT (128 + 2); typer returns it on Ctrl-C
 
 # What a stage that stopped part-way leaves behind (every file is written under its final name only
@@ -41,6 +43,8 @@ def _stop(line: str, code: int) -> None:
 def main() -> None:
     """Console entry point: user errors become one line on stderr and exit code 2; a failed write
     (a full disk, ...) one line and exit 1; Ctrl-C one line and exit 130. Each says what was kept."""
+    if not sys.stdout.isatty():  # a log or a pipe: rich's 80 columns would cut the tables' names
+        os.environ.setdefault("COLUMNS", str(LOG_COLUMNS))
     try:
         _register()
         rc = app(standalone_mode=False)

@@ -44,10 +44,14 @@ def augment_cmd(
     dataset = build_tables(sources, out, config)
     table = Table(title=f"dataset: {out} (deviation: {config.deviation})")
     for col in ("pair", "train", "val", "test", "episodes train/val/test"):
-        table.add_column(col)
+        table.add_column(col, overflow="fold")
     for name, info in sorted(dataset["pairs"].items()):
         rows = info.get("rows", {})
         eps = info.get("episodes", {})
         table.add_row(name, str(rows.get("train", 0)), str(rows.get("val", 0)), str(rows.get("test", 0)),
                       "/".join(str(eps.get(s, 0)) for s in ("train", "val", "test")))
     Console().print(table)
+    untrainable = sorted(name for name, info in dataset["pairs"].items() if not info.get("rows", {}).get("train"))
+    if untrainable:  # pipe train refuses such a pair; say so while the cause (too few episodes) is in view
+        Console().print(f"[yellow]no train rows for {', '.join(untrainable)}: `pipe train` cannot fit them; collect "
+                        f"more episodes with those skills[/yellow]")

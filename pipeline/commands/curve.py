@@ -48,7 +48,7 @@ def learning_curve_cmd(
                                say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
     table = Table(title=f"learning curve {rec.name}: {out}")
     for col in ("episodes", "task", "method", "success", "95 % CI", "trusted and wrong", "median plan s"):
-        table.add_column(col)
+        table.add_column(col, overflow="fold")
     for r in curve["points"]:
         tw = r["trusted_and_wrong_rate"]
         table.add_row("+".join(str(n) for n in r["episodes"].values()), r["task"], r["method"],

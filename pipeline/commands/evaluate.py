@@ -62,7 +62,7 @@ def print_results(results: dict, out: Path) -> None:
     for task, per in results.items():
         table = Table(title=f"evaluation: {task}")
         for col in ("method", "found", "success", "95% CI", "median plan s", "vs sim-only"):
-            table.add_column(col)
+            table.add_column(col, overflow="fold")
         for method, r in per.items():
             ratio = time_ratio(results, task, method)
             table.add_row(method, f"{r['plan_found']}/{r['trials']}", f"{r['success_rate']:.2f}",

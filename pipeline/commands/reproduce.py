@@ -58,7 +58,7 @@ def reproduce_cmd(
                            say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
     table = Table(title=f"reproduce {rec.name}: {out}")
     for col in ("stage", "output", "summary", "seconds"):
-        table.add_column(col)
+        table.add_column(col, overflow="fold")
     for task, s in result.collected.items():
         e = s.entries
         table.add_row(f"collect {task}", str(s.run_dir), f"{len(e)} episodes, {sum(x['n_transitions'] for x in e)} "
@@ -85,7 +85,7 @@ def _reproduce_rounds(rec, out: Path, rounds: int, one_shot: bool, workers: int,
                                    say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
     table = Table(title=f"reproduce {rec.name} in {rounds} rounds: {out}")
     for col in ("collection", "round", "episodes", "task", "success", "trusted and wrong"):
-        table.add_column(col)
+        table.add_column(col, overflow="fold")
     for r in sorted(summary["points"], key=lambda r: (r["task"], r["collection"], r["total_episodes"])):
         tw = "-" if r["trusted_and_wrong_rate"] is None else f"{r['trusted_and_wrong_rate']:.3f}"
         table.add_row(r["collection"], str(r.get("round", "-")), str(r["total_episodes"]), r["task"],

@@ -90,8 +90,10 @@ def print_metrics(metrics: dict, title: str) -> None:
     if not rows:
         return
     table = Table(title=title)
-    for col in ("pair", "rows tr/val/test", "epochs (best)", "test MAE cm", "under >2cm", "precision", "recall", "dmax"):
-        table.add_column(col)
+    # a narrow terminal (or a log: 80 columns) wraps the figures, never cuts a pair's name
+    table.add_column("pair", no_wrap=True, min_width=max(len(r["pair"]) for r in rows))
+    for col in ("rows tr/val/test", "epochs (best)", "test MAE cm", "under >2cm", "precision", "recall", "dmax"):
+        table.add_column(col, overflow="fold")
     for r in rows:
         dmax = ", ".join(f"{t.split('-')[-1]} {v:.3f}" for t, v in (r.get("dmax") or {}).items())
         table.add_row(r["pair"], f"{r['n_train']}/{r['n_val']}/{r['n_test']}", f"{r['epochs_run']} ({r['best_epoch']})",
