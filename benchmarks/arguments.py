@@ -7,7 +7,9 @@ a traceback from deep inside a run (`--seeds 0` would otherwise divide by zero i
 from __future__ import annotations
 
 import argparse
+import json
 from collections.abc import Callable
+from pathlib import Path
 
 from planner.schema import is_count, is_number
 
@@ -38,9 +40,6 @@ def seconds(text: str) -> float:
 
 def json_file(text: str) -> dict:
     """An argparse type: a readable JSON file holding an object; the object itself."""
-    import json
-    from pathlib import Path
-
     path = Path(text)
     if not path.is_file():
         raise argparse.ArgumentTypeError(f"{text} is not a file")
@@ -55,18 +54,14 @@ def json_file(text: str) -> dict:
 
 def new_file(text: str) -> str:
     """An argparse type: a file path that may be written (its folder exists, it is not a folder)."""
-    from pathlib import Path
-
     path = Path(text)
     if path.is_dir() or not path.parent.is_dir():
         raise argparse.ArgumentTypeError(f"{text} cannot be written: a folder, or in no existing folder")
     return text
 
 
-def out_folder(text: str) -> "Path":
+def out_folder(text: str) -> Path:
     """An argparse type: a folder to write into (existing, or new under an existing folder)."""
-    from pathlib import Path
-
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(f"{text} is a file, not a folder")
@@ -75,10 +70,8 @@ def out_folder(text: str) -> "Path":
     return path
 
 
-def mde_dir(text: str) -> "Path":
+def mde_dir(text: str) -> Path:
     """An argparse type: a folder of MDEs written by `pipe train` (checked in full when loaded)."""
-    from pathlib import Path
-
     path = Path(text)
     if not path.is_dir():
         raise argparse.ArgumentTypeError(f"{text} is not a folder of MDEs (`pipe train --out`)")
