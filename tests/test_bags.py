@@ -497,3 +497,26 @@ def test_console_script_exit_code(tmp_path):
     assert r.returncode == 2, r.stderr
     assert r.stderr.strip().count("\n") == 0 and "nope.toml" in r.stderr
     assert not (tmp_path / "RUN").exists()
+
+
+def test_augment_refuses_a_run_beside_an_import_of_its_own_episode_file(box_run, tmp_path, monkeypatch, capsys):
+    # the same recording twice would sit in train and test alike
+    from pipeline.augment.runs import load_runs
+    from pipeline.augment.source import DatasetError
+
+    run, _ = box_run
+    mapping = write_text(tmp_path / "m.toml", """
+task = "rod-in-box"
+[topics]
+ee = { topic = "/tf", child_frame = "ee" }
+rod0 = { topic = "/tf", child_frame = "rod0" }
+rod1 = { topic = "/tf", child_frame = "rod1" }
+gripper = "/joint_states"
+[skills]
+topic = "/mde/transition"
+""")
+    code, text = import_cli(monkeypatch, capsys, run / "episodes/episode_000000.mcap", mapping, tmp_path / "AGAIN")
+    assert code == 0, text
+    with pytest.raises(DatasetError, match="was imported from .*episode_000000.mcap, which is given too"):
+        load_runs([run, tmp_path / "AGAIN"])
+    assert len(load_runs([tmp_path / "AGAIN"])) == 1
