@@ -349,6 +349,19 @@ def test_append_adds_an_episode(box_run, tmp_path):
     assert not [i for i in check_episode(copy / entries[1]["file"]) if i.severity == "error"]
 
 
+# the mapping of a bag written by `pipe export-bag` (or of a run's episode file): its own topics
+EXPORTED_MAPPING = """
+task = "rod-in-box"
+[topics]
+ee = { topic = "/tf", child_frame = "ee" }
+rod0 = { topic = "/tf", child_frame = "rod0" }
+rod1 = { topic = "/tf", child_frame = "rod1" }
+gripper = "/joint_states"
+[skills]
+topic = "/mde/transition"
+"""
+
+
 def test_export_then_import_round_trips_transitions(box_run, tmp_path, monkeypatch, capsys):
     run, _ = box_run
     out = tmp_path / "exported"
@@ -362,16 +375,7 @@ def test_export_then_import_round_trips_transitions(box_run, tmp_path, monkeypat
     code, text = run_cli(monkeypatch, capsys, "export-bag", str(run), "--out", str(out), "--quiet")
     assert code == 2 and "already exists" in text  # never overwrites
 
-    mapping = write_text(tmp_path / "m.toml", """
-task = "rod-in-box"
-[topics]
-ee = { topic = "/tf", child_frame = "ee" }
-rod0 = { topic = "/tf", child_frame = "rod0" }
-rod1 = { topic = "/tf", child_frame = "rod1" }
-gripper = "/joint_states"
-[skills]
-topic = "/mde/transition"
-""")
+    mapping = write_text(tmp_path / "m.toml", EXPORTED_MAPPING)
     code, text = import_cli(monkeypatch, capsys, out, mapping, tmp_path / "RUN2")
     assert code == 0, text
     a = read_episode(run / "episodes/episode_000000.mcap").transitions
@@ -505,16 +509,7 @@ def test_augment_refuses_a_run_beside_an_import_of_its_own_episode_file(box_run,
     from pipeline.augment.source import DatasetError
 
     run, _ = box_run
-    mapping = write_text(tmp_path / "m.toml", """
-task = "rod-in-box"
-[topics]
-ee = { topic = "/tf", child_frame = "ee" }
-rod0 = { topic = "/tf", child_frame = "rod0" }
-rod1 = { topic = "/tf", child_frame = "rod1" }
-gripper = "/joint_states"
-[skills]
-topic = "/mde/transition"
-""")
+    mapping = write_text(tmp_path / "m.toml", EXPORTED_MAPPING)
     code, text = import_cli(monkeypatch, capsys, run / "episodes/episode_000000.mcap", mapping, tmp_path / "AGAIN")
     assert code == 0, text
     with pytest.raises(DatasetError, match="was imported from .*episode_000000.mcap, which is given too"):
