@@ -154,8 +154,9 @@ class Recipe:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not NAME_PATTERN.fullmatch(self.name):
-            raise RecipeError(f"name must be letters, digits, '.', '_' or '-' (it names the output folder "
-                              f"out/<name>), not starting with '.', got {self.name!r}")
+            raise RecipeError(f"name must be letters, digits, '.', '_' or '-', not starting with '.' (it names "
+                              f"the output folder out/<name>; a recipe file's name is its stem unless it sets "
+                              f"name = \"...\"), got {self.name!r}")
         if not is_count(self.seed):
             raise RecipeError(f"seed must be an integer >= 0, got {self.seed!r}")
 
