@@ -99,13 +99,15 @@ def layers_from_tensors(tensors: Mapping[str, np.ndarray], in_dim: int, hidden: 
     keys = [(f"{2 * i}.weight", f"{2 * i}.bias") for i in range(n_layers + 1)]
     expected = {k for pair in keys for k in pair}
     if set(tensors) != expected:
-        raise MDELoadError(f"{where}: tensors {sorted(tensors)} do not match an MLP with {n_layers} hidden layers")
+        raise MDELoadError(f"{where}: tensors {sorted(tensors)} do not match an MLP with {n_layers} hidden layers; "
+                           f"retrain with `pipe train`")
     layers = []
     for i, (wk, bk) in enumerate(keys):
         w = np.asarray(tensors[wk], dtype=np.float64)
         b = np.asarray(tensors[bk], dtype=np.float64)
         if w.shape != (dims[i + 1], dims[i]) or b.shape != (dims[i + 1],):
-            raise MDELoadError(f"{where}: layer {wk} has shape {w.shape}, expected {(dims[i + 1], dims[i])}")
+            raise MDELoadError(f"{where}: layer {wk} has shape {w.shape}, expected {(dims[i + 1], dims[i])}; "
+                               f"retrain with `pipe train`")
         if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
             raise MDELoadError(f"{where}: layer {wk} has non-finite weights; retrain with `pipe train`")
         layers.append((np.ascontiguousarray(w.T), b))

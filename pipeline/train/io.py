@@ -62,5 +62,6 @@ def load_mlp(mde_dir: str | os.PathLike, which: str = "best") -> tuple[torch.nn.
     try:
         net.load_state_dict(tensors, strict=True)
     except RuntimeError as e:
-        raise CheckpointError(f"{path} does not fit the architecture in {META_FILE}: {str(e).splitlines()[0]}") from None
+        raise CheckpointError(f"{path} does not fit the architecture in {META_FILE}: {str(e).splitlines()[0]}; "
+                              f"retrain with `pipe train`") from None
     return net.eval(), meta
