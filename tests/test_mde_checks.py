@@ -360,3 +360,11 @@ def test_evaluated_methods_are_each_given_once_a_rotation_may_repeat():
     with pytest.raises(MethodError, match="more than once"):
         check_methods(["ours", "ours"], "--methods", unique=True)
     assert check_methods(["ours", "ours", "random-model"], "collect.methods") == ("ours", "ours", "random-model")
+
+
+def test_a_per_task_set_is_found_under_its_task_and_a_missing_task_is_named(tmp_path):
+    write_hand_mde(tmp_path / "rod-in-box", "pick", "simulator", ["rod-in-box"])
+    assert task_mdes_dir(tmp_path, "rod-in-box") == tmp_path / "rod-in-box"
+    assert MDESet.load(tmp_path, "rod-in-box", complete=False).dmax == {("pick", "simulator"): 0.03}
+    with pytest.raises(MDELoadError, match="per task for rod-in-box only, not rod-in-drawer"):
+        task_mdes_dir(tmp_path, "rod-in-drawer")
