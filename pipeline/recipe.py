@@ -91,7 +91,7 @@ class EvalConfig:
     trials: int = 10
     methods: tuple[str, ...] = C.METHODS
     planner: PlannerSettings = PlannerSettings()
-    sim_workers: int = 1  # as collect.sim_workers: the same plans, faster
+    sim_workers: int = 1  # as collect.sim_workers: faster; > 1 can change plans (README)
 
     def __post_init__(self) -> None:
         if not is_count(self.trials, 1):

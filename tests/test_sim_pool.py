@@ -149,3 +149,24 @@ def test_sim_workers_bounds_follow_the_executor(monkeypatch):
     assert ray_jobs_in_flight(8, 100, 1) == 100
     assert ray_jobs_in_flight(8, 100, 2) == 4 and ray_jobs_in_flight(8.0, 100, 3) == 2
     assert ray_jobs_in_flight(2, 100, 4) == 1 and ray_jobs_in_flight(8, 3, 2) == 3
+
+
+# A start state and Pick parameters met while planning a RodInDrawer episode (small recipe, collection
+# seed 0, episode 1): the rod lands near the drawer's edge, where the outcome is chaotic.
+HISTORY_STATE = np.array([0.40881161544128175, 0.06214672468526078, 0.18, -0.0294413832988889, 0.3263473681544822,
+                          0.0645752879275033, 0.0265, 1.5413549434960077, 0.4870888391340132, -0.2957003978327214,
+                          0.008441395164383435, -1.1136479752400839, 0.07, 0.40761967709456093,
+                          -0.052619874754530144, 0.04812163758501286])
+HISTORY_PARAMS = np.array([0.40881161544128175, 0.062146724685260786, 0.0265, -0.0294413832988889])
+
+
+@pytest.mark.xfail(strict=True, reason="known defect: pybullet keeps collision state (broadphase pairs, contact "
+                   "manifolds) across restoreState, so a warm simulator's prediction depends on the ones it made "
+                   "before, and --sim-workers > 1 can change plans; README says so")
+def test_a_simulator_prediction_does_not_depend_on_the_predictions_before():
+    model = SimulatorModel(Task("rod-in-drawer"))
+    try:
+        first, second = (model.predict_batch("pick", HISTORY_STATE[None], HISTORY_PARAMS[None])[0] for _ in range(2))
+    finally:
+        model.close()
+    np.testing.assert_array_equal(first, second)

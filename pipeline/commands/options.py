@@ -32,7 +32,7 @@ def count(default: Any, name: str, help: str, minimum: int = 1) -> Any:
 
 
 SIM_WORKERS_HELP = ("Workers for each plan's simulator predictions (the candidates of one expansion run at once); "
-                    "the same plans, faster.")
+                    "faster, but with more than 1 a plan can differ where a rollout is chaotic (README).")
 
 
 def recipe(default: str | None, uses: str) -> Any:

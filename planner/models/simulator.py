@@ -1,8 +1,12 @@
 """The simulator model: a pybullet rollout of the same skill controller with the model's physics profile.
 
 One warm DIRECT client per model, built once without visual shapes; each prediction restores the
-saved empty scene, sets it to the observed state and runs the skill. Deterministic for a state and
-parameters.
+saved empty scene, sets it to the observed state and runs the skill. Deterministic for a state,
+parameters and the model's earlier predictions, but not for a state and parameters alone: pybullet keeps
+collision state (broadphase pairs, contact-manifold order) across restoreState, and where a rollout is
+chaotic (a rod landing on an edge) the next one can end elsewhere
+(tests/test_sim_pool.py::test_a_simulator_prediction_does_not_depend_on_the_predictions_before, an
+expected failure). A fresh model per job keeps collection and evaluation a function of the seed.
 """
 
 from __future__ import annotations
@@ -48,7 +52,9 @@ class SimulatorModel:
 
         restoreState alone leaves the previous rollout's contact manifolds (finger-rod, finger-drawer)
         in the broadphase cache, and they warm-start the next rollout differently. Moving every body
-        apart and stepping once drops them, so every prediction starts from the same solver state.
+        apart and stepping once empties them, so the observable state and the contacts' impulses start
+        the same; the pairs and manifolds themselves stay, in an order that depends on the rollouts
+        before (see the module docstring).
         """
         cid = self.scene.client
         p.restoreState(stateId=self._base, physicsClientId=cid)
