@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-from pathlib import Path
 
 from pipeline.seeds import job_seed
 from planner.constants import METHODS, TASKS
