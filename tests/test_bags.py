@@ -372,8 +372,16 @@ def test_export_then_import_round_trips_transitions(box_run, tmp_path, monkeypat
         assert {"/tf", "/joint_states", "/mde/transition", "/mde/plan"} <= set(r.topics)
         assert r.topics["/mde/transition"].msgtype == "mde_msgs/msg/Transition"
         assert r.topics["/mde/transition"].msgcount == 2
+    before = {f.name: f.read_bytes() for f in out.iterdir()}
+    # the same export again (as after a Ctrl-C that landed as it finished): nothing written, exit 0
     code, text = run_cli(monkeypatch, capsys, "export-bag", str(run), "--out", str(out), "--quiet")
-    assert code == 2 and "already exists" in text  # never overwrites
+    assert code == 0 and "already holds this export" in text and "nothing written" in text
+    assert {f.name: f.read_bytes() for f in out.iterdir()} == before
+    other = tmp_path / "other-run"
+    shutil.copytree(run, other)
+    code, text = run_cli(monkeypatch, capsys, "export-bag", str(other), "--out", str(out), "--quiet")
+    assert code == 2 and "already exists" in text  # another run's export: never overwritten
+    assert {f.name: f.read_bytes() for f in out.iterdir()} == before
 
     mapping = write_text(tmp_path / "m.toml", EXPORTED_MAPPING)
     code, text = import_cli(monkeypatch, capsys, out, mapping, tmp_path / "RUN2")

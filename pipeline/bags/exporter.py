@@ -27,6 +27,7 @@ from pipeline.runs.manifest import EPISODES
 from pipeline.runs.reader import read_episode_metadata
 from pipeline.runs.run_dir import listed_episodes, not_a_dir
 from planner.constants import SCHEMA_VERSION
+from planner.digest import sha256_file
 from planner.errors import UserError
 
 EPISODE_GAP_S = 1.0
@@ -41,11 +42,9 @@ class ExportRequest:
     out: Path
 
     def __post_init__(self) -> None:
-        run, out = Path(self.run), Path(self.out)
+        run = Path(self.run)
         if not run.is_dir():
             raise UserError(f"{not_a_dir(run)}; give a directory written by `pipe collect` or `pipe import-bag`")
-        if out.exists():
-            raise UserError(f"{out} already exists; export-bag never overwrites, choose a new --out")
 
 
 @dataclass
@@ -54,6 +53,7 @@ class ExportSummary:
     episodes: list[dict] = field(default_factory=list)  # episode, file, task, offset_s
     messages: int = 0
     duration_s: float = 0.0
+    already: bool = False  # `out` held this export of the same episode files: nothing was written
 
 
 def _time(ns: int) -> Any:
@@ -103,7 +103,8 @@ def _write_bag(bag_dir: Path, run: Path, files: list[tuple[int, Path]], summary:
                 summary.messages += 1
                 last_ns = max(last_ns, log_ns)
             task = read_episode_metadata(path).get("task")
-            summary.episodes.append({"episode": number, "file": str(path), "task": task, "offset_s": offset_ns / _NS})
+            summary.episodes.append({"episode": number, "file": str(path), "sha256": sha256_file(path), "task": task,
+                                     "offset_s": offset_ns / _NS})
             summary.duration_s = (offset_ns + last_ns) / _NS
             offset_ns += last_ns + round(EPISODE_GAP_S * _NS)
             progress.advance(f"{summary.messages} messages")
@@ -112,11 +113,36 @@ def _write_bag(bag_dir: Path, run: Path, files: list[tuple[int, Path]], summary:
         }))
 
 
+def finished_export(out: Path, run: Path, files: list[tuple[int, Path]]) -> ExportSummary | None:
+    """The summary of `out` when it is a complete export of exactly these episode files of `run` (an
+    export whose end a Ctrl-C cut off), else None. Read from the folder's metadata.yaml (the rosbag2
+    format's own record, written last), whose custom data this exporter fills."""
+    from ruamel.yaml import YAML  # rosbags' own YAML library
+
+    try:
+        info = YAML(typ="safe").load((out / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        recorded = json.loads(info["custom_data"][CUSTOM_DATA_KEY])
+        same = (recorded["schema_version"] == SCHEMA_VERSION and recorded["run"] == str(run.resolve())
+                and [(e["episode"], e["sha256"]) for e in recorded["episodes"]]
+                == [(n, sha256_file(p)) for n, p in files]
+                and all((out / f["path"]).is_file() for f in info["files"]))
+        summary = ExportSummary(out, recorded["episodes"], int(info["message_count"]),
+                                int(info["duration"]["nanoseconds"]) / _NS, already=True)
+    except Exception:  # not a bag, not ours, another version's, or damaged: not this export
+        return None
+    return summary if same else None
+
+
 def export_run(req: ExportRequest, *, progress: Reporter = SILENT) -> ExportSummary:
     out = Path(req.out)
     files = listed_episodes(Path(req.run))
     if not files:
         raise UserError(f"{req.run} holds no episodes (no manifest.jsonl entries, no {EPISODES}/*.mcap)")
+    if out.exists():
+        done = finished_export(out, Path(req.run), files)
+        if done is None:
+            raise UserError(f"{out} already exists; export-bag never overwrites, choose a new --out")
+        return done
     summary = ExportSummary(out)
     # The bag's .mcap is named after its folder, so the hidden parent gets the temporary name.
     with atomic.staged_dir(out, "exporting") as staging:

@@ -38,7 +38,8 @@ def import_bag_cmd(
 @app.command("export-bag", short_help="Write a run as a rosbag2 folder (MCAP storage) for ROS 2.")
 def export_bag_cmd(
     run: Path = typer.Argument(..., metavar="RUN", help="Run directory (from `pipe collect` or `pipe import-bag`)."),
-    out: Path = options.out_dir(..., help="rosbag2 folder to create (MCAP storage); refused if it exists."),
+    out: Path = options.out_dir(..., help="rosbag2 folder to create (MCAP storage); refused if it exists, unless "
+                                "it is this run's finished export of the same episode files (then nothing is written)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Write a run's episodes as one rosbag2 folder (MCAP storage, bag version 9) with /tf, /joint_states,
@@ -47,4 +48,8 @@ def export_bag_cmd(
 
     with progress_bars(quiet) as progress:
         s = export_run(ExportRequest(run, out), progress=progress)
+    if s.already:
+        typer.echo(f"{s.out} already holds this export of {run} ({len(s.episodes)} episode(s), the same files); "
+                   f"nothing written")
+        return
     typer.echo(f"wrote {s.messages} messages of {len(s.episodes)} episode(s), {s.duration_s:.1f} s, to {s.out}")
