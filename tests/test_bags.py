@@ -386,6 +386,12 @@ def test_export_then_import_round_trips_transitions(box_run, tmp_path, monkeypat
     mapping = write_text(tmp_path / "m.toml", EXPORTED_MAPPING)
     code, text = import_cli(monkeypatch, capsys, out, mapping, tmp_path / "RUN2")
     assert code == 0, text
+    # the re-imported bag holds the run's episode: augment takes the recording once
+    from pipeline.augment.runs import load_runs
+    from pipeline.augment.source import DatasetError
+
+    with pytest.raises(DatasetError, match="was imported from a recording of .*episode_000000.mcap"):
+        load_runs([run, tmp_path / "RUN2"])
     a = read_episode(run / "episodes/episode_000000.mcap").transitions
     b = read_episode(tmp_path / "RUN2/episodes/episode_000000.mcap").transitions
     assert [t.skill for t in a] == [t.skill for t in b]
@@ -520,6 +526,6 @@ def test_augment_refuses_a_run_beside_an_import_of_its_own_episode_file(box_run,
     mapping = write_text(tmp_path / "m.toml", EXPORTED_MAPPING)
     code, text = import_cli(monkeypatch, capsys, run / "episodes/episode_000000.mcap", mapping, tmp_path / "AGAIN")
     assert code == 0, text
-    with pytest.raises(DatasetError, match="was imported from .*episode_000000.mcap, which is given too"):
+    with pytest.raises(DatasetError, match="was imported from a recording of .*episode_000000.mcap, which is given too"):
         load_runs([run, tmp_path / "AGAIN"])
     assert len(load_runs([tmp_path / "AGAIN"])) == 1

@@ -84,11 +84,13 @@ def load_runs(run_dirs: Sequence[Path], on_episode: Callable[[], None] | None = 
                                    f"rename one so episode ids stay unique")
             seen[eid] = run
         checked.append((run, entries))
-    for run, entries in checked:  # an imported recording that is another given run's episode file
+    for run, entries in checked:  # an imported recording that is, or holds, another given run's episode file
         for e in entries:
-            if e.get("source_sha256") in contents:
-                raise DatasetError(f"{run} episode {e['episode']} was imported from {contents[e['source_sha256']]}, "
-                                   f"which is given too: the same recording may be used once; leave one of the two runs out")
+            for sha in [e.get("source_sha256"), *e.get("exported_sha256", [])]:
+                if sha in contents:
+                    raise DatasetError(f"{run} episode {e['episode']} was imported from a recording of "
+                                       f"{contents[sha]}, which is given too: the same recording may be used "
+                                       f"once; leave one of the two runs out")
     out: list[EpisodeTransitions] = []
     for run, entries in checked:
         for e in entries:

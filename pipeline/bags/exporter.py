@@ -20,6 +20,7 @@ from mcap.reader import make_reader
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from pipeline import atomic
+from pipeline.bags.export_record import CUSTOM_DATA_KEY, read_export_record
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs import typestore as tsm
 from pipeline.runs.format import TOPIC_TYPES, EpisodeFileError
@@ -32,7 +33,6 @@ from planner.errors import UserError
 
 EPISODE_GAP_S = 1.0
 BAG_VERSION = 9
-CUSTOM_DATA_KEY = "mde_pipeline"
 _NS = 1_000_000_000
 
 
@@ -115,20 +115,19 @@ def _write_bag(bag_dir: Path, run: Path, files: list[tuple[int, Path]], summary:
 
 def finished_export(out: Path, run: Path, files: list[tuple[int, Path]]) -> ExportSummary | None:
     """The summary of `out` when it is a complete export of exactly these episode files of `run` (an
-    export whose end a Ctrl-C cut off), else None. Read from the folder's metadata.yaml (the rosbag2
-    format's own record, written last), whose custom data this exporter fills."""
-    from ruamel.yaml import YAML  # rosbags' own YAML library
-
+    export whose end a Ctrl-C cut off), else None."""
+    found = read_export_record(out)
+    if found is None:
+        return None
+    info, recorded = found
     try:
-        info = YAML(typ="safe").load((out / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-        recorded = json.loads(info["custom_data"][CUSTOM_DATA_KEY])
         same = (recorded["schema_version"] == SCHEMA_VERSION and recorded["run"] == str(run.resolve())
                 and [(e["episode"], e["sha256"]) for e in recorded["episodes"]]
                 == [(n, sha256_file(p)) for n, p in files]
                 and all((out / f["path"]).is_file() for f in info["files"]))
         summary = ExportSummary(out, recorded["episodes"], int(info["message_count"]),
                                 int(info["duration"]["nanoseconds"]) / _NS, already=True)
-    except Exception:  # not a bag, not ours, another version's, or damaged: not this export
+    except Exception:  # another version's record, or a damaged one: not this export
         return None
     return summary if same else None
 

@@ -112,6 +112,7 @@ def build_episode(bag: Path, mapping: Mapping, mapping_path: Path, models: Model
     metadata = {
         "task": mapping.task, "seed": index, "episode": index, "planner": PLANNER, "source": SOURCE,
         "source_bag": str(Path(bag).resolve()), "source_sha256": source_sha256, "source_format": data.kind,
+        "exported_sha256": list(data.exported_sha256),
         "mapping": mapping.to_dict(), "mapping_file": str(Path(mapping_path).resolve()),
         "time_origin_ns": data.start_ns, "package_version": package_version(),
         "plan_found": True, "goal_reached": goal, "world_profile": None,
@@ -128,7 +129,8 @@ def _write(run_dir: Path, index: int, ep: ImportedEpisode) -> dict:
         "episode": index, "file": file, "task": ep.metadata["task"], "seed": index, "planner": PLANNER,
         "n_transitions": len(ep.transitions), "plan_found": True, "goal_reached": ep.goal_reached,
         "sha256": sha, "source_bag": ep.metadata["source_bag"],
-        "source_sha256": ep.metadata["source_sha256"], "skills": [t.skill for t in ep.transitions],
+        "source_sha256": ep.metadata["source_sha256"], "exported_sha256": ep.metadata["exported_sha256"],
+        "skills": [t.skill for t in ep.transitions],
     }
 
 

@@ -14,6 +14,7 @@ from typing import Any
 
 from rosbags.highlevel import AnyReader
 
+from pipeline.bags.export_record import exported_episode_digests
 from pipeline.bags.mapping import GRIPPER_KEY, Mapping
 from pipeline.bags.series import GripperSeries, PoseSeries
 from pipeline.runs import typestore as tsm
@@ -54,6 +55,7 @@ class BagData:
     gripper: GripperSeries
     events: list[RawEvent] = field(default_factory=list)
     skills_label: str = ""
+    exported_sha256: tuple[str, ...] = ()  # the episode files a folder written by `pipe export-bag` holds
 
 
 def bag_kind(path: Path) -> str:
@@ -202,7 +204,8 @@ def read_bag(path: Path, mapping: Mapping) -> BagData:
     gripper = GripperSeries.from_samples(mapping.gripper.topic, col.gripper)
     earliest = min([start_ns, *(int(s.times[0]) for s in poses.values()), int(gripper.times[0]),
                     *(e.t_ns for e in col.events)])
-    return BagData(path, bag_kind(path), earliest, poses, gripper, col.events, mapping.skills_topic or "")
+    return BagData(path, bag_kind(path), earliest, poses, gripper, col.events, mapping.skills_topic or "",
+                   exported_episode_digests(path))
 
 
 def parse_json_event(path: Path, topic: str, ev: RawEvent) -> dict:

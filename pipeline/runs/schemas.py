@@ -52,6 +52,10 @@ class ManifestLine(BaseModel):
     plan_found: bool
     goal_reached: bool
     sha256: Sha256
+    # an imported episode: the recording's digest, and the episode files of this project it holds
+    # when it is a folder `pipe export-bag` wrote (augment refuses them beside their runs)
+    source_sha256: Sha256 | None = None
+    exported_sha256: list[Sha256] = Field(default_factory=list)
 
     @field_validator("file")
     @classmethod
