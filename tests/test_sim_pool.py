@@ -160,8 +160,8 @@ HISTORY_STATE = np.array([0.40881161544128175, 0.06214672468526078, 0.18, -0.029
 HISTORY_PARAMS = np.array([0.40881161544128175, 0.062146724685260786, 0.0265, -0.0294413832988889])
 
 
-@pytest.mark.xfail(strict=True, reason="known defect: pybullet keeps collision state (broadphase pairs, contact "
-                   "manifolds) across restoreState, so a warm simulator's prediction depends on the ones it made "
+@pytest.mark.xfail(strict=True, reason="known defect: pybullet keeps state across restoreState that no getter shows "
+                   "(collision state, most likely), so a warm simulator's prediction depends on the ones it made "
                    "before, and --sim-workers > 1 can change plans; README says so")
 def test_a_simulator_prediction_does_not_depend_on_the_predictions_before():
     model = SimulatorModel(Task("rod-in-drawer"))

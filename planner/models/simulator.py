@@ -2,9 +2,10 @@
 
 One warm DIRECT client per model, built once without visual shapes; each prediction restores the
 saved empty scene, sets it to the observed state and runs the skill. Deterministic for a state,
-parameters and the model's earlier predictions, but not for a state and parameters alone: pybullet keeps
-collision state (broadphase pairs, contact-manifold order) across restoreState, and where a rollout is
-chaotic (a rod landing on an edge) the next one can end elsewhere
+parameters and the model's earlier predictions, but not for a state and parameters alone: after the
+clean reset every body's pose, velocity and joint state is the same bit for bit, yet pybullet keeps
+some state no getter shows (collision state, most likely: broadphase pairs and the order of contact
+manifolds), and where a rollout is chaotic (a rod landing on an edge) the next one can end elsewhere
 (tests/test_sim_pool.py::test_a_simulator_prediction_does_not_depend_on_the_predictions_before, an
 expected failure). A fresh model per job keeps collection and evaluation a function of the seed.
 """
