@@ -9,9 +9,10 @@ import json
 import re
 from pathlib import Path
 
+from planner.schema import SHA256_PATTERN
+
 CUSTOM_DATA_KEY = "mde_pipeline"
 METADATA_FILE = "metadata.yaml"  # the rosbag2 format's own record of a folder, written last
-_SHA256 = re.compile(r"[0-9a-f]{64}")
 
 
 def read_export_record(folder: Path) -> tuple[dict, dict] | None:
@@ -35,4 +36,4 @@ def exported_episode_digests(folder: Path) -> tuple[str, ...]:
     if not isinstance(episodes, list):
         return ()
     digests = [e.get("sha256") for e in episodes if isinstance(e, dict)]
-    return tuple(d for d in digests if isinstance(d, str) and _SHA256.fullmatch(d))
+    return tuple(d for d in digests if isinstance(d, str) and re.fullmatch(SHA256_PATTERN, d))
