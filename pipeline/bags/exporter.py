@@ -88,14 +88,14 @@ def _episode_messages(path: Path):
                         "check it with the episode doctor or re-record it") from None
 
 
-def _write_bag(bag_dir: Path, run: Path, files: list[tuple[int, Path]], summary: ExportSummary,
+def _write_bag(bag_dir: Path, run: Path, files: list[tuple[int, Path, str]], summary: ExportSummary,
                progress: Reporter) -> None:
     store = tsm.typestore()
     with Writer(bag_dir, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as w:
         conns = {topic: w.add_connection(topic, typ, typestore=store) for topic, typ in TOPIC_TYPES.items()}
         progress.start("export", len(files))
         offset_ns = 0
-        for number, path in files:
+        for number, path, sha in files:
             last_ns = 0
             for log_ns, topic, msg in _episode_messages(path):
                 _shift_stamps(msg, offset_ns)
@@ -103,7 +103,7 @@ def _write_bag(bag_dir: Path, run: Path, files: list[tuple[int, Path]], summary:
                 summary.messages += 1
                 last_ns = max(last_ns, log_ns)
             task = read_episode_metadata(path).get("task")
-            summary.episodes.append({"episode": number, "file": str(path), "sha256": sha256_file(path), "task": task,
+            summary.episodes.append({"episode": number, "file": str(path), "sha256": sha, "task": task,
                                      "offset_s": offset_ns / _NS})
             summary.duration_s = (offset_ns + last_ns) / _NS
             offset_ns += last_ns + round(EPISODE_GAP_S * _NS)
@@ -113,7 +113,7 @@ def _write_bag(bag_dir: Path, run: Path, files: list[tuple[int, Path]], summary:
         }))
 
 
-def finished_export(out: Path, run: Path, files: list[tuple[int, Path]]) -> ExportSummary | None:
+def finished_export(out: Path, run: Path, files: list[tuple[int, Path, str]]) -> ExportSummary | None:
     """The summary of `out` when it is a complete export of exactly these episode files of `run` (an
     export whose end a Ctrl-C cut off), else None."""
     found = read_export_record(out)
@@ -123,7 +123,7 @@ def finished_export(out: Path, run: Path, files: list[tuple[int, Path]]) -> Expo
     try:
         same = (recorded["schema_version"] == SCHEMA_VERSION and recorded["run"] == str(run.resolve())
                 and [(e["episode"], e["sha256"]) for e in recorded["episodes"]]
-                == [(n, sha256_file(p)) for n, p in files]
+                == [(n, sha) for n, _, sha in files]
                 and all((out / f["path"]).is_file() for f in info["files"]))
         summary = ExportSummary(out, recorded["episodes"], int(info["message_count"]),
                                 int(info["duration"]["nanoseconds"]) / _NS, already=True)
@@ -134,7 +134,8 @@ def finished_export(out: Path, run: Path, files: list[tuple[int, Path]]) -> Expo
 
 def export_run(req: ExportRequest, *, progress: Reporter = SILENT) -> ExportSummary:
     out = Path(req.out)
-    files = listed_episodes(Path(req.run))
+    # each file's sha256: the manifest's (checked against the file), else computed once here
+    files = [(n, path, sha or sha256_file(path)) for n, path, sha in listed_episodes(Path(req.run))]
     if not files:
         raise UserError(f"{req.run} holds no episodes (no manifest.jsonl entries, no {EPISODES}/*.mcap)")
     if out.exists():

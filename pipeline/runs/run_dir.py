@@ -57,17 +57,18 @@ def check_run_info_if_present(run_dir: Path) -> None:
         read_run_info(run_dir, "`pipe doctor RUN` lists its problems")
 
 
-def listed_episodes(run_dir: Path) -> list[tuple[int, Path]]:
-    """(episode number, file) of a run, in order: from its manifest (the first line of a number
-    counts), or every episodes/*.mcap when it has none. A run whose run.json or manifest is damaged, or
-    whose listed file is missing or differs from its line's sha256, is refused (`pipe doctor` says more)."""
+def listed_episodes(run_dir: Path) -> list[tuple[int, Path, str | None]]:
+    """(episode number, file, its sha256) of a run, in order: from its manifest (the first line of a
+    number counts; the sha256 checked against the file), or every episodes/*.mcap when it has none (no
+    sha256 known). A run whose run.json or manifest is damaged, or whose listed file is missing or
+    differs from its line's sha256, is refused (`pipe doctor` says more)."""
     run_dir = Path(run_dir)
     check_run_info_if_present(run_dir)
     manifest = parse_manifest(run_dir)
     if manifest.problems:
         raise RunError(manifest.problems[0].message)
     if not manifest.entries:
-        return list(enumerate(files_on_disk(run_dir)))
+        return [(i, path, None) for i, path in enumerate(files_on_disk(run_dir))]
     seen: dict[int, tuple[Path, str]] = {}
     for e in sorted(manifest.entries, key=lambda e: int(e["episode"])):
         seen.setdefault(int(e["episode"]), (run_dir / e["file"], e["sha256"]))
@@ -77,7 +78,7 @@ def listed_episodes(run_dir: Path) -> list[tuple[int, Path]]:
         if sha256_file(path) != sha:
             raise RunError(f"{path} differs from its line in {run_dir / MANIFEST} (sha256): changed after it was "
                            f"written; `pipe doctor {run_dir}` lists the run's problems")
-    return [(i, path) for i, (path, _) in sorted(seen.items())]
+    return [(i, path, sha) for i, (path, sha) in sorted(seen.items())]
 
 
 def read_run_info(run_dir: Path, fix: str) -> dict:

@@ -30,7 +30,7 @@ class ViewSource:
 
 
 def _run_episodes(run: Path) -> list[EpisodeRef]:
-    return [EpisodeRef(p.stem, p) for _, p in listed_episodes(run)]
+    return [EpisodeRef(p.stem, p) for _, p, _ in listed_episodes(run)]
 
 
 def resolve(path: Path) -> ViewSource:
