@@ -70,14 +70,6 @@ def out_folder(text: str) -> Path:
     return path
 
 
-def mde_dir(text: str) -> Path:
-    """An argparse type: a folder of MDEs written by `pipe train` (checked in full when loaded)."""
-    path = Path(text)
-    if not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text} is not a folder of MDEs (`pipe train --out`)")
-    return path
-
-
 def recipe(text: str) -> str:
     """An argparse type: a built-in recipe's name or a recipe file, loaded and checked."""
     from pipeline.recipe import load_recipe

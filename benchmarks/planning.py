@@ -13,18 +13,19 @@ from __future__ import annotations
 
 import argparse
 import statistics
+from pathlib import Path
 
 from pipeline.seeds import job_seed
 from planner.constants import METHODS, TASKS
 from planner.planning import ModelPool, PlannerSettings, plan_from
 from planner.tasks import Task
 from planner.world.world import PybulletWorld
-from arguments import count, mde_dir  # benchmarks/ is on the path when a script runs
+from arguments import count  # benchmarks/ is on the path when a script runs
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--mdes", type=mde_dir, default=None, help="trained MDEs (`pipe train --out`); without them every precondition is true")
+    ap.add_argument("--mdes", type=Path, default=None, help="trained MDEs (`pipe train --out`); without them every precondition is true")
     ap.add_argument("--seeds", type=count(1), default=5, help="trial seeds planned per task and method")
     ap.add_argument("--task", choices=TASKS, action="append", help="only this task (repeatable; default: both)")
     ap.add_argument("--max-expansions", type=count(1), default=200, help="the planner's expansion budget per plan")
@@ -33,26 +34,18 @@ def main() -> None:
     ap.add_argument("--sim-backend", choices=("process", "ray"), default="process",
                     help="the workers as local processes or as Ray actors (on a local Ray started here)")
     args = ap.parse_args()
+    tasks = args.task or TASKS
+    mdes = load_mdes(ap, args.mdes, tasks) if args.mdes else dict.fromkeys(tasks)  # before any work
     settings = PlannerSettings(timeout_s=300.0, max_expansions=args.max_expansions)
     if args.sim_workers:
         if args.sim_backend == "ray":
             import ray
 
             ray.init(include_dashboard=False, log_to_driver=False)
-        return compare_sim_workers(args.task or TASKS, args.seeds, settings, args.sim_workers, args.sim_backend)
+        return compare_sim_workers(tasks, args.seeds, settings, args.sim_workers, args.sim_backend)
     print(f"{'task':<14} {'method':<16} {'found':>6} {'median s':>10} {'p90 s':>8} {'ratio to sim-only':>18}")
-    for name in args.task or TASKS:
-        task = Task(name)
-        pre = None
-        if args.mdes:
-            from planner.mde import MDESet
-
-            from planner.errors import UserError
-
-            try:
-                pre = MDESet.load(args.mdes, name)
-            except UserError as e:  # a damaged or incomplete set: one line, as pipe says it
-                ap.error(str(e))
+    for name in tasks:
+        task, pre = Task(name), mdes[name]
         pool = ModelPool(task)
         times: dict[str, list[float]] = {m: [] for m in METHODS}
         found: dict[str, int] = {m: 0 for m in METHODS}
@@ -70,6 +63,18 @@ def main() -> None:
             p90 = sorted(times[m])[int(0.9 * (len(times[m]) - 1))]
             print(f"{name:<14} {m:<16} {found[m]:>3}/{args.seeds:<2} {med:>10.3f} {p90:>8.3f} {med / base:>18.3f}")
         pool.close()
+
+
+def load_mdes(ap: argparse.ArgumentParser, mdes_dir: Path, tasks) -> dict:
+    """Each task's MDE set, checked in full by its loader; a missing, damaged or incomplete one is
+    argparse's one-line error, as `pipe` says it."""
+    from planner.errors import UserError
+    from planner.mde import MDESet
+
+    try:
+        return {name: MDESet.load(mdes_dir, name) for name in tasks}
+    except UserError as e:
+        ap.error(str(e))
 
 
 def compare_sim_workers(tasks, seeds: int, settings: PlannerSettings, workers: int, backend: str) -> None:
