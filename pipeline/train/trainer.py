@@ -34,7 +34,7 @@ from pipeline.train.plots import plot_learning_curve
 from planner.constants import DMAX, EARLY_STOP_FRACTION, SCHEMA_VERSION, TASKS
 from planner.digest import sha256_file
 from planner.features import feature_names
-from planner.mde import META_FILE, META_KIND, per_task_sets
+from planner.mde import META_FILE, META_KIND, MDELoadError, per_task_sets, read_meta
 from planner.pairs import pair_name, split_pair_name
 from planner.state import layout
 
@@ -277,11 +277,11 @@ def finished_pair(pdir: Path, config: TrainConfig, dataset: dict, base_seed: int
     """The meta.json of an MDE already trained in `pdir` with these settings on this dataset, its
     weights intact (so a rerun keeps it instead of training it again: the same bytes); else None."""
     try:
-        meta = json.loads((pdir / META_FILE).read_text())
-        same = (meta.get("schema_version") == SCHEMA_VERSION and meta.get("dataset_hash") == dataset["content_hash"]
+        meta = read_meta(pdir)  # its declared schema, this tool's version among it
+        same = (meta.get("dataset_hash") == dataset["content_hash"]
                 and meta.get("hyperparameters") == hyperparameters(config, base_seed)
                 and all(sha256_file(pdir / f) == sha for f, sha in meta["weights"]["sha256"].items()))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+    except (MDELoadError, OSError):  # none there, another version's, damaged, or a weights file gone
         return None
     return meta if same else None
 
