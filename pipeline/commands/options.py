@@ -64,6 +64,9 @@ def reproduce_sim_workers() -> Any:
                         "the recipe's, else 1).")
 
 
+NAME_MAX = 255  # bytes in one name of a path, on Linux, macOS and Windows file systems alike
+
+
 def check_out_dir(value: Path | None, kind: str | None = None) -> Path | None:
     """`value` unchanged when it is (or can become) a writable directory, and, given the `kind` a stage
     writes (pipeline.runs.kinds), holds no other stage's files; a usage error otherwise."""
@@ -99,9 +102,6 @@ def check_out_dir(value: Path | None, kind: str | None = None) -> Path | None:
     if not os.access(existing, os.W_OK | os.X_OK):
         raise typer.BadParameter(f"{existing} is not writable; choose another --out or fix its permissions")
     return value
-
-
-NAME_MAX = 255  # bytes in one name of a path, on Linux, macOS and Windows file systems alike
 
 
 def out_dir(default: Any, help: str, kind: str | None = None) -> Any:
