@@ -88,7 +88,7 @@ def simulator_floor(model: SimulatorModel, skill, pairs, repeat: int) -> tuple[f
             finally:
                 controller_module.p = p
             physics.append(timed.inside)
-            model._clean_reset()  # the start state again, motors holding it, then bare steps
+            model.fresh_scene()  # the start state again, motors holding it, then bare steps
             write_state(model.scene, model.ctl, State(s), holding(State(s)))
             cid = model.scene.client
             t0 = time.process_time()

@@ -327,7 +327,7 @@ def test_ray_address_follows_rays_conventions(monkeypatch) -> None:
     from pipeline.executors import ensure_ray, ray_address
     from planner.errors import UserError
 
-    import ray  # noqa: F401  (the test extra installs it: a missing Ray must fail here, loudly)
+    import ray  # the test extra installs it: a missing Ray must fail here, loudly
 
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     assert ray_address(None) is None and ray_address("auto") == "auto"
@@ -335,8 +335,16 @@ def test_ray_address_follows_rays_conventions(monkeypatch) -> None:
     assert ray_address(None) == "127.0.0.1:1" and ray_address("10.0.0.2:6379") == "10.0.0.2:6379"
     with pytest.raises(UserError, match="127.0.0.1:1"):  # RAY_ADDRESS is used, and checked, when no option is given
         ensure_ray(None)
+    # "auto" and no cluster: Ray raises ConnectionError. Ray finds a cluster by its running processes
+    # too, so the test cannot rely on there being none (another test module may run a local Ray now)
     monkeypatch.setenv("RAY_ADDRESS", "auto")
-    monkeypatch.setenv("RAY_TMPDIR", "/nonexistent-ray-tmp")  # no cluster address file to find
+
+    def no_cluster(address=None, **_):
+        assert address == "auto"
+        raise ConnectionError("Could not find any running Ray instance. Please specify the one to connect to.")
+
+    monkeypatch.setattr(ray, "init", no_cluster)
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
     with pytest.raises(UserError, match="ray start --head"):
         ensure_ray(None)
 

@@ -1,5 +1,6 @@
 """The simulator pool: the same predictions as the in-process simulator model, bit for bit, after any
-history; a worker killed mid-batch is replaced and the batch completes."""
+history; a simulator prediction does not depend on the ones before it; a worker killed mid-batch is
+replaced and the batch completes."""
 
 from __future__ import annotations
 
@@ -160,13 +161,18 @@ HISTORY_STATE = np.array([0.40881161544128175, 0.06214672468526078, 0.18, -0.029
 HISTORY_PARAMS = np.array([0.40881161544128175, 0.062146724685260786, 0.0265, -0.0294413832988889])
 
 
-@pytest.mark.xfail(strict=True, reason="known defect: pybullet keeps state across restoreState that no getter shows "
-                   "(collision state, most likely), so a warm simulator's prediction depends on the ones it made "
-                   "before, and --sim-workers > 1 can change plans; README says so")
 def test_a_simulator_prediction_does_not_depend_on_the_predictions_before():
-    model = SimulatorModel(Task("rod-in-drawer"))
+    # a warm model that restored a saved state into its used scene predicted z = 0.011 m for this
+    # rod, then 0.025 m, then 0.011 m again; every prediction now equals a new model's first one
+    task = Task("rod-in-drawer")
+    model = SimulatorModel(task)
+    other_states, other_params = batch(task, 3, "pick", 3)
     try:
-        first, second = (model.predict_batch("pick", HISTORY_STATE[None], HISTORY_PARAMS[None])[0] for _ in range(2))
+        first = model.predict_batch("pick", HISTORY_STATE[None], HISTORY_PARAMS[None])[0]
+        again = model.predict_batch("pick", HISTORY_STATE[None], HISTORY_PARAMS[None])[0]
+        model.predict_batch("pick", other_states, other_params)  # other rollouts between
+        after_others = model.predict_batch("pick", HISTORY_STATE[None], HISTORY_PARAMS[None])[0]
     finally:
         model.close()
-    np.testing.assert_array_equal(first, second)
+    np.testing.assert_array_equal(again, first)
+    np.testing.assert_array_equal(after_others, first)

@@ -31,8 +31,8 @@ def count(default: Any, name: str, help: str, minimum: int = 1) -> Any:
     return typer.Option(default, name, min=minimum, help=help)
 
 
-SIM_WORKERS_HELP = ("Workers for each plan's simulator predictions (the candidates of one expansion run at once); "
-                    "faster, but with more than 1 a plan can differ where a rollout is chaotic (README).")
+SIM_WORKERS_HELP = ("Workers for each plan's simulator predictions (the candidates of one expansion run at once): "
+                    "the same plans, faster.")
 
 
 def recipe(default: str | None, uses: str) -> Any:

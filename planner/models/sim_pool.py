@@ -1,11 +1,9 @@
 """The simulator model spread over warm workers: one batch of predictions (the parameter candidates
 of one expansion) split into contiguous chunks, one per worker, run at once.
 
-Every prediction starts from the same clean reset of its client (SimulatorModel._clean_reset). That
-reset leaves pybullet's collision state as the worker's earlier rollouts left it, so where a rollout is
-chaotic a worker can predict otherwise than the in-process model, and a plan with N > 1 workers can
-differ from the plan with one (README, `--sim-workers`). On the rollouts of tests/test_sim_pool.py the
-pool gives the in-process predictions bit for bit. Workers are started once per process and task
+Every prediction builds its scene anew in its worker's client (SimulatorModel.fresh_scene), so it
+does not depend on what the worker predicted before, and the pool gives the in-process predictions
+bit for bit: a plan is the same with any number of workers. Workers are started once per process and task
 (planner.models.sim_pools) and kept for every later plan; a worker that dies is replaced and its chunk sent
 again, once. Workers are local processes, or Ray actors (planner.models.sim_actors) when the jobs
 themselves run on Ray.

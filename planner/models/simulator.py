@@ -1,13 +1,12 @@
 """The simulator model: a pybullet rollout of the same skill controller with the model's physics profile.
 
-One warm DIRECT client per model, built once without visual shapes; each prediction restores the
-saved empty scene, sets it to the observed state and runs the skill. Deterministic for a state,
-parameters and the model's earlier predictions, but not for a state and parameters alone: after the
-clean reset every body's pose, velocity and joint state is the same bit for bit, yet pybullet keeps
-some state no getter shows (collision state, most likely: broadphase pairs and the order of contact
-manifolds), and where a rollout is chaotic (a rod landing on an edge) the next one can end elsewhere
-(tests/test_sim_pool.py::test_a_simulator_prediction_does_not_depend_on_the_predictions_before, an
-expected failure). A fresh model per job keeps collection and evaluation a function of the seed.
+One DIRECT client per model, kept for its life; each prediction empties it (resetSimulation), builds
+the scene again without visual shapes, sets it to the observed state and runs the skill. A prediction
+is a function of the state and the parameters alone: a saved state restored into a used scene is not,
+because pybullet keeps state across restoreState that no getter shows (the order of its collision
+objects, pairs and contact manifolds), and where a rollout is chaotic (a rod landing on an edge) the
+next one ended elsewhere, so plans depended on how predictions were spread over processes. The
+rebuild costs about 20-30 ms of a 50-200 ms prediction (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -20,7 +19,7 @@ from planner.tasks import Task
 from planner.world.bullet import p
 from planner.world.controller import Controller
 from planner.world.profile import PhysicsProfile, model_profile
-from planner.world.scene import build_scene
+from planner.world.scene import build_scene, populate_scene
 from planner.world.sync import read_state, write_state
 
 SETTLE_S = 0.05  # let contacts of the set-up state settle before the skill starts
@@ -34,7 +33,6 @@ class SimulatorModel:
         self.profile = profile or model_profile(task.name)
         self.scene = build_scene(task.name, self.profile)
         self.ctl = Controller(self.scene, self.profile)
-        self._base = p.saveState(physicsClientId=self.scene.client)
         self.last_terminated: list[bool] = []
 
     def close(self) -> None:
@@ -48,29 +46,16 @@ class SimulatorModel:
         except Exception:
             pass
 
-    def _clean_reset(self) -> None:
-        """Back to the saved empty scene with no contact history.
-
-        restoreState alone leaves the previous rollout's contact manifolds (finger-rod, finger-drawer)
-        in the broadphase cache, and they warm-start the next rollout differently. Moving every body
-        apart and stepping once empties them, so the observable state and the contacts' impulses start
-        the same; the pairs and manifolds themselves stay, in an order that depends on the rollouts
-        before (see the module docstring).
-        """
+    def fresh_scene(self) -> None:
+        """The empty scene, built anew in the same client: nothing of an earlier rollout is left."""
         cid = self.scene.client
-        p.restoreState(stateId=self._base, physicsClientId=cid)
-        sc = self.scene
-        bodies = [sc.panda, *sc.rods, *(b for b in (sc.box, sc.chest) if b is not None)]
-        for k, body in enumerate(bodies):
-            p.resetBasePositionAndOrientation(body, [5.0 * (k + 1), 5.0, 2.0], [0, 0, 0, 1], physicsClientId=cid)
-        p.stepSimulation(physicsClientId=cid)
-        p.restoreState(stateId=self._base, physicsClientId=cid)
-        self.ctl.forget_commands()
+        p.resetSimulation(physicsClientId=cid)
+        self.scene = populate_scene(cid, self.task.name, self.profile)
+        self.ctl = type(self.ctl)(self.scene, self.profile)  # the same controller class, on the new scene
 
     def predict(self, skill: str, state: State, params: np.ndarray) -> tuple[State, bool]:
         """The state after the skill, and whether the skill terminated in the rollout."""
-        self._clean_reset()
-        self.ctl.t = 0.0
+        self.fresh_scene()
         write_state(self.scene, self.ctl, state, holding(state))
         self.ctl.step(max(1, round(SETTLE_S / self.profile.time_step)))
         res = self.ctl.execute(skill, np.asarray(params, dtype=np.float64))

@@ -119,10 +119,6 @@ class Controller:
                                     force=FINGER_FORCE, physicsClientId=self.cid)
         self._finger_cmd = (half, FINGER_FORCE)
 
-    def forget_commands(self) -> None:
-        """The motors were set from outside (e.g. a restored pybullet state): command them afresh."""
-        self._finger_cmd = None
-
     def reset_arm(self, pos, yaw: float, width: float) -> None:
         """Put the arm at a pose at once (IK from the rest pose), motors holding it."""
         for j, q in zip(ARM_JOINTS, ARM_REST):

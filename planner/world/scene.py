@@ -122,7 +122,11 @@ def drawer_front_closed() -> tuple[float, float, float]:
 
 def build_scene(task: str, profile: PhysicsProfile, *, visual: bool = False) -> Scene:
     """A new DIRECT client holding the task's scene with the given physics profile."""
-    cid = p.connect(p.DIRECT)
+    return populate_scene(p.connect(p.DIRECT), task, profile, visual=visual)
+
+
+def populate_scene(cid: int, task: str, profile: PhysicsProfile, *, visual: bool = False) -> Scene:
+    """The task's scene in an empty client (new, or just reset with resetSimulation)."""
     p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=cid)
     p.setGravity(0, 0, -9.81, physicsClientId=cid)
     p.setPhysicsEngineParameter(
