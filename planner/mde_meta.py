@@ -7,13 +7,13 @@ hand-edited meta cannot make loading allocate without bound before the weights a
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Optional, Union
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
-from planner.constants import MODELS, SKILLS
+from planner.constants import DEVIATIONS, MODELS, SKILLS
 from planner.features import feature_names
-from planner.schema import Finite, Sha256, TaskName, one_of
+from planner.schema import Count, Finite, Sha256, TaskName, one_of
 
 MAX_HIDDEN = 4096  # units per hidden layer; the paper's MDE has 64
 MAX_LAYERS = 32  # hidden layers; the paper's MDE has 2
@@ -21,6 +21,7 @@ MAX_LAYERS = 32  # hidden layers; the paper's MDE has 2
 
 MIN_STD, MAX_STD = 1e-12, 1e6  # a scaler's spread (pipe train leaves a column below MIN_STD unscaled)
 MAX_ABS_DMAX = 100.0  # metres; deviations are distances in the robot's workspace
+RECORD_FIELDS = ("deviation", "dataset_hash", "hyperparameters", "metrics")
 
 
 def _positive_std(values: list[float]) -> list[float]:
@@ -54,6 +55,23 @@ class Weights(_Strict):
     sha256: dict[str, Sha256] = Field(default_factory=dict)
 
 
+class PreconditionVerdicts(_Strict):
+    """The learned precondition judged on the held-out test rows (pipeline.train.trainer.precondition_rates)."""
+
+    n_judged: Count
+    trusted: Count
+    trusted_and_wrong: Count
+    distrusted_and_right: Count
+
+
+class PairMetrics(_Strict):
+    """What training measured, as far as a reader uses it (eval's report.md)."""
+
+    # empty when the table had no verdicts to judge the precondition by
+    test_preconditions: Union[PreconditionVerdicts, Annotated[dict, Field(max_length=0)], None] = None
+    dmax: Optional[dict[TaskName, Finite]] = None
+
+
 class MDEMeta(_Strict):
     """meta.json of one `<skill>__<model>/` MDE directory."""
 
@@ -68,6 +86,12 @@ class MDEMeta(_Strict):
     # one threshold per task it was trained for; one chosen below every validation row may be <= 0
     # (pipeline.train.dmax)
     dmax: dict[TaskName, Annotated[float, Field(allow_inf_nan=False, ge=-MAX_ABS_DMAX, le=MAX_ABS_DMAX)]]
+    # RECORD_FIELDS: what `pipe train` records beside (an MDE made elsewhere may leave them out), read
+    # by train's resume and eval's report, never by the planner
+    deviation: Optional[one_of(DEVIATIONS, "deviation measure")] = None
+    dataset_hash: Optional[Sha256] = None
+    hyperparameters: Optional[dict] = None
+    metrics: Optional[PairMetrics] = None
 
     @model_validator(mode="after")
     def _fits_the_features(self) -> "MDEMeta":

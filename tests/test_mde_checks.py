@@ -59,6 +59,15 @@ BAD_META = {
     "no architecture": ("architecture", KeyError),
     "no target scaler": ("scaler.target", KeyError),
     "no schema": ("schema_version", KeyError),
+    # what `pipe train` records beside may be left out, but not be malformed
+    "unknown deviation": ("deviation", "euclid"),
+    "dataset hash": ("dataset_hash", "abc"),
+    "hyperparameters a list": ("hyperparameters", [64, 2]),
+    "metrics a number": ("metrics", 3),
+    "verdicts half there": ("metrics", {"test_preconditions": {"n_judged": 4, "trusted": 2}}),
+    "negative verdicts": ("metrics", {"test_preconditions": {"n_judged": 4, "trusted": -1, "trusted_and_wrong": 0,
+                                                            "distrusted_and_right": 0}}),
+    "metrics dmax not a number": ("metrics", {"dmax": {"rod-in-box": "low"}}),
 }
 
 

@@ -359,14 +359,18 @@ def test_metrics_of_earlier_pairs_are_merged(two_pairs, tmp_path):
     shutil.rmtree(out / PAIRS[1])
     fourth = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=2, config=QUICK, plots=False)
     assert list(fourth["pairs"]) == [PAIRS[0]]
-    # entries of another dataset (or schema) are not merged
+    # the entries come from each MDE's own meta.json: a damaged metrics.json loses none of them
     train_all(two_pairs, out, pairs=[PAIRS[1]], seed=2, config=QUICK, plots=False)
-    for key, value in (("dataset_hash", "0" * 64), ("schema_version", SCHEMA_VERSION + 1)):
-        path = out / "metrics.json"
+    (out / "metrics.json").write_text("{ not json")
+    again = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=2, config=QUICK, plots=False)
+    assert list(again["pairs"]) == list(PAIRS)
+    # an MDE of another dataset, of another schema version or without its metrics is not merged
+    for key, value in (("dataset_hash", "0" * 64), ("schema_version", SCHEMA_VERSION + 1), ("metrics", None)):
+        path = out / PAIRS[1] / "meta.json"
         path.write_text(json.dumps({**json.loads(path.read_text()), key: value}))
         again = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=2, config=QUICK, plots=False)
         assert list(again["pairs"]) == [PAIRS[0]], key
-        train_all(two_pairs, out, pairs=[PAIRS[1]], seed=2, config=QUICK, plots=False)
+        train_all(two_pairs, out, pairs=[PAIRS[1]], seed=2, config=QUICK, plots=False)  # trained again
 
 
 def test_no_validation_rows_trains_to_max_epochs_with_a_warning():
@@ -405,3 +409,17 @@ def test_an_interrupted_training_resumes_where_it_stopped_with_the_same_bytes(tw
     trained.clear()
     train_all(two_pairs, out, seed=4, config=QUICK, plots=False)  # a damaged MDE is trained again
     assert trained == ["pickanalytical-pick-place"]
+
+
+def test_the_eval_report_reads_each_mdes_own_meta(two_pairs, tmp_path):
+    from pipeline.evaluate.runner import mde_settings
+
+    out = tmp_path / "MDES"
+    metrics = train_all(two_pairs, out, seed=1, config=QUICK, plots=False)
+    (out / "metrics.json").write_text("{ not json")  # a summary for people: eval never reads it
+    task = metrics["pairs"][PAIRS[0]]["tasks"][0]
+    settings = mde_settings(out, task)
+    assert settings["deviation"] == json.loads((two_pairs / "dataset.json").read_text())["parameters"]["deviation"]
+    assert (settings["dmax"], settings["dmax_precision"]) == (QUICK.dmax, QUICK.dmax_precision)
+    assert settings["mde_metrics"] == {p: {k: v for k, v in metrics["pairs"][p].items() if k not in ("seed", "tasks")}
+                                       for p in PAIRS}

@@ -11,7 +11,7 @@ def _pct(x: float) -> str:
 
 
 def _test_split_section(pairs: dict) -> list[str]:
-    """The learned preconditions on the held-out test episodes (from MDES/metrics.json)."""
+    """The learned preconditions on the held-out test episodes (from each MDE's meta.json)."""
     rows = [(name, m) for name, m in sorted(pairs.items()) if m.get("test_preconditions")]
     if not rows:
         return []

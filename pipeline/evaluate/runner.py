@@ -66,6 +66,7 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
     trials = read_trials(out)  # checks every whole line before the cut one (if any) is dropped
     drop_cut_line(out)
     check_identity(out, req, any(t["task"] == req.task for t in trials))
+    settings = mde_settings(Path(req.mdes_dir), req.task)
     done = {(t["task"], t["method"], t["seed"]) for t in trials}
     todo = [s for s in req.specs() if s.key not in done]
     progress.start(f"eval {req.task}", len(todo))
@@ -79,8 +80,7 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
 
     hand_over(run_jobs(run_trial, todo, workers=req.workers, executor=req.executor,
                        ray_address=req.ray_address, sim_workers=req.sim_workers), record)
-    return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed,
-                               **mde_settings(Path(req.mdes_dir))})
+    return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed, **settings})
 
 
 def mdes_digest(mdes_dir: Path) -> str:
@@ -88,13 +88,13 @@ def mdes_digest(mdes_dir: Path) -> str:
     with: its weights, and the meta.json fields the planner loads (planner/mde_meta.py; not the
     training's timings, which change on every retraining)."""
     from planner.mde import META_FILE, WEIGHTS_FILE, read_meta
-    from planner.mde_meta import MDEMeta
+    from planner.mde_meta import RECORD_FIELDS, MDEMeta
 
     pairs = {}
     for path in sorted(Path(mdes_dir).glob(f"*/{META_FILE}")):
         weights = path.parent / WEIGHTS_FILE
         meta = read_meta(path.parent)  # the schema MDESet.load already checked at the request
-        loaded = {k: meta.get(k) for k in MDEMeta.model_fields if k != "weights"}
+        loaded = {k: meta.get(k) for k in MDEMeta.model_fields if k != "weights" and k not in RECORD_FIELDS}
         pairs[path.parent.name] = [loaded, sha256_file(weights) if weights.is_file() else None]
     return hashlib.sha256(json.dumps(pairs, sort_keys=True).encode()).hexdigest()
 
@@ -123,21 +123,20 @@ def check_identity(out: Path, req: EvalRequest, has_trials: bool) -> None:
         atomic.write_json(path, {**info, "tasks": {**info["tasks"], req.task: want}})
 
 
-def mde_settings(mdes_dir: Path) -> dict:
-    """The deviation measure and dmax rule the MDEs were trained with (from any pair's meta.json, pooled
-    or per task) and the test metrics of every pair."""
-    from planner.mde import META_FILE
+def mde_settings(mdes_dir: Path, task: str) -> dict:
+    """The deviation measure and dmax rule `task`'s MDEs were trained with, and each pair's test
+    metrics, for report.md: from their meta.json (planner/mde_meta.py, checked by MDESet.load)."""
+    from planner.mde import META_FILE, read_meta, task_mdes_dir
 
-    for meta_path in sorted(mdes_dir.glob(f"*/{META_FILE}")) + sorted(mdes_dir.glob(f"*/*/{META_FILE}")):
-        try:
-            meta = json.loads(meta_path.read_text())
-            hp = meta.get("hyperparameters", {})
-            metrics = json.loads((mdes_dir / "metrics.json").read_text()) if (mdes_dir / "metrics.json").is_file() else {}
-            return {"deviation": meta.get("deviation", "paper"), "dmax": hp.get("dmax", "paper"),
-                    "dmax_precision": hp.get("dmax_precision"), "mde_metrics": metrics.get("pairs", {})}
-        except (OSError, json.JSONDecodeError, AttributeError):
-            continue
-    return {}
+    set_dir = task_mdes_dir(mdes_dir, task)
+    metas = {path.parent.name: read_meta(path.parent) for path in sorted(set_dir.glob(f"*/{META_FILE}"))}
+    trained = [m for m in metas.values() if m.get("hyperparameters") is not None]  # by `pipe train`
+    if not trained:
+        return {}
+    hp = trained[0]["hyperparameters"]
+    return {"deviation": trained[0].get("deviation") or "paper", "dmax": hp.get("dmax", "paper"),
+            "dmax_precision": hp.get("dmax_precision"),
+            "mde_metrics": {name: m["metrics"] for name, m in metas.items() if m.get("metrics")}}
 
 
 def write_outputs(out: Path, meta: dict) -> dict:

@@ -9,7 +9,6 @@ weights, whether one pair or all are trained.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -273,12 +272,17 @@ def hyperparameters(config: TrainConfig, base_seed: int) -> dict:
             "standardised": ["features", "target"], "base_seed": base_seed}
 
 
+def pair_entry(meta: dict) -> dict:
+    """A pair's entry in metrics.json, from the meta.json `pipe train` wrote for it."""
+    return {**meta["metrics"], "seed": (meta.get("hyperparameters") or {}).get("seed"), "tasks": meta["tasks"]}
+
+
 def finished_pair(pdir: Path, config: TrainConfig, dataset: dict, base_seed: int) -> dict | None:
     """The meta.json of an MDE already trained in `pdir` with these settings on this dataset, its
     weights intact (so a rerun keeps it instead of training it again: the same bytes); else None."""
     try:
         meta = read_meta(pdir)  # its declared schema, this tool's version among it
-        same = (meta.get("dataset_hash") == dataset["content_hash"]
+        same = (meta.get("dataset_hash") == dataset["content_hash"] and meta.get("metrics") is not None
                 and meta.get("hyperparameters") == hyperparameters(config, base_seed)
                 and all(sha256_file(pdir / f) == sha for f, sha in meta["weights"]["sha256"].items()))
     except (MDELoadError, OSError):  # none there, another version's, damaged, or a weights file gone
@@ -374,7 +378,7 @@ def train_all(
         pdir = set_dir / name
         done = finished_pair(pdir, pair_cfg, dataset, seed)
         if done is not None:  # trained before with these settings (an interrupted or repeated run)
-            results.setdefault(set_dir, {})[name] = {**done["metrics"], "seed": pair_cfg.seed, "tasks": done["tasks"]}
+            results.setdefault(set_dir, {})[name] = pair_entry(done)
         else:
             try:
                 result = train_pair(df, skill, model, pair_cfg)
@@ -421,15 +425,19 @@ def _write_metrics(out: Path, config: TrainConfig, dataset: dict, seed: int, res
 
 
 def _previous_pairs(out: Path, dataset_hash: str, keep_out: set[str]) -> dict[str, dict]:
-    """Entries of an existing metrics.json for the same dataset whose MDE dir still exists."""
-    path = out / METRICS_FILE
-    try:
-        old = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return {}
-    if old.get("dataset_hash") != dataset_hash or old.get("schema_version") != SCHEMA_VERSION:
-        return {}
-    return {k: v for k, v in old.get("pairs", {}).items() if k not in keep_out and (out / k).is_dir()}
+    """The metrics of MDEs an earlier call trained in `out` on the same dataset, from their meta.json
+    (its declared schema); a damaged one is left out, as it is trained again when asked for."""
+    pairs = {}
+    for path in sorted(out.glob(f"*/{META_FILE}")):
+        if path.parent.name in keep_out:
+            continue
+        try:
+            meta = read_meta(path.parent)
+        except MDELoadError:
+            continue
+        if meta.get("dataset_hash") == dataset_hash and meta.get("metrics") is not None:
+            pairs[path.parent.name] = pair_entry(meta)
+    return pairs
 
 
 SUMMARY_KEYS = (
