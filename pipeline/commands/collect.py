@@ -30,7 +30,7 @@ def collect_cmd(
     recipe: Optional[str] = options.recipe(None, "planning modes and planner limits."),
     mdes: Optional[Path] = typer.Option(None, "--mdes", help="MDEs from `pipe train`: the planner with them "
                                         "(method ours) joins the rotation of planning modes."),
-    sim_workers: Optional[int] = options.sim_workers(),
+    sim_workers: Optional[int] = options.sim_workers(None, options.MANY_PLANS_SIM_WORKERS),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Collect episodes: each plans from a seeded start with a planning mode from a rotation covering

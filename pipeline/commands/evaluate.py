@@ -33,7 +33,7 @@ def eval_cmd(
     timeout: Optional[float] = typer.Option(None, "--timeout", help="Planning time limit per trial in seconds "
                                             "(overrides the recipe; default 300)."),
     max_expansions: Optional[int] = options.count(None, "--max-expansions", help="Expansion limit per plan."),
-    sim_workers: Optional[int] = options.sim_workers(),
+    sim_workers: Optional[int] = options.sim_workers(None, options.MANY_PLANS_SIM_WORKERS),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Plan with every method from the same held-out starts (seeds that collection never uses), execute

@@ -43,25 +43,15 @@ def recipe(default: str | None, uses: str) -> Any:
                         f"recipe TOML file: {uses}")
 
 
-def sim_workers(default: Any = None) -> Any:
-    """--sim-workers of the commands that run many plans (collect, eval): with --workers and --executor."""
-    return typer.Option(default, "--sim-workers", min=1, help=(
-        SIM_WORKERS_HELP + " Local processes: keep --workers x --sim-workers at most the number of "
-        "cores. With --executor ray they are Ray actors, and at most cluster CPUs // --sim-workers jobs "
-        "run at once (default: the recipe's, else 1)."))
+def sim_workers(default: Any, where: str) -> Any:
+    """--sim-workers: SIM_WORKERS_HELP, then where the workers run and what bounds them (`where`)."""
+    return typer.Option(default, "--sim-workers", min=1, help=f"{SIM_WORKERS_HELP} {where}")
 
 
-def plan_sim_workers() -> Any:
-    """--sim-workers of `pipe plan`: one plan, local processes, at most the number of cores."""
-    return typer.Option(1, "--sim-workers", min=1, help=SIM_WORKERS_HELP + " Local processes, at most the number "
-                        "of cores.")
-
-
-def reproduce_sim_workers() -> Any:
-    """--sim-workers of `pipe reproduce`: local processes beside --workers, for collection and eval."""
-    return typer.Option(None, "--sim-workers", min=1, help=SIM_WORKERS_HELP + " Local processes, for collection "
-                        "and evaluation: keep --workers x --sim-workers at most the number of cores (default: "
-                        "the recipe's, else 1).")
+# where the workers of the commands that run many plans (collect, eval) run: with --workers and --executor
+MANY_PLANS_SIM_WORKERS = ("Local processes: keep --workers x --sim-workers at most the number of cores. With "
+                          "--executor ray they are Ray actors, and at most cluster CPUs // --sim-workers jobs "
+                          "run at once (default: the recipe's, else 1).")
 
 
 NAME_MAX = 255  # bytes in one name of a path, on Linux, macOS and Windows file systems alike

@@ -34,7 +34,7 @@ def plan_cmd(
     timeout: float = typer.Option(300.0, "--timeout", help="Planning time limit in seconds."),
     max_expansions: int = options.count(10_000, "--max-expansions", help="Limit on node expansions."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object instead of tables."),
-    sim_workers: int = options.plan_sim_workers(),
+    sim_workers: int = options.sim_workers(1, "Local processes, at most the number of cores."),
 ) -> None:
     """Plan from the world's start state for the seed, execute the plan in the world and report the plan,
     the planner statistics and whether the goal was reached (on the true state)."""

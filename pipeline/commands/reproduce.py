@@ -30,7 +30,9 @@ def reproduce_cmd(
     one_shot: Optional[bool] = typer.Option(None, "--one-shot/--no-one-shot", help="With --rounds: also "
                                             "collect the same budgets in one shot and evaluate them, for the "
                                             "comparison in OUT/report.md (overrides rounds.one_shot)."),
-    sim_workers: Optional[int] = options.reproduce_sim_workers(),
+    sim_workers: Optional[int] = options.sim_workers(None, (
+        "Local processes, for collection and evaluation: keep --workers x --sim-workers at most the number of "
+        "cores (default: the recipe's, else 1).")),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bars."),
 ) -> None:
     """Collect, augment, train and eval for both tasks, then print one summary. Rerunning the same command
