@@ -79,8 +79,7 @@ def load_mdes(ap: argparse.ArgumentParser, mdes_dir: Path, tasks) -> dict:
 
 def compare_sim_workers(tasks, seeds: int, settings: PlannerSettings, workers: int, backend: str) -> None:
     """Simulator-only plans from the same starts with 1 and `workers` simulator workers (processes or
-    Ray actors): the same plans (checked: where a rollout is chaotic they can differ, README
-    `--sim-workers`), and the median planning time of each with their ratio."""
+    Ray actors): the same plans (checked), and the median planning time of each with their ratio."""
     print(f"{'task':<14} {'seeds':>5} {'1 worker: median s':>19} {f'{workers} workers: median s':>20} {'speed-up':>9}")
     for name in tasks:
         task = Task(name)
@@ -95,8 +94,8 @@ def compare_sim_workers(tasks, seeds: int, settings: PlannerSettings, workers: i
                 same = [(s.skill, s.params.tolist(), s.model) for s in a.steps] == [
                     (s.skill, s.params.tolist(), s.model) for s in b.steps]
                 if not same or a.stop_reason != b.stop_reason:
-                    raise SystemExit(f"{name} seed {seed}: the pool planned differently (a warm simulator's "
-                                     f"rollouts depend on its earlier ones; README, --sim-workers)")
+                    raise SystemExit(f"{name} seed {seed}: the pool planned differently; a simulator prediction "
+                                     f"must depend on its state and parameters alone (planner/models/simulator.py)")
                 times[1].append(a.stats.planning_time_s)
                 times[workers].append(b.stats.planning_time_s)
         m1, mn = statistics.median(times[1]), statistics.median(times[workers])

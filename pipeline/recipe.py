@@ -19,6 +19,7 @@ from pathlib import Path
 from pipeline.augment.config import AugmentConfig
 from pipeline.train.config import TrainConfig
 from planner import constants as C
+from pipeline.runs.schemas import MAX_EPISODE, MAX_TRIALS
 from planner.schema import is_count, is_number
 from planner.domain import PlannerSettings
 from planner.errors import UserError
@@ -76,8 +77,8 @@ class CollectConfig:
         for t, n in self.episodes.items():
             if t not in C.TASKS:
                 raise RecipeError(f"collect.episodes: unknown task {t!r}; choose from {', '.join(C.TASKS)}")
-            if not is_count(n, 1):
-                raise RecipeError(f"collect.episodes.{t} must be an integer >= 1, got {n!r}")
+            if not is_count(n, 1, MAX_EPISODE):
+                raise RecipeError(f"collect.episodes.{t} must be an integer in [1, {MAX_EPISODE}], got {n!r}")
         object.__setattr__(self, "methods", _rotation(self.methods, "collect.methods"))
         if not is_count(self.sim_workers, 1):
             raise RecipeError(f"collect.sim_workers must be an integer >= 1, got {self.sim_workers!r}")
@@ -91,14 +92,16 @@ class EvalConfig:
     trials: int = 10
     methods: tuple[str, ...] = C.METHODS
     planner: PlannerSettings = PlannerSettings()
-    sim_workers: int = 1  # as collect.sim_workers: faster; > 1 can change plans (README)
+    sim_workers: int = 1  # as collect.sim_workers: the same plans, faster
 
     def __post_init__(self) -> None:
-        if not is_count(self.trials, 1):
-            raise RecipeError(f"eval.trials must be an integer >= 1, got {self.trials!r}")
+        if not is_count(self.trials, 1, MAX_TRIALS):
+            raise RecipeError(f"eval.trials must be an integer in [1, {MAX_TRIALS}], got {self.trials!r}")
         object.__setattr__(self, "methods", _methods(self.methods, "eval.methods", unique=True))
         if not is_count(self.sim_workers, 1):
             raise RecipeError(f"eval.sim_workers must be an integer >= 1, got {self.sim_workers!r}")
+
+MAX_COMMITTEE = 32  # MDE sets trained after each round; the built-in committee recipes use 3
 
 
 @dataclass(frozen=True)
@@ -128,8 +131,8 @@ class RoundsConfig:
             raise RecipeError(f"rounds.explore_band must be a number in [0, 10], got {self.explore_band!r}")
         if self.explore not in C.EXPLORE_RULES:
             raise RecipeError(f"rounds.explore must be one of {', '.join(C.EXPLORE_RULES)}, got {self.explore!r}")
-        if not is_count(self.committee, 1):
-            raise RecipeError(f"rounds.committee must be an integer >= 1, got {self.committee!r}")
+        if not is_count(self.committee, 1, MAX_COMMITTEE):
+            raise RecipeError(f"rounds.committee must be an integer in [1, {MAX_COMMITTEE}], got {self.committee!r}")
         if (self.explore == C.DISAGREEMENT) != (self.committee > 1):
             raise RecipeError(f"rounds.explore = \"{C.DISAGREEMENT}\" needs rounds.committee >= 2 and only it uses a "
                               f"committee; got explore {self.explore!r} with committee {self.committee}")

@@ -52,9 +52,9 @@ ThisVersion = Annotated[int, AfterValidator(_this_version)]
 # The config dataclasses (recipes, CLI options) check their fields with these in __post_init__. A
 # bool is never a number here, though Python counts it as an int: `trials = true` is a mistake.
 
-def is_count(v: Any, least: int = 0) -> bool:
-    """An integer (not a bool) >= least."""
-    return not isinstance(v, bool) and isinstance(v, Integral) and v >= least
+def is_count(v: Any, least: int = 0, most: int | None = None) -> bool:
+    """An integer (not a bool) >= least (and <= most, when given)."""
+    return not isinstance(v, bool) and isinstance(v, Integral) and v >= least and (most is None or v <= most)
 
 
 def is_number(v: Any, lo: float = -math.inf, hi: float = math.inf, *, finite: bool = True) -> bool:

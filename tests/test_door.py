@@ -44,6 +44,9 @@ def _calls(tmp: Path) -> dict[str, tuple[list[str], tuple[str, ...]]]:
         "augment-seed": (["augment", missing, "--out", str(tmp / "d"), "--seed", "-1"], ("--seed",)),
         "train-seed": (["train", missing, "--out", str(tmp / "m"), "--seed", "-1"], ("--seed",)),
         "eval-trials-0": ([*ev, "--trials", "0", "--out", str(tmp / "e")], ("--trials",)),
+        "eval-trials-huge": ([*ev, "--trials", str(10**30), "--out", str(tmp / "e")], ("--trials", "[1, 10000000]")),
+        "collect-episodes-huge": (["collect", "--task", TASK, "--episodes", str(10**7 + 1), "--quiet", "--out",
+                                   str(tmp / "r")], ("--episodes", "[1, 10000000]")),
         "eval-workers-0": ([*ev, "--trials", "1", "--workers", "0", "--out", str(tmp / "e")], ("--workers",)),
         "reproduce-workers-0": (["reproduce", "--workers", "0", "--out", str(tmp / "x")], ("--workers",)),
         "train-max-epochs-neg": (["train", missing, "--out", str(tmp / "m"), "--max-epochs", "-1"], ("--max-epochs",)),
@@ -60,6 +63,7 @@ def _calls(tmp: Path) -> dict[str, tuple[list[str], tuple[str, ...]]]:
 
 CALL_NAMES = [
     "collect-seed", "eval-seed", "plan-seed", "world-seed", "augment-seed", "train-seed", "eval-trials-0",
+    "eval-trials-huge", "collect-episodes-huge",
     "eval-workers-0", "reproduce-workers-0", "train-max-epochs-neg", "train-max-epochs-0", "train-patience-neg",
     "plan-expansions-0", "augment-out-file", "train-out-file", "eval-out-file",
     "collect-out-under-file", "train-out-under-file",

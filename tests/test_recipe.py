@@ -81,6 +81,9 @@ def test_the_cli_refuses_a_recipe_that_extends_itself_before_any_work(tmp_path):
     ("[train]\nseed = 3", ["[train]: no seed here"]),
     ('[collect]\nmethods = "ours"', ["give a list of methods, e.g. ['ours']"]),
     ('[collect]\nplanner = { timeout_s = "30" }', ["a positive number of seconds, got '30'"]),
+    ("[collect]\nepisodes = { rod-in-box = 100000000000000000000000000000 }",
+     ["collect.episodes.rod-in-box must be an integer in [1, 10000000]"]),
+    ("[eval]\ntrials = 10000001", ["eval.trials must be an integer in [1, 10000000], got 10000001"]),
 ])
 def test_a_mistyped_recipe_key_or_value_names_the_key_and_what_is_allowed(tmp_path, text, words):
     (tmp_path / "bad.toml").write_text(text + "\n")

@@ -51,8 +51,10 @@ def test_exploration_by_disagreement_needs_a_committee_and_gives_it_to_the_explo
     for bad in ({"explore": "disagreement"}, {"committee": 2}, {"explore": "boundary", "committee": 2}):
         with pytest.raises(RecipeError, match='rounds.explore = "disagreement" needs rounds.committee >= 2'):
             parse_recipe({"rounds": bad}, "r.toml")
-    with pytest.raises(RecipeError, match="rounds.committee must be an integer >= 1, got 0"):
-        parse_recipe({"rounds": {"committee": 0}}, "r.toml")
+    for bad in (0, 33, 10**30):  # a committee of 10**30 would train MDE sets without end
+        with pytest.raises(RecipeError, match=rf"rounds.committee must be an integer in \[1, 32\], got {bad}"):
+            parse_recipe({"rounds": {"explore": "disagreement", "committee": bad}}, "r.toml")
+    assert parse_recipe({"rounds": {"explore": "disagreement", "committee": 32}}, "r.toml").rounds.committee == 32
     mdes, members = tmp_path / "mdes", [tmp_path / "seed_1", tmp_path / "seed_2"]
     for d in (mdes, *members):
         d.mkdir()

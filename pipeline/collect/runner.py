@@ -11,6 +11,7 @@ from pipeline.executors import check_executor, check_sim_workers, ensure_ray, ha
 from pipeline.recipe import CollectConfig
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
+from pipeline.runs.schemas import MAX_EPISODE
 from pipeline.seeds import job_seed
 from planner.constants import DISAGREEMENT, EXPLORE_RULES
 from planner.errors import UserError
@@ -45,8 +46,8 @@ class CollectRequest:
 
     def __post_init__(self) -> None:
         Task(self.task)  # validates the name
-        if not is_count(self.episodes, 1):
-            raise UserError(f"--episodes must be at least 1, got {self.episodes}")
+        if not is_count(self.episodes, 1, MAX_EPISODE):
+            raise UserError(f"--episodes must be an integer in [1, {MAX_EPISODE}], got {self.episodes}")
         check_executor(self.executor, self.workers, self.ray_address)
         check_sim_workers(self.executor, self.workers, self.sim_workers)
         check_run_dir(self.run_dir)

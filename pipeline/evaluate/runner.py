@@ -14,7 +14,7 @@ from pipeline.evaluate.results import summarise
 from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import check_executor, check_sim_workers, hand_over, run_jobs, sim_backend
 from pipeline.reporting import SILENT, Reporter
-from pipeline.runs.schemas import EVAL_INFO, RESULTS_FILE
+from pipeline.runs.schemas import EVAL_INFO, MAX_TRIALS, RESULTS_FILE
 from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, latest_trials, read_eval_info, read_trials
 from pipeline.seeds import job_seed
 from planner.constants import METHODS, SCHEMA_VERSION
@@ -43,8 +43,8 @@ class EvalRequest:
     def __post_init__(self) -> None:
         Task(self.task)
         self.methods = check_methods(self.methods, "--methods", unique=True)
-        if not is_count(self.trials, 1):
-            raise UserError(f"--trials must be at least 1, got {self.trials}")
+        if not is_count(self.trials, 1, MAX_TRIALS):
+            raise UserError(f"--trials must be an integer in [1, {MAX_TRIALS}], got {self.trials}")
         check_executor(self.executor, self.workers, self.ray_address)
         check_sim_workers(self.executor, self.workers, self.sim_workers)
         if self.out.exists() and not self.out.is_dir():

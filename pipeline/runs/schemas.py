@@ -22,7 +22,8 @@ from planner.schema import (  # noqa: F401  (SchemaError, schema_error, validate
 )
 
 EPISODES = "episodes"  # the folder of a run that holds its episode files
-MAX_EPISODE = 10**7  # far above any run; bounds ids read from a hand-edited manifest
+MAX_EPISODE = 10**7  # far above any run; bounds ids read from a hand-edited manifest, and --episodes
+MAX_TRIALS = 10**7  # the same for an evaluation's trials per method and task (--trials)
 
 
 def episode_file(index: int) -> str:
@@ -94,7 +95,7 @@ class TrialLine(_Strict):
     task: TaskName
     method: one_of(METHODS, "method")
     seed: int = Field(ge=0)
-    trial: int | None = Field(default=None, ge=0)
+    trial: int | None = Field(default=None, ge=0, lt=MAX_TRIALS)
     plan_found: bool
     goal_reached: bool
     planning_time_s: NonNegative
