@@ -2,11 +2,10 @@
 
 One DIRECT client per model, kept for its life; each prediction empties it (resetSimulation), builds
 the scene again without visual shapes, sets it to the observed state and runs the skill. A prediction
-is a function of the state and the parameters alone: a saved state restored into a used scene is not,
-because pybullet keeps state across restoreState that no getter shows (the order of its collision
-objects, pairs and contact manifolds), and where a rollout is chaotic (a rod landing on an edge) the
-next one ended elsewhere, so plans depended on how predictions were spread over processes. The
-rebuild costs about 20-30 ms of a 50-200 ms prediction (docs/performance.md).
+is thus a function of the state and the parameters alone. A saved state restored into a used scene
+was not: pybullet keeps state across restoreState that no getter shows, and where a rollout is
+chaotic (a rod landing on an edge) it followed the rollouts before, so plans depended on how
+predictions were spread over processes. The rebuild costs 15-30 ms of CPU, about 10 % of a prediction (docs/performance.md).
 """
 
 from __future__ import annotations
