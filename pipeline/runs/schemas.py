@@ -95,7 +95,7 @@ class TrialLine(_Strict):
     task: TaskName
     method: one_of(METHODS, "method")
     seed: int = Field(ge=0)
-    trial: int | None = Field(default=None, ge=0, lt=MAX_TRIALS)
+    trial: int | None = Field(default=None, ge=0)
     plan_found: bool
     goal_reached: bool
     planning_time_s: NonNegative
