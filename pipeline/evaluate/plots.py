@@ -83,5 +83,6 @@ def plot_model_use(results: dict, path: Path) -> None:
         ax.set_ylim(0, 1.12)
         ax.set_ylabel("share of model evaluations")
         ax.set_title(f"{task}: model use per skill (evaluations per trial on top)", fontsize=9)
-        ax.legend(fontsize=7, loc="lower right")
+        if bottom.any():  # no bars when no trial evaluated a model: no legend to draw
+            ax.legend(fontsize=7, loc="lower right")
     save_figure(fig, path)
