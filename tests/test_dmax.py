@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from pipeline.train.dmax import check_dmax_settings, choose_dmax, dmax_per_task, min_rows_above_tolerance
+from pipeline.train.dmax import check_dmax_settings, choose_dmax, dmax_per_task, min_rows_above_tolerance, trusted_nowhere
 from planner import constants as C
 from planner.errors import UserError
 
@@ -86,3 +86,22 @@ def test_dmax_settings_accepted(mode, precision):
 def test_dmax_settings_refused(mode, precision, word):
     with pytest.raises(UserError, match=word):
         check_dmax_settings(mode, precision)
+
+
+def test_a_dmax_that_accepts_no_validation_row_is_warned_of():
+    # the paper recipe's RodInBox Pick with the pick-and-place model: the row rated safest went wrong
+    tasks = np.array(["rod-in-box"] * 4 + ["rod-in-drawer"] * 2)
+    pred = np.array([0.0058, 0.0143, 0.0539, 0.1321, 0.01, 0.02])
+    dev = np.array([0.0862, 0.0123, 0.0067, 0.0151, 0.01, 0.01])
+    dmax, _ = dmax_per_task("pick", tasks, pred, dev, "data", 0.95)
+    assert dmax["rod-in-box"] == pytest.approx(0.0058)
+    warned = trusted_nowhere("pick", "analytical-pick-place", dmax, tasks, pred)
+    assert len(warned) == 1 and warned[0].startswith("rod-in-box: dmax 0.006 accepts none of its 4 validation rows")
+    assert "Table 5's 0.03" in warned[0]
+    # the simulator's preconditions are never asked (the model of last resort): nothing to warn of
+    assert trusted_nowhere("pick", "simulator", dmax, tasks, pred) == []
+    # one accepted row is enough not to warn; nor is a dmax at Table 5's value, which Table 5 would give
+    # too; nor a task without validation rows
+    assert trusted_nowhere("pick", "analytical-pick-place", {"rod-in-box": 0.0059}, tasks, pred) == []
+    assert trusted_nowhere("pick", "analytical-pick-place", {"rod-in-box": 0.03}, tasks, pred + 0.1) == []
+    assert trusted_nowhere("pick", "analytical-drawer", {"rod-in-drawer": 0.0}, tasks[:4], pred[:4]) == []

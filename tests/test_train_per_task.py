@@ -168,3 +168,15 @@ def test_the_progress_line_of_a_pair_without_test_rows():
 
     assert progress_text("rod-in-box/pick__simulator", {"test_mae_cm": None}) == "rod-in-box/pick__simulator: test MAE - cm"
     assert progress_text("pick__simulator", {"test_mae_cm": 1.234}) == "pick__simulator: test MAE 1.23 cm"
+
+
+def test_train_prints_each_pairs_warnings_after_its_table(capsys):
+    from pipeline.commands.train import print_metrics
+
+    row = {"n_train": 5, "n_val": 4, "n_test": 1, "epochs_run": 3, "best_epoch": 2, "test_mae_cm": 1.0,
+           "frac_under_2cm": 1.0, "precision": None, "recall": None, "dmax": {"rod-in-box": 0.006}}
+    print_metrics({"pairs": {"pick__simulator": {**row, "warnings": ["rod-in-box: dmax 0.006 accepts none"]},
+                             "pick__analytical-pick-place": {**row, "warnings": []}}}, "MDEs")
+    out = capsys.readouterr().out
+    assert "warning: pick__simulator: rod-in-box: dmax 0.006 accepts none" in out
+    assert out.count("warning:") == 1

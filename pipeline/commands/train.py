@@ -101,3 +101,6 @@ def print_metrics(metrics: dict, title: str) -> None:
     Console().print(table)
     Console().print("precision/recall: of the precondition MDE < dmax against the true deviation < the task's "
                     "tolerance (Table 5), on test")
+    for name, m in sorted(metrics.get("pairs", {}).items()):
+        for warning in m.get("warnings") or []:
+            Console().print(f"warning: {name}: {warning}", soft_wrap=True)

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from planner.constants import DMAX
+from planner.constants import DMAX, TASK_MODELS
 from planner.errors import UserError
 from planner.schema import is_number
 
@@ -85,3 +85,19 @@ def dmax_per_task(skill: str, tasks: np.ndarray, pred: np.ndarray, deviation: np
             cap = f", above the tolerance only on >= {min_rows_above_tolerance(precision)} accepted" if mode == "capped" else ""
             source[task] = f"data: precision >= {precision} on {int(mask.sum())} validation rows{cap}"
     return out, source
+
+
+def trusted_nowhere(skill: str, model: str, dmax: dict[str, float], tasks: np.ndarray, pred: np.ndarray) -> list[str]:
+    """A warning for each task where the data set dmax below Table 5's and it accepts none of the
+    task's validation rows: the row rated safest was wrong, so the planner never trusts the model there.
+    At the paper's size (a handful of validation rows per task) one chance failure does that. The
+    slowest model's preconditions are never asked (planner.search: the model of last resort)."""
+    out = []
+    for task, value in dmax.items():
+        rows = pred[np.asarray(tasks) == task]
+        table5 = DMAX[task][skill]
+        if model != TASK_MODELS[task][0] and rows.size and value < table5 and not (rows < value).any():
+            out.append(f"{task}: dmax {value:.3f} accepts none of its {rows.size} validation rows (the one rated "
+                       f"safest was wrong), so the planner never trusts this model there; with few rows one chance "
+                       f"failure does that (--dmax paper keeps Table 5's {table5})")
+    return out

@@ -25,7 +25,7 @@ import torch
 from pipeline.augment.tables import DatasetError, load_table, read_dataset, write_json
 from pipeline.runs.schemas import METRICS_FILE
 from pipeline.train.config import TrainConfig, TrainError
-from pipeline.train.dmax import dmax_per_task
+from pipeline.train.dmax import dmax_per_task, trusted_nowhere
 from pipeline.train.io import LAST_FILE, WEIGHTS_FILE, save_weights, write_meta
 from pipeline.train.loss import asymmetric_loss, error_metrics
 from pipeline.train.model import Scaler, make_mlp
@@ -207,8 +207,11 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
     elapsed = time.perf_counter() - t0
     x_val, y_val = xy["val"]
     pred_val = predict_state(res.best_state, config, res.x_scaler, res.y_scaler, x_val) if len(x_val) else np.zeros(0)
-    dmax, dmax_source = dmax_per_task(skill, parts["val"]["task"].astype(str).to_numpy(), pred_val, y_val,
-                                      config.dmax, config.dmax_precision)
+    val_tasks = parts["val"]["task"].astype(str).to_numpy()
+    dmax, dmax_source = dmax_per_task(skill, val_tasks, pred_val, y_val, config.dmax, config.dmax_precision)
+    warnings = list(res.warnings)
+    if config.dmax != "paper":
+        warnings += trusted_nowhere(skill, model, dmax, val_tasks, pred_val)
     x_test, y_test = xy["test"]
     pred = predict_state(res.best_state, config, res.x_scaler, res.y_scaler, x_test) if len(x_test) else np.zeros(0)
     test_tasks = parts["test"]["task"].astype(str)
@@ -241,7 +244,7 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
         "deviation_mean_cm": float(observed.mean() * 100) if observed.size else None,
         "deviation_std_cm": float(observed.std() * 100) if observed.size else None,
         "train_time_s": elapsed,
-        "warnings": res.warnings,
+        "warnings": warnings,
     }
     return PairResult(res, metrics, tasks, dmax, dmax_source)
 
