@@ -17,9 +17,9 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from pipeline.augment.config import AugmentConfig
+from pipeline.runs.schemas import MAX_EPISODE, MAX_TRIALS
 from pipeline.train.config import TrainConfig
 from planner import constants as C
-from pipeline.runs.schemas import MAX_EPISODE, MAX_TRIALS
 from planner.schema import is_count, is_number
 from planner.domain import PlannerSettings
 from planner.errors import UserError
@@ -100,6 +100,7 @@ class EvalConfig:
         object.__setattr__(self, "methods", _methods(self.methods, "eval.methods", unique=True))
         if not is_count(self.sim_workers, 1):
             raise RecipeError(f"eval.sim_workers must be an integer >= 1, got {self.sim_workers!r}")
+
 
 MAX_COMMITTEE = 32  # MDE sets trained after each round; the built-in committee recipes use 3
 

@@ -37,7 +37,7 @@ class PlannerSettings:
             raise UserError(f"planner timeout must be a positive number of seconds, got {self.timeout_s!r}")
         if not is_count(self.max_expansions, 1):
             raise UserError(f"max expansions must be an integer >= 1, got {self.max_expansions!r}")
-        if not is_count(self.params_per_skill, 1) or self.params_per_skill > C.MAX_PARAMS_PER_SKILL:
+        if not is_count(self.params_per_skill, 1, C.MAX_PARAMS_PER_SKILL):
             raise UserError(f"parameters per skill must be an integer from 1 to {C.MAX_PARAMS_PER_SKILL}, "
                             f"got {self.params_per_skill!r}")
         if not is_number(self.drop_yaw_spread, 0, math.pi / 2):

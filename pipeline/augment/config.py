@@ -35,7 +35,7 @@ class AugmentConfig:
         _check_seed(self.seed)
         if self.deviation not in DEVIATIONS:
             raise UserError(f"unknown deviation {self.deviation!r}; choose one of {', '.join(DEVIATIONS)}")
-        if not is_count(self.n_noise) or self.n_noise > MAX_NOISE_COPIES:
+        if not is_count(self.n_noise, 0, MAX_NOISE_COPIES):
             raise UserError(f"n_noise must be an integer from 0 to {MAX_NOISE_COPIES}, got {self.n_noise!r}")
         for name in ("state_sigma", "param_sigma", "yaw_sigma"):
             v = getattr(self, name)

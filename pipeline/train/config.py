@@ -46,13 +46,13 @@ class TrainConfig:
     def __post_init__(self) -> None:
         check_dmax_settings(self.dmax, self.dmax_precision)
         check_early_stopping(self.early_stopping)
-        for name, least in (("hidden", 1), ("layers", 1), ("batch_size", 1), ("max_epochs", 1), ("patience", 0)):
+        # hidden and layers at most what an MDE's loader accepts (planner/mde_meta.py)
+        for name, least, most in (("hidden", 1, MAX_HIDDEN), ("layers", 1, MAX_LAYERS), ("batch_size", 1, None),
+                                  ("max_epochs", 1, None), ("patience", 0, None)):
             v = getattr(self, name)
-            if not is_count(v, least):
-                raise TrainError(f"{name} must be an integer >= {least}, got {v!r}")
-        for name, most in (("hidden", MAX_HIDDEN), ("layers", MAX_LAYERS)):  # what an MDE's loader accepts
-            if getattr(self, name) > most:
-                raise TrainError(f"{name} must be at most {most}, got {getattr(self, name)!r}")
+            if not is_count(v, least, most):
+                bound = f"from {least} to {most}" if most else f">= {least}"
+                raise TrainError(f"{name} must be an integer {bound}, got {v!r}")
         for name in ("lr", "weight_decay", "c1", "c2", "min_delta"):
             v = getattr(self, name)
             if not is_number(v, 0):

@@ -209,9 +209,8 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
     pred_val = predict_state(res.best_state, config, res.x_scaler, res.y_scaler, x_val) if len(x_val) else np.zeros(0)
     val_tasks = parts["val"]["task"].astype(str).to_numpy()
     dmax, dmax_source = dmax_per_task(skill, val_tasks, pred_val, y_val, config.dmax, config.dmax_precision)
-    warnings = list(res.warnings)
-    if config.dmax != "paper":
-        warnings += trusted_nowhere(skill, model, dmax, val_tasks, pred_val)
+    # Table 5's thresholds (dmax = "paper") never fall below Table 5: no warning for them
+    warnings = [*res.warnings, *trusted_nowhere(skill, model, dmax, val_tasks, pred_val)]
     x_test, y_test = xy["test"]
     pred = predict_state(res.best_state, config, res.x_scaler, res.y_scaler, x_test) if len(x_test) else np.zeros(0)
     test_tasks = parts["test"]["task"].astype(str)
