@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -76,6 +76,12 @@ def load_tensors(path: str | os.PathLike, error: type[MDELoadError] = MDELoadErr
 def load_checked(mde_dir: Path, weights: str, error: type[MDELoadError] = MDELoadError) -> tuple[dict, dict[str, np.ndarray]]:
     """An MDE's checked meta.json and its weights, verified against the sha256 the meta records."""
     meta = read_meta(mde_dir)
+    return meta, checked_tensors(mde_dir, meta, weights, error)
+
+
+def checked_tensors(mde_dir: Path, meta: dict, weights: str, error: type[MDELoadError] = MDELoadError) -> dict[str, np.ndarray]:
+    """The tensors of one of an MDE's weights files, verified against the sha256 its `meta` (as
+    `read_meta` returned it) records."""
     path = Path(mde_dir) / weights
     _regular(path, error)
     if not path.is_file():
@@ -90,7 +96,7 @@ def load_checked(mde_dir: Path, weights: str, error: type[MDELoadError] = MDELoa
     wrong = {k: str(v.dtype) for k, v in tensors.items() if v.dtype != np.float32}
     if wrong:
         raise error(f"{path}: tensors must be float32 as `pipe train` writes them, got {wrong}; retrain with `pipe train`")
-    return meta, tensors
+    return tensors
 
 
 def layers_from_tensors(tensors: Mapping[str, np.ndarray], in_dim: int, hidden: int, n_layers: int, where: str) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -131,9 +137,13 @@ class MDE:
 
     @classmethod
     def load(cls, mde_dir: str | os.PathLike, weights: str = WEIGHTS_FILE) -> "MDE":
-        mde_dir = Path(mde_dir)
+        return cls.from_meta(Path(mde_dir), read_meta(mde_dir), weights)
+
+    @classmethod
+    def from_meta(cls, mde_dir: Path, meta: dict, weights: str = WEIGHTS_FILE) -> "MDE":
+        """The MDE of `mde_dir`, whose meta.json `read_meta` has already checked."""
         wpath = mde_dir / weights
-        meta, tensors = load_checked(mde_dir, weights)
+        tensors = checked_tensors(mde_dir, meta, weights)
         arch = meta["architecture"]
         layers = layers_from_tensors(tensors, int(arch["in_dim"]), int(arch["hidden"]), int(arch["layers"]), str(wpath))
         sc = meta["scaler"]
@@ -217,6 +227,9 @@ class MDESet:
     dmax: dict[tuple[str, str], float]  # per (skill, model); pairs without an MDE are absent
     # trusted only at or above this (collection's boundary exploration, `near_boundary`); else none
     floor: dict[tuple[str, str], float] = field(default_factory=dict)
+    # every pair directory's checked meta.json, by directory name, those of pairs the task skips among
+    # them: what an evaluation records and reports of the set, read once by `load`
+    metas: dict[str, dict] = field(default_factory=dict, repr=False)
 
     @classmethod
     def load(cls, mdes_dir: str | os.PathLike, task: str, dmax: Mapping[str, float] | None = None, *,
@@ -240,8 +253,9 @@ class MDESet:
         if not dirs:
             raise MDELoadError(f"no MDEs (<skill>__<model>/{META_FILE}) in {root}; run `pipe train` first")
         mdes: dict[tuple[str, str], MDE] = {}
+        metas: dict[str, dict] = {}
         for d in dirs:
-            meta = read_meta(d)
+            meta = metas[d.name] = read_meta(d)
             skill, model = meta["skill"], meta["model"]
             if d.name != pair_name(skill, model):
                 raise MDELoadError(f"{d}: meta.json is for {pair_name(skill, model)}, not {d.name}; rename or retrain")
@@ -252,7 +266,7 @@ class MDESet:
                         f"train it with {task} episodes or use another MDE dir"
                     )
                 continue  # an MDE of a skill/model this task never uses
-            mdes[(skill, model)] = MDE.load(d)
+            mdes[(skill, model)] = MDE.from_meta(d, meta)
         if not mdes:
             raise MDELoadError(f"none of the MDEs in {root} covers task {task}; train with {task} episodes")
         missing = [pair_name(s, m) for s in TASK_SKILLS[task] for m in TASK_MODELS[task] if (s, m) not in mdes]
@@ -270,7 +284,7 @@ class MDESet:
                 table[(skill, model)] = float(overrides[skill])
             else:  # chosen by `pipe train` (data or Table 5); its meta has one for each of its tasks
                 table[(skill, model)] = float(mde.meta["dmax"][task])
-        return cls(task=task, mdes=mdes, dmax=table)
+        return cls(task=task, mdes=mdes, dmax=table, metas=metas)
 
     def __contains__(self, pair: tuple[str, str]) -> bool:
         return pair in self.mdes
@@ -282,7 +296,7 @@ class MDESet:
         if not (np.isfinite(band) and band >= 0):
             raise ValueError(f"exploration band must be a finite number >= 0, got {band!r}")
         # by band x |dmax|: a dmax chosen below every validation row may be <= 0
-        return MDESet(task=self.task, mdes=self.mdes, dmax={k: v + band * abs(v) for k, v in self.dmax.items()})
+        return replace(self, dmax={k: v + band * abs(v) for k, v in self.dmax.items()}, floor={})
 
     def exploring(self, rule: str, band: float) -> "MDESet":
         """The MDEs an exploring episode plans with (planner.constants.EXPLORE_RULES)."""

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -15,6 +16,7 @@ from pipeline.evaluate import runner
 from pipeline.runs.trials import TRIALS
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
+from planner.mde import MDESet
 
 
 def eval_args(req, *extra: str) -> list[str]:
@@ -41,7 +43,7 @@ def test_eval_records_its_identity_before_the_first_trial(tmp_path, monkeypatch)
     runner.evaluate(req)
     assert seen and all(seen)
     info = json.loads((req.out / runner.EVAL_INFO).read_text())
-    assert info["tasks"][req.task]["mdes_digest"] == runner.mdes_digest(req.mdes_dir)
+    assert info["tasks"][req.task]["mdes_digest"] == runner.mdes_digest(MDESet.load(req.mdes_dir, req.task))
 
 
 def test_eval_resume_with_other_mdes_is_refused_with_one_line(tmp_path, monkeypatch, capsys):
@@ -70,7 +72,7 @@ def test_eval_resume_with_the_same_mdes_runs_only_missing_trials(tmp_path, monke
     (req.out / TRIALS).write_text("\n".join(lines[:4]) + "\n")
     copy = tmp_path / "COPY"  # the same MDEs in another directory are the same MDEs
     shutil.copytree(req.mdes_dir, copy)
-    req.mdes_dir = copy
+    req = dataclasses.replace(req, mdes_dir=copy)
     ran.clear()
     runner.evaluate(req)
     assert len(ran) == 2
@@ -80,12 +82,12 @@ def test_eval_into_a_dir_whose_trials_were_deleted_starts_afresh(tmp_path, monke
     req, ran, _ = fake_eval(tmp_path, monkeypatch)
     runner.evaluate(req)
     (req.out / TRIALS).unlink()
-    req.mdes_dir = _other_mdes(req, tmp_path)
+    req = dataclasses.replace(req, mdes_dir=_other_mdes(req, tmp_path))
     ran.clear()
     runner.evaluate(req)
     assert len(ran) == 6
     info = json.loads((req.out / runner.EVAL_INFO).read_text())
-    assert info["tasks"][req.task]["mdes_digest"] == runner.mdes_digest(req.mdes_dir)
+    assert info["tasks"][req.task]["mdes_digest"] == runner.mdes_digest(MDESet.load(req.mdes_dir, req.task))
 
 
 def test_a_damaged_eval_json_is_refused_with_one_line(tmp_path, monkeypatch):

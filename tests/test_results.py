@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -217,6 +218,21 @@ def test_evaluate_resumes_only_the_missing_trials(tmp_path, monkeypatch):
     before = (out / TRIALS).read_text()
     assert runner.evaluate(req) == res and ran == []
     assert (out / TRIALS).read_text() == before
+
+
+def test_an_evaluation_checks_each_mde_meta_once(tmp_path, monkeypatch):
+    """The request loads the MDE set, and eval.json's digest and report.md's settings come from it:
+    each meta.json is read and checked once per evaluation, not again by every consumer."""
+    import planner.mde
+
+    reads: list[str] = []
+    real = planner.mde.read_meta
+    monkeypatch.setattr(planner.mde, "read_meta", lambda d: reads.append(Path(d).name) or real(d))
+    req, _, _ = fake_eval(tmp_path, monkeypatch)
+    runner.evaluate(req)
+    assert sorted(reads) == sorted(p.name for p in req.mdes_dir.iterdir())
+    info = json.loads((req.out / runner.EVAL_INFO).read_text())
+    assert info["tasks"]["rod-in-box"]["mdes_digest"] == runner.mdes_digest(req.mde_set)
 
 
 def test_evaluate_after_a_cut_line_keeps_every_new_trial(tmp_path, monkeypatch):

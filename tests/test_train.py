@@ -413,12 +413,13 @@ def test_an_interrupted_training_resumes_where_it_stopped_with_the_same_bytes(tw
 
 def test_the_eval_report_reads_each_mdes_own_meta(two_pairs, tmp_path):
     from pipeline.evaluate.runner import mde_settings
+    from planner.mde import MDESet
 
     out = tmp_path / "MDES"
     metrics = train_all(two_pairs, out, seed=1, config=QUICK, plots=False)
     (out / "metrics.json").write_text("{ not json")  # a summary for people: eval never reads it
     task = metrics["pairs"][PAIRS[0]]["tasks"][0]
-    settings = mde_settings(out, task)
+    settings = mde_settings(MDESet.load(out, task, complete=False))  # two pairs of the task's
     assert settings["deviation"] == json.loads((two_pairs / "dataset.json").read_text())["parameters"]["deviation"]
     assert (settings["dmax"], settings["dmax_precision"]) == (QUICK.dmax, QUICK.dmax_precision)
     assert settings["mde_metrics"] == {p: {k: v for k, v in metrics["pairs"][p].items() if k not in ("seed", "tasks")}

@@ -123,6 +123,7 @@ def test_evaluation_reads_the_task_dir_and_resumes_on_its_own_mdes(tmp_path, mon
     import shutil
 
     from pipeline.evaluate import runner
+    from planner.mde import MDESet
     from test_results import fake_eval
 
     req, ran, _ = fake_eval(tmp_path, monkeypatch)
@@ -131,8 +132,8 @@ def test_evaluation_reads_the_task_dir_and_resumes_on_its_own_mdes(tmp_path, mon
     req = runner.EvalRequest(BOX, per_task, 3, tmp_path / "EVAL", methods=("ours",), seed=4)
     runner.evaluate(req)
     info = json.loads((req.out / runner.EVAL_INFO).read_text())
-    assert info["tasks"][BOX]["mdes_digest"] == runner.mdes_digest(per_task / BOX) \
-        == runner.mdes_digest(tmp_path / "MDES")
+    assert info["tasks"][BOX]["mdes_digest"] == runner.mdes_digest(MDESet.load(per_task, BOX)) \
+        == runner.mdes_digest(MDESet.load(tmp_path / "MDES", BOX))
     # another task's MDEs beside it do not change this task's identity: the resume runs nothing
     shutil.copytree(per_task / BOX, per_task / DRAWER)
     ran.clear()

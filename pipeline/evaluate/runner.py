@@ -18,15 +18,15 @@ from pipeline.runs.schemas import EVAL_INFO, MAX_TRIALS, RESULTS_FILE
 from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, latest_trials, read_eval_info, read_trials
 from pipeline.seeds import job_seed
 from planner.constants import METHODS, SCHEMA_VERSION
-from planner.digest import sha256_file
 from planner.errors import UserError
+from planner.mde import MDESet
 from planner.methods import check_methods
 from planner.planning import PlannerSettings
 from planner.schema import is_count
 from planner.tasks import Task
 
 
-@dataclass
+@dataclass(frozen=True)  # checked once, with its MDE set: a changed field would leave the set behind
 class EvalRequest:
     task: str
     mdes_dir: Path
@@ -39,19 +39,20 @@ class EvalRequest:
     ray_address: str | None = None
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     sim_workers: int = 1  # processes for each plan's simulator predictions: the same trials, faster
+    # the task's MDE set, checked once here (wrong task or schema: fail before any trial runs); what
+    # eval.json and report.md record of it. Each trial worker loads its own.
+    mde_set: MDESet = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         Task(self.task)
-        self.methods = check_methods(self.methods, "--methods", unique=True)
+        object.__setattr__(self, "methods", check_methods(self.methods, "--methods", unique=True))
         if not is_count(self.trials, 1, MAX_TRIALS):
             raise UserError(f"--trials must be an integer in [1, {MAX_TRIALS}], got {self.trials}")
         check_executor(self.executor, self.workers, self.ray_address)
         check_sim_workers(self.executor, self.workers, self.sim_workers)
         if self.out.exists() and not self.out.is_dir():
             raise UserError(f"{self.out} is a file, not an evaluation directory; choose another --out")
-        from planner.mde import MDESet
-
-        MDESet.load(Path(self.mdes_dir), self.task)  # wrong task or schema: fail before any trial runs
+        object.__setattr__(self, "mde_set", MDESet.load(Path(self.mdes_dir), self.task))
 
     def specs(self) -> list[TrialSpec]:
         return [TrialSpec(self.task, m, i, job_seed(self.seed, "eval", self.task, i), self.planner,
@@ -66,7 +67,7 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
     trials = read_trials(out)  # checks every whole line before the cut one (if any) is dropped
     drop_cut_line(out)
     check_identity(out, req, any(t["task"] == req.task for t in trials))
-    settings = mde_settings(Path(req.mdes_dir), req.task)
+    settings = mde_settings(req.mde_set)
     done = {(t["task"], t["method"], t["seed"]) for t in trials}
     todo = [s for s in req.specs() if s.key not in done]
     progress.start(f"eval {req.task}", len(todo))
@@ -83,27 +84,22 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
     return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed, **settings})
 
 
-def mdes_digest(mdes_dir: Path) -> str:
+def mdes_digest(mdes: MDESet) -> str:
     """sha256 over what every pair directory of one task's MDEs (planner.mde.task_mdes_dir) predicts
-    with: its weights, and the meta.json fields the planner loads (planner/mde_meta.py; not the
-    training's timings, which change on every retraining)."""
-    from planner.mde import META_FILE, WEIGHTS_FILE, read_meta
+    with: its weights (by the sha256 its meta.json records, which loading checked against the file),
+    and the meta.json fields the planner loads (planner/mde_meta.py; not the training's records and
+    timings, which change on every retraining)."""
+    from planner.mde import WEIGHTS_FILE
     from planner.mde_meta import RECORD_FIELDS, MDEMeta
 
-    pairs = {}
-    for path in sorted(Path(mdes_dir).glob(f"*/{META_FILE}")):
-        weights = path.parent / WEIGHTS_FILE
-        meta = read_meta(path.parent)  # the schema MDESet.load already checked at the request
-        loaded = {k: meta.get(k) for k in MDEMeta.model_fields if k != "weights" and k not in RECORD_FIELDS}
-        pairs[path.parent.name] = [loaded, sha256_file(weights) if weights.is_file() else None]
+    pairs = {name: [{k: meta.get(k) for k in MDEMeta.model_fields if k != "weights" and k not in RECORD_FIELDS},
+                    meta.get("weights", {}).get("sha256", {}).get(WEIGHTS_FILE)]
+             for name, meta in sorted(mdes.metas.items())}
     return hashlib.sha256(json.dumps(pairs, sort_keys=True).encode()).hexdigest()
 
 
 def identity(req: EvalRequest) -> dict:
-    from planner.mde import task_mdes_dir
-
-    return {"seed": req.seed, "planner": asdict(req.planner),
-            "mdes_digest": mdes_digest(task_mdes_dir(req.mdes_dir, req.task))}
+    return {"seed": req.seed, "planner": asdict(req.planner), "mdes_digest": mdes_digest(req.mde_set)}
 
 
 def check_identity(out: Path, req: EvalRequest, has_trials: bool) -> None:
@@ -123,20 +119,16 @@ def check_identity(out: Path, req: EvalRequest, has_trials: bool) -> None:
         atomic.write_json(path, {**info, "tasks": {**info["tasks"], req.task: want}})
 
 
-def mde_settings(mdes_dir: Path, task: str) -> dict:
-    """The deviation measure and dmax rule `task`'s MDEs were trained with, and each pair's test
-    metrics, for report.md: from their meta.json (planner/mde_meta.py, checked by MDESet.load)."""
-    from planner.mde import META_FILE, read_meta, task_mdes_dir
-
-    set_dir = task_mdes_dir(mdes_dir, task)
-    metas = {path.parent.name: read_meta(path.parent) for path in sorted(set_dir.glob(f"*/{META_FILE}"))}
-    trained = [m for m in metas.values() if m.get("hyperparameters") is not None]  # by `pipe train`
+def mde_settings(mdes: MDESet) -> dict:
+    """The deviation measure and dmax rule a task's MDEs were trained with, and each pair's test
+    metrics, for report.md: from their meta.json (planner/mde_meta.py)."""
+    trained = [m for m in mdes.metas.values() if m.get("hyperparameters") is not None]  # by `pipe train`
     if not trained:
         return {}
     hp = trained[0]["hyperparameters"]
     return {"deviation": trained[0].get("deviation") or "paper", "dmax": hp.get("dmax", "paper"),
             "dmax_precision": hp.get("dmax_precision"),
-            "mde_metrics": {name: m["metrics"] for name, m in metas.items() if m.get("metrics")}}
+            "mde_metrics": {name: m["metrics"] for name, m in mdes.metas.items() if m.get("metrics")}}
 
 
 def write_outputs(out: Path, meta: dict) -> dict:
