@@ -29,6 +29,7 @@ from planner.digest import sha256_file
 from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest, read_manifest
 from pipeline.runs.kinds import NAMES, other_kind
 from pipeline.runs.run_dir import BROKEN, RUN_INFO, free_name, is_run_dir, read_run_info, unlisted_files
+from pipeline.sole_writer import sole_writer
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 
@@ -261,6 +262,12 @@ def _salvage_one(run_dir: Path, entry: dict) -> tuple[Repair, dict]:
 def repair(run_dir: Path | str) -> DoctorReport:
     """Salvage every listed file with a truncated/no-summary error, then diagnose again."""
     run_dir = Path(run_dir)
+    require_run_dir(run_dir)
+    with sole_writer(run_dir):  # not while a collection or an import writes the run
+        return _repair(run_dir)
+
+
+def _repair(run_dir: Path) -> DoctorReport:
     before = diagnose(run_dir)
     targets = {f.file for f in before.errors if f.code in REPAIRABLE}
     entries = read_manifest(run_dir)[0] if targets else []

@@ -14,6 +14,7 @@ from pipeline.collect.runner import CollectRequest, CollectSummary, collect
 from pipeline.evaluate.runner import EvalRequest, evaluate
 from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
+from pipeline.sole_writer import sole_writer
 from pipeline.train.trainer import train_all
 from planner.constants import TASKS
 
@@ -96,6 +97,11 @@ def recipe_tasks(recipe: Recipe) -> list[str]:
 
 def reproduce(recipe: Recipe, out: Path, *, workers: int = 1, progress: Reporter = SILENT,
               say=lambda msg: None) -> ReproduceResult:
+    with sole_writer(Path(out)):  # one reproduction per output directory; each stage holds its own too
+        return _reproduce(recipe, Path(out), workers, progress, say)
+
+
+def _reproduce(recipe: Recipe, out: Path, workers: int, progress: Reporter, say) -> ReproduceResult:
     lay = ReproduceLayout(out)
     res = ReproduceResult(lay)
 

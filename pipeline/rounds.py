@@ -40,6 +40,7 @@ from pipeline.reproduce import ReproduceLayout, augment_stage, eval_stage, recip
 from pipeline.round_labels import labels_table, round_labels
 from pipeline.runs.schemas import RoundInfo, validate
 from pipeline.runs.trials import latest_trials
+from pipeline.sole_writer import sole_writer
 from pipeline.train.trainer import METRICS_FILE, train_all
 from planner.errors import UserError
 from planner.methods import LEARNED
@@ -155,6 +156,12 @@ def _learn_and_eval(plan: RoundsPlan, root: Path, runs: list[Path], pinned: dict
 def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool = False, workers: int = 1,
                      progress: Reporter = SILENT, say=lambda msg: None) -> dict:
     plan = RoundsPlan(recipe, Path(out), rounds)
+    with sole_writer(plan.out):  # one reproduction per output directory; each stage holds its own too
+        return _reproduce_rounds(plan, one_shot, workers, progress, say)
+
+
+def _reproduce_rounds(plan: RoundsPlan, one_shot: bool, workers: int, progress: Reporter, say) -> dict:
+    recipe, rounds = plan.recipe, plan.rounds
     rows: list[dict] = []
     mdes: Path | None = None
     pinned: dict[str, str] | None = None

@@ -25,6 +25,7 @@ from pipeline.augment.source import (
 from pipeline.augment.splits import SPLITS, extend_split, split_episodes
 from pipeline.runs.schemas import DATASET_FILE, TABLES_DIR, Dataset, table_file, validate
 from pipeline.runs.table_schema import AUGMENTATIONS, MAX_ABS_VALUE, table_columns, table_problem
+from pipeline.sole_writer import sole_writer
 from planner.constants import SCHEMA_VERSION, TEST_FRACTION, VAL_FRACTION
 from planner.features import feature_names, features
 from planner.pairs import pair_name, split_pair_name
@@ -109,6 +110,12 @@ def build_tables(
     """Split, augment and write `out_dir/tables/<skill>__<model>.parquet` and `out_dir/dataset.json`.
     Returns the dataset.json content. `pinned` (episode id -> split) keeps earlier episodes' splits
     (collection rounds: pipeline.augment.splits.extend_split)."""
+    with sole_writer(Path(out_dir)):  # one run writes a table directory at a time
+        return _build_tables(sources, Path(out_dir), config, pinned)
+
+
+def _build_tables(sources: Iterable[EpisodeTransitions], out: Path, config: AugmentConfig,
+                  pinned: Mapping[str, str] | None) -> dict:
     seed = config.seed
     rows, tasks = collect_rows(sources, config.deviation)
     with_rows = {e for r in rows.values() for e in r.episode}
@@ -117,7 +124,6 @@ def build_tables(
     split = split_episodes(episodes, seed) if pinned is None else extend_split(pinned, episodes, seed)
     split_of = split.of()
 
-    out = Path(out_dir)
     pairs: dict[str, dict] = {}
     for (skill, model), r in rows.items():
         df = pair_table(r, skill, model, split_of, config)

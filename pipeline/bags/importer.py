@@ -26,6 +26,7 @@ from pipeline.collect.episode import package_version, predict_all
 from pipeline.runs.manifest import EPISODES, RunError, read_manifest, write_manifest
 from pipeline.runs.run_dir import RunDir, episode_file, verify_run, write_identity
 from pipeline.runs.writer import write_episode
+from pipeline.sole_writer import sole_writer
 from planner.digest import sha256_tree
 from planner.errors import UserError
 from planner.records import Frame, PlanRecord, PlanStep, Transition
@@ -187,6 +188,11 @@ def _append(run: RunDir, identity: dict, new: bool, episodes: list[ImportedEpiso
 
 
 def import_bags(req: ImportRequest, *, models: ModelSource | None = None, progress: Reporter = SILENT) -> ImportSummary:
+    with sole_writer(Path(req.out)):  # one run writes a run directory at a time
+        return _import_bags(req, models, progress)
+
+
+def _import_bags(req: ImportRequest, models: ModelSource | None, progress: Reporter) -> ImportSummary:
     mapping = load_mapping(req.mapping_path)
     identity = req.identity(mapping.task)
     out = Path(req.out)

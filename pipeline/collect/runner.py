@@ -13,6 +13,7 @@ from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
 from pipeline.runs.schemas import MAX_EPISODE
 from pipeline.seeds import job_seed
+from pipeline.sole_writer import sole_writer
 from planner.constants import DISAGREEMENT, EXPLORE_RULES
 from planner.errors import UserError
 from planner.methods import LEARNED, check_methods
@@ -140,6 +141,11 @@ class CollectSummary:
 
 
 def collect(req: CollectRequest, *, progress: Reporter = SILENT) -> CollectSummary:
+    with sole_writer(req.run_dir):  # one run writes a run directory at a time
+        return _collect(req, progress)
+
+
+def _collect(req: CollectRequest, progress: Reporter) -> CollectSummary:
     run_dir, run = req.run_dir, RunDir(req.run_dir)
     new_run = run.check(req.identity())
     for mdes in (req.mdes_dir, *req.committee):  # a missing or damaged MDE set fails before the run is touched

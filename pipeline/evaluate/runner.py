@@ -17,6 +17,7 @@ from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.schemas import EVAL_INFO, MAX_TRIALS, RESULTS_FILE
 from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, latest_trials, read_eval_info, read_trials
 from pipeline.seeds import job_seed
+from pipeline.sole_writer import sole_writer
 from planner.constants import METHODS, SCHEMA_VERSION
 from planner.errors import UserError
 from planner.mde import MDESet
@@ -62,8 +63,12 @@ class EvalRequest:
 
 
 def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
+    with sole_writer(req.out):  # one run writes an evaluation directory at a time
+        return _evaluate(req, progress)
+
+
+def _evaluate(req: EvalRequest, progress: Reporter) -> dict:
     out = req.out
-    out.mkdir(parents=True, exist_ok=True)
     trials = read_trials(out)  # checks every whole line before the cut one (if any) is dropped
     drop_cut_line(out)
     check_identity(out, req, any(t["task"] == req.task for t in trials))

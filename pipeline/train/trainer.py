@@ -24,6 +24,7 @@ import torch
 
 from pipeline.augment.tables import DatasetError, load_table, read_dataset, write_json
 from pipeline.runs.schemas import METRICS_FILE
+from pipeline.sole_writer import sole_writer
 from pipeline.train.config import TrainConfig, TrainError
 from pipeline.train.dmax import dmax_per_task, trusted_nowhere
 from pipeline.train.io import LAST_FILE, WEIGHTS_FILE, save_weights, write_meta
@@ -355,7 +356,12 @@ def train_all(
     metrics.json names them `<task>/<skill>__<model>`. `progress(name, metrics)` is called after each
     MDE (for a CLI's live output). Metrics of pairs trained earlier on the same dataset are kept.
     """
-    data_dir, out = Path(data_dir), Path(out_dir)
+    with sole_writer(Path(out_dir)):  # one run writes an MDE directory at a time
+        return _train_all(Path(data_dir), Path(out_dir), pairs, seed, config, plots, progress)
+
+
+def _train_all(data_dir: Path, out: Path, pairs: Iterable[str | tuple[str, str]] | None, seed: int,
+               config: TrainConfig | None, plots: bool, progress: Callable[[str, dict], None] | None) -> dict:
     config = replace(config or TrainConfig(), seed=seed)
     try:
         dataset = read_dataset(data_dir)
