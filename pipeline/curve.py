@@ -19,6 +19,7 @@ from pipeline.evaluate.plots import save_figure
 from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
 from pipeline.reproduce import ReproduceLayout, augment_stage, collect_stage, eval_stage, recipe_tasks, train_stage
+from pipeline.sole_writer import sole_writer
 from planner.errors import UserError
 
 CURVE_FILE = "curve.json"
@@ -57,6 +58,12 @@ def curve_points(recipe: Recipe, fractions: list[float]) -> list[CurvePoint]:
 def learning_curve(recipe: Recipe, out: Path, fractions: list[float], methods: tuple[str, ...], *,
                    workers: int = 1, progress: Reporter = SILENT, say=lambda msg: None) -> dict:
     points = curve_points(recipe, fractions)
+    with sole_writer(Path(out)):  # one learning curve per output directory; each stage holds its own too
+        return _learning_curve(recipe, Path(out), points, methods, workers, progress, say)
+
+
+def _learning_curve(recipe: Recipe, out: Path, points: list[CurvePoint], methods: tuple[str, ...], workers: int,
+                    progress: Reporter, say) -> dict:
     lay = ReproduceLayout(out)
     collect_stage(recipe, lay, workers=workers, progress=progress, say=say)
     runs = [lay.run(t) for t in recipe_tasks(recipe)]

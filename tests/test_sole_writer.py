@@ -95,10 +95,11 @@ def test_doctor_repair_waits_for_no_writer(tmp_path, monkeypatch, capsys):
     assert (run / "manifest.jsonl").read_bytes() == manifest
 
 
-@pytest.mark.parametrize("stage", ["augment", "train", "reproduce", "reproduce-rounds"])
+@pytest.mark.parametrize("stage", ["augment", "train", "reproduce", "reproduce-rounds", "learning-curve"])
 def test_every_writing_stage_holds_its_directory(tmp_path, stage):
     from pipeline.augment.config import AugmentConfig
     from pipeline.augment.tables import build_tables
+    from pipeline.curve import learning_curve
     from pipeline.recipe import load_recipe
     from pipeline.reproduce import reproduce
     from pipeline.rounds import reproduce_rounds
@@ -108,7 +109,8 @@ def test_every_writing_stage_holds_its_directory(tmp_path, stage):
     run = {"augment": lambda: build_tables([], out, AugmentConfig(seed=0, n_noise=1)),
            "train": lambda: train_all(tmp_path / "no-data", out),
            "reproduce": lambda: reproduce(load_recipe("small"), out),
-           "reproduce-rounds": lambda: reproduce_rounds(load_recipe("small"), out, 2)}[stage]
+           "reproduce-rounds": lambda: reproduce_rounds(load_recipe("small"), out, 2),
+           "learning-curve": lambda: learning_curve(load_recipe("small"), out, [0.5, 1.0], ("ours",))}[stage]
     with sole_writer(out):
         with pytest.raises(DirectoryInUse):
             run()
