@@ -185,3 +185,29 @@ def test_collect_with_mdes_plans_with_ours(small_out, tmp_path, monkeypatch, cap
     entries, bad = read_manifest(run)
     assert bad == 0 and len(entries) == 1
     assert entries[0]["planner"] == "ours" and entries[0]["n_transitions"] >= 1
+
+
+def test_learning_curve_on_the_reproductions_runs_ends_at_the_reproduction(small, tmp_path, monkeypatch, capsys):
+    """The curve's last point trains on every episode, so with the recipe's seeds its MDEs and ours'
+    trials are the reproduction's own; the first point trains on the first half of each run."""
+    import shutil
+
+    from pipeline.curve import curve_points
+
+    recipe, out, _ = small
+    lc = tmp_path / "LC"
+    shutil.copytree(out / "runs", lc / "runs")  # collected: the curve resumes after its collection
+    code, text = run_cli(monkeypatch, capsys, "learning-curve", "--recipe", "small", "--out", str(lc),
+                         "--fractions", "0.5,1", "--quiet")
+    assert code == 0, text
+    points = json.loads((lc / "curve.json").read_text())["points"]
+    n = recipe.collect.episodes
+    assert [(p["fraction"], p["task"], p["episodes"]) for p in points] == [
+        (f, t, {k: round(f * v) for k, v in n.items()}) for f in (0.5, 1.0) for t in ("rod-in-box", "rod-in-drawer")]
+    last = {p["task"]: p for p in points if p["fraction"] == 1.0}
+    full = curve_points(recipe, [1.0])[0].name
+    assert read_dataset(lc / full / "data")["content_hash"] == read_dataset(out / "data")["content_hash"]
+    results = json.loads((out / "eval" / "results.json").read_text())
+    for task, p in last.items():
+        assert (p["trials"], p["successes"]) == (results[task]["ours"]["trials"], results[task]["ours"]["successes"])
+    assert (lc / "curve.png").stat().st_size > 0
