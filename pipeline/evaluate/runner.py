@@ -20,7 +20,8 @@ from pipeline.seeds import job_seed
 from pipeline.sole_writer import sole_writer
 from planner.constants import METHODS, SCHEMA_VERSION
 from planner.errors import UserError
-from planner.mde import MDESet
+from planner.mde import WEIGHTS_FILE, MDESet
+from planner.mde_meta import RECORD_FIELDS, MDEMeta
 from planner.methods import check_methods
 from planner.planning import PlannerSettings
 from planner.schema import is_count
@@ -91,12 +92,9 @@ def _evaluate(req: EvalRequest, progress: Reporter) -> dict:
 
 def mdes_digest(mdes: MDESet) -> str:
     """sha256 over what every pair directory of one task's MDEs (planner.mde.task_mdes_dir) predicts
-    with: its weights (by the sha256 its meta.json records, which loading checked against the file),
-    and the meta.json fields the planner loads (planner/mde_meta.py; not the training's records and
-    timings, which change on every retraining)."""
-    from planner.mde import WEIGHTS_FILE
-    from planner.mde_meta import RECORD_FIELDS, MDEMeta
-
+    with: its weights (by the sha256 its meta.json records, which loading checked against the file for
+    every pair the task plans with), and the meta.json fields the planner loads (planner/mde_meta.py;
+    not the training's records and timings, which change on every retraining)."""
     pairs = {name: [{k: meta.get(k) for k in MDEMeta.model_fields if k != "weights" and k not in RECORD_FIELDS},
                     meta.get("weights", {}).get("sha256", {}).get(WEIGHTS_FILE)]
              for name, meta in sorted(mdes.metas.items())}
