@@ -20,6 +20,14 @@ could show the precision target at all: at least 1 / (1 - target) of them (20 at
 fewer a single wrong row among them is already below target. With fewer it is capped at the
 tolerance. (Measured on the paper recipe in three rounds: round 2 placed LiftAndDrop's dmax at
 0.102 m, halfway between two right validation rows and a wrong one, and trusted rim drops.)
+
+Mode `tested` moves dmax away from the tolerance only where the rows show the need, in either
+direction: above it as `capped`, and below it only when the rows the tolerance accepts hold more
+wrong ones than the precision target leaves to chance (a one-sided binomial test at level
+DMAX_EVIDENCE_LEVEL: with a 95 % target, two wrong among up to seven, never a single one). With less
+evidence it stays at the tolerance. (Measured on the paper recipe: one wrong RodInBox Pick among
+four validation rows, the one rated safest, set dmax below every row, and 95 % of ours' Picks went
+to the simulator.)
 """
 
 from __future__ import annotations
@@ -32,7 +40,10 @@ from planner.constants import DMAX, TASK_MODELS
 from planner.errors import UserError
 from planner.schema import is_number
 
-DMAX_MODES = ("data", "paper", "capped")
+DMAX_MODES = ("data", "paper", "capped", "tested")
+# chance, at the precision target, of the wrong rows under the tolerance that `tested` needs to be
+# shown before dmax goes below the tolerance
+DMAX_EVIDENCE_LEVEL = 0.05
 
 
 def check_dmax_settings(mode: str, precision: float) -> None:
@@ -47,8 +58,25 @@ def min_rows_above_tolerance(target: float) -> float:
     return math.inf if target >= 1 else math.ceil(1 / (1 - target) - 1e-9)
 
 
-def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: float, capped: bool = False) -> float:
-    """The threshold for one task's rows (see the module docstring); needs at least one row."""
+def chance_of_as_many_wrong(wrong: int, rows: int, target: float) -> float:
+    """P(at least `wrong` of `rows` are wrong) for a precondition that is right with chance `target`:
+    the one-sided binomial tail, summed in logs so that thousands of rows cannot overflow it."""
+    q = 1.0 - target
+    if wrong <= 0:
+        return 1.0
+    if q <= 0:
+        return 0.0
+    if q >= 1:
+        return 1.0
+    log_terms = [math.lgamma(rows + 1) - math.lgamma(i + 1) - math.lgamma(rows - i + 1)
+                 + i * math.log(q) + (rows - i) * math.log1p(-q) for i in range(wrong, rows + 1)]
+    top = max(log_terms)
+    return min(1.0, math.exp(top) * sum(math.exp(t - top) for t in log_terms))
+
+
+def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: float, mode: str = "data") -> float:
+    """The threshold for one task's rows under `mode` (data, capped or tested: see the module
+    docstring); needs at least one row."""
     pred = np.asarray(pred, dtype=np.float64).reshape(-1)
     right = np.asarray(deviation, dtype=np.float64).reshape(-1) < tol
     if pred.size == 0:
@@ -58,13 +86,18 @@ def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: flo
     precision = np.cumsum(r) / np.arange(1, len(p) + 1)
     ok = np.nonzero(precision >= target)[0]
     if ok.size == 0:
-        return float(min(p[0], tol))
-    k = int(ok[-1])
-    if k == len(p) - 1:
+        chosen = float(min(p[0], tol))
+    elif int(ok[-1]) == len(p) - 1:
         return float(tol)
-    chosen = float((p[k] + p[k + 1]) / 2)
-    if capped and k + 1 < min_rows_above_tolerance(target):
-        return min(chosen, float(tol))
+    else:
+        k = int(ok[-1])
+        chosen = float((p[k] + p[k + 1]) / 2)
+        if mode in ("capped", "tested") and k + 1 < min_rows_above_tolerance(target):
+            chosen = min(chosen, float(tol))
+    if mode == "tested" and chosen < tol:
+        under = p < tol
+        if chance_of_as_many_wrong(int((~r[under]).sum()), int(under.sum()), target) >= DMAX_EVIDENCE_LEVEL:
+            return float(tol)
     return chosen
 
 
@@ -81,8 +114,10 @@ def dmax_per_task(skill: str, tasks: np.ndarray, pred: np.ndarray, deviation: np
         elif not mask.any():
             out[task], source[task] = float(DMAX[task][skill]), "paper (Table 5): no validation rows of this task"
         else:
-            out[task] = choose_dmax(pred[mask], deviation[mask], DMAX[task][skill], precision, mode == "capped")
-            cap = f", above the tolerance only on >= {min_rows_above_tolerance(precision)} accepted" if mode == "capped" else ""
+            out[task] = choose_dmax(pred[mask], deviation[mask], DMAX[task][skill], precision, mode)
+            cap = f", above the tolerance only on >= {min_rows_above_tolerance(precision)} accepted" if mode in ("capped", "tested") else ""
+            if mode == "tested":
+                cap += f", below it only on wrong rows beyond chance (p < {DMAX_EVIDENCE_LEVEL})"
             source[task] = f"data: precision >= {precision} on {int(mask.sum())} validation rows{cap}"
     return out, source
 
