@@ -86,9 +86,13 @@ def test_tested_dmax_leaves_the_tolerance_only_on_evidence():
         data = choose_dmax(p, d, 0.03, 0.95)
         assert data == pytest.approx(0.001)
         assert choose_dmax(p, d, 0.03, 0.95, mode="tested") == (data if lowered else 0.03)
-    # a model wrong on most rows is lowered at once, to the data's choice
-    p, d = np.array([0.005, 0.01, 0.015, 0.02]), np.array([0.01, 0.2, 0.3, 0.2])
-    assert choose_dmax(p, d, 0.03, 0.95, mode="tested") == choose_dmax(p, d, 0.03, 0.95) == pytest.approx(0.0075)
+    # a model wrong on most rows, the safest among them too, is lowered at once to the data's choice
+    p, d = np.array([0.005, 0.01, 0.015, 0.02]), np.array([0.2, 0.01, 0.3, 0.2])
+    assert choose_dmax(p, d, 0.03, 0.95, mode="tested") == choose_dmax(p, d, 0.03, 0.95) == pytest.approx(0.005)
+    # a threshold the data bracket (a right row below, a wrong one above) is kept, whatever the count: the
+    # kept committee's seed 2021 RodInBox LiftAndDrop, whose 0.08 cost 21 successes of 300
+    p, d = np.array([0.014, 0.066, 0.156]), np.array([0.01, 0.12, 0.15])
+    assert choose_dmax(p, d, 0.08, 0.95, mode="tested") == choose_dmax(p, d, 0.08, 0.95) == pytest.approx(0.04)
     # above the tolerance tested is capped
     pred, dev = np.array([0.013, 0.077, 0.126]), np.array([0.01, 0.02, 0.2])
     assert choose_dmax(pred, dev, 0.08, 0.95, mode="tested") == 0.08

@@ -30,10 +30,10 @@ def train_cmd(
     dmax: Optional[str] = typer.Option(None, "--dmax", help="'data': each precondition's threshold chosen on the "
                                        "validation split to reach --dmax-precision; 'capped': the same, but above "
                                        "the task's tolerance only when 1 / (1 - precision) validation rows (20 at "
-                                       "0.95) support it; 'tested': as capped, and below the tolerance only when "
-                                       "the rows it accepts hold more wrong ones than the precision target leaves "
-                                       "to chance (binomial test, p < 0.05); 'paper': appendix Table 5 (overrides "
-                                       "the recipe; default data)."),
+                                       "0.95) support it; 'tested': as capped, and below every validation row "
+                                       "(the row rated safest wrong) only when the rows under the tolerance hold "
+                                       "more wrong ones than the precision target leaves to chance (binomial test, "
+                                       "p < 0.05); 'paper': appendix Table 5 (overrides the recipe; default data)."),
     dmax_precision: Optional[float] = typer.Option(None, "--dmax-precision", help="Precision target in (0, 1] of "
                                                    "data-chosen dmax: MDE < dmax must mean deviation < the "
                                                    "task's tolerance this often (default 0.95)."),

@@ -32,8 +32,8 @@ class TrainConfig:
     min_delta: float = 0.0  # an improvement must beat the best val loss by more than this
     seed: int = 0
     # "data": chosen on the validation split (pipeline.train.dmax); "capped": the same, above Table 5
-    # only on enough accepted rows; "tested": as capped, and below Table 5 only on wrong rows beyond
-    # chance; "paper": Table 5
+    # only on enough accepted rows; "tested": as capped, and below every validation row only on wrong
+    # rows beyond chance; "paper": Table 5
     dmax: str = "data"
     dmax_precision: float = DMAX_PRECISION
     # "augmented": stop on EARLY_STOP_FRACTION of the augmented train rows (appendix §7.3);

@@ -21,13 +21,16 @@ fewer a single wrong row among them is already below target. With fewer it is ca
 tolerance. (Measured on the paper recipe in three rounds: round 2 placed LiftAndDrop's dmax at
 0.102 m, halfway between two right validation rows and a wrong one, and trusted rim drops.)
 
-Mode `tested` moves dmax away from the tolerance only where the rows show the need, in either
-direction: above it as `capped`, and below it only when the rows the tolerance accepts hold more
-wrong ones than the precision target leaves to chance (a one-sided binomial test at level
-DMAX_EVIDENCE_LEVEL: with a 95 % target, two wrong among up to seven, never a single one). With less
-evidence it stays at the tolerance. (Measured on the paper recipe: one wrong RodInBox Pick among
-four validation rows, the one rated safest, set dmax below every row, and 95 % of ours' Picks went
-to the simulator.)
+Mode `tested` is `capped`, and keeps the tolerance where the data would put dmax below every
+validation row (the row the MDE rated safest was wrong, so the planner would never trust the model)
+unless the rows the tolerance accepts hold more wrong ones than the precision target leaves to
+chance: a one-sided binomial test at level DMAX_EVIDENCE_LEVEL (with a 95 % target, two wrong among
+up to seven such rows, never a single one). A dmax the data place between a right row and a wrong
+one it keeps: the ranking shows a boundary there. (Measured: on the paper recipe one wrong RodInBox
+Pick among four validation rows, the one rated safest, put dmax below every row and sent 95 % of
+ours' Picks to the simulator; in the kept committee's rounds for collection seed 2021, keeping the
+tolerance also where the data bracket the threshold, LiftAndDrop's 0.04 between a right row at
+0.014 and a wrong one at 0.066 became 0.08, and ours' RodInBox success fell from 294 to 273 of 300.)
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ from planner.schema import is_number
 
 DMAX_MODES = ("data", "paper", "capped", "tested")
 # chance, at the precision target, of the wrong rows under the tolerance that `tested` needs to be
-# shown before dmax goes below the tolerance
+# shown before dmax goes below every validation row
 DMAX_EVIDENCE_LEVEL = 0.05
 
 
@@ -85,19 +88,19 @@ def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: flo
     p, r = pred[order], right[order]
     precision = np.cumsum(r) / np.arange(1, len(p) + 1)
     ok = np.nonzero(precision >= target)[0]
-    if ok.size == 0:
+    if ok.size == 0:  # the lowest-rated row is wrong: dmax below every row
         chosen = float(min(p[0], tol))
-    elif int(ok[-1]) == len(p) - 1:
+        if mode == "tested" and chosen < tol:
+            under = p < tol
+            if chance_of_as_many_wrong(int((~r[under]).sum()), int(under.sum()), target) >= DMAX_EVIDENCE_LEVEL:
+                return float(tol)
+        return chosen
+    k = int(ok[-1])
+    if k == len(p) - 1:
         return float(tol)
-    else:
-        k = int(ok[-1])
-        chosen = float((p[k] + p[k + 1]) / 2)
-        if mode in ("capped", "tested") and k + 1 < min_rows_above_tolerance(target):
-            chosen = min(chosen, float(tol))
-    if mode == "tested" and chosen < tol:
-        under = p < tol
-        if chance_of_as_many_wrong(int((~r[under]).sum()), int(under.sum()), target) >= DMAX_EVIDENCE_LEVEL:
-            return float(tol)
+    chosen = float((p[k] + p[k + 1]) / 2)
+    if mode in ("capped", "tested") and k + 1 < min_rows_above_tolerance(target):
+        return min(chosen, float(tol))
     return chosen
 
 
@@ -117,7 +120,7 @@ def dmax_per_task(skill: str, tasks: np.ndarray, pred: np.ndarray, deviation: np
             out[task] = choose_dmax(pred[mask], deviation[mask], DMAX[task][skill], precision, mode)
             cap = f", above the tolerance only on >= {min_rows_above_tolerance(precision)} accepted" if mode in ("capped", "tested") else ""
             if mode == "tested":
-                cap += f", below it only on wrong rows beyond chance (p < {DMAX_EVIDENCE_LEVEL})"
+                cap += f", below every row only on wrong rows beyond chance (p < {DMAX_EVIDENCE_LEVEL})"
             source[task] = f"data: precision >= {precision} on {int(mask.sum())} validation rows{cap}"
     return out, source
 
@@ -134,5 +137,6 @@ def trusted_nowhere(skill: str, model: str, dmax: dict[str, float], tasks: np.nd
         if model != TASK_MODELS[task][0] and rows.size and value < table5 and not (rows < value).any():
             out.append(f"{task}: dmax {value:.3f} accepts none of its {rows.size} validation rows (the one rated "
                        f"safest was wrong), so the planner never trusts this model there; with few rows one chance "
-                       f"failure does that (--dmax paper keeps Table 5's {table5})")
+                       f"failure does that (--dmax tested keeps Table 5's {table5} then, unless the rows under it hold more wrong "
+                       f"ones than chance; --dmax paper keeps it always)")
     return out
