@@ -33,7 +33,7 @@ def train_cmd(
                                        "0.95) support it; 'tested': as capped, and below every validation row "
                                        "(the row rated safest wrong) only when the rows under the tolerance hold "
                                        "more wrong ones than the precision target leaves to chance (binomial test, "
-                                       "p < 0.05); 'paper': appendix Table 5 (overrides the recipe; default data)."),
+                                       "p < 0.05); 'paper': appendix Table 5 (overrides the recipe; default tested)."),
     dmax_precision: Optional[float] = typer.Option(None, "--dmax-precision", help="Precision target in (0, 1] of "
                                                    "data-chosen dmax: MDE < dmax must mean deviation < the "
                                                    "task's tolerance this often (default 0.95)."),

@@ -34,7 +34,7 @@ class TrainConfig:
     # "data": chosen on the validation split (pipeline.train.dmax); "capped": the same, above Table 5
     # only on enough accepted rows; "tested": as capped, and below every validation row only on wrong
     # rows beyond chance; "paper": Table 5
-    dmax: str = "data"
+    dmax: str = "tested"
     dmax_precision: float = DMAX_PRECISION
     # "augmented": stop on EARLY_STOP_FRACTION of the augmented train rows (appendix §7.3);
     # "episodes": stop on the validation episodes' raw rows
