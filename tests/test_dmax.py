@@ -96,6 +96,9 @@ def test_tested_dmax_leaves_the_tolerance_only_on_evidence():
     # above the tolerance tested is capped
     pred, dev = np.array([0.013, 0.077, 0.126]), np.array([0.01, 0.02, 0.2])
     assert choose_dmax(pred, dev, 0.08, 0.95, mode="tested") == 0.08
+    # a row predicted at the tolerance is not one the tolerance accepts: one wrong row under it, not two
+    assert choose_dmax(np.array([0.01, 0.03]), np.array([0.2, 0.2]), 0.03, 0.95, mode="tested") == 0.03
+    assert choose_dmax(np.array([0.01, 0.0299]), np.array([0.2, 0.2]), 0.03, 0.95, mode="tested") == pytest.approx(0.01)
     # a precision target of 1 leaves no wrong row to chance
     assert choose_dmax(PAPER_PICK_PRED, PAPER_PICK_DEV, 0.03, 1.0, mode="tested") == pytest.approx(0.0058)
     dmax, source = dmax_per_task("pick", np.array(["rod-in-box"] * 4), PAPER_PICK_PRED, PAPER_PICK_DEV, "tested", 0.95)
@@ -112,6 +115,7 @@ def test_chance_of_as_many_wrong_is_the_binomial_tail(wrong, extra, target):
 
 
 def test_chance_of_as_many_wrong_does_not_overflow_on_many_rows():
+    assert chance_of_as_many_wrong(0, 5, 1.0) == 1.0 and chance_of_as_many_wrong(1, 5, 1.0) == 0.0
     assert chance_of_as_many_wrong(60, 1000, 0.95) == pytest.approx(0.0867, abs=1e-4)
     assert chance_of_as_many_wrong(2000, 5000, 0.95) < DMAX_EVIDENCE_LEVEL
 

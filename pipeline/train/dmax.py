@@ -62,19 +62,18 @@ def min_rows_above_tolerance(target: float) -> float:
 
 
 def chance_of_as_many_wrong(wrong: int, rows: int, target: float) -> float:
-    """P(at least `wrong` of `rows` are wrong) for a precondition that is right with chance `target`:
-    the one-sided binomial tail, summed in logs so that thousands of rows cannot overflow it."""
+    """P(at least `wrong` of `rows` are wrong) for a precondition that is right with chance `target`
+    (in (0, 1], as check_dmax_settings requires): the one-sided binomial tail, summed in logs so that
+    thousands of rows cannot overflow it."""
     q = 1.0 - target
     if wrong <= 0:
         return 1.0
     if q <= 0:
         return 0.0
-    if q >= 1:
-        return 1.0
     log_terms = [math.lgamma(rows + 1) - math.lgamma(i + 1) - math.lgamma(rows - i + 1)
                  + i * math.log(q) + (rows - i) * math.log1p(-q) for i in range(wrong, rows + 1)]
     top = max(log_terms)
-    return min(1.0, math.exp(top) * sum(math.exp(t - top) for t in log_terms))
+    return math.exp(top) * sum(math.exp(t - top) for t in log_terms)
 
 
 def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: float, mode: str = "data") -> float:
@@ -90,7 +89,7 @@ def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: flo
     ok = np.nonzero(precision >= target)[0]
     if ok.size == 0:  # the lowest-rated row is wrong: dmax below every row
         chosen = float(min(p[0], tol))
-        if mode == "tested" and chosen < tol:
+        if mode == "tested":
             under = p < tol
             if chance_of_as_many_wrong(int((~r[under]).sum()), int(under.sum()), target) >= DMAX_EVIDENCE_LEVEL:
                 return float(tol)
