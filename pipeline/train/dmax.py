@@ -44,6 +44,7 @@ from planner.errors import UserError
 from planner.schema import is_number
 
 DMAX_MODES = ("data", "paper", "capped", "tested")
+CAPPED_MODES = ("capped", "tested")  # the modes that exceed the tolerance only on enough accepted rows
 # chance, at the precision target, of the wrong rows under the tolerance that `tested` needs to be
 # shown before dmax goes below every validation row
 DMAX_EVIDENCE_LEVEL = 0.05
@@ -98,7 +99,7 @@ def choose_dmax(pred: np.ndarray, deviation: np.ndarray, tol: float, target: flo
     if k == len(p) - 1:
         return float(tol)
     chosen = float((p[k] + p[k + 1]) / 2)
-    if mode in ("capped", "tested") and k + 1 < min_rows_above_tolerance(target):
+    if mode in CAPPED_MODES and k + 1 < min_rows_above_tolerance(target):
         return min(chosen, float(tol))
     return chosen
 
@@ -117,7 +118,7 @@ def dmax_per_task(skill: str, tasks: np.ndarray, pred: np.ndarray, deviation: np
             out[task], source[task] = float(DMAX[task][skill]), "paper (Table 5): no validation rows of this task"
         else:
             out[task] = choose_dmax(pred[mask], deviation[mask], DMAX[task][skill], precision, mode)
-            cap = f", above the tolerance only on >= {min_rows_above_tolerance(precision)} accepted" if mode in ("capped", "tested") else ""
+            cap = f", above the tolerance only on >= {min_rows_above_tolerance(precision)} accepted" if mode in CAPPED_MODES else ""
             if mode == "tested":
                 cap += f", below every row only on wrong rows beyond chance (p < {DMAX_EVIDENCE_LEVEL})"
             source[task] = f"data: precision >= {precision} on {int(mask.sum())} validation rows{cap}"
