@@ -76,11 +76,10 @@ def simulator_floor(model: SimulatorModel, skill, pairs, repeat: int) -> tuple[f
     totals, floors, physics = [], [], []
     for _ in range(repeat):
         for s, a in pairs:
-            n0 = model.ctl.total_steps
             t0 = time.process_time()
             model.predict_batch(skill, s[None], a[None])
             totals.append(time.process_time() - t0)
-            n = model.ctl.total_steps - n0
+            n = model.ctl.total_steps  # the rollout's own controller: its steps alone
             timed = TimedBullet()  # the same rollout again, timing its physics
             controller_module.p = timed
             try:

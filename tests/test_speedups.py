@@ -117,10 +117,11 @@ def test_simulator_predictions_equal_the_straightforward_code(task_name):
     states = np.stack([obs.vec] * len(cands))
     fast = SimulatorModel(task)
     slow = SimulatorModel(task)
-    slow.ctl = StraightforwardController(slow.scene, slow.profile)
+    slow.controller_class = StraightforwardController
     try:
         a = fast.predict_batch(skill, states, cands)
         b = slow.predict_batch(skill, states, cands)
+        assert type(slow.ctl) is StraightforwardController
         np.testing.assert_array_equal(a, b)
         assert fast.last_terminated == slow.last_terminated
         # and again in the other order: nothing carries over from one prediction to the next

@@ -18,7 +18,7 @@ from planner.tasks import Task
 from planner.world.bullet import p
 from planner.world.controller import Controller
 from planner.world.profile import PhysicsProfile, model_profile
-from planner.world.scene import build_scene, populate_scene
+from planner.world.scene import Scene, populate_scene
 from planner.world.sync import read_state, write_state
 
 SETTLE_S = 0.05  # let contacts of the set-up state settle before the skill starts
@@ -27,17 +27,21 @@ SETTLE_S = 0.05  # let contacts of the set-up state settle before the skill star
 class SimulatorModel:
     name = "simulator"
 
+    controller_class: type[Controller] = Controller  # the skill controller each rollout runs
+
     def __init__(self, task: Task, profile: PhysicsProfile | None = None) -> None:
         self.task = task
         self.profile = profile or model_profile(task.name)
-        self.scene = build_scene(task.name, self.profile)
-        self.ctl = Controller(self.scene, self.profile)
+        self.client: int | None = p.connect(p.DIRECT)
+        # the scene and controller of the last rollout; every prediction builds its own (fresh_scene)
+        self.scene: Scene | None = None
+        self.ctl: Controller | None = None
         self.last_terminated: list[bool] = []
 
     def close(self) -> None:
-        if self.scene is not None:
-            p.disconnect(physicsClientId=self.scene.client)
-            self.scene = None  # type: ignore[assignment]
+        if self.client is not None:
+            p.disconnect(physicsClientId=self.client)
+            self.client = self.scene = self.ctl = None
 
     def __del__(self) -> None:  # a model is often dropped without close(); free its client
         try:
@@ -46,11 +50,11 @@ class SimulatorModel:
             pass
 
     def fresh_scene(self) -> None:
-        """The empty scene, built anew in the same client: nothing of an earlier rollout is left."""
-        cid = self.scene.client
-        p.resetSimulation(physicsClientId=cid)
-        self.scene = populate_scene(cid, self.task.name, self.profile)
-        self.ctl = type(self.ctl)(self.scene, self.profile)  # the same controller class, on the new scene
+        """The empty scene, built anew in the model's client with a new controller (its step count
+        starts at 0): nothing of an earlier rollout is left."""
+        p.resetSimulation(physicsClientId=self.client)
+        self.scene = populate_scene(self.client, self.task.name, self.profile)
+        self.ctl = self.controller_class(self.scene, self.profile)
 
     def predict(self, skill: str, state: State, params: np.ndarray) -> tuple[State, bool]:
         """The state after the skill, and whether the skill terminated in the rollout."""
