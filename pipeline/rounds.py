@@ -39,7 +39,7 @@ from pipeline.reporting import SILENT, Reporter
 from pipeline.reproduce import ReproduceLayout, augment_stage, eval_stage, recipe_tasks, train_stage
 from pipeline.round_labels import labels_table, round_labels
 from pipeline.runs.schemas import RoundInfo, validate
-from pipeline.runs.trials import latest_trials
+from pipeline.runs.trials import read_trials
 from pipeline.sole_writer import sole_writer
 from pipeline.train.trainer import METRICS_FILE, train_all
 from planner.errors import UserError
@@ -239,8 +239,8 @@ def _paired_with_one_shot(plan: RoundsPlan) -> list[dict]:
     """ours after each round k >= 1 against one-shot collection of the same budget, trial by trial on
     the same held-out seeds (pipeline.evaluate.compare; A is one-shot, B rounds)."""
     return [dict(row, round=k) for k in range(1, plan.rounds)
-            for row in compare_trials(latest_trials(plan.one_shot_layout(k).eval),
-                                      latest_trials(plan.layout(k).eval))]
+            for row in compare_trials(read_trials(plan.one_shot_layout(k).eval),
+                                      read_trials(plan.layout(k).eval))]
 
 
 def rounds_report(summary: dict) -> str:

@@ -158,19 +158,34 @@ def test_report_markdown_paper_columns_for_a_method_without_paper_numbers():
 # --- trials file: cut lines, duplicates, resume ----------------------------------------------------
 
 
-def test_write_outputs_skips_cut_lines_and_keeps_the_last_duplicate(tmp_path):
+def test_write_outputs_skips_a_cut_last_line(tmp_path):
     ts = trials()
-    again = dict(ts[1], goal_reached=False, planning_time_s=30.0)  # ours seed 30 recorded twice: the last wins
-    text = "".join(json.dumps(t) + "\n" for t in ts + [again]) + '{"task": "rod-in-box", "meth'
+    text = "".join(json.dumps(t) + "\n" for t in ts) + '{"task": "rod-in-box", "meth'
     (tmp_path / TRIALS).write_text(text)
     res = runner.write_outputs(tmp_path, {"mdes": "m", "trials": 5, "seed": 0})
     ours = res["rod-in-box"]["ours"]
-    assert ours["trials"] == 5 and ours["successes"] == 2
-    assert ours["planning_time_s"]["median"] == 4.0  # times 1, 2, 4, 10, 30
+    assert ours["trials"] == 5 and ours["successes"] == 3
+    assert ours["planning_time_s"]["median"] == 3.0  # times 1, 2, 3, 4, 10
     assert json.loads((tmp_path / "results.json").read_text()) == res
-    assert "| ours | 4/5 | 0.40 |" in (tmp_path / "report.md").read_text()
+    assert "| ours | 4/5 | 0.60 |" in (tmp_path / "report.md").read_text()
     for plot in ("success.png", "planning_time.png", "model_use.png"):
         assert (tmp_path / "plots" / plot).stat().st_size > 1000
+
+
+def test_a_trial_recorded_twice_is_refused_naming_both_lines(tmp_path):
+    """A resume never runs a recorded trial again, so a second line of one trial is two files put
+    together: neither line is chosen silently, whether or not the two agree."""
+    from pipeline.runs.trials import read_trials
+    from planner.errors import UserError
+
+    ts = trials()
+    for again in (dict(ts[1], goal_reached=False, planning_time_s=30.0), dict(ts[1])):
+        (tmp_path / TRIALS).write_text("".join(json.dumps(t) + "\n" for t in ts + [again]))
+        with pytest.raises(UserError, match=rf"line {len(ts) + 1}: the ours trial of rod-in-box from seed "
+                                             rf"{ts[1]['seed']} is already on line 2; delete"):
+            read_trials(tmp_path)
+    (tmp_path / TRIALS).write_text("".join(json.dumps(t) + "\n" for t in ts + [dict(ts[1], method="simulator-only")]))
+    assert len(read_trials(tmp_path)) == len(ts) + 1  # the same seed by another method is another trial
 
 
 def fake_eval(tmp_path, monkeypatch) -> tuple[runner.EvalRequest, list, list[int]]:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.evaluate.results import judged_steps, wilson_interval
-from pipeline.runs.trials import TRIALS, latest_trials
+from pipeline.runs.trials import TRIALS, read_trials
 from planner.constants import METHODS, TASKS
 from planner.errors import UserError
 
@@ -53,7 +53,7 @@ def evaluation_trials(path: Path) -> list[dict]:
     if not (path / TRIALS).is_file():
         what = "does not exist" if not path.exists() else f"has no {TRIALS}"
         raise UserError(f"{path} {what}; give an evaluation directory written by `pipe eval --out`")
-    return latest_trials(path)
+    return read_trials(path)
 
 
 def _by_key(trials: list[dict]) -> dict[tuple[str, str], dict[int, dict]]:

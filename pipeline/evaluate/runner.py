@@ -15,7 +15,7 @@ from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import check_executor, check_sim_workers, hand_over, run_jobs, sim_backend
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.schemas import EVAL_INFO, MAX_TRIALS, RESULTS_FILE
-from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, latest_trials, read_eval_info, read_trials
+from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, read_eval_info, read_trials
 from pipeline.seeds import job_seed
 from pipeline.sole_writer import sole_writer
 from planner.constants import METHODS, SCHEMA_VERSION
@@ -136,7 +136,7 @@ def mde_settings(mdes: MDESet) -> dict:
 
 def write_outputs(out: Path, meta: dict) -> dict:
     """results.json, report.md and plots from every trial in the directory."""
-    trials = latest_trials(out)
+    trials = read_trials(out)
     results = summarise(trials)
     atomic.write_json(out / RESULTS_FILE, results)
     atomic.write_bytes(out / "report.md", report_markdown(results, meta).encode())

@@ -27,7 +27,9 @@ def read_eval_info(out: Path, fix: str = EVAL_INFO_FIX) -> dict | None:
 def read_trials(out: Path) -> list[dict]:
     """The trials of an evaluation directory. Only a last line without its newline can be cut by a
     crash while appending: it is skipped, and its trial runs again on resume (`drop_cut_line`). Any
-    other line that does not parse, or breaks the TrialLine schema, is refused."""
+    other line that does not parse, breaks the TrialLine schema or records a trial (task, method,
+    seed) a line before it holds, is refused: a resume never runs a recorded trial again, so two
+    lines of one trial are two files put together, and which one counts is the user's choice."""
     path = Path(out) / TRIALS
     read_eval_info(out)  # the trials of another version's evaluation are refused with it
     if not path.exists():
@@ -36,20 +38,20 @@ def read_trials(out: Path) -> list[dict]:
     pieces = path.read_bytes().split(b"\n")
     pieces.pop()  # after the last newline: empty, or a line cut while it was appended
     trials = []
+    first_line: dict[tuple, int] = {}
     for n, line in enumerate(pieces, 1):
         try:  # a blank line is damage too: appends never write one
             t = json.loads(line.decode("utf-8"))
         except (ValueError, RecursionError):  # not UTF-8, not JSON, an int of > 4300 digits, nested too deep
             raise SchemaError(f"{path} line {n}: not valid JSON; {fix}") from None
         validate(TrialLine, t, path, fix, line=n)
+        key = (t["task"], t["method"], t["seed"])
+        if key in first_line:
+            raise SchemaError(f"{path} line {n}: the {key[1]} trial of {key[0]} from seed {key[2]} is already on "
+                              f"line {first_line[key]}; delete the line that should not count")
+        first_line[key] = n
         trials.append(t)
     return trials
-
-
-def latest_trials(out: Path) -> list[dict]:
-    """The trials of an evaluation directory, one per (task, method, seed): the last line wins if a
-    trial was recorded twice."""
-    return list({(t["task"], t["method"], t["seed"]): t for t in read_trials(out)}.values())
 
 
 def drop_cut_line(out: Path) -> bool:
