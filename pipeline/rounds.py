@@ -50,11 +50,15 @@ ROUND_FILE = "round.json"
 ROUNDS_FILE = "rounds.json"
 
 
-def read_round(path: Path) -> dict:
-    """A finished round's round.json, checked against its schema (one line on damage)."""
+def read_round(path: Path, round: int, episodes: dict[str, int]) -> dict:
+    """A finished round's round.json, checked against its schema and against the round and episode
+    budget this run expects of it (one line on damage, or a file of another run's round)."""
     fix = f"delete {path} to run that round again"
     info = read_json_file(path, UserError, fix)
     validate(RoundInfo, info, path, fix)
+    if info["round"] != round or info["episodes"] != episodes:
+        raise UserError(f"{path} holds round {info['round']} on {info['episodes']} episodes, not round {round} on "
+                        f"{episodes}: another recipe's rounds; choose another --out, or {fix}")
     return info
 
 
@@ -169,7 +173,7 @@ def _reproduce_rounds(plan: RoundsPlan, one_shot: bool, workers: int, progress: 
         lay = plan.layout(k)
         done = lay.root / ROUND_FILE
         if done.is_file():  # a finished round: resume after it, never redo it
-            finished = read_round(done)
+            finished = read_round(done, k, plan.budget(k))
             say(f"round {k}: done earlier")
         else:
             if k > 0:
@@ -214,7 +218,8 @@ def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[d
                 sim_workers=plan.recipe.collect.sim_workers,
             ), progress=progress)
     runs = [plan.layout(0).run(t) for t in plan.tasks] + [root / "runs" / t for t in plan.tasks if rest[t]]
-    rows = [dict(r, collection="one-shot") for r in read_round(plan.layout(0).root / ROUND_FILE)["rows"]]
+    first = read_round(plan.layout(0).root / ROUND_FILE, 0, plan.budget(0))
+    rows = [dict(r, collection="one-shot") for r in first["rows"]]
     for k in range(1, plan.rounds):
         budget = plan.budget(k)
         say(f"one-shot: train on {budget} episodes, evaluate {LEARNED}")

@@ -87,7 +87,7 @@ def checked_tensors(mde_dir: Path, meta: dict, weights: str, error: type[MDELoad
     if not path.is_file():
         raise error(f"{path} not found; train this MDE with `pipe train`")
     # the digest is checked before the file is parsed: only the bytes training wrote are ever read
-    recorded = meta.get("weights", {}).get("sha256", {}).get(weights)
+    recorded = meta["weights"]["sha256"].get(weights)
     if recorded is None:
         raise error(f"{Path(mde_dir) / META_FILE} records no sha256 for {weights}; retrain with `pipe train`")
     if recorded != sha256_file(path):

@@ -52,7 +52,7 @@ class Architecture(_Strict):
 
 
 class Weights(_Strict):
-    sha256: dict[str, Sha256] = Field(default_factory=dict)
+    sha256: dict[str, Sha256]  # per weights file: only bytes with this digest are ever parsed
 
 
 class PreconditionVerdicts(_Strict):
@@ -70,6 +70,7 @@ class PairMetrics(_Strict):
     # empty when the table had no verdicts to judge the precondition by
     test_preconditions: Union[PreconditionVerdicts, Annotated[dict, Field(max_length=0)], None] = None
     dmax: Optional[dict[TaskName, Finite]] = None
+    warnings: list[str] = Field(default_factory=list)  # printed by `pipe train`'s summary
 
 
 class MDEMeta(_Strict):
@@ -82,7 +83,7 @@ class MDEMeta(_Strict):
     feature_names: list[str]
     scaler: Scaler
     architecture: Architecture
-    weights: Weights = Field(default_factory=Weights)
+    weights: Weights
     # one threshold per task it was trained for; one chosen below every validation row may be <= 0
     # (pipeline.train.dmax)
     dmax: dict[TaskName, Annotated[float, Field(allow_inf_nan=False, ge=-MAX_ABS_DMAX, le=MAX_ABS_DMAX)]]

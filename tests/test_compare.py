@@ -67,7 +67,8 @@ def test_exact_tests_match_their_definitions_on_every_small_table():
         assert 0 < got <= 1, (a, b, c, d)  # a sum of every table can round above 1: a p-value cannot
 
 def step(model: str, wrong: dict[str, bool]) -> dict:
-    return {"skill": "pick", "model": model, "models": {m: {"wrong": w} for m, w in wrong.items()}}
+    return {"skill": "pick", "model": model, "terminated": False,
+            "models": {m: {"wrong": w, "deviation": 0.1 if w else 0.0, "contact_mismatches": 0} for m, w in wrong.items()}}
 
 
 def trial(seed: int, goal: bool, t: float, executed: list[dict], method: str = "ours") -> dict:

@@ -250,6 +250,9 @@ def test_augment_refuses_a_copied_episode(run):
     "big-id",
     "negative-id",
     "file-not-str",
+    "skills-not-a-list",
+    "unknown-skill",
+    "salvaged-as-text",
 ])
 def test_augment_refuses_bad_lines_with_one_line(run, bad):
     lines = lines_of(run)
@@ -264,6 +267,12 @@ def test_augment_refuses_bad_lines_with_one_line(run, bad):
         lines[1]["episode"] = -3
     elif bad == "file-not-str":
         lines[1]["file"] = 123
+    elif bad == "skills-not-a-list":  # read by collect's summary
+        lines[1]["skills"] = 5
+    elif bad == "unknown-skill":
+        lines[1]["skills"] = ["pick", "juggle"]
+    elif bad == "salvaged-as-text":  # read by a resumed collect and by doctor
+        lines[1]["salvaged"] = "no"
     else:
         lines[1] = bad
     write_lines(run, lines)

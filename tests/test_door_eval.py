@@ -99,6 +99,17 @@ def test_a_damaged_eval_json_is_refused_with_one_line(tmp_path, monkeypatch):
     assert "\n" not in str(e.value) and "eval.json" in str(e.value) and "seed" in str(e.value)
 
 
+def test_an_eval_json_task_with_a_key_a_resume_does_not_compare_is_refused(tmp_path, monkeypatch):
+    """A resume compares exactly the recorded identity; a key beside it would make it differ in nothing."""
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    runner.evaluate(req)
+    info = json.loads((req.out / runner.EVAL_INFO).read_text())
+    info["tasks"][req.task]["note"] = "rerun with the new MDEs"
+    (req.out / runner.EVAL_INFO).write_text(json.dumps(info))
+    with pytest.raises(UserError, match=r"eval.json: field 'tasks.rod-in-box.note': Extra inputs are not permitted"):
+        runner.evaluate(req)
+
+
 def test_every_reader_of_an_evaluation_refuses_another_schema_version(tmp_path, monkeypatch, capsys):
     req, ran, _ = fake_eval(tmp_path, monkeypatch)
     runner.evaluate(req)

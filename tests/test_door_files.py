@@ -41,6 +41,15 @@ BAD_TRIALS = {
     "goal as text": ("goal_reached", "yes"),
     "evals not a table": ("model_evals", [1, 2]),
     "plan of an unknown skill": ("plan", [{"skill": "juggle", "model": "simulator", "params": [0.1]}]),
+    "no plan": ("plan", None),
+    "evals per model, not per skill": ("model_evals", {"simulator": 4}),
+    "executed step without verdicts": ("executed", [{"skill": "pick", "model": "simulator", "terminated": False}]),
+    "verdict as text": ("executed", [{"skill": "pick", "model": "simulator", "terminated": False, "models": {
+        "simulator": {"wrong": "false", "deviation": 0.0, "contact_mismatches": 0}}}]),
+    "planned-with model not judged": ("executed", [{"skill": "pick", "model": "simulator", "terminated": False, "models": {
+        "analytical-pick-place": {"wrong": False, "deviation": 0.0, "contact_mismatches": 0}}}]),
+    "tree node of two numbers": ("tree", [{"queue": "anchor", "state": [1.0, 2.0]}]),
+    "tree node of an unknown queue": ("tree", [{"queue": "queue_7", "state": [0.0] * 16}]),
 }
 
 
@@ -56,10 +65,23 @@ def test_a_trial_line_that_breaks_the_schema_is_refused_with_file_line_and_field
     assert "\n" not in msg and f"{TRIALS} line 2" in msg and f"'{field}" in msg and "delete that line" in msg
 
 
+@pytest.mark.parametrize("field, step", [
+    ("plan", {"skill": "open-drawer", "model": "simulator", "params": [0.1]}),
+    ("executed", {"skill": "pick", "model": "analytical-drawer", "terminated": False, "models": {
+        "analytical-drawer": {"wrong": False, "deviation": 0.0, "contact_mismatches": 0}}}),
+])
+def test_a_trial_step_of_another_task_s_skills_or_models_is_refused(tmp_path, field, step):
+    bad = trial(TASK, "ours", 3, True, 1.0)
+    bad[field] = [step]
+    write_trials(tmp_path, [bad])
+    with pytest.raises(UserError, match=rf"line 1: .*{field} step 0: .* is not one of rod-in-box's skills and models"):
+        read_trials(tmp_path)
+
+
 def test_a_cut_last_trial_line_is_skipped_but_a_whole_garbage_line_refused(tmp_path):
     good = trial(TASK, "ours", 1, True, 1.0)
     (tmp_path / TRIALS).write_text(json.dumps(good) + "\n" + json.dumps(good)[:30])  # cut: no newline
-    assert read_trials(tmp_path) == [good]
+    assert read_trials(tmp_path) == [dict(good, tree=[])]  # as declared: no tree recorded
     write_trials(tmp_path, [good, json.dumps(good)[:30]])  # the same text, ended: damage, not a crash
     with pytest.raises(UserError, match="line 2: not valid JSON"):
         read_trials(tmp_path)

@@ -300,7 +300,6 @@ def test_judged_steps_count_trusted_and_wrong_and_distrusted_and_right_by_hand()
         s("simulator", simulator=False, analytical_drawer=False, analytical_pick_place=True),  # 2 faster: 1 right
         s("analytical-drawer", simulator=False, analytical_drawer=True, analytical_pick_place=False),  # wrong; 1 right
         s("analytical-pick-place", simulator=False, analytical_drawer=False, analytical_pick_place=False),  # none faster
-        {"model": "simulator"},  # not judged (no verdicts): left out
         s("simulator", simulator=True),  # wrong; 2 faster without verdicts: counted, never right
     ]
     got = judged_steps([{"executed": steps[:3]}, {"executed": steps[3:]}], "rod-in-drawer")

@@ -309,13 +309,23 @@ def test_a_damaged_round_file_is_one_line_naming_the_fix(two_rounds, tmp_path):
     _, out, _, _, _ = two_rounds
     good = json.loads((out / "ROUND_0" / ROUND_FILE).read_text())
     bad = tmp_path / ROUND_FILE
+    row = good["rows"][0]
+    episode = good["splits"]["train"][0]
     for damage in ("{\"round\": 0", json.dumps({**good, "round": -1}),
-                   json.dumps({**good, "splits": {"holdout": []}}), json.dumps({**good, "rows": [{"task": "x"}]})):
+                   json.dumps({**good, "splits": {"holdout": []}}), json.dumps({**good, "rows": [{"task": "x"}]}),
+                   json.dumps({**good, "splits": {**good["splits"], "test": [episode]}}),  # one episode, two splits
+                   json.dumps({**good, "rows": [{**row, "round": 1}]}),  # another round's row
+                   json.dumps({**good, "rows": [{k: v for k, v in row.items() if k != "collection"}]}),
+                   json.dumps({**good, "rows": [{**row, "planning_time_s_median": None}]})):
         bad.write_text(damage)
         with pytest.raises(UserError, match="delete .*round.json to run that round again"):
-            rounds_mod.read_round(bad)
+            rounds_mod.read_round(bad, 0, good["episodes"])
     bad.write_text(json.dumps(good))
-    assert rounds_mod.read_round(bad) == good
+    assert rounds_mod.read_round(bad, 0, good["episodes"]) == good
+    # a whole file of another run's round: another round, or another budget
+    for k, episodes in ((1, good["episodes"]), (0, {t: n + 1 for t, n in good["episodes"].items()})):
+        with pytest.raises(UserError, match="another recipe's rounds; choose another --out, or delete"):
+            rounds_mod.read_round(bad, k, episodes)
 
 
 def test_a_rounds_row_carries_the_trusted_and_wrong_interval_and_rows_without_it_still_read(two_rounds, tmp_path):
@@ -327,10 +337,10 @@ def test_a_rounds_row_carries_the_trusted_and_wrong_interval_and_rows_without_it
     path = tmp_path / ROUND_FILE
     earlier = {**good, "rows": [{k: v for k, v in r.items() if k != "trusted_and_wrong_ci95"} for r in good["rows"]]}
     path.write_text(json.dumps(earlier))
-    assert rounds_mod.read_round(path) == earlier  # a round finished before the interval was recorded resumes
+    assert rounds_mod.read_round(path, 0, good["episodes"]) == earlier  # finished before the interval was recorded
     path.write_text(json.dumps({**good, "rows": [{**good["rows"][0], "trusted_and_wrong_ci95": [0.1]}]}))
     with pytest.raises(UserError, match="delete .*round.json"):
-        rounds_mod.read_round(path)
+        rounds_mod.read_round(path, 0, good["episodes"])
 
 
 def test_each_rounds_labels_are_its_episodes_transitions_for_every_model_and_the_report_shows_them(two_rounds):

@@ -170,16 +170,15 @@ def test_eval_dir_search_tree(tmp_path, monkeypatch, capsys):
     ev = tmp_path / "EVAL"
     ev.mkdir()
     rng = np.random.default_rng(0)
-    tree = [{"queue": q, "model": m, "state": rng.uniform(0, 0.5, STATE_DIM).tolist()}
-            for q, m in [(0, "simulator")] * 5 + [(1, "analytical-pick-place")] * 3]
-    tree += [{"queue": "anchor", "state": rng.uniform(0, 0.5, STATE_DIM).tolist()}] * 2  # as pipe eval writes
-    tree += [{"queue": "anchor", "state": [1.0, 2.0]}]  # malformed: skipped
+    tree = [{"queue": q, "state": rng.uniform(0, 0.5, STATE_DIM).tolist()}
+            for q in ["anchor"] * 5 + ["analytical-pick-place"] * 3]  # as pipe eval writes
     trials = [
         {"task": "rod-in-box", "method": "ours", "seed": 3, "plan_found": True, "goal_reached": True,
-         "planning_time_s": 1.5, "model_evals": {"simulator": 4, "analytical-pick-place": 9}, "tree": tree},
+         "planning_time_s": 1.5, "model_evals": {"pick": {"simulator": 4}, "lift-and-drop": {"analytical-pick-place": 9}},
+         "plan": [], "executed": [], "tree": tree},
         {"task": "rod-in-box", "method": "simulator-only", "seed": 3, "plan_found": False, "goal_reached": False,
-         "planning_time_s": 9.0, "model_evals": {"pick": {"simulator": 30}, "lift-and-drop": {"simulator": 12}}},
-        # ^ no tree recorded; model_evals per skill, as pipe eval writes them
+         "planning_time_s": 9.0, "model_evals": {"pick": {"simulator": 30}, "lift-and-drop": {"simulator": 12}},
+         "plan": [], "executed": []},  # no tree recorded
     ]
     (ev / "trials.jsonl").write_text("".join(json.dumps(t) + "\n" for t in trials) + '{"task": "cut')
     out = tmp_path / "e.rrd"
@@ -187,11 +186,11 @@ def test_eval_dir_search_tree(tmp_path, monkeypatch, capsys):
     assert code == 0, text
     assert "2 trial(s), 1 search tree(s)" in text
     rrd = Rrd(out)
-    pts = rrd.static["/search/rod-in-box/ours/seed_3/queue_0/target_rod"]
+    pts = rrd.static["/search/rod-in-box/ours/seed_3/queue_anchor/target_rod"]
     assert "Points3D:positions" in pts and "Points3D:colors" in pts
-    assert len(rrd.static_values["/search/rod-in-box/ours/seed_3/queue_0/target_rod"]["Points3D:positions"][0]) == 5
-    assert len(rrd.static_values["/search/rod-in-box/ours/seed_3/queue_anchor/ee"]["Points3D:positions"][0]) == 2
-    assert "/search/rod-in-box/simulator-only/seed_3/queue_0/target_rod" not in rrd.static
+    assert len(rrd.static_values["/search/rod-in-box/ours/seed_3/queue_anchor/target_rod"]["Points3D:positions"][0]) == 5
+    assert len(rrd.static_values["/search/rod-in-box/ours/seed_3/queue_analytical-pick-place/ee"]["Points3D:positions"][0]) == 3
+    assert not any("/search/rod-in-box/simulator-only" in e for e in rrd.static)
     assert rrd.scalars("/plots/eval/rod-in-box/simulator-only/planning_time_s") == [9.0]
     assert rrd.scalars("/plots/eval/rod-in-box/ours/model_evals/analytical-pick-place") == [9.0]
     assert rrd.scalars("/plots/eval/rod-in-box/simulator-only/model_evals/simulator") == [42.0]

@@ -95,7 +95,8 @@ def load_runs(run_dirs: Sequence[Path], on_episode: Callable[[], None] | None = 
     for run, entries in checked:
         for e in entries:
             ep = read_episode(run / e["file"])
-            out.append(EpisodeTransitions(episode_id(run, e), str(ep.metadata.get("task", e["task"])), ep.transitions))
+            # the task its line (checked against run.json above) gives: the one declared source of it
+            out.append(EpisodeTransitions(episode_id(run, e), e["task"], ep.transitions))
             if on_episode:
                 on_episode()
     return out

@@ -64,7 +64,7 @@ def _by_key(trials: list[dict]) -> dict[tuple[str, str], dict[int, dict]]:
 
 
 def _name(trial: dict) -> int:
-    return trial["seed"] if trial.get("trial") is None else trial["trial"]
+    return trial["seed"] if trial["trial"] is None else trial["trial"]
 
 
 def compare_trials(a: list[dict], b: list[dict]) -> list[dict]:

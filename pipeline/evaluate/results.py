@@ -77,8 +77,8 @@ def judged_steps(trials: list[dict], task: str) -> dict:
     was right on it: choosing models better could have mended it, where a step no model got right
     could only have been mended by other skill parameters. Models run slowest to fastest in TASK_MODELS."""
     order = TASK_MODELS[task]
-    steps = [s for t in trials for s in t.get("executed", []) if "models" in s]
-    wrong_steps = [s for s in steps if s["model"] in s["models"] and s["models"][s["model"]]["wrong"]]
+    steps = [s for t in trials for s in t["executed"]]
+    wrong_steps = [s for s in steps if s["models"][s["model"]]["wrong"]]
     used_wrong = len(wrong_steps)
     avoidable = sum(any(not v["wrong"] for v in s["models"].values()) for s in wrong_steps)
     faster = [(s, m) for s in steps for m in order[order.index(s["model"]) + 1:]] if steps else []

@@ -96,7 +96,7 @@ def mdes_digest(mdes: MDESet) -> str:
     every pair the task plans with), and the meta.json fields the planner loads (planner/mde_meta.py;
     not the training's records and timings, which change on every retraining)."""
     pairs = {name: [{k: meta.get(k) for k in MDEMeta.model_fields if k != "weights" and k not in RECORD_FIELDS},
-                    meta.get("weights", {}).get("sha256", {}).get(WEIGHTS_FILE)]
+                    meta["weights"]["sha256"].get(WEIGHTS_FILE)]
              for name, meta in sorted(mdes.metas.items())}
     return hashlib.sha256(json.dumps(pairs, sort_keys=True).encode()).hexdigest()
 

@@ -5,8 +5,8 @@ Every reader (collect's resume, doctor, augment, inspect, view, export, train, e
 these models, so they all refuse the same things; `schema_error` turns pydantic's ValidationError into
 the one line the CLI prints (file, line, field, fix).
 
-Unknown keys are allowed (the writers record extra facts: stop_reason, skills, source_bag,
-salvaged, ...); the keys listed here are required, strictly typed and range-checked.
+Unknown keys are allowed and never read (the writers record extra facts for people: stop_reason,
+wall_time_s, ...); every key a reader reads is declared here, strictly typed and range-checked.
 """
 
 from __future__ import annotations
@@ -15,8 +15,10 @@ import posixpath
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from planner.constants import DEVIATIONS, METHODS, MODELS, SKILLS
+from planner.constants import DEVIATIONS, METHODS, MODELS, SKILLS, TASK_MODELS, TASK_SKILLS
 from planner.pairs import pair_name
+from planner.search import ANCHOR
+from planner.state import STATE_DIM
 from planner.schema import (  # noqa: F401  (SchemaError, schema_error, validate: used by the readers)
     Count, Finite, NonNegative, SchemaError, Sha256, TaskName, ThisVersion, one_of, schema_error, validate,
 )
@@ -57,6 +59,9 @@ class ManifestLine(BaseModel):
     # when it is a folder `pipe export-bag` wrote (augment refuses them beside their runs)
     source_sha256: Sha256 | None = None
     exported_sha256: list[Sha256] = Field(default_factory=list)
+    source_bag: str | None = Field(default=None, min_length=1)  # the recording's path, when imported
+    skills: list[one_of(SKILLS, "skill")] = Field(default_factory=list)  # the transitions' skills, in order
+    salvaged: bool = False  # a prefix `pipe doctor --repair` kept of a damaged file
 
     @field_validator("file")
     @classmethod
@@ -89,6 +94,36 @@ class PlanStep(_Strict):
     params: list[Finite]
 
 
+class Verdict(_Strict):
+    """One model's prediction of an executed step, judged against what was observed after it."""
+
+    wrong: bool
+    deviation: NonNegative
+    contact_mismatches: Count
+
+
+class ExecutedStep(_Strict):
+    """An executed step of a trial: the model it was planned with and every model's verdict on it."""
+
+    skill: one_of(SKILLS, "skill")
+    model: one_of(MODELS, "model")
+    terminated: bool
+    models: dict[one_of(MODELS, "model"), Verdict] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _planned_with_is_judged(self) -> "ExecutedStep":
+        if self.model not in self.models:
+            raise ValueError(f"the step was planned with {self.model}, which has no verdict in models")
+        return self
+
+
+class TreeNode(_Strict):
+    """A state the planner expanded, and the queue it came from (for `pipe view`)."""
+
+    queue: one_of((ANCHOR, *MODELS), "queue")
+    state: list[Finite] = Field(min_length=STATE_DIM, max_length=STATE_DIM)
+
+
 class TrialLine(_Strict):
     """One line of an evaluation's trials.jsonl: a finished trial (pipeline/evaluate/trial.py)."""
 
@@ -99,9 +134,20 @@ class TrialLine(_Strict):
     plan_found: bool
     goal_reached: bool
     planning_time_s: NonNegative
-    model_evals: dict[str, Count | dict[str, Count]]  # per skill, per model (older lines: per model)
-    plan: list[PlanStep] = Field(default_factory=list)
-    executed: list[dict] = Field(default_factory=list)
+    model_evals: dict[one_of(SKILLS, "skill"), dict[one_of(MODELS, "model"), Count]]  # per skill, per model
+    plan: list[PlanStep]
+    executed: list[ExecutedStep]
+    tree: list[TreeNode] = Field(default_factory=list)  # recorded when the evaluation asked for it
+
+    @model_validator(mode="after")
+    def _the_task_s_skills_and_models(self) -> "TrialLine":
+        skills, models = TASK_SKILLS[self.task], TASK_MODELS[self.task]
+        for what, steps in (("plan", self.plan), ("executed", self.executed)):
+            for i, step in enumerate(steps):
+                if step.skill not in skills or step.model not in models:
+                    raise ValueError(f"{what} step {i}: {step.skill} with {step.model} is not one of "
+                                     f"{self.task}'s skills and models")
+        return self
 
 
 TABLES_DIR = "tables"  # the folder of a dataset directory that holds its pair tables
@@ -110,6 +156,15 @@ METRICS_FILE = "metrics.json"  # an MDE directory's training metrics, written la
 EVAL_INFO = "eval.json"  # an evaluation directory's identity: the MDEs and settings a resume must match
 RESULTS_FILE = "results.json"  # an evaluation directory's results per task and method
 SPLITS = ("train", "val", "test")
+
+
+def check_one_split_each(splits: dict[str, list[str]]) -> None:
+    """The leak guard: an episode is in one split only."""
+    seen: dict[str, str] = {}
+    for split, episodes in splits.items():
+        for e in episodes:
+            if seen.setdefault(e, split) != split:
+                raise ValueError(f"episode {e!r} is in both the {seen[e]} and the {split} split")
 
 
 def table_file(name: str) -> str:
@@ -153,16 +208,15 @@ class Dataset(_Strict):
         for name, p in self.pairs.items():
             if name != pair_name(p.skill, p.model):
                 raise ValueError(f"pair {name!r} holds {pair_name(p.skill, p.model)}; rebuild with `pipe augment`")
-        seen: dict[str, str] = {}
-        for split, episodes in self.splits.items():
-            for e in episodes:
-                if seen.setdefault(e, split) != split:  # the leak guard: an episode is in one split only
-                    raise ValueError(f"episode {e!r} is in both the {seen[e]} and the {split} split")
+        check_one_split_each(self.splits)
         return self
 
 
 class EvalTask(_Strict):
-    """What one task's trials in an evaluation directory were made with."""
+    """What one task's trials in an evaluation directory were made with: exactly what a resume
+    compares (pipeline/evaluate/runner.py::identity), so no other key."""
+
+    model_config = ConfigDict(strict=True, extra="forbid")
 
     seed: int = Field(ge=0)
     planner: dict
@@ -190,7 +244,14 @@ class CurveRow(_Strict):
     trusted_and_wrong_rate: NonNegative | None
     # absent in rounds written before it was recorded, so that they still resume
     trusted_and_wrong_ci95: list[NonNegative] | None = Field(default=None, min_length=2, max_length=2)
-    planning_time_s_median: NonNegative | None
+    planning_time_s_median: NonNegative
+
+
+class RoundRow(CurveRow):
+    """A row of a collection round: ours after that round, on every round's episodes so far."""
+
+    collection: one_of(("rounds",), "collection")
+    round: Count
 
 
 class RoundInfo(_Strict):
@@ -199,4 +260,12 @@ class RoundInfo(_Strict):
     round: Count
     episodes: dict[TaskName, Count]
     splits: dict[one_of(SPLITS, "split"), list[str]]
-    rows: list[CurveRow]
+    rows: list[RoundRow]
+
+    @model_validator(mode="after")
+    def _one_round(self) -> "RoundInfo":
+        check_one_split_each(self.splits)
+        for r in self.rows:
+            if r.round != self.round or r.episodes != self.episodes:
+                raise ValueError(f"a row of round {r.round} on {r.episodes} episodes in round {self.round}'s file")
+        return self

@@ -44,7 +44,7 @@ def read_trials(out: Path) -> list[dict]:
             t = json.loads(line.decode("utf-8"))
         except (ValueError, RecursionError):  # not UTF-8, not JSON, an int of > 4300 digits, nested too deep
             raise SchemaError(f"{path} line {n}: not valid JSON; {fix}") from None
-        validate(TrialLine, t, path, fix, line=n)
+        t = validate(TrialLine, t, path, fix, line=n).model_dump()  # as declared, defaults filled in
         key = (t["task"], t["method"], t["seed"])
         if key in first_line:
             raise SchemaError(f"{path} line {n}: the {key[1]} trial of {key[0]} from seed {key[2]} is already on "

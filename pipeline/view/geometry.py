@@ -36,10 +36,8 @@ def model_color(model: str, alpha: int = 255) -> tuple[int, int, int, int]:
     return (*MODEL_COLORS.get(model, (127, 127, 127)), alpha)
 
 
-def queue_color(queue: str, model: str | None = None) -> tuple[int, int, int, int]:
-    """A search node's colour: its model when recorded, else its queue (anchor, or a model's queue)."""
-    if model:
-        return model_color(model)
+def queue_color(queue: str) -> tuple[int, int, int, int]:
+    """A search node's colour: its queue's (anchor, or a model's queue)."""
     return (*ANCHOR_COLOR, 255) if queue == "anchor" else model_color(queue)
 
 
