@@ -185,6 +185,33 @@ def test_metadata(good_file: Path, episode: dict) -> None:
     assert md["n_transitions"] == 2 and md["n_frames"] == N_FRAMES
 
 
+@pytest.mark.parametrize("key, value", [
+    ("goal_reached", "false"),  # a string would count as reached
+    ("task", "rod-in-space"),
+    ("seed", -2),
+    ("planner", ""),
+])
+def test_metadata_that_breaks_its_schema_is_refused_by_every_reader_and_reported_by_doctor(
+        tmp_path: Path, episode: dict, key, value) -> None:
+    path = tmp_path / "episode_000001.mcap"
+    write_episode(path, **dict(episode, metadata={**episode["metadata"], key: value}))
+    for read in (read_episode_metadata, read_episode, read_frames):
+        with pytest.raises(EpisodeFileError, match=rf"episode_000001.mcap: field '{key}': .*; run `pipe doctor`"):
+            read(path)
+    assert [(i.code, i.message.split(":")[0]) for i in check_episode(path) if i.severity == "error"] == [
+        ("metadata", f"field '{key}'")]
+
+
+def test_metadata_whose_json_keys_are_not_a_list_of_names_is_refused(tmp_path: Path, episode: dict) -> None:
+    path = tmp_path / "episode_000001.mcap"
+    write_episode(path, **episode)
+    raw = episode_format.encode_metadata({**episode["metadata"], "schema_version": SCHEMA_VERSION,
+                                          "n_frames": 1, "n_transitions": 2})
+    for json_keys in ("5", "[[1]]", "{"):
+        with pytest.raises(EpisodeFileError, match="`episode` metadata is not valid JSON"):
+            episode_format.checked_metadata(path, {**raw, episode_format.JSON_KEYS_FIELD: json_keys})
+
+
 def test_write_returns_sha_and_leaves_no_tmp(tmp_path: Path, episode: dict) -> None:
     path = tmp_path / "episode_000001.mcap"
     digest = write_episode(path, **episode)

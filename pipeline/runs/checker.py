@@ -19,10 +19,9 @@ from pipeline.runs.codec import transition_from_msg
 from pipeline.runs.content import transition_problems
 from pipeline.runs.format import (
     METADATA_NAME, PROFILE, RECORD_SIZE_LIMIT, SALVAGE_METADATA_NAME, TF_MIN_RATE_HZ, TOPIC_PLAN, TOPIC_TF,
-    TOPIC_TRANSITION, TOPIC_TYPES, decode_metadata, one_line,
+    TOPIC_TRANSITION, TOPIC_TYPES, EpisodeFileError, EpisodeVersionError, checked_metadata, one_line,
 )
 from pipeline.runs.reader import decode_message, describe_error, error_advice, seeking_reader
-from planner.constants import SCHEMA_VERSION
 from planner.records import Transition
 
 _RATE_TOL_S = 1e-6  # float jitter in sampled stamps
@@ -133,17 +132,10 @@ def _check_metadata(path: Path) -> tuple[list[Issue], dict[str, Any] | None, boo
     if METADATA_NAME not in records:
         return [_error("no-metadata", f"no `{METADATA_NAME}` metadata record")], None, salvaged
     try:
-        metadata = decode_metadata(records[METADATA_NAME])
-    except ValueError as exc:
-        return (
-            [_error("metadata", f"`{METADATA_NAME}` metadata is not valid JSON: {one_line(str(exc))}")],
-            None,
-            salvaged,
-        )
-    if metadata.get("schema_version") != SCHEMA_VERSION:
-        version = metadata.get("schema_version")
-        msg = f"schema version {version!r}, this pipeline reads {SCHEMA_VERSION}; re-record it"
-        return [_error("schema-version", msg)], None, salvaged
+        metadata = checked_metadata(path, records[METADATA_NAME])
+    except EpisodeFileError as exc:
+        code = "schema-version" if isinstance(exc, EpisodeVersionError) else "metadata"
+        return [_error(code, str(exc).removeprefix(f"{path}: "))], None, salvaged
     issues = [] if "state_layout" in metadata else [_warning("metadata", "metadata has no state_layout")]
     return issues, metadata, salvaged
 

@@ -17,9 +17,11 @@ import numpy as np
 from mcap.writer import CompressionType
 
 from pipeline.runs import typestore as tsm
+from pipeline.runs.schemas import EpisodeMetadata
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 from planner.records import Frame, PlanRecord, Transition
+from planner.schema import validate
 from planner.state import layout
 
 TOPIC_TF = "/tf"
@@ -121,8 +123,12 @@ def episode_metadata(
     return encode_metadata(md)
 
 
+class EpisodeVersionError(EpisodeFileError):
+    """An episode file of another schema version."""
+
+
 def version_error(path: Path, version: Any) -> EpisodeFileError:
-    return EpisodeFileError(
+    return EpisodeVersionError(
         f"{path}: episode schema version {version!r}, but this pipeline reads version {SCHEMA_VERSION}; "
         "re-record it with this version (pipe collect) or read it with the pipeline version that wrote it"
     )
@@ -131,5 +137,21 @@ def version_error(path: Path, version: Any) -> EpisodeFileError:
 def require_version(path: Path, metadata: dict[str, Any]) -> None:
     if metadata.get("schema_version") != SCHEMA_VERSION:
         raise version_error(path, metadata.get("schema_version"))
+
+
+METADATA_FIX = "run `pipe doctor` on its run, or collect the episode again"
+
+
+def checked_metadata(path: Path, raw: dict[str, str]) -> dict[str, Any]:
+    """The `episode` metadata record decoded, of this schema version, and checked against its declared
+    schema (EpisodeMetadata): the one door of an episode file's metadata."""
+    try:
+        metadata = decode_metadata(raw)
+    except (ValueError, TypeError, RecursionError) as exc:  # json_keys not a list of names, a value not JSON
+        raise EpisodeFileError(f"{path}: `{METADATA_NAME}` metadata is not valid JSON ({one_line(str(exc))}); "
+                               f"{METADATA_FIX}") from None
+    require_version(path, metadata)
+    validate(EpisodeMetadata, metadata, path, METADATA_FIX, error=EpisodeFileError)
+    return metadata
 
 

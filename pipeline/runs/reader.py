@@ -23,7 +23,7 @@ from pipeline.runs import typestore as tsm
 from pipeline.runs.codec import frame_from_msgs, plan_from_msg, transition_from_msg
 from pipeline.runs.format import (
     METADATA_NAME, RECORD_SIZE_LIMIT, TOPIC_JOINT_STATES, TOPIC_PLAN, TOPIC_TF, TOPIC_TRANSITION, Episode,
-    EpisodeFileError, decode_metadata, one_line, require_version,
+    EpisodeFileError, checked_metadata, one_line,
 )
 from planner.records import Frame, PlanRecord, Transition
 
@@ -83,15 +83,13 @@ def episode_metadata_raw(path: Path, reader: SeekingReader) -> dict[str, str]:
     )
 
 
-def read_episode_metadata(path: Path, *, check_version: bool = True) -> dict[str, Any]:
-    """The decoded `episode` metadata, read through the summary's index (no messages read)."""
+def read_episode_metadata(path: Path) -> dict[str, Any]:
+    """The decoded and checked `episode` metadata, read through the summary's index (no messages read)."""
     path = Path(path)
     check_nonempty(path)
     with file_errors(path, "read metadata"), open(path, "rb") as f:
-        metadata = decode_metadata(episode_metadata_raw(path, seeking_reader(f)))
-    if check_version:
-        require_version(path, metadata)
-    return metadata
+        raw = episode_metadata_raw(path, seeking_reader(f))
+    return checked_metadata(path, raw)
 
 
 def decode_message(path: Path, schema: Schema | None, channel: Channel, data: bytes) -> Any:
@@ -118,8 +116,7 @@ def read_episode(path: Path) -> Episode:
     plans: list[PlanRecord] = []
     with file_errors(path, "read episode"), open(path, "rb") as f:
         reader = seeking_reader(f, validate_crcs=True)  # a crc32 per chunk; silent garbage is worse
-        metadata = decode_metadata(episode_metadata_raw(path, reader))
-        require_version(path, metadata)
+        metadata = checked_metadata(path, episode_metadata_raw(path, reader))
         for topic, _t, msg in iter_decoded(path, reader, [TOPIC_TF, TOPIC_TRANSITION, TOPIC_PLAN]):
             if topic == TOPIC_TF:
                 n_frames += 1
@@ -142,7 +139,7 @@ def read_frames(path: Path) -> list[Frame]:
     joints: list[Any] = []
     with file_errors(path, "read frames"), open(path, "rb") as f:
         reader = seeking_reader(f, validate_crcs=True)
-        require_version(path, decode_metadata(episode_metadata_raw(path, reader)))
+        checked_metadata(path, episode_metadata_raw(path, reader))
         for topic, _t, msg in iter_decoded(path, reader, [TOPIC_TF, TOPIC_JOINT_STATES]):
             (tfs if topic == TOPIC_TF else joints).append(msg)
     if len(tfs) != len(joints):

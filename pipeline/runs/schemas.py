@@ -74,6 +74,24 @@ class ManifestLine(BaseModel):
 
 
 
+class EpisodeMetadata(BaseModel):
+    """An episode file's `episode` metadata record (pipeline/runs/format.py::episode_metadata). The
+    writer's own keys are required; the keys collect and import record, which doctor, inspect, view
+    and export read, are typed where present (an episode written by other code may leave them out)."""
+
+    model_config = ConfigDict(strict=True, extra="allow")
+
+    schema_version: ThisVersion
+    n_frames: Count
+    n_transitions: Count
+    task: TaskName | None = None
+    seed: int | None = Field(default=None, ge=0)
+    episode: int | None = Field(default=None, ge=0, lt=MAX_EPISODE)
+    planner: str | None = Field(default=None, min_length=1)
+    plan_found: bool | None = None
+    goal_reached: bool | None = None
+
+
 class RunInfo(BaseModel):
     """run.json: what fixes a run's episodes (collect's identity, or an import's source)."""
 
