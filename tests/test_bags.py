@@ -505,6 +505,23 @@ def test_inline_skills_and_mapping_checks():
             {"skill": "lift-and-drop", "params": [0.4, -0.1, 0.18, 0.0], "t_start": 1, "t_end": 3}]})
 
 
+@pytest.mark.parametrize("change, words", [
+    ({"max_pose_age_s": True}, "max_pose_age_s must be a positive number"),  # a TOML boolean is no number
+    ({"params": [True, 0.1, 0.01, 0.0]}, r"params must be a list of finite numbers"),
+    ({"params": [0.5, 0.1, float("nan"), 0.0]}, r"params must be a list of finite numbers"),
+    ({"t_start": False}, r"skills\[0\].t_start must be a number of seconds"),
+    ({"t_end": "2.0"}, r"skills\[0\].t_end must be a number of seconds"),
+    ({"skill": 3}, r"skills\[0\].skill must be a skill name"),
+])
+def test_a_mapping_value_of_the_wrong_kind_is_refused(change, words):
+    span = {"skill": "pick", "params": [0.5, 0.1, 0.01, 0.0], "t_start": 1.0, "t_end": 2.0}
+    top = {k: v for k, v in change.items() if k == "max_pose_age_s"}
+    span.update({k: v for k, v in change.items() if k not in top})
+    with pytest.raises(MappingError, match=words):
+        mapping_from_dict({"task": "rod-in-box", "topics": {"ee": "/a", "rod0": "/b", "rod1": "/c", "gripper": "/w"},
+                           **top, "skills": [span]})
+
+
 def test_console_script_exit_code(tmp_path):
     """The installed `pipe` script: a missing mapping file is one line on stderr and exit code 2."""
     pipe = Path(sys.executable).with_name("pipe")

@@ -15,6 +15,7 @@ from typing import Any
 from pipeline.runs.format import TF_MIN_RATE_HZ
 from planner.constants import TASK_SKILLS
 from planner.errors import UserError
+from planner.schema import is_number
 from planner.skills import check_params
 from planner.tasks import Task
 from planner.world.world import RECORD_HZ
@@ -132,10 +133,10 @@ class Mapping:
         check_spans(self.task, self.skills, self._where)
         if self.time_source not in TIME_SOURCES:
             raise MappingError(f"{self._where}: time must be one of {', '.join(TIME_SOURCES)}, got {self.time_source!r}")
-        if not (isinstance(self.max_pose_age_s, (int, float)) and self.max_pose_age_s > 0):
+        if not (is_number(self.max_pose_age_s, finite=False) and self.max_pose_age_s > 0):
             raise MappingError(f"{self._where}: max_pose_age_s must be a positive number of seconds (inf disables the "
                                f"check), got {self.max_pose_age_s!r}")
-        if not (isinstance(self.frame_rate_hz, (int, float)) and TF_MIN_RATE_HZ <= self.frame_rate_hz <= 1000):
+        if not is_number(self.frame_rate_hz, TF_MIN_RATE_HZ, 1000):
             raise MappingError(f"{self._where}: frame_rate_hz must be a number of Hz between {TF_MIN_RATE_HZ:g} and "
                                f"1000, got {self.frame_rate_hz!r}")
 
@@ -202,13 +203,14 @@ def _span(where: str, i: int, entry: Any) -> SkillSpan:
     if missing:
         raise MappingError(f"{where}: skills[{i}] needs {missing[0]}")
     params = entry["params"]
-    if not isinstance(params, list) or not all(isinstance(x, (int, float)) for x in params):
-        raise MappingError(f"{where}: skills[{i}].params must be a list of numbers")
-    try:
-        return SkillSpan(str(entry["skill"]), tuple(float(x) for x in params), float(entry["t_start"]),
-                         float(entry["t_end"]))
-    except (TypeError, ValueError) as e:
-        raise MappingError(f"{where}: skills[{i}]: {e}") from None
+    if not isinstance(params, list) or not all(is_number(x) for x in params):
+        raise MappingError(f"{where}: skills[{i}].params must be a list of finite numbers")
+    for key in ("t_start", "t_end"):
+        if not is_number(entry[key]):
+            raise MappingError(f"{where}: skills[{i}].{key} must be a number of seconds, got {entry[key]!r}")
+    if not isinstance(entry["skill"], str):
+        raise MappingError(f"{where}: skills[{i}].skill must be a skill name, got {entry['skill']!r}")
+    return SkillSpan(entry["skill"], tuple(float(x) for x in params), float(entry["t_start"]), float(entry["t_end"]))
 
 
 def mapping_from_dict(d: dict[str, Any], source: str = "mapping") -> Mapping:
