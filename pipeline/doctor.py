@@ -158,11 +158,11 @@ def _check_entry(run_dir: Path, entry: dict, task: str | None) -> list[Finding]:
 
 
 def _run_task(run_dir: Path) -> str | None:
+    """The run's task, when its run.json passes the schema (else _check_run_info reported why)."""
     try:
-        info = json.loads((run_dir / RUN_INFO).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        return read_run_info(run_dir, "")["task"]
+    except UserError:
         return None
-    return info.get("task") if isinstance(info, dict) else None
 
 
 def diagnose(run_dir: Path | str) -> DoctorReport:
