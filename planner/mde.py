@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.constants import SCHEMA_VERSION, TASK_MODELS, TASK_SKILLS, TASKS
+from planner.constants import TASK_MODELS, TASK_SKILLS, TASKS
 from planner.digest import sha256_file
 from planner.errors import UserError
 from planner.features import features
@@ -47,11 +47,6 @@ def read_meta(mde_dir: str | os.PathLike) -> dict:
     meta = read_json_file(path, MDELoadError, "retrain with `pipe train`")
     if not isinstance(meta, dict):
         raise MDELoadError(f"{path} is not a JSON object; retrain with `pipe train`")
-    if meta.get("schema_version") != SCHEMA_VERSION:
-        raise MDELoadError(
-            f"{path} has schema_version {meta.get('schema_version')!r}, this code reads {SCHEMA_VERSION}; "
-            "retrain with `pipe train`"
-        )
     validate(MDEMeta, meta, path, "retrain with `pipe train`", error=MDELoadError)
     return meta
 

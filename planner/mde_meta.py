@@ -13,7 +13,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validat
 
 from planner.constants import DEVIATIONS, MODELS, SKILLS
 from planner.features import feature_names
-from planner.schema import Count, Finite, Sha256, TaskName, one_of
+from planner.schema import Count, Finite, Sha256, TaskName, ThisVersion, one_of
 
 MAX_HIDDEN = 4096  # units per hidden layer; the paper's MDE has 64
 MAX_LAYERS = 32  # hidden layers; the paper's MDE has 2
@@ -76,7 +76,7 @@ class PairMetrics(_Strict):
 class MDEMeta(_Strict):
     """meta.json of one `<skill>__<model>/` MDE directory."""
 
-    schema_version: int
+    schema_version: ThisVersion
     skill: one_of(SKILLS, "skill")
     model: one_of(MODELS, "model")
     tasks: list[TaskName] = Field(min_length=1)

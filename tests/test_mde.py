@@ -157,7 +157,7 @@ def test_refuses_another_schema_version(mdes_dir, tmp_path):
     meta = json.loads(meta_path.read_text())
     meta["schema_version"] = 999
     meta_path.write_text(json.dumps(meta))
-    with pytest.raises(MDELoadError, match="schema_version 999") as e:
+    with pytest.raises(MDELoadError, match=r"field .schema_version.: this tool reads schema version \d+; .*\(got 999\); retrain") as e:
         MDESet.load(d, "rod-in-box")
     assert "pick__simulator" in str(e.value) and "\n" not in str(e.value)
 
