@@ -402,6 +402,30 @@ def test_export_then_import_round_trips_transitions(box_run, tmp_path, monkeypat
         assert (y.t_start, y.t_end) == pytest.approx((x.t_start, x.t_end), abs=1e-6)
 
 
+def test_a_damaged_export_record_is_refused_by_import_and_by_the_exporter(box_run, tmp_path, monkeypatch, capsys):
+    """The record is what keeps a re-imported export's episodes from being used twice: a damaged one
+    is one line naming metadata.yaml, never read as "no record"."""
+    from test_door import one_line_exit_2
+
+    run, _ = box_run
+    out = tmp_path / "exported"
+    code, text = run_cli(monkeypatch, capsys, "export-bag", str(run), "--out", str(out), "--quiet")
+    assert code == 0, text
+    meta = out / "metadata.yaml"
+    good = meta.read_text()
+    sha = read_manifest(run)[0][0]["sha256"]
+    assert good.count(sha) == 1
+    mapping = write_text(tmp_path / "m.toml", EXPORTED_MAPPING)
+    for damaged, words in ((good.replace(sha, "zz"), "field 'episodes.0.sha256'"),
+                           (good.replace('"schema_version": 1', '"schema_version": 7'), "schema version")):
+        meta.write_text(damaged)
+        code, text = import_cli(monkeypatch, capsys, out, mapping, tmp_path / "RUN2")
+        one_line_exit_2(code, text, "metadata.yaml", words, "export the run again")
+        code, text = run_cli(monkeypatch, capsys, "export-bag", str(run), "--out", str(out), "--quiet")
+        one_line_exit_2(code, text, "metadata.yaml", words)
+    assert not (tmp_path / "RUN2").exists()
+
+
 def test_export_of_a_written_run(tmp_path):
     """A run built directly with write_episode (two episodes) exports end to end in time."""
     from pipeline.bags.exporter import ExportRequest, export_run

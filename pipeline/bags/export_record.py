@@ -6,34 +6,38 @@ that augment never takes a recording twice)."""
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
-from planner.schema import SHA256_PATTERN
+from pipeline.runs.schemas import BagInfo, ExportRecord, validate
+from planner.errors import UserError
 
 CUSTOM_DATA_KEY = "mde_pipeline"
 METADATA_FILE = "metadata.yaml"  # the rosbag2 format's own record of a folder, written last
 
 
 def read_export_record(folder: Path) -> tuple[dict, dict] | None:
-    """(the folder's rosbag2 bag information, the exporter's record), or None when the folder is not
-    a bag, holds no record of this exporter, or cannot be read."""
+    """(the folder's rosbag2 bag information, the exporter's record), each checked against its schema;
+    None when the folder is not a bag or holds no record of this exporter. A record that is there but
+    damaged is refused (one line): it is what keeps a re-imported export's episodes from being used twice."""
     from ruamel.yaml import YAML  # rosbags' own YAML library
 
+    path = Path(folder) / METADATA_FILE
     try:
-        text = (Path(folder) / METADATA_FILE).read_text(encoding="utf-8")
-        info = YAML(typ="safe").load(text)["rosbag2_bagfile_information"]
-        record = json.loads(info["custom_data"][CUSTOM_DATA_KEY])
+        info = YAML(typ="safe").load(path.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        text = info["custom_data"][CUSTOM_DATA_KEY]
     except Exception:  # no such file, not YAML, not a bag, no record: not an export of this project
         return None
-    return (info, record) if isinstance(info, dict) and isinstance(record, dict) else None
+    fix = "export the run again with `pipe export-bag` into a new folder"
+    try:
+        record = json.loads(text)
+    except (TypeError, ValueError, RecursionError):
+        raise UserError(f"{path}: the {CUSTOM_DATA_KEY} record is not valid JSON; {fix}") from None
+    validate(ExportRecord, record, path, fix)
+    validate(BagInfo, info, path, fix)
+    return info, record
 
 
 def exported_episode_digests(folder: Path) -> tuple[str, ...]:
     """The sha256 of each episode file an exported folder holds; none for any other recording."""
     found = read_export_record(folder) if Path(folder).is_dir() else None
-    episodes = found[1].get("episodes") if found else None
-    if not isinstance(episodes, list):
-        return ()
-    digests = [e.get("sha256") for e in episodes if isinstance(e, dict)]
-    return tuple(d for d in digests if isinstance(d, str) and re.fullmatch(SHA256_PATTERN, d))
+    return tuple(e["sha256"] for e in found[1]["episodes"]) if found else ()

@@ -120,16 +120,13 @@ def finished_export(out: Path, run: Path, files: list[tuple[int, Path, str]]) ->
     if found is None:
         return None
     info, recorded = found
-    try:
-        same = (recorded["schema_version"] == SCHEMA_VERSION and recorded["run"] == str(run.resolve())
-                and [(e["episode"], e["sha256"]) for e in recorded["episodes"]]
-                == [(n, sha) for n, _, sha in files]
-                and all((out / f["path"]).is_file() for f in info["files"]))
-        summary = ExportSummary(out, recorded["episodes"], int(info["message_count"]),
-                                int(info["duration"]["nanoseconds"]) / _NS, already=True)
-    except Exception:  # another version's record, or a damaged one: not this export
+    same = (recorded["run"] == str(run.resolve())
+            and [(e["episode"], e["sha256"]) for e in recorded["episodes"]] == [(n, sha) for n, _, sha in files]
+            and all((out / f["path"]).is_file() for f in info["files"]))
+    if not same:
         return None
-    return summary if same else None
+    return ExportSummary(out, recorded["episodes"], info["message_count"], info["duration"]["nanoseconds"] / _NS,
+                         already=True)
 
 
 def export_run(req: ExportRequest, *, progress: Reporter = SILENT) -> ExportSummary:

@@ -1,5 +1,6 @@
-"""Declared schemas of the files the pipeline reads: a manifest line, run.json, a trials.jsonl line,
-dataset.json, eval.json and a collection round's round.json (an MDE's meta.json is declared in planner/mde_meta.py, as the planner reads it).
+"""Declared schemas of the files the pipeline reads: a manifest line, run.json, an episode's metadata,
+a trials.jsonl line, dataset.json, eval.json, a collection round's round.json and the record
+`pipe export-bag` leaves in a rosbag2 folder (an MDE's meta.json is declared in planner/mde_meta.py, as the planner reads it).
 
 Every reader (collect's resume, doctor, augment, inspect, view, export, train, eval) validates through
 these models, so they all refuse the same things; `schema_error` turns pydantic's ValidationError into
@@ -287,3 +288,35 @@ class RoundInfo(_Strict):
             if r.round != self.round or r.episodes != self.episodes:
                 raise ValueError(f"a row of round {r.round} on {r.episodes} episodes in round {self.round}'s file")
         return self
+
+
+class ExportedEpisode(_Strict):
+    episode: Count
+    file: str
+    sha256: Sha256
+    task: TaskName | None = None
+    offset_s: NonNegative
+
+
+class ExportRecord(_Strict):
+    """The record `pipe export-bag` leaves in a rosbag2 folder's metadata.yaml (custom data)."""
+
+    schema_version: ThisVersion
+    run: str
+    episodes: list[ExportedEpisode]
+
+
+class BagFile(_Strict):
+    path: str = Field(min_length=1)
+
+
+class BagDuration(_Strict):
+    nanoseconds: Count
+
+
+class BagInfo(_Strict):
+    """What the exporter's resume reads of rosbag2's own metadata.yaml."""
+
+    files: list[BagFile]
+    message_count: Count
+    duration: BagDuration
