@@ -31,6 +31,8 @@ def write_trials(out: Path, lines: list) -> None:
     (out / TRIALS).write_text("".join((x if isinstance(x, str) else json.dumps(x)) + "\n" for x in lines))
 
 
+DROP = object()  # the key left out
+
 BAD_TRIALS = {
     "seed as text": ("seed", "3"),
     "negative seed": ("seed", -1),
@@ -41,7 +43,7 @@ BAD_TRIALS = {
     "goal as text": ("goal_reached", "yes"),
     "evals not a table": ("model_evals", [1, 2]),
     "plan of an unknown skill": ("plan", [{"skill": "juggle", "model": "simulator", "params": [0.1]}]),
-    "no plan": ("plan", None),
+    "no plan": ("plan", DROP),
     "evals per model, not per skill": ("model_evals", {"simulator": 4}),
     "executed step without verdicts": ("executed", [{"skill": "pick", "model": "simulator", "terminated": False}]),
     "verdict as text": ("executed", [{"skill": "pick", "model": "simulator", "terminated": False, "models": {
@@ -57,7 +59,10 @@ BAD_TRIALS = {
 def test_a_trial_line_that_breaks_the_schema_is_refused_with_file_line_and_field(tmp_path, case):
     field, value = BAD_TRIALS[case]
     bad = trial(TASK, "ours", 3, True, 1.0)
-    bad[field] = value
+    if value is DROP:
+        del bad[field]
+    else:
+        bad[field] = value
     write_trials(tmp_path, [trial(TASK, "ours", 1, True, 1.0), bad])
     with pytest.raises(UserError) as e:
         read_trials(tmp_path)
@@ -229,6 +234,18 @@ def test_a_damaged_meta_is_refused_with_one_line(tmp_path, case):
     with pytest.raises(MDELoadError) as e:
         MDE.load(d)
     assert "\n" not in str(e.value) and word in str(e.value) and "meta.json" in str(e.value)
+
+
+@pytest.mark.parametrize("change, field", [
+    (lambda m: m.pop("weights"), "weights"),  # a resumed `pipe train` reads weights.sha256
+    (lambda m: m["weights"].pop("sha256"), "weights.sha256"),
+    (lambda m: m.update(metrics={"warnings": 5}), "metrics.warnings"),  # `pipe train` prints each
+])
+def test_a_meta_without_what_its_readers_read_is_refused_at_the_door(tmp_path, change, field):
+    d = write_hand_mde(tmp_path, "pick", "simulator", [TASK])
+    edit_meta(d, change)
+    with pytest.raises(MDELoadError, match=rf"meta.json: field '{field}'"):
+        read_meta(d)
 
 
 @pytest.mark.parametrize("how", ["not UTF-8", "a directory"])
