@@ -105,24 +105,25 @@ def require_run_dir(run_dir: Path) -> None:
         raise UserError(f"{run_dir} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/){hint}")
 
 
-def _check_run_info(run_dir: Path) -> list[Finding]:
+def _check_run_info(run_dir: Path) -> tuple[list[Finding], str | None]:
+    """run.json's findings, and the run's task when its schema accepts the file (the task the
+    manifest's lines are checked against)."""
     path = run_dir / RUN_INFO
     if not path.is_file():
-        return [_error("no-run-info", RUN_INFO, "missing: not written by `pipe collect`, or damaged")]
+        return [_error("no-run-info", RUN_INFO, "missing: not written by `pipe collect`, or damaged")], None
     try:
         info = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
-        return [_error("run-info", RUN_INFO, f"unreadable or not valid JSON ({e})")]
+        return [_error("run-info", RUN_INFO, f"unreadable or not valid JSON ({e})")], None
     if not isinstance(info, dict):
-        return [_error("run-info", RUN_INFO, "not a JSON object")]
+        return [_error("run-info", RUN_INFO, "not a JSON object")], None
     if info.get("schema_version") != SCHEMA_VERSION:
         return [_error("schema-version", RUN_INFO, f"schema version {info.get('schema_version')!r}, this "
-                       f"pipeline reads {SCHEMA_VERSION}; collect into a new run directory")]
+                       f"pipeline reads {SCHEMA_VERSION}; collect into a new run directory")], None
     try:
-        read_run_info(run_dir, "restore it or collect into a new run directory")
+        return [], read_run_info(run_dir, "restore it or collect into a new run directory")["task"]
     except UserError as e:
-        return [_error("run-info", RUN_INFO, str(e))]
-    return []
+        return [_error("run-info", RUN_INFO, str(e))], None
 
 
 def _agreement(entry: dict, run_info_task: str | None, path: Path) -> list[Finding]:
@@ -157,20 +158,13 @@ def _check_entry(run_dir: Path, entry: dict, task: str | None) -> list[Finding]:
     return findings + _agreement(entry, task, path)
 
 
-def _run_task(run_dir: Path) -> str | None:
-    """The run's task, when its run.json passes the schema (else _check_run_info reported why)."""
-    try:
-        return read_run_info(run_dir, "")["task"]
-    except UserError:
-        return None
-
-
 def diagnose(run_dir: Path | str) -> DoctorReport:
     """Every problem of a run directory; raises UserError only when it is not a run at all."""
     run_dir = Path(run_dir)
     require_run_dir(run_dir)
     report = DoctorReport(run_dir=str(run_dir))
-    report.findings += _check_run_info(run_dir)
+    run_info_findings, task = _check_run_info(run_dir)
+    report.findings += run_info_findings
     if (run_dir / MANIFEST).is_file():
         manifest = parse_manifest(run_dir)
         entries = manifest.entries
@@ -185,7 +179,6 @@ def diagnose(run_dir: Path | str) -> DoctorReport:
         # an error, as augment refuses the run: the episode of a cut line would be lost without a word
         report.findings.append(_error("manifest-lines", MANIFEST, f"{bad_lines} lines do not parse (a crash "
                                       "can cut the last one; rerun `pipe collect` with the same settings)"))
-    task = _run_task(run_dir)
     listed: set[str] = set()
     for entry in entries:
         rel = entry["file"]

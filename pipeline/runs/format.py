@@ -153,5 +153,3 @@ def checked_metadata(path: Path, raw: dict[str, str]) -> dict[str, Any]:
     require_version(path, metadata)
     validate(EpisodeMetadata, metadata, path, METADATA_FIX, error=EpisodeFileError)
     return metadata
-
-
