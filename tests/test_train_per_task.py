@@ -181,3 +181,15 @@ def test_train_prints_each_pairs_warnings_after_its_table(capsys):
     out = capsys.readouterr().out
     assert "warning: pick__simulator: rod-in-box: dmax 0.006 accepts none" in out
     assert out.count("warning:") == 1
+
+
+def test_the_summary_of_an_mde_made_elsewhere_shows_dashes_for_what_its_meta_leaves_out(capsys, monkeypatch):
+    # meta.json's metrics may hold only what a reader uses (planner/mde_meta.py::PairMetrics)
+    from pipeline.commands.train import print_metrics
+
+    monkeypatch.setenv("COLUMNS", "200")  # one line per row
+
+    print_metrics({"pairs": {"pick__simulator": {"dmax": {"rod-in-box": 0.006}, "warnings": []}}}, "MDEs")
+    out = capsys.readouterr().out
+    assert "None" not in out
+    assert "-/-/-" in out and "- (-)" in out and "box 0.006" in out

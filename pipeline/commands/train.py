@@ -98,7 +98,8 @@ def print_metrics(metrics: dict, title: str) -> None:
         table.add_column(col, overflow="fold")
     for r in rows:
         dmax = ", ".join(f"{t.split('-')[-1]} {v:.3f}" for t, v in (r.get("dmax") or {}).items())
-        table.add_row(r["pair"], f"{r['n_train']}/{r['n_val']}/{r['n_test']}", f"{r['epochs_run']} ({r['best_epoch']})",
+        table.add_row(r["pair"], "/".join(_fmt(r[k]) for k in ("n_train", "n_val", "n_test")),
+                      f"{_fmt(r['epochs_run'])} ({_fmt(r['best_epoch'])})",
                       _fmt(r["test_mae_cm"]), _fmt(r["frac_under_2cm"]), _fmt(r["precision"]), _fmt(r["recall"]), dmax)
     Console().print(table)
     Console().print("precision/recall: of the precondition MDE < dmax against the true deviation < the task's "
