@@ -13,17 +13,20 @@ import hashlib
 import json
 import re
 import tomllib
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, replace
 from pathlib import Path
+from typing import Annotated, Union
+
+from pydantic import Field, TypeAdapter, ValidationError, field_validator, model_validator
 
 from pipeline.augment.config import AugmentConfig
 from pipeline.runs.schemas import MAX_EPISODE, MAX_TRIALS
 from pipeline.train.config import TrainConfig
 from planner import constants as C
-from planner.schema import is_count, is_number
 from planner.domain import PlannerSettings
 from planner.errors import UserError
 from planner.methods import LEARNED, check_methods
+from planner.schema import Bool, Int, Number, Str, TaskName, config, one_of, schema_error
 
 DATASETS_DIR = Path(__file__).resolve().parents[1] / "datasets"
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")  # a folder name: no '/', no '..', no hidden one
@@ -34,26 +37,25 @@ class RecipeError(UserError):
     """A recipe that is missing or malformed."""
 
 
-def _methods(value, where: str, unique: bool = False) -> tuple[str, ...]:
-    try:
-        return check_methods(value, where, unique)
-    except UserError as e:
-        raise RecipeError(str(e)) from None
-
-
-def _rotation(value, key: str, required: str | None = None):
+def _rotation(value, required: str | None = None):
     """A rotation of planning modes: one list for every task, or a table of lists by task; each list
-    must hold `required` when given."""
+    must hold `required` when given. A refusal is a ValueError naming what is wrong (the field's
+    validator: pydantic names the key)."""
     if isinstance(value, dict):
         if not value:
-            raise RecipeError(f"{key}: an empty table; give a list of planning modes, or a table of lists by task")
+            raise ValueError("an empty table; give a list of planning modes, or a table of lists by task")
         bad = set(value) - set(C.TASKS)
         if bad:
-            raise RecipeError(f"{key}: unknown tasks {sorted(bad)}")
-        return {t: _rotation(m, f"{key}.{t}", required) for t, m in value.items()}
-    methods = _methods(value, key)
+            raise ValueError(f"unknown tasks {sorted(bad)}")
+        return {t: _task_rotation(m, t, required) for t, m in value.items()}
+    return _task_rotation(value, None, required)
+
+
+def _task_rotation(value, task: str | None, required: str | None) -> tuple[str, ...]:
+    methods = check_methods(value, task)
     if required is not None and required not in methods:
-        raise RecipeError(f"{key} must include {required!r}, who plans the later rounds; got {list(methods)}")
+        raise ValueError(f"{task + ': ' if task else ''}must include {required!r}, who plans the later rounds; "
+                         f"got {list(methods)}")
     return methods
 
 
@@ -61,108 +63,99 @@ def _rotation_for(value, task: str, default: tuple[str, ...]) -> tuple[str, ...]
     return value.get(task, default) if isinstance(value, dict) else value
 
 
-@dataclass(frozen=True)
+Rotation = Union[tuple[str, ...], dict[str, tuple[str, ...]]]  # checked by _rotation
+Workers = Annotated[Int, Field(ge=1)]
+
+
+@config
 class CollectConfig:
-    episodes: dict[str, int] = field(default_factory=lambda: {t: 4 for t in C.TASKS})
+    episodes: Annotated[dict[TaskName, Annotated[Int, Field(ge=1, le=MAX_EPISODE)]], Field(min_length=1)] = \
+        dataclasses.field(default_factory=lambda: {t: 4 for t in C.TASKS})  # per task, e.g. { rod-in-box = 8 }
     # rotation of planning modes, one list for every task or a table of lists by task;
     # "ours" joins it when MDEs are given
-    methods: tuple[str, ...] | dict[str, tuple[str, ...]] = COLLECT_METHODS
+    methods: Rotation = COLLECT_METHODS
     planner: PlannerSettings = PlannerSettings()
-    sim_workers: int = 1  # processes for each plan's simulator predictions (planner.models.sim_pool)
+    sim_workers: Workers = 1  # processes for each plan's simulator predictions (planner.models.sim_pool)
 
-    def __post_init__(self) -> None:
-        if not isinstance(self.episodes, dict) or not self.episodes:
-            raise RecipeError(f"collect.episodes must be a table of episodes per task, e.g. "
-                              f"{{ rod-in-box = 8 }}, got {self.episodes!r}")
-        for t, n in self.episodes.items():
-            if t not in C.TASKS:
-                raise RecipeError(f"collect.episodes: unknown task {t!r}; choose from {', '.join(C.TASKS)}")
-            if not is_count(n, 1, MAX_EPISODE):
-                raise RecipeError(f"collect.episodes.{t} must be an integer in [1, {MAX_EPISODE}], got {n!r}")
-        object.__setattr__(self, "methods", _rotation(self.methods, "collect.methods"))
-        if not is_count(self.sim_workers, 1):
-            raise RecipeError(f"collect.sim_workers must be an integer >= 1, got {self.sim_workers!r}")
+    @field_validator("methods", mode="before")
+    @classmethod
+    def _methods(cls, v):
+        return _rotation(v)
 
     def methods_for(self, task: str) -> tuple[str, ...]:
         return _rotation_for(self.methods, task, COLLECT_METHODS)
 
 
-@dataclass(frozen=True)
+@config
 class EvalConfig:
-    trials: int = 10
+    trials: Annotated[Int, Field(ge=1, le=MAX_TRIALS)] = 10
     methods: tuple[str, ...] = C.METHODS
     planner: PlannerSettings = PlannerSettings()
-    sim_workers: int = 1  # as collect.sim_workers: the same plans, faster
+    sim_workers: Workers = 1  # as collect.sim_workers: the same plans, faster
 
-    def __post_init__(self) -> None:
-        if not is_count(self.trials, 1, MAX_TRIALS):
-            raise RecipeError(f"eval.trials must be an integer in [1, {MAX_TRIALS}], got {self.trials!r}")
-        object.__setattr__(self, "methods", _methods(self.methods, "eval.methods", unique=True))
-        if not is_count(self.sim_workers, 1):
-            raise RecipeError(f"eval.sim_workers must be an integer >= 1, got {self.sim_workers!r}")
+    @field_validator("methods", mode="before")
+    @classmethod
+    def _methods(cls, v):
+        return check_methods(v, None, unique=True)
 
 
 MAX_COMMITTEE = 32  # MDE sets trained after each round; the built-in committee recipes use 3
 
 
-@dataclass(frozen=True)
+@config
 class RoundsConfig:
     """Collection in rounds (pipeline.rounds); one round is one-shot collection."""
 
-    rounds: int = 1
-    explore_band: float = 0.5  # exploring episodes trust a model up to (1 + band) x dmax
+    rounds: Workers = 1
+    explore_band: Annotated[Number, Field(ge=0, le=10)] = 0.5  # exploring episodes trust a model up to (1 + band) x dmax
     # "widen": exploring episodes trust a model below (1 + band) x dmax; "boundary": only within
     # [(1 - band), (1 + band)) x dmax, so their fast queues plan through the uncertain transitions;
     # "disagreement": only where the round's committee of MDE sets disagrees (no band)
-    explore: str = "widen"
+    explore: one_of(C.EXPLORE_RULES, "exploration rule") = "widen"
     # MDE sets trained after each round on the same episodes, with training seeds seed, seed + 1, ...:
     # the first is the round's MDEs, the rest join them in the committee of "disagreement"
-    committee: int = 1
+    committee: Annotated[Int, Field(ge=1, le=MAX_COMMITTEE)] = 1
     # planning modes in rotation in rounds k >= 1, one list for every task or a table by task: ours
     # (with round k-1's MDEs; every other ours episode explores) and any baselines kept beside it,
     # whose failures label where a cheap model is wrong (one-shot collection learns its boundaries
     # from those)
-    methods: tuple[str, ...] | dict[str, tuple[str, ...]] = (LEARNED,)
-    one_shot: bool = False  # also collect the same budgets in one shot, for comparison
+    methods: Rotation = (LEARNED,)
+    one_shot: Bool = False  # also collect the same budgets in one shot, for comparison
 
-    def __post_init__(self) -> None:
-        if not is_count(self.rounds, 1):
-            raise RecipeError(f"rounds.rounds must be an integer >= 1, got {self.rounds!r}")
-        if not is_number(self.explore_band, 0, 10):
-            raise RecipeError(f"rounds.explore_band must be a number in [0, 10], got {self.explore_band!r}")
-        if self.explore not in C.EXPLORE_RULES:
-            raise RecipeError(f"rounds.explore must be one of {', '.join(C.EXPLORE_RULES)}, got {self.explore!r}")
-        if not is_count(self.committee, 1, MAX_COMMITTEE):
-            raise RecipeError(f"rounds.committee must be an integer in [1, {MAX_COMMITTEE}], got {self.committee!r}")
+    @field_validator("methods", mode="before")
+    @classmethod
+    def _methods(cls, v):
+        return _rotation(v, required=LEARNED)
+
+    @model_validator(mode="after")
+    def _committee_for_disagreement(self):
         if (self.explore == C.DISAGREEMENT) != (self.committee > 1):
-            raise RecipeError(f"rounds.explore = \"{C.DISAGREEMENT}\" needs rounds.committee >= 2 and only it uses a "
-                              f"committee; got explore {self.explore!r} with committee {self.committee}")
-        object.__setattr__(self, "methods", _rotation(self.methods, "rounds.methods", required=LEARNED))
-        if not isinstance(self.one_shot, bool):
-            raise RecipeError(f"rounds.one_shot must be true or false, got {self.one_shot!r}")
+            raise ValueError(f"explore = \"{C.DISAGREEMENT}\" needs committee >= 2 and only it uses a committee; "
+                             f"got explore {self.explore!r} with committee {self.committee}")
+        return self
 
     def methods_for(self, task: str) -> tuple[str, ...]:
         return _rotation_for(self.methods, task, (LEARNED,))
 
 
-@dataclass(frozen=True)
+@config
 class Recipe:
-    name: str
-    seed: int = 0
+    name: Str
+    seed: Annotated[Int, Field(ge=0)] = 0
     collect: CollectConfig = CollectConfig()
     augment: AugmentConfig = AugmentConfig()  # its seed is the recipe's (see `augment_config`)
     train: TrainConfig = TrainConfig()
     eval: EvalConfig = EvalConfig()
     rounds: RoundsConfig = RoundsConfig()
-    source: str = ""  # where it was read from
+    source: Str = ""  # where it was read from
 
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not NAME_PATTERN.fullmatch(self.name):
-            raise RecipeError(f"name must be letters, digits, '.', '_' or '-', not starting with '.' (it names "
-                              f"the output folder out/<name>; a recipe file's name is its stem unless it sets "
-                              f"name = \"...\"), got {self.name!r}")
-        if not is_count(self.seed):
-            raise RecipeError(f"seed must be an integer >= 0, got {self.seed!r}")
+    @field_validator("name")
+    @classmethod
+    def _folder_name(cls, v: str) -> str:
+        if not NAME_PATTERN.fullmatch(v):
+            raise ValueError("must be letters, digits, '.', '_' or '-', not starting with '.' (it names the output "
+                             "folder out/<name>; a recipe file's name is its stem unless it sets name = \"...\")")
+        return v
 
     def augment_config(self) -> AugmentConfig:
         return replace(self.augment, seed=self.seed)
@@ -182,51 +175,34 @@ class Recipe:
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _section(raw: dict, key: str, where: str) -> dict:
-    value = raw.get(key, {})
-    if not isinstance(value, dict):
-        raise RecipeError(f"{where}: [{key}] must be a table")
-    return value
-
-
-def _build(cls, raw: dict, where: str, *, no_seed: bool = False):
-    if not isinstance(raw, dict):
-        raise RecipeError(f"{where}: must be a table of keys, got {raw!r}")
-    if no_seed and "seed" in raw:
-        raise RecipeError(f"{where}: no seed here; the recipe's top-level seed seeds every stage")
-    keys = [f.name for f in dataclasses.fields(cls) if f.init and not (no_seed and f.name == "seed")]
-    unknown = sorted(set(raw) - set(keys))
-    if unknown:
-        raise RecipeError(f"{where}: unknown key {unknown[0]!r}; the keys here are {', '.join(keys)}")
-    try:
-        return cls(**raw)
-    except TypeError as e:
-        raise RecipeError(f"{where}: {e}") from None
-    except UserError as e:
-        raise RecipeError(f"{where}: {e}") from None
+SEEDED = ("augment", "train")  # sections whose config has a seed: the recipe's top-level seed
 
 
 def parse_recipe(raw: dict, source: str) -> Recipe:
-    known = {"name", "seed", "collect", "augment", "train", "eval", "rounds"}
-    unknown = set(raw) - known
-    if unknown:
-        raise RecipeError(f"{source}: unknown keys {sorted(unknown)}; expected {sorted(known)}")
-    col = dict(_section(raw, "collect", source))
-    if "planner" in col:
-        col["planner"] = _build(PlannerSettings, col["planner"], f"{source} [collect.planner]")
-    ev = dict(_section(raw, "eval", source))
-    if "planner" in ev:
-        ev["planner"] = _build(PlannerSettings, ev["planner"], f"{source} [eval.planner]")
-    return _build(Recipe, dict(
-        name=raw.get("name", Path(source).stem),
-        seed=raw.get("seed", 0),
-        collect=_build(CollectConfig, col, f"{source} [collect]"),
-        augment=_build(AugmentConfig, _section(raw, "augment", source), f"{source} [augment]", no_seed=True),
-        train=_build(TrainConfig, _section(raw, "train", source), f"{source} [train]", no_seed=True),
-        eval=_build(EvalConfig, ev, f"{source} [eval]"),
-        rounds=_build(RoundsConfig, _section(raw, "rounds", source), f"{source} [rounds]"),
-        source=source,
-    ), source)
+    """The recipe a TOML file's values (`extends` applied) declare, checked by Recipe's schema."""
+    for key in SEEDED:
+        if isinstance(raw.get(key), dict) and "seed" in raw[key]:
+            raise RecipeError(f"{source} [{key}]: no seed here; the recipe's top-level seed seeds every stage")
+    if "source" in raw:  # the file's own path, never a value of it
+        raise _unknown_key(source, ("source",))
+    try:
+        return TypeAdapter(Recipe).validate_python({"name": Path(source).stem, **raw, "source": source})
+    except ValidationError as e:
+        first = e.errors()[0]
+        if first["type"] == "unexpected_keyword_argument":
+            raise _unknown_key(source, first["loc"]) from None
+        raise RecipeError(str(schema_error(e, source, "fix the recipe"))) from None
+
+
+def _unknown_key(source: str, loc: tuple) -> RecipeError:
+    """The error of a key no section declares: the keys that section has."""
+    section = Recipe
+    for part in loc[:-1]:
+        section = section.__pydantic_fields__[part].annotation  # a section's declared config dataclass
+    keys = [name for name in section.__pydantic_fields__ if name != "source"
+            and not (name == "seed" and loc[0] in SEEDED)]
+    where = f" [{'.'.join(map(str, loc[:-1]))}]" if len(loc) > 1 else ""
+    return RecipeError(f"{source}{where}: unknown key {loc[-1]!r}; the keys here are {', '.join(keys)}")
 
 
 def builtin_recipes() -> list[str]:

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Hashable
-from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field
 
 from planner import constants as C
-from planner.schema import is_count, is_number
-from planner.errors import UserError
+from planner.schema import Int, Number, Real, config
 from planner.search import Action
 from planner.skills import generate
 from planner.state import EE, GRIPPER, POSITIONS, YAWS, State
@@ -22,26 +22,15 @@ KEY_YAW = 0.1  # rad
 KEY_WIDTH = 0.005  # m
 
 
-@dataclass(frozen=True)
+@config
 class PlannerSettings:
     """Limits of one search, and how many parameters each skill offers per expansion."""
 
-    timeout_s: float = C.PLANNER_TIMEOUT_S
-    max_expansions: int = C.PLANNER_MAX_EXPANSIONS
-    params_per_skill: int = C.PARAMS_PER_SKILL
+    timeout_s: Annotated[Real, Field(gt=0)] = C.PLANNER_TIMEOUT_S  # inf: expansions alone limit the search
+    max_expansions: Annotated[Int, Field(ge=1)] = C.PLANNER_MAX_EXPANSIONS
+    params_per_skill: Annotated[Int, Field(ge=1, le=C.MAX_PARAMS_PER_SKILL)] = C.PARAMS_PER_SKILL
     # half-width (rad) of LiftAndDrop's hand-yaw spread; the original's is 0.1, wider is harder
-    drop_yaw_spread: float = C.DROP_YAW_SPREAD
-
-    def __post_init__(self) -> None:
-        if not (is_number(self.timeout_s, finite=False) and self.timeout_s > 0):  # inf: expansions alone limit
-            raise UserError(f"planner timeout must be a positive number of seconds, got {self.timeout_s!r}")
-        if not is_count(self.max_expansions, 1):
-            raise UserError(f"max expansions must be an integer >= 1, got {self.max_expansions!r}")
-        if not is_count(self.params_per_skill, 1, C.MAX_PARAMS_PER_SKILL):
-            raise UserError(f"parameters per skill must be an integer from 1 to {C.MAX_PARAMS_PER_SKILL}, "
-                            f"got {self.params_per_skill!r}")
-        if not is_number(self.drop_yaw_spread, 0, math.pi / 2):
-            raise UserError(f"drop_yaw_spread must be between 0 and pi/2 rad, got {self.drop_yaw_spread!r}")
+    drop_yaw_spread: Annotated[Number, Field(ge=0, le=math.pi / 2)] = C.DROP_YAW_SPREAD
 
 
 class TaskDomain:

@@ -60,20 +60,22 @@ def method_spec(name: str) -> MethodSpec:
         raise MethodError(f"unknown method {name!r}; choose one of {', '.join(METHODS)}") from None
 
 
-def check_methods(names: Sequence[str], where: str = "methods", unique: bool = False) -> tuple[str, ...]:
-    """A non-empty list of known method names, as a tuple; `where` names the option or recipe key.
-    `unique` for the methods an evaluation compares (a rotation may repeat one to weight it)."""
+def check_methods(names: Sequence[str], where: str | None = "methods", unique: bool = False) -> tuple[str, ...]:
+    """A non-empty list of known method names, as a tuple; `where` names the option or recipe key (None:
+    the caller's error names it). `unique` for the methods an evaluation compares (a rotation may
+    repeat one to weight it)."""
+    at = f"{where}: " if where else ""
     if isinstance(names, str) or not isinstance(names, Sequence):  # a string would be read letter by letter
-        raise MethodError(f"{where}: give a list of methods, e.g. [{names!r}], not {type(names).__name__} {names!r}")
+        raise MethodError(f"{at}give a list of methods, e.g. [{names!r}], not {type(names).__name__} {names!r}")
     names = tuple(names)
     if not names:
-        raise MethodError(f"{where}: no methods given; choose from {', '.join(METHODS)}")
+        raise MethodError(f"{at}no methods given; choose from {', '.join(METHODS)}")
     for n in names:
         try:
             method_spec(n)
         except MethodError as e:
-            raise MethodError(f"{where}: {e}") from None
+            raise MethodError(f"{at}{e}") from None
     twice = sorted({n for n in names if names.count(n) > 1})
     if unique and twice:  # each trial of that method would run twice
-        raise MethodError(f"{where}: {twice[0]!r} is given more than once")
+        raise MethodError(f"{at}{twice[0]!r} is given more than once")
     return names

@@ -1,4 +1,5 @@
-"""The shared pieces of the declared file schemas (pydantic v2): field types and the one-line error.
+"""The shared pieces of the declared schemas (pydantic v2): field types, the config dataclass and the
+one-line error.
 
 They live in `planner`, not in `pipeline.runs.schemas`, because the planner reads one of the files
 itself (an MDE's meta.json, planner/mde_meta.py) and `planner` must never import `pipeline`; the
@@ -9,11 +10,13 @@ from __future__ import annotations
 
 import json
 import math
-from numbers import Integral, Real
+from numbers import Integral
+from numbers import Real as RealNumber
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, ValidationError
+from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from planner.constants import SCHEMA_VERSION, TASKS
 from planner.errors import UserError
@@ -49,8 +52,23 @@ def _this_version(v: int) -> int:
 ThisVersion = Annotated[int, AfterValidator(_this_version)]
 
 
-# The config dataclasses (recipes, CLI options) check their fields with these in __post_init__. A
-# bool is never a number here, though Python counts it as an int: `trials = true` is a mistake.
+# Config fields (recipes, CLI options): a bool is never a number here, though Python counts it as an
+# int (`trials = true` is a mistake), a float is no integer and no string becomes a number.
+Int = Annotated[int, Strict()]
+Real = Annotated[float, Strict()]  # an int or a float; inf allowed (a time limit may be inf), NaN refused by bounds
+Number = Annotated[float, Strict(), Field(allow_inf_nan=False)]  # finite
+Bool = Annotated[bool, Strict()]
+Str = Annotated[str, Strict()]
+
+
+def config(cls):
+    """A frozen config dataclass whose declared fields pydantic checks when it is made, also by
+    dataclasses.replace; an unknown key is refused. A refusal is a ValidationError (a ValueError):
+    the doors that take configs from users (recipes, CLI options) turn it into one line."""
+    return pydantic_dataclass(frozen=True, config=ConfigDict(extra="forbid"))(cls)
+
+
+# Hand-built values outside the config dataclasses (argparse types, a bag mapping's numbers) check with these.
 
 def is_count(v: Any, least: int = 0, most: int | None = None) -> bool:
     """An integer (not a bool) >= least (and <= most, when given)."""
@@ -60,7 +78,7 @@ def is_count(v: Any, least: int = 0, most: int | None = None) -> bool:
 def is_number(v: Any, lo: float = -math.inf, hi: float = math.inf, *, finite: bool = True) -> bool:
     """A real number (not a bool) in [lo, hi]; finite unless told otherwise; never NaN. An integer too
     large for a float is no number here (TOML and JSON can hold one)."""
-    if isinstance(v, bool) or not isinstance(v, Real):
+    if isinstance(v, bool) or not isinstance(v, RealNumber):
         return False
     try:
         x = float(v)
@@ -73,16 +91,23 @@ class SchemaError(UserError):
     """A file (or one line of it) that its declared schema refuses."""
 
 
-def schema_error(err: ValidationError, path: Path | str, fix: str, line: int | None = None) -> SchemaError:
-    """One line: the file, the line, the first failing field, what was wrong, and the fix."""
+def first_error(err: ValidationError) -> tuple[tuple, str]:
+    """Where the first refusal is (its field's path) and what was wrong, with the value given."""
     first = err.errors()[0]
-    loc = ".".join(str(x) for x in first.get("loc", ())) or "(whole entry)"
     msg = first.get("msg", "invalid").removeprefix("Value error, ")
-    where = f"{path} line {line}" if line is not None else str(path)
+    if first.get("type") in ("extra_forbidden", "unexpected_keyword_argument"):  # a model's, a dataclass's
+        msg = "unknown key (misspelt, or not read by this version)"
     got = first.get("input")
     shown = "" if isinstance(got, dict) else f" (got {_short(got)})"
     more = f" and {err.error_count() - 1} more" if err.error_count() > 1 else ""
-    return SchemaError(f"{where}: field {loc!r}: {msg}{shown}{more}; {fix}")
+    return tuple(first.get("loc", ())), f"{msg}{shown}{more}"
+
+
+def schema_error(err: ValidationError, path: Path | str, fix: str, line: int | None = None) -> SchemaError:
+    """One line: the file, the line, the first failing field, what was wrong, and the fix."""
+    loc, what = first_error(err)
+    where = f"{path} line {line}" if line is not None else str(path)
+    return SchemaError(f"{where}: field {'.'.join(map(str, loc)) or '(whole entry)'!r}: {what}; {fix}")
 
 
 def _short(value: Any) -> str:

@@ -489,6 +489,23 @@ def test_skill_start_without_end_is_a_user_error(tmp_path, monkeypatch, capsys):
     assert_nothing_written(tmp_path / "RUN")
 
 
+@pytest.mark.parametrize("params, words", [
+    ([0.5, 0.12], ("pick takes 4 parameters",)),
+    ([0.5, 0.12, float("nan"), 0.0], ("params.2", "finite number")),
+])
+def test_a_skill_event_the_span_schema_refuses_is_one_line_naming_topic_and_skill(tmp_path, monkeypatch, capsys,
+                                                                                  params, words):
+    keys, skills = box_keyframes()
+    skills = [(skills[0][0], params, *skills[0][2:]), *skills[1:]]
+    bag = write_ros1(tmp_path / "bad.bag", box_messages(keys, skills, Msgs(get_typestore(Stores.ROS1_NOETIC), True)))
+    code, out = import_cli(monkeypatch, capsys, bag, write_text(tmp_path / "m.toml", BOX_MAPPING), tmp_path / "RUN")
+    assert code == 2 and out.strip().count("\n") == 0, out
+    assert "/skill_events" in out and "pick at t=1.000 s" in out, out
+    for w in words:
+        assert w in out, (w, out)
+    assert_nothing_written(tmp_path / "RUN")
+
+
 def test_second_bad_bag_leaves_no_run(box_bag, tmp_path, monkeypatch, capsys):
     """A good bag then a bad one: nothing at all is written (the import is all or nothing)."""
     (tmp_path / "broken.bag").write_bytes(b"not a bag at all")
@@ -515,7 +532,7 @@ def test_inline_skills_and_mapping_checks():
     m = mapping_from_dict({**base, "skills": [{"skill": "pick", "params": [0.5, 0.1, 0.01, 0.0],
                                               "t_start": 1.0, "t_end": 2.0}]})
     assert m.skills[0].skill == "pick" and m.skills_topic is None
-    with pytest.raises(MappingError, match="unknown key 'rod2'"):
+    with pytest.raises(MappingError, match="field 'topics.rod2': unknown key"):
         mapping_from_dict({**base, "topics": {**base["topics"], "rod2": "/x"}, "skills": {"topic": "/s"}})
     with pytest.raises(MappingError, match="topics.drawer is required"):
         mapping_from_dict({**base, "task": "rod-in-drawer", "skills": {"topic": "/s"}})
@@ -530,20 +547,29 @@ def test_inline_skills_and_mapping_checks():
 
 
 @pytest.mark.parametrize("change, words", [
-    ({"max_pose_age_s": True}, "max_pose_age_s must be a positive number"),  # a TOML boolean is no number
-    ({"params": [True, 0.1, 0.01, 0.0]}, r"params must be a list of finite numbers"),
-    ({"params": [0.5, 0.1, float("nan"), 0.0]}, r"params must be a list of finite numbers"),
-    ({"t_start": False}, r"skills\[0\].t_start must be a number of seconds"),
-    ({"t_end": "2.0"}, r"skills\[0\].t_end must be a number of seconds"),
-    ({"skill": 3}, r"skills\[0\].skill must be a skill name"),
+    ({"max_pose_age_s": True}, "'max_pose_age_s': Input should be a valid number"),  # a TOML boolean is no number
+    ({"params": [True, 0.1, 0.01, 0.0]}, r"'skills.entries.0.params.0': Input should be a valid number"),
+    ({"params": [0.5, 0.1, float("nan"), 0.0]}, r"'skills.entries.0.params.2': Input should be a finite number"),
+    ({"t_start": False}, r"'skills.entries.0.t_start': Input should be a valid number"),
+    ({"t_end": "2.0"}, r"'skills.entries.0.t_end': Input should be a valid number"),
+    ({"skill": 3}, r"'skills.entries.0.skill': Input should be a valid string"),
+    ({"extra": 1}, r"'skills.entries.0.extra': unknown key"),
+    ({"t_start": 3.0}, r"'skills.entries.0': pick: needs 0 <= t_start < t_end"),
+    ({"topics": {"ee": 3}}, r"'topics.ee': must be a topic name or a table \{topic, child_frame\} \(got 3\)"),
+    ({"topics": {"ee": " "}}, r"'topics.ee.topic': must be a topic name, not empty or blank"),
+    ({"topics": {"gripper": {"topic": "/w", "joints": []}}}, r"'topics.gripper.joints': Tuple should have at least 1"),
+    ({"topics": {"ee": {"topic": "/tf", "child_frame": ""}}}, r"'topics.ee.child_frame': String should have at least 1"),
+    ({"time": "wall"}, r"'time': unknown time source; expected one of log, header"),
+    ({"frame_rate_hz": 5}, r"'frame_rate_hz': Input should be greater than or equal to 20"),
 ])
 def test_a_mapping_value_of_the_wrong_kind_is_refused(change, words):
     span = {"skill": "pick", "params": [0.5, 0.1, 0.01, 0.0], "t_start": 1.0, "t_end": 2.0}
-    top = {k: v for k, v in change.items() if k == "max_pose_age_s"}
-    span.update({k: v for k, v in change.items() if k not in top})
-    with pytest.raises(MappingError, match=words):
-        mapping_from_dict({"task": "rod-in-box", "topics": {"ee": "/a", "rod0": "/b", "rod1": "/c", "gripper": "/w"},
-                           **top, "skills": [span]})
+    topics = {"ee": "/a", "rod0": "/b", "rod1": "/c", "gripper": "/w", **change.get("topics", {})}
+    top = {k: v for k, v in change.items() if k in ("max_pose_age_s", "time", "frame_rate_hz")}
+    span.update({k: v for k, v in change.items() if k not in top and k != "topics"})
+    with pytest.raises(MappingError, match=words) as e:
+        mapping_from_dict({"task": "rod-in-box", "topics": topics, **top, "skills": [span]}, "m.toml")
+    assert str(e.value).startswith("m.toml: field ") and "\n" not in str(e.value)
 
 
 def test_console_script_exit_code(tmp_path):

@@ -64,7 +64,7 @@ def test_train_patience_0_means_0_and_negative_epochs_are_refused(tiny_mdes, tmp
 def test_recipe_config_errors_are_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[train]\npatience = -3\n')
-    assert_user_error(pipe("reproduce", "--recipe", bad, "--out", tmp_path / "r"), "[train]", "patience")
+    assert_user_error(pipe("reproduce", "--recipe", bad, "--out", tmp_path / "r"), "field 'train.patience'", "greater than or equal to 0")
     bad.write_text('[augment]\nseed = 3\n')
     assert_user_error(pipe("reproduce", "--recipe", bad, "--out", tmp_path / "r"), "[augment]", "seed")
 

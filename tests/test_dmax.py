@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from pydantic import ValidationError
 
-from pipeline.train.dmax import (DMAX_EVIDENCE_LEVEL, chance_of_as_many_wrong, check_dmax_settings, choose_dmax,
+from pipeline.train.dmax import (DMAX_EVIDENCE_LEVEL, chance_of_as_many_wrong, choose_dmax,
                                  dmax_per_task, min_rows_above_tolerance, trusted_nowhere)
+from pipeline.train.config import TrainConfig
 from planner import constants as C
-from planner.errors import UserError
 
 
 def test_dmax_reaches_its_precision_target_on_a_constructed_dataset():
@@ -127,18 +128,18 @@ def test_a_deviation_at_the_tolerance_is_wrong():
 
 @pytest.mark.parametrize("mode, precision", [("data", 0.95), ("paper", 1.0), ("capped", 1), ("tested", 0.95), ("data", 1e-9)])
 def test_dmax_settings_accepted(mode, precision):
-    check_dmax_settings(mode, precision)
+    TrainConfig(dmax=mode, dmax_precision=precision)
 
 
 @pytest.mark.parametrize("mode, precision, word", [
     ("guess", 0.95, "unknown dmax mode"), ("Data", 0.95, "unknown dmax mode"),
-    ("data", 0.0, "precision"), ("data", 1.0000001, "precision"), ("data", -0.5, "precision"),
-    ("data", float("nan"), "precision"), ("data", float("inf"), "precision"),
-    ("data", True, "precision"), ("data", "0.9", "precision"), ("data", 2, "precision"),
+    ("data", 0.0, "dmax_precision"), ("data", 1.0000001, "dmax_precision"), ("data", -0.5, "dmax_precision"),
+    ("data", float("nan"), "dmax_precision"), ("data", float("inf"), "dmax_precision"),
+    ("data", True, "dmax_precision"), ("data", "0.9", "dmax_precision"), ("data", 2, "dmax_precision"),
 ])
 def test_dmax_settings_refused(mode, precision, word):
-    with pytest.raises(UserError, match=word):
-        check_dmax_settings(mode, precision)
+    with pytest.raises(ValidationError, match=word):
+        TrainConfig(dmax=mode, dmax_precision=precision)
 
 
 def test_a_dmax_that_accepts_no_validation_row_is_warned_of():

@@ -460,13 +460,27 @@ def test_out_that_is_a_dangling_or_looping_link_is_refused(tmp_path, monkeypatch
     one_line_exit_2(code, text, "--out", "symbolic link")
 
 
+@pytest.mark.parametrize("args, words", [
+    (["plan", "--task", "rod-in-box", "--seed", "0", "--timeout", "0"], ("--timeout", "greater than 0", "got 0.0")),
+    (["plan", "--task", "rod-in-box", "--seed", "0", "--timeout", "nan"], ("--timeout", "greater than 0")),
+    (["train", "DATA", "--out", "M", "--dmax-precision", "2"], ("--dmax-precision", "less than or equal to 1")),
+    (["train", "DATA", "--out", "M", "--dmax", "guess"], ("--dmax", "unknown dmax mode", "data, paper, capped, tested")),
+    (["augment", "RUN", "--out", "D", "--deviation", "euclid"], ("--deviation", "expected one of paper, contact")),
+])
+def test_an_option_its_config_refuses_is_one_line_naming_the_option(tmp_path, monkeypatch, capsys, args, words):
+    monkeypatch.chdir(tmp_path)  # DATA, RUN, D: never made, the option is refused before any is read
+    code, text = run_cli(monkeypatch, capsys, *args)
+    one_line_exit_2(code, text, *words)
+    assert not any(tmp_path.iterdir())
+
+
 @pytest.mark.parametrize("body, words", [
     ('name = "../../escape"', ("name",)), ('name = "/tmp/abs"', ("name",)), ('name = ".hidden"', ("name",)),
     (f"[rounds]\nexplore_band = {10 ** 400}", ("explore_band",)),
     (f"seed = {'1' * 5001}", ("not valid TOML",)),
     ("x = " + "[" * 5000 + "]" * 5000, ("not valid TOML",)),
     ("[augment]\nn_noise = 1000000000000000000000000000000", ("n_noise",)),
-    ("[eval]\nplanner = { params_per_skill = 1000000 }", ("parameters per skill",)),
+    ("[eval]\nplanner = { params_per_skill = 1000000 }", ("eval.planner.params_per_skill", "1000")),
     ("[train]\nhidden = 5000", ("hidden", "4096")),
     ("[train]\nlayers = 40", ("layers", "32")),
 ])

@@ -53,7 +53,7 @@ def test_extends_is_relative_to_the_extending_file_and_chains(tmp_path, monkeypa
     ({"a.toml": 'extends = "no-such-recipe"'}, ["extends 'no-such-recipe' not found", "paper-rounds"]),
     ({"a.toml": "extends = 3"}, ["extends must be a recipe's name or a TOML file's path, got 3"]),
     ({"a.toml": 'extends = "b.toml"', "b.toml": "[train\n"}, ["b.toml: not valid TOML"]),
-    ({"a.toml": 'extends = "small"\n[train]\npatience = -1'}, ["a.toml [train]", "patience"]),
+    ({"a.toml": 'extends = "small"\n[train]\npatience = -1'}, ["a.toml: field 'train.patience'", "greater than or equal to 0"]),
 ])
 def test_a_broken_chain_is_one_line_naming_the_file(tmp_path, files, words):
     for name, text in files.items():
@@ -80,10 +80,10 @@ def test_the_cli_refuses_a_recipe_that_extends_itself_before_any_work(tmp_path):
     ("[rounds]\nround = 3", ["[rounds]: unknown key 'round'", "rounds, explore_band"]),
     ("[train]\nseed = 3", ["[train]: no seed here"]),
     ('[collect]\nmethods = "ours"', ["give a list of methods, e.g. ['ours']"]),
-    ('[collect]\nplanner = { timeout_s = "30" }', ["a positive number of seconds, got '30'"]),
+    ('[collect]\nplanner = { timeout_s = "30" }', ["field 'collect.planner.timeout_s': Input should be a valid number (got '30')"]),
     ("[collect]\nepisodes = { rod-in-box = 100000000000000000000000000000 }",
-     ["collect.episodes.rod-in-box must be an integer in [1, 10000000]"]),
-    ("[eval]\ntrials = 10000001", ["eval.trials must be an integer in [1, 10000000], got 10000001"]),
+     ["field 'collect.episodes.rod-in-box': Input should be less than or equal to 10000000"]),
+    ("[eval]\ntrials = 10000001", ["field 'eval.trials': Input should be less than or equal to 10000000 (got 10000001)"]),
 ])
 def test_a_mistyped_recipe_key_or_value_names_the_key_and_what_is_allowed(tmp_path, text, words):
     (tmp_path / "bad.toml").write_text(text + "\n")

@@ -31,7 +31,7 @@ def test_the_exploration_rule_is_checked_and_recorded_only_when_not_the_default(
     from pipeline.recipe import RecipeError, parse_recipe
 
     assert parse_recipe({"rounds": {"explore": "boundary"}}, "r.toml").rounds.explore == "boundary"
-    with pytest.raises(RecipeError, match="rounds.explore must be one of widen, boundary, disagreement, got 'seek'"):
+    with pytest.raises(RecipeError, match="field 'rounds.explore': unknown exploration rule; expected one of widen, boundary, disagreement \\(got 'seek'\\)"):
         parse_recipe({"rounds": {"explore": "seek"}}, "r.toml")
     rec = parse_recipe({}, "r.toml")
     base = dict(run_dir=Path("/nonexistent/run"), task="rod-in-box", episodes=2, seed=1, config=rec.collect,
@@ -49,10 +49,10 @@ def test_exploration_by_disagreement_needs_a_committee_and_gives_it_to_the_explo
     rec = parse_recipe({"rounds": {"explore": "disagreement", "committee": 3}}, "r.toml")
     assert (rec.rounds.explore, rec.rounds.committee) == ("disagreement", 3)
     for bad in ({"explore": "disagreement"}, {"committee": 2}, {"explore": "boundary", "committee": 2}):
-        with pytest.raises(RecipeError, match='rounds.explore = "disagreement" needs rounds.committee >= 2'):
+        with pytest.raises(RecipeError, match='field \'rounds\': explore = "disagreement" needs committee >= 2'):
             parse_recipe({"rounds": bad}, "r.toml")
     for bad in (0, 33, 10**30):  # a committee of 10**30 would train MDE sets without end
-        with pytest.raises(RecipeError, match=rf"rounds.committee must be an integer in \[1, 32\], got {bad}"):
+        with pytest.raises(RecipeError, match=rf"field 'rounds.committee': Input should be (greater|less) than or equal to (1|32) \(got {bad}\)"):
             parse_recipe({"rounds": {"explore": "disagreement", "committee": bad}}, "r.toml")
     assert parse_recipe({"rounds": {"explore": "disagreement", "committee": 32}}, "r.toml").rounds.committee == 32
     mdes, members = tmp_path / "mdes", [tmp_path / "seed_1", tmp_path / "seed_2"]
@@ -84,17 +84,17 @@ def test_later_rounds_may_keep_baselines_beside_ours_and_ours_explores_every_oth
     assert parse_recipe({}, "r.toml").rounds.methods == ("ours",)
     rec = parse_recipe({"rounds": {"methods": ["ours", "random-model"]}}, "r.toml")
     assert rec.rounds.methods == ("ours", "random-model")
-    with pytest.raises(RecipeError, match="rounds.methods must include 'ours'"):
+    with pytest.raises(RecipeError, match="field 'rounds.methods': must include 'ours'"):
         parse_recipe({"rounds": {"methods": ["random-model"]}}, "r.toml")
-    with pytest.raises(RecipeError, match="rounds.methods: unknown method 'oracle'"):
+    with pytest.raises(RecipeError, match="field 'rounds.methods': unknown method 'oracle'"):
         parse_recipe({"rounds": {"methods": ["ours", "oracle"]}}, "r.toml")
     by_task = parse_recipe({"rounds": {"methods": {"rod-in-drawer": ["ours", "random-model"]}}}, "r.toml").rounds
     assert by_task.methods_for("rod-in-drawer") == ("ours", "random-model") and by_task.methods_for("rod-in-box") == ("ours",)
-    with pytest.raises(RecipeError, match="rounds.methods.rod-in-box must include 'ours'"):
+    with pytest.raises(RecipeError, match="field 'rounds.methods': rod-in-box: must include 'ours'"):
         parse_recipe({"rounds": {"methods": {"rod-in-box": ["simulator-only"]}}}, "r.toml")
-    with pytest.raises(RecipeError, match="rounds.methods: an empty table"):
+    with pytest.raises(RecipeError, match="field 'rounds.methods': an empty table"):
         parse_recipe({"rounds": {"methods": {}}}, "r.toml")
-    with pytest.raises(RecipeError, match=r"rounds.methods: unknown tasks \['rod-in-cup'\]"):
+    with pytest.raises(RecipeError, match=r"field 'rounds.methods': unknown tasks \['rod-in-cup'\]"):
         parse_recipe({"rounds": {"methods": {"rod-in-cup": ["ours"]}}}, "r.toml")
 
     def plan(rotation, first):

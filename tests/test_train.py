@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pickle
 import shutil
@@ -120,6 +121,13 @@ def test_config_validation():
     assert TrainConfig(patience=0).patience == 0
     with pytest.raises(ValueError):
         TrainConfig(lr=-1.0)
+    for bad in (dict(max_epochs=True), dict(max_epochs=3.0), dict(lr="0.1"), dict(per_task=1), dict(hidden=5000)):
+        with pytest.raises(ValueError, match=next(iter(bad))):  # a bool is no count, a string no number
+            TrainConfig(**bad)
+    with pytest.raises(ValueError, match="patience"):  # a changed copy is checked as well
+        dataclasses.replace(TrainConfig(), patience=-1)
+    with pytest.raises(ValueError, match="hiden"):
+        TrainConfig(hiden=3)
 
 
 @pytest.mark.parametrize("early_stopping", ["episodes", "augmented"])

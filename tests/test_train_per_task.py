@@ -115,7 +115,7 @@ def test_a_task_without_its_own_mdes_is_refused_in_one_line(data, tmp_path):
 def test_recipe_key_per_task():
     assert parse_recipe({"train": {"per_task": True}}, "r.toml").train.per_task is True
     assert parse_recipe({}, "r.toml").train.per_task is False
-    with pytest.raises(RecipeError, match="per_task must be true or false"):
+    with pytest.raises(RecipeError, match="field 'train.per_task': Input should be a valid boolean"):
         parse_recipe({"train": {"per_task": "yes"}}, "r.toml")
 
 

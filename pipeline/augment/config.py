@@ -4,12 +4,13 @@ deviation labels the rows. The defaults here are the only ones; recipes and opti
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict
+from typing import Annotated
 
+from pydantic import Field
 
 from planner.constants import DEVIATIONS, NOISE_PARAM_SIGMA, NOISE_STATE_SIGMA
-from planner.errors import UserError
-from planner.schema import is_count, is_number
+from planner.schema import Int, Number, config, one_of
 
 # Yaw parameters get angular noise, not the 3 cm of positions: 2 degrees, about twice the
 # perception noise on yaw, small next to the 5 degree yaw tolerance of the skills.
@@ -17,37 +18,17 @@ NOISE_YAW_SIGMA = math.radians(2.0)
 MAX_NOISE_COPIES = 10_000  # the paper makes 20; more would hold every table in memory many times over
 
 
-def _check_seed(seed) -> None:
-    if not is_count(seed):
-        raise UserError(f"seed must be an integer >= 0, got {seed!r}")
+Sigma = Annotated[Number, Field(ge=0)]
 
 
-@dataclass(frozen=True)
+@config
 class AugmentConfig:
-    seed: int = 0
-    n_noise: int = 20  # noisy copies of the swap-doubled training set
-    state_sigma: float = NOISE_STATE_SIGMA
-    param_sigma: float = NOISE_PARAM_SIGMA
-    yaw_sigma: float = NOISE_YAW_SIGMA
-    deviation: str = "contact"  # the label's measure, one of planner.constants.DEVIATIONS
-
-    def __post_init__(self) -> None:
-        _check_seed(self.seed)
-        if self.deviation not in DEVIATIONS:
-            raise UserError(f"unknown deviation {self.deviation!r}; choose one of {', '.join(DEVIATIONS)}")
-        if not is_count(self.n_noise, 0, MAX_NOISE_COPIES):
-            raise UserError(f"n_noise must be an integer from 0 to {MAX_NOISE_COPIES}, got {self.n_noise!r}")
-        for name in ("state_sigma", "param_sigma", "yaw_sigma"):
-            v = getattr(self, name)
-            if not is_number(v, 0):
-                raise UserError(f"{name} must be a finite number >= 0, got {v!r}")
+    seed: Annotated[Int, Field(ge=0)] = 0
+    n_noise: Annotated[Int, Field(ge=0, le=MAX_NOISE_COPIES)] = 20  # noisy copies of the swap-doubled training set
+    state_sigma: Sigma = NOISE_STATE_SIGMA
+    param_sigma: Sigma = NOISE_PARAM_SIGMA
+    yaw_sigma: Sigma = NOISE_YAW_SIGMA
+    deviation: one_of(DEVIATIONS, "deviation") = "contact"  # the label's measure
 
     def as_dict(self) -> dict:
-        return {
-            "seed": int(self.seed),
-            "n_noise": int(self.n_noise),
-            "state_sigma": float(self.state_sigma),
-            "param_sigma": float(self.param_sigma),
-            "yaw_sigma": float(self.yaw_sigma),
-            "deviation": self.deviation,
-        }
+        return asdict(self)

@@ -5,15 +5,22 @@ Span times are seconds since the recording's time origin (`BagData.start_ns`).
 
 from __future__ import annotations
 
+from pydantic import ValidationError
+
 from pipeline.bags.mapping import Mapping, SkillSpan, check_spans
 from pipeline.bags.reader import STRING, BagData, BagError, RawEvent, parse_json_event
 from planner.errors import UserError
+from planner.schema import first_error
 
 
 def _span(path, topic: str, skill: str, params, t0: float, t1: float) -> SkillSpan:
     try:
         return SkillSpan(str(skill), tuple(float(x) for x in params), t0, t1)
-    except (UserError, TypeError, ValueError) as e:
+    except ValidationError as e:
+        loc, what = first_error(e)  # a field's refusal names it; the span's own check names the skill
+        field = f"{'.'.join(map(str, loc))}: " if loc else ""
+        raise BagError(f"{path}: topic {topic}: {skill} at t={t0:.3f} s: {field}{what}") from None
+    except (TypeError, ValueError) as e:  # params that are not numbers
         raise BagError(f"{path}: topic {topic}: {skill} at t={t0:.3f} s: {e}") from None
 
 

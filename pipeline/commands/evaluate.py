@@ -45,7 +45,7 @@ def eval_cmd(
 
     rec = load_recipe(recipe).eval if recipe else None
     base = rec.planner if rec else PlannerSettings()
-    planner = options.overrides(base, timeout_s=timeout, max_expansions=max_expansions)
+    planner = options.overrides(base, options.TIMEOUT_FLAG, timeout_s=timeout, max_expansions=max_expansions)
     req = EvalRequest(task=task, mdes_dir=mdes, trials=trials, out=out,
                       methods=tuple(methods) if methods else METHODS, seed=seed, workers=workers,
                       executor=executor, ray_address=ray_address, planner=planner,

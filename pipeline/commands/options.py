@@ -19,6 +19,10 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
+from pydantic import ValidationError
+
+from planner.errors import UserError
+from planner.schema import first_error
 
 T = TypeVar("T")
 
@@ -99,6 +103,16 @@ def out_dir(default: Any, help: str, kind: str | None = None) -> Any:
     return typer.Option(default, "--out", callback=lambda value: check_out_dir(value, kind), help=help)
 
 
-def overrides(config: T, **given: Any) -> T:
-    """`config` with the options the user gave; None means "not given", so 0 and "" are kept."""
-    return replace(config, **{k: v for k, v in given.items() if v is not None})
+TIMEOUT_FLAG = {"timeout_s": "--timeout"}  # PlannerSettings.timeout_s, as plan and eval name it
+
+
+def overrides(config: T, flags: dict[str, str] | None = None, **given: Any) -> T:
+    """`config` with the options the user gave; None means "not given", so 0 and "" are kept. The
+    config's schema checks them: a refusal is one line naming the option (`flags` maps a field to its
+    option when the option is not --<field>, e.g. {"timeout_s": "--timeout"})."""
+    try:
+        return replace(config, **{k: v for k, v in given.items() if v is not None})
+    except ValidationError as e:
+        loc, what = first_error(e)
+        field = str(loc[0]) if loc else ""
+        raise UserError(f"{(flags or {}).get(field, '--' + field.replace('_', '-'))}: {what}") from None

@@ -46,7 +46,8 @@ def plan_cmd(
 
     t = Task(task)
     method_spec(method)
-    settings = PlannerSettings(timeout_s=timeout, max_expansions=max_expansions)
+    settings = options.overrides(PlannerSettings(), options.TIMEOUT_FLAG, timeout_s=timeout,
+                                 max_expansions=max_expansions)
     pre = load_preconditions(mdes, task)
     check_sim_workers("local", 1, sim_workers)
     pool = ModelPool(t, sim_workers)

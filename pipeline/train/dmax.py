@@ -40,21 +40,12 @@ import math
 import numpy as np
 
 from planner.constants import DMAX, TASK_MODELS
-from planner.errors import UserError
-from planner.schema import is_number
 
 DMAX_MODES = ("data", "paper", "capped", "tested")
 CAPPED_MODES = ("capped", "tested")  # the modes that exceed the tolerance only on enough accepted rows
 # chance, at the precision target, of the wrong rows under the tolerance that `tested` needs to be
 # shown before dmax goes below every validation row
 DMAX_EVIDENCE_LEVEL = 0.05
-
-
-def check_dmax_settings(mode: str, precision: float) -> None:
-    if mode not in DMAX_MODES:
-        raise UserError(f"unknown dmax mode {mode!r}; choose one of {', '.join(DMAX_MODES)}")
-    if not is_number(precision, 0, 1) or precision == 0:
-        raise UserError(f"dmax precision target must be in (0, 1], got {precision!r}")
 
 
 def min_rows_above_tolerance(target: float) -> float:
@@ -64,7 +55,7 @@ def min_rows_above_tolerance(target: float) -> float:
 
 def chance_of_as_many_wrong(wrong: int, rows: int, target: float) -> float:
     """P(at least `wrong` of `rows` are wrong) for a precondition that is right with chance `target`
-    (in (0, 1], as check_dmax_settings requires): the one-sided binomial tail, summed in logs so that
+    (in (0, 1], as TrainConfig requires): the one-sided binomial tail, summed in logs so that
     thousands of rows cannot overflow it."""
     q = 1.0 - target
     if wrong <= 0:
