@@ -28,9 +28,10 @@ from pipeline.runs.salvage import salvage_episode
 from planner.digest import sha256_file
 from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest, read_manifest
 from pipeline.runs.kinds import NAMES, other_kind
-from pipeline.runs.run_dir import BROKEN, RUN_INFO, free_name, is_run_dir, read_run_info, unlisted_files
+from pipeline.runs.run_dir import (
+    BROKEN, RUN_INFO, RunVersionError, free_name, is_run_dir, read_run_info, unlisted_files,
+)
 from pipeline.sole_writer import sole_writer
-from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 
 REPAIRABLE = ("truncated", "no-summary")  # check_episode codes that salvage_episode can fix
@@ -108,21 +109,13 @@ def require_run_dir(run_dir: Path) -> None:
 def _check_run_info(run_dir: Path) -> tuple[list[Finding], str | None]:
     """run.json's findings, and the run's task when its schema accepts the file (the task the
     manifest's lines are checked against)."""
-    path = run_dir / RUN_INFO
-    if not path.is_file():
+    if not (run_dir / RUN_INFO).is_file():
         return [_error("no-run-info", RUN_INFO, "missing: not written by `pipe collect`, or damaged")], None
     try:
-        info = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
-        return [_error("run-info", RUN_INFO, f"unreadable or not valid JSON ({e})")], None
-    if not isinstance(info, dict):
-        return [_error("run-info", RUN_INFO, "not a JSON object")], None
-    if info.get("schema_version") != SCHEMA_VERSION:
-        return [_error("schema-version", RUN_INFO, f"schema version {info.get('schema_version')!r}, this "
-                       f"pipeline reads {SCHEMA_VERSION}; collect into a new run directory")], None
-    try:
         return [], read_run_info(run_dir, "restore it or collect into a new run directory")["task"]
-    except UserError as e:
+    except RunVersionError as e:
+        return [_error("schema-version", RUN_INFO, str(e))], None
+    except UserError as e:  # not JSON, not an object, or a field its schema refuses
         return [_error("run-info", RUN_INFO, str(e))], None
 
 

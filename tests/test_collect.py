@@ -297,6 +297,24 @@ def test_inspect_and_doctor_report_damaged_files(tmp_path: Path, reference_run: 
     assert pipe("inspect", run).returncode == 0
 
 
+@pytest.mark.parametrize("change, code, words", [
+    ({"schema_version": 0}, "schema-version", "reads schema version"),
+    ({"schema_version": None}, "schema-version", "schema_version"),
+    ({"schema_version": "1"}, "schema-version", "schema_version"),
+    ({"task": "rod-in-cup"}, "run-info", "unknown task"),
+    ({"seed": -1}, "run-info", "'seed'"),
+])
+def test_doctor_names_what_is_wrong_with_run_json(tmp_path: Path, reference_run: Path, change, code, words) -> None:
+    from pipeline.doctor import diagnose
+
+    run = copy_run(reference_run, tmp_path / "run")
+    info = json.loads((run / "run.json").read_text())
+    (run / "run.json").write_text(json.dumps({k: v for k, v in {**info, **change}.items() if v is not None}))
+    found = [f for f in diagnose(run).findings if f.file == "run.json"]
+    assert [f.code for f in found] == [code], found
+    assert words in found[0].message and "\n" not in found[0].message
+
+
 def test_doctor_run_level_findings(tmp_path: Path, reference_run: Path) -> None:
     from pipeline.doctor import diagnose
 

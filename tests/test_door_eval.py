@@ -106,7 +106,7 @@ def test_an_eval_json_task_with_a_key_a_resume_does_not_compare_is_refused(tmp_p
     info = json.loads((req.out / runner.EVAL_INFO).read_text())
     info["tasks"][req.task]["note"] = "rerun with the new MDEs"
     (req.out / runner.EVAL_INFO).write_text(json.dumps(info))
-    with pytest.raises(UserError, match=r"eval.json: field 'tasks.rod-in-box.note': Extra inputs are not permitted"):
+    with pytest.raises(UserError, match=r"eval.json: field 'tasks.rod-in-box.note': unknown key"):
         runner.evaluate(req)
 
 

@@ -15,7 +15,7 @@ from planner.schema import first_error
 
 def _span(path, topic: str, skill: str, params, t0: float, t1: float) -> SkillSpan:
     try:
-        return SkillSpan(str(skill), tuple(float(x) for x in params), t0, t1)
+        return SkillSpan(skill=str(skill), params=tuple(float(x) for x in params), t_start=t0, t_end=t1)
     except ValidationError as e:
         loc, what = first_error(e)  # a field's refusal names it; the span's own check names the skill
         field = f"{'.'.join(map(str, loc))}: " if loc else ""

@@ -22,6 +22,7 @@ from pipeline.runs.manifest import (
 )
 from pipeline.runs.reader import read_episode_metadata
 from pipeline.runs.schemas import RunInfo, episode_file, schema_error
+from planner.schema import first_error
 from planner.constants import SCHEMA_VERSION
 from planner.digest import sha256_file
 
@@ -81,6 +82,10 @@ def listed_episodes(run_dir: Path) -> list[tuple[int, Path, str | None]]:
     return [(i, path, sha) for i, (path, sha) in sorted(seen.items())]
 
 
+class RunVersionError(RunError):
+    """A run.json of another schema version (or of none)."""
+
+
 def read_run_info(run_dir: Path, fix: str) -> dict:
     """run.json checked against the RunInfo schema; a missing, damaged or wrong file is a RunError."""
     path = Path(run_dir) / RUN_INFO
@@ -93,7 +98,10 @@ def read_run_info(run_dir: Path, fix: str) -> dict:
     try:
         RunInfo.model_validate(info)
     except ValidationError as e:
-        raise schema_error(e, path, fix) from None
+        err = schema_error(e, path, fix)
+        if first_error(e)[0] == ("schema_version",):  # declared first: checked before what another version may lack
+            raise RunVersionError(str(err)) from None
+        raise err from None
     return info
 
 
