@@ -103,6 +103,12 @@ def first_error(err: ValidationError) -> tuple[tuple, str]:
     return tuple(first.get("loc", ())), f"{msg}{shown}{more}"
 
 
+def refuses_version(err: ValidationError) -> bool:
+    """The first refused field is schema_version: declared first in every schema that has one, it is
+    checked before the fields that another version's file may lack."""
+    return first_error(err)[0] == ("schema_version",)
+
+
 def schema_error(err: ValidationError, path: Path | str, fix: str, line: int | None = None) -> SchemaError:
     """One line: the file, the line, the first failing field, what was wrong, and the fix."""
     loc, what = first_error(err)

@@ -22,7 +22,7 @@ from pipeline.runs.manifest import (
 )
 from pipeline.runs.reader import read_episode_metadata
 from pipeline.runs.schemas import RunInfo, episode_file, schema_error
-from planner.schema import first_error
+from planner.schema import refuses_version
 from planner.constants import SCHEMA_VERSION
 from planner.digest import sha256_file
 
@@ -99,7 +99,7 @@ def read_run_info(run_dir: Path, fix: str) -> dict:
         RunInfo.model_validate(info)
     except ValidationError as e:
         err = schema_error(e, path, fix)
-        if first_error(e)[0] == ("schema_version",):  # declared first: checked before what another version may lack
+        if refuses_version(e):
             raise RunVersionError(str(err)) from None
         raise err from None
     return info
