@@ -64,7 +64,7 @@ def _rotation_for(value, task: str, default: tuple[str, ...]) -> tuple[str, ...]
 
 
 Rotation = Union[tuple[str, ...], dict[str, tuple[str, ...]]]  # checked by _rotation
-Workers = Annotated[Int, Field(ge=1)]
+AtLeastOne = Annotated[Int, Field(ge=1)]
 
 
 @config
@@ -75,7 +75,7 @@ class CollectConfig:
     # "ours" joins it when MDEs are given
     methods: Rotation = COLLECT_METHODS
     planner: PlannerSettings = PlannerSettings()
-    sim_workers: Workers = 1  # processes for each plan's simulator predictions (planner.models.sim_pool)
+    sim_workers: AtLeastOne = 1  # processes for each plan's simulator predictions (planner.models.sim_pool)
 
     @field_validator("methods", mode="before")
     @classmethod
@@ -91,7 +91,7 @@ class EvalConfig:
     trials: Annotated[Int, Field(ge=1, le=MAX_TRIALS)] = 10
     methods: tuple[str, ...] = C.METHODS
     planner: PlannerSettings = PlannerSettings()
-    sim_workers: Workers = 1  # as collect.sim_workers: the same plans, faster
+    sim_workers: AtLeastOne = 1  # as collect.sim_workers: the same plans, faster
 
     @field_validator("methods", mode="before")
     @classmethod
@@ -106,7 +106,7 @@ MAX_COMMITTEE = 32  # MDE sets trained after each round; the built-in committee 
 class RoundsConfig:
     """Collection in rounds (pipeline.rounds); one round is one-shot collection."""
 
-    rounds: Workers = 1
+    rounds: AtLeastOne = 1
     explore_band: Annotated[Number, Field(ge=0, le=10)] = 0.5  # exploring episodes trust a model up to (1 + band) x dmax
     # "widen": exploring episodes trust a model below (1 + band) x dmax; "boundary": only within
     # [(1 - band), (1 + band)) x dmax, so their fast queues plan through the uncertain transitions;
