@@ -185,8 +185,9 @@ def diagnose(run_dir: Path | str) -> DoctorReport:
     for path in unlisted_files(run_dir, entries):
         report.findings.append(_error("unlisted", path.relative_to(run_dir).as_posix(), "on disk but not in the "
                                       "manifest, so augment refuses the run (an interrupted collection? rerun `pipe "
-                                      "collect` with the same settings: it moves the file to broken/ and collects "
-                                      "the episode again)"))
+                                      "collect` with the same settings: it lists the file again when it is the "
+                                      "episode the run collects under its name, else moves it to broken/ and "
+                                      "collects the episode again)"))
     for tmp in sorted((run_dir / EPISODES).glob(f"*{atomic.TMP_SUFFIX}")):
         report.findings.append(_warning("temporary", tmp.relative_to(run_dir).as_posix(),
                                         "left by an interrupted write; the next `pipe collect` (or `pipe import-bag "

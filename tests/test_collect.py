@@ -172,6 +172,39 @@ def test_sigkill_mid_run_then_rerun_matches_uninterrupted(tmp_path: Path, recipe
     assert r.returncode == 0, r.stdout
 
 
+def _drop_line(run: Path, episode: int) -> dict:
+    """Episode `episode`'s manifest line removed, as a stop between its file's rename and its line would."""
+    lines = (run / MANIFEST).read_text().splitlines()
+    dropped = next(json.loads(x) for x in lines if json.loads(x)["episode"] == episode)
+    (run / MANIFEST).write_text("".join(x + "\n" for x in lines if json.loads(x)["episode"] != episode))
+    return dropped
+
+
+def test_a_resume_adopts_an_episode_file_whose_manifest_line_was_lost(tmp_path: Path, recipe: Path,
+                                                                      reference_run: Path) -> None:
+    run = copy_run(reference_run, tmp_path / "run")
+    dropped = _drop_line(run, 1)
+    inode = (run / dropped["file"]).stat().st_ino
+    r = pipe(*collect_args(run, recipe))
+    assert r.returncode == 0, r.stderr
+    assert "unlisted files adopted" in r.stdout and (run / dropped["file"]).stat().st_ino == inode  # not written again
+    adopted = next(e for e in read_manifest(run)[0] if e["episode"] == 1)
+    assert adopted == {k: v for k, v in dropped.items() if k != "wall_time_s"}  # as collection listed it
+    assert not (run / "broken").exists()
+    assert_same_episodes(run, reference_run)
+
+
+def test_a_resume_moves_aside_an_unlisted_file_of_another_episode_and_collects_its_own(
+        tmp_path: Path, recipe: Path, reference_run: Path) -> None:
+    run = copy_run(reference_run, tmp_path / "run")
+    dropped = _drop_line(run, 1)
+    shutil.copy(run / EPISODES / "episode_000000.mcap", run / dropped["file"])  # whole, but episode 0's
+    collect(run, recipe)
+    assert [p.name for p in (run / "broken").iterdir()] == ["episode_000001.mcap"]
+    assert "wall_time_s" in next(e for e in read_manifest(run)[0] if e["episode"] == 1)  # collected again
+    assert_same_episodes(run, reference_run)
+
+
 def test_simulator_workers_give_the_same_episodes_as_in_process(tmp_path: Path, recipe: Path,
                                                                  reference_run: Path) -> None:
     # random-model plans with the simulator, and every transition is labelled by it: through the pool

@@ -8,8 +8,11 @@ from dataclasses import asdict, dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
+from pipeline.runs.format import EpisodeFileError
+from pipeline.runs.reader import read_episode
 from pipeline.runs.run_dir import episode_file
 from pipeline.runs.writer import write_episode
+from planner.digest import sha256_file
 from planner.deviation import deviation
 from planner.planning import ModelPool, PlannerSettings, plan_and_execute
 from planner.records import ModelPrediction, PlanRecord, Transition
@@ -18,6 +21,7 @@ from planner.tasks import Task
 from planner.world.world import PybulletWorld
 
 _MDES: dict[tuple[str, str], object] = {}
+ROUND_KEYS = ("round", "mdes", "explore_band", "explore", "committee")  # EpisodeSpec.extra's keys
 
 
 def package_version() -> str:
@@ -70,7 +74,8 @@ class EpisodeSpec:
 
     @property
     def extra(self) -> dict:
-        """What a round records in the manifest and the metadata: the round and the MDEs that planned."""
+        """What a round records in the manifest and the metadata (ROUND_KEYS): the round and the MDEs
+        that planned."""
         if self.round is None:
             return {}
         rule = {"explore": self.explore} if self.explore_band > 0 or self.committee else {}
@@ -142,11 +147,33 @@ def _collect_episode(spec: EpisodeSpec, pool: ModelPool) -> dict:
     path = Path(spec.run_dir) / spec.file
     path.parent.mkdir(parents=True, exist_ok=True)
     sha = write_episode(path, metadata=metadata, frames=frames, transitions=transitions, plan=plan)
+    return _entry(spec, transitions, plan, goal, sha, wall_time_s=round(time.perf_counter() - t_wall, 3))
+
+
+def _entry(spec: EpisodeSpec, transitions: list[Transition], plan: PlanRecord, goal: bool, sha: str, **more) -> dict:
+    """The manifest entry of the spec's episode file."""
     return {
         "episode": spec.index, "file": spec.file, "task": spec.task, "seed": spec.seed, "planner": spec.method,
-        "n_transitions": len(transitions), "plan_found": result.plan_found, "goal_reached": goal,
-        "sha256": sha, "stop_reason": result.stop_reason,
-        "planning_time_s": round(result.stats.planning_time_s, 4),
-        "wall_time_s": round(time.perf_counter() - t_wall, 3),
+        "n_transitions": len(transitions), "plan_found": plan.plan_found, "goal_reached": goal,
+        "sha256": sha, "stop_reason": plan.stats["stop_reason"],
+        "planning_time_s": round(plan.stats["stats"]["planning_time_s"], 4), **more,
         "skills": [t.skill for t in transitions], **spec.extra,
     }
+
+
+def adopted_entry(spec: EpisodeSpec, path: Path) -> dict | None:
+    """The manifest entry of a finished episode file whose manifest line was lost (a stop between the
+    file's rename and the line's append, or a manifest deleted), when the file reads whole and its
+    metadata records what the spec fixes: the same task, seed, number, planning mode, planner
+    settings, recipe and round. Collection is deterministic, so collecting it again would write the
+    same episode. None for any other file (it goes to broken/ and the episode is collected again)."""
+    try:
+        ep = read_episode(path)
+    except EpisodeFileError:
+        return None
+    fixed = {"task": spec.task, "seed": spec.seed, "episode": spec.index, "base_seed": spec.base_seed,
+             "recipe": spec.recipe, "planner": spec.method, "planner_settings": asdict(spec.planner), **spec.extra}
+    if any(ep.metadata.get(k) != v for k, v in fixed.items()) or any(
+            k in ep.metadata and k not in fixed for k in ROUND_KEYS):  # a round's episode is no one-shot one
+        return None
+    return _entry(spec, ep.transitions, ep.plan, ep.metadata["goal_reached"], sha256_file(path))

@@ -6,11 +6,11 @@ from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from pipeline.collect.episode import EpisodeSpec, collect_episode, load_mdes
+from pipeline.collect.episode import EpisodeSpec, adopted_entry, collect_episode, load_mdes
 from pipeline.executors import check_executor, check_sim_workers, ensure_ray, hand_over, run_jobs, sim_backend
 from pipeline.recipe import CollectConfig
 from pipeline.reporting import SILENT, Reporter
-from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
+from pipeline.runs.run_dir import RunDir, Verification, check_run_dir, episode_file
 from pipeline.runs.schemas import MAX_EPISODE
 from pipeline.seeds import job_seed
 from pipeline.sole_writer import sole_writer
@@ -132,12 +132,22 @@ class CollectSummary:
         return [
             ("episodes", f"{n} ({len(self.new)} collected now, {len(self.verification.good)} verified)"),
             ("broken files moved aside", str(len(self.verification.broken))),
+            ("unlisted files adopted", str(len(self.verification.adopted))),
             ("transitions", str(sum(x["n_transitions"] for x in e))),
             ("transitions per skill", ", ".join(f"{k} {v}" for k, v in sorted(per_skill.items())) or "-"),
             ("plan found", f"{sum(x['plan_found'] for x in e)}/{n}"),
             ("goal reached", f"{sum(x['goal_reached'] for x in e)}/{n}"),
             ("planning modes", ", ".join(f"{k} {v}" for k, v in sorted(modes.items()))),
         ]
+
+
+def _adopted(req: CollectRequest, path: Path) -> dict | None:
+    """The manifest entry of an unlisted file that is the episode this run collects under its name."""
+    number = path.stem.removeprefix("episode_")
+    index = int(number) if number.isdigit() else None  # a name episode_file gives, checked below
+    if index is None or index not in req.indices or episode_file(index) != path.relative_to(req.run_dir).as_posix():
+        return None
+    return adopted_entry(req.spec(index), path)
 
 
 def collect(req: CollectRequest, *, progress: Reporter = SILENT) -> CollectSummary:
@@ -153,7 +163,7 @@ def _collect(req: CollectRequest, progress: Reporter) -> CollectSummary:
         load_mdes(None if mdes is None else str(Path(mdes).resolve()), req.task)
     if req.executor == "ray":
         ensure_ray(req.ray_address)  # fail before touching the run
-    v = run.open(req.identity(), new_run)
+    v = run.open(req.identity(), new_run, adopt=lambda path: _adopted(req, path))
     have = {e["episode"] for e in v.good}
     todo = [req.spec(i) for i in req.indices if i not in have]
     entries = list(v.good)

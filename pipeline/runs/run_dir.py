@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -151,13 +152,15 @@ def move_aside(run_dir: Path, path: Path) -> Path:
 class Verification:
     good: list[dict] = field(default_factory=list)
     broken: list[str] = field(default_factory=list)  # why each broken entry or unlisted file was moved aside
+    adopted: list[str] = field(default_factory=list)  # unlisted files taken back into the manifest
     unparsable_lines: int = 0
     removed_tmp: int = 0
 
 
-def verify_run(run_dir: Path) -> Verification:
+def verify_run(run_dir: Path, adopt: Callable[[Path], dict | None] | None = None) -> Verification:
     """Check every manifest entry against its file (sha256, readable summary); move broken files
-    aside and rewrite the manifest with the good entries only."""
+    aside and rewrite the manifest with the good entries only. An unlisted file that `adopt` gives a
+    manifest entry for is listed again; any other goes aside too."""
     v = Verification()
     manifest = require_valid_lines(run_dir)  # before anything is touched: no line may lead out of the run
     for tmp in (run_dir / EPISODES).glob(f"*{atomic.TMP_SUFFIX}"):
@@ -190,12 +193,19 @@ def verify_run(run_dir: Path) -> Verification:
             v.broken.append(f"episode {e['episode']}: {reason}")
             if path.is_symlink() or path.is_file():
                 move_aside(run_dir, path)
-    # a file the manifest does not list (its line lost, or the manifest deleted) is never overwritten by
-    # the episode collected again under its name: it goes to broken/ as well
+    # a file the manifest does not list (its line lost, or the manifest deleted) is adopted when it is
+    # the episode the run collects under its name; else it is never overwritten by the episode collected
+    # again under its name: it goes to broken/ as well
     for path in unlisted_files(run_dir, v.good):
-        v.broken.append(f"{path.relative_to(run_dir).as_posix()}: not in the manifest; moved to "
-                        f"{move_aside(run_dir, path).relative_to(run_dir).as_posix()}")
-    if v.broken or v.unparsable_lines or len(v.good) != len(entries):
+        rel = path.relative_to(run_dir).as_posix()
+        entry = adopt(path) if adopt is not None and not path.is_symlink() else None
+        if entry is not None and entry["file"] == rel:
+            v.good.append(entry)
+            v.adopted.append(rel)
+            continue
+        moved = move_aside(run_dir, path).relative_to(run_dir).as_posix()
+        v.broken.append(f"{rel}: not in the manifest; moved to {moved}")
+    if v.broken or v.adopted or v.unparsable_lines or len(v.good) != len(entries):
         write_manifest(run_dir, v.good)
     return v
 
@@ -218,11 +228,11 @@ class RunDir:
             require_valid_lines(self.path)
         return new
 
-    def open(self, identity: dict, new: bool) -> Verification:
+    def open(self, identity: dict, new: bool, adopt: Callable[[Path], dict | None] | None = None) -> Verification:
         (self.path / EPISODES).mkdir(parents=True, exist_ok=True)
         if new:
             write_identity(self.path, identity)
-        return verify_run(self.path)
+        return verify_run(self.path, adopt)
 
     def append(self, entry: dict) -> None:
         """Record a finished episode; call only once its file is complete under its final name."""
