@@ -3,6 +3,7 @@ across worker counts and executors, and `pipe inspect` / `pipe doctor` on damage
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import random
@@ -194,11 +195,21 @@ def test_a_resume_adopts_an_episode_file_whose_manifest_line_was_lost(tmp_path: 
     assert_same_episodes(run, reference_run)
 
 
-def test_a_resume_moves_aside_an_unlisted_file_of_another_episode_and_collects_its_own(
-        tmp_path: Path, recipe: Path, reference_run: Path) -> None:
+def _plan_without_stats(path: Path) -> None:
+    ep, frames = read_episode(path), read_frames(path)
+    plan = dataclasses.replace(ep.plan, stats={})  # an episode written by other code
+    write_episode(path, metadata=ep.metadata, frames=frames, transitions=ep.transitions, plan=plan)
+
+
+@pytest.mark.parametrize("how", ["another episode's file", "no search statistics"])
+def test_a_resume_moves_aside_an_unlisted_file_it_cannot_adopt_and_collects_the_episode(
+        tmp_path: Path, recipe: Path, reference_run: Path, how: str) -> None:
     run = copy_run(reference_run, tmp_path / "run")
     dropped = _drop_line(run, 1)
-    shutil.copy(run / EPISODES / "episode_000000.mcap", run / dropped["file"])  # whole, but episode 0's
+    if how == "another episode's file":
+        shutil.copy(run / EPISODES / "episode_000000.mcap", run / dropped["file"])  # whole, but episode 0's
+    else:
+        _plan_without_stats(run / dropped["file"])
     collect(run, recipe)
     assert [p.name for p in (run / "broken").iterdir()] == ["episode_000001.mcap"]
     assert "wall_time_s" in next(e for e in read_manifest(run)[0] if e["episode"] == 1)  # collected again

@@ -8,9 +8,12 @@ from dataclasses import asdict, dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
+from pydantic import ValidationError
+
 from pipeline.runs.format import EpisodeFileError
 from pipeline.runs.reader import read_episode
 from pipeline.runs.run_dir import episode_file
+from pipeline.runs.schemas import PlanStats
 from pipeline.runs.writer import write_episode
 from planner.digest import sha256_file
 from planner.deviation import deviation
@@ -147,16 +150,17 @@ def _collect_episode(spec: EpisodeSpec, pool: ModelPool) -> dict:
     path = Path(spec.run_dir) / spec.file
     path.parent.mkdir(parents=True, exist_ok=True)
     sha = write_episode(path, metadata=metadata, frames=frames, transitions=transitions, plan=plan)
-    return _entry(spec, transitions, plan, goal, sha, wall_time_s=round(time.perf_counter() - t_wall, 3))
+    return _entry(spec, transitions, result.plan_found, goal, sha, result.stop_reason, result.stats.planning_time_s,
+                  wall_time_s=round(time.perf_counter() - t_wall, 3))
 
 
-def _entry(spec: EpisodeSpec, transitions: list[Transition], plan: PlanRecord, goal: bool, sha: str, **more) -> dict:
+def _entry(spec: EpisodeSpec, transitions: list[Transition], plan_found: bool, goal: bool, sha: str,
+           stop_reason: str, planning_time_s: float, **more) -> dict:
     """The manifest entry of the spec's episode file."""
     return {
         "episode": spec.index, "file": spec.file, "task": spec.task, "seed": spec.seed, "planner": spec.method,
-        "n_transitions": len(transitions), "plan_found": plan.plan_found, "goal_reached": goal,
-        "sha256": sha, "stop_reason": plan.stats["stop_reason"],
-        "planning_time_s": round(plan.stats["stats"]["planning_time_s"], 4), **more,
+        "n_transitions": len(transitions), "plan_found": plan_found, "goal_reached": goal,
+        "sha256": sha, "stop_reason": stop_reason, "planning_time_s": round(planning_time_s, 4), **more,
         "skills": [t.skill for t in transitions], **spec.extra,
     }
 
@@ -169,11 +173,16 @@ def adopted_entry(spec: EpisodeSpec, path: Path) -> dict | None:
     same episode. None for any other file (it goes to broken/ and the episode is collected again)."""
     try:
         ep = read_episode(path)
-    except EpisodeFileError:
+        stats = PlanStats.model_validate(ep.plan.stats)
+    except (EpisodeFileError, ValidationError):
         return None
     fixed = {"task": spec.task, "seed": spec.seed, "episode": spec.index, "base_seed": spec.base_seed,
              "recipe": spec.recipe, "planner": spec.method, "planner_settings": asdict(spec.planner), **spec.extra}
     if any(ep.metadata.get(k) != v for k, v in fixed.items()) or any(
             k in ep.metadata and k not in fixed for k in ROUND_KEYS):  # a round's episode is no one-shot one
         return None
-    return _entry(spec, ep.transitions, ep.plan, ep.metadata["goal_reached"], sha256_file(path))
+    goal = ep.metadata.get("goal_reached")  # typed by EpisodeMetadata where present
+    if goal is None:
+        return None
+    return _entry(spec, ep.transitions, ep.plan.plan_found, goal, sha256_file(path), stats.stop_reason,
+                  stats.stats.planning_time_s)

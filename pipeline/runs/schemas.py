@@ -1,5 +1,5 @@
-"""Declared schemas of the files the pipeline reads: a manifest line, run.json, an episode's metadata,
-a trials.jsonl line, dataset.json, eval.json, a collection round's round.json and the record
+"""Declared schemas of the files the pipeline reads: a manifest line, run.json, an episode's metadata
+(and its plan's statistics, which an adopting resume reads), a trials.jsonl line, dataset.json, eval.json, a collection round's round.json and the record
 `pipe export-bag` leaves in a rosbag2 folder (an MDE's meta.json is declared in planner/mde_meta.py, as the planner reads it).
 
 Every reader (collect's resume, doctor, augment, inspect, view, export, train, eval) validates through
@@ -91,6 +91,22 @@ class EpisodeMetadata(BaseModel):
     planner: str | None = Field(default=None, min_length=1)
     plan_found: bool | None = None
     goal_reached: bool | None = None
+
+
+class SearchTotals(BaseModel):
+    model_config = ConfigDict(strict=True, extra="allow")
+
+    planning_time_s: NonNegative
+
+
+class PlanStats(BaseModel):
+    """An episode's /mde/plan statistics (stats_json: planner.search's result), as far as a resume
+    that adopts an unlisted episode file reads them into its manifest line."""
+
+    model_config = ConfigDict(strict=True, extra="allow")
+
+    stop_reason: str = Field(min_length=1)
+    stats: SearchTotals
 
 
 class RunInfo(BaseModel):
