@@ -107,7 +107,8 @@ class RoundsConfig:
     """Collection in rounds (pipeline.rounds); one round is one-shot collection."""
 
     rounds: AtLeastOne = 1
-    explore_band: Annotated[Number, Field(ge=0, le=10)] = 0.5  # exploring episodes trust a model up to (1 + band) x dmax
+    # exploring episodes trust a model up to (1 + band) x dmax
+    explore_band: Annotated[Number, Field(ge=0, le=10)] = 0.5
     # "widen": exploring episodes trust a model below (1 + band) x dmax; "boundary": only within
     # [(1 - band), (1 + band)) x dmax, so their fast queues plan through the uncertain transitions;
     # "disagreement": only where the round's committee of MDE sets disagrees (no band)

@@ -1,7 +1,8 @@
 """The TOML mapping of `pipe import-bag`: which bag topics hold the state and the executed skills.
 
 Everything a user can get wrong is checked here by the file's declared schema (`MappingFile`), before
-any bag is opened, and reported as one `MappingError` line naming the key. The format is documented in docs/import-bag.md.
+any bag is opened, and reported as one `MappingError` line naming the key. The records below are what
+the import reads; the format is documented in docs/import-bag.md.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ class MappingError(UserError):
     """A mapping file that cannot be used; the message names the file and the key."""
 
 
-# --------------------------------------------------------------------------- records (checked by the file's schema)
+# --------------------------------------------------------------------------- records
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,8 @@ class SkillSpan:
     def _skill_and_times(self):
         check_params(self.skill, self.params)  # SkillError (a UserError, a ValueError) names skill and count
         if self.t_start < 0 or self.t_end <= self.t_start:
-            raise ValueError(f"{self.skill}: needs 0 <= t_start < t_end, got t_start={self.t_start}, t_end={self.t_end}")
+            raise ValueError(f"{self.skill}: needs 0 <= t_start < t_end, got t_start={self.t_start}, "
+                             f"t_end={self.t_end}")
         return self
 
 

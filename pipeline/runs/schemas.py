@@ -1,6 +1,7 @@
 """Declared schemas of the files the pipeline reads: a manifest line, run.json, an episode's metadata
-(and its plan's statistics, which an adopting resume reads), a trials.jsonl line, dataset.json, eval.json, a collection round's round.json and the record
-`pipe export-bag` leaves in a rosbag2 folder (an MDE's meta.json is declared in planner/mde_meta.py, as the planner reads it).
+(and its plan's statistics, which an adopting resume reads), a trials.jsonl line, dataset.json,
+eval.json, a collection round's round.json and the record `pipe export-bag` leaves in a rosbag2
+folder (an MDE's meta.json is declared in planner/mde_meta.py, as the planner reads it).
 
 Every reader (collect's resume, doctor, augment, inspect, view, export, train, eval) validates through
 these models, so they all refuse the same things; `schema_error` turns pydantic's ValidationError into

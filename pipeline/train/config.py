@@ -34,7 +34,8 @@ class TrainConfig:
     c2: Weight = LOSS_C2_OVER  # overestimates
     batch_size: Annotated[Int, Field(ge=1)] = 256
     max_epochs: Annotated[Int, Field(ge=1)] = 300
-    patience: Annotated[Int, Field(ge=0)] = 20  # epochs without a val improvement before stopping (0: the first such epoch)
+    # epochs without a val improvement before stopping (0: the first such epoch)
+    patience: Annotated[Int, Field(ge=0)] = 20
     min_delta: Annotated[Number, Field(ge=0)] = 0.0  # an improvement must beat the best val loss by more than this
     seed: Annotated[Int, Field(ge=0)] = 0
     # "data": chosen on the validation split (pipeline.train.dmax); "capped": the same, above Table 5
