@@ -49,6 +49,8 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/train/loss.py": ("tests/test_loss.py",),
     "pipeline/evaluate/compare.py": ("tests/test_compare.py",),
     "pipeline/augment/augment.py": ("tests/test_augment.py",),
+    "pipeline/recipe.py": ("tests/test_recipe.py",),
+    "pipeline/bags/mapping.py": ("tests/test_bags.py",),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

@@ -540,6 +540,15 @@ def test_inline_skills_and_mapping_checks():
         mapping_from_dict(base)
     with pytest.raises(UserError, match="4 parameters"):
         mapping_from_dict({**base, "skills": [{"skill": "pick", "params": [1.0], "t_start": 0, "t_end": 1}]})
+    pick = {"skill": "pick", "params": [0.5, 0.1, 0.01, 0.0]}
+    drop = {"skill": "lift-and-drop", "params": [0.4, -0.1, 0.18, 0.0]}
+    back_to_back = mapping_from_dict({**base, "skills": [{**pick, "t_start": 0, "t_end": 2},
+                                                         {**drop, "t_start": 2, "t_end": 3}]})
+    assert [s.t_start for s in back_to_back.skills] == [0, 2]  # one may start as the one before ends
+    with pytest.raises(MappingError, match=r"pick: needs 0 <= t_start < t_end, got t_start=2.0, t_end=2.0"):
+        mapping_from_dict({**base, "skills": [{**pick, "t_start": 2, "t_end": 2}]})  # a skill takes time
+    with pytest.raises(UserError, match=r"lift-and-drop starts at t=1.000 s before pick ends \(t=2.000 s\)"):
+        mapping_from_dict({**base, "skills": [{**pick, "t_start": 0, "t_end": 2}, {**drop, "t_start": 1, "t_end": 3}]})
     with pytest.raises(UserError, match="must not overlap"):
         mapping_from_dict({**base, "skills": [
             {"skill": "pick", "params": [0.5, 0.1, 0.01, 0.0], "t_start": 0, "t_end": 2},

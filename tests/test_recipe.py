@@ -91,3 +91,39 @@ def test_a_mistyped_recipe_key_or_value_names_the_key_and_what_is_allowed(tmp_pa
         load_recipe(str(tmp_path / "bad.toml"))
     for w in words:
         assert w in str(exc.value), (w, str(exc.value))
+
+
+def test_an_unknown_key_lists_the_keys_of_its_section(tmp_path):
+    (tmp_path / "r.toml").write_text("[train]\nhiden = 3\n")
+    with pytest.raises(RecipeError) as e:
+        load_recipe(str(tmp_path / "r.toml"))
+    assert "[train]: unknown key 'hiden'; the keys here are hidden, layers, lr" in str(e.value)
+    assert "seed" not in str(e.value).split("the keys here are")[1]  # the top-level seed seeds training
+    (tmp_path / "r.toml").write_text("sed = 3\n")
+    with pytest.raises(RecipeError) as e:
+        load_recipe(str(tmp_path / "r.toml"))
+    assert str(e.value).endswith("r.toml: unknown key 'sed'; the keys here are name, seed, collect, augment, train, "
+                                 "eval, rounds")
+
+
+def test_the_methods_an_evaluation_compares_are_unique_but_a_collection_rotation_may_repeat_one(tmp_path):
+    (tmp_path / "r.toml").write_text('[collect]\nmethods = ["random-model", "random-model", "simulator-only"]\n')
+    assert load_recipe(str(tmp_path / "r.toml")).collect.methods == ("random-model", "random-model", "simulator-only")
+    (tmp_path / "r.toml").write_text('[eval]\nmethods = ["ours", "one-queue", "ours"]\n')
+    with pytest.raises(RecipeError, match="field 'eval.methods': 'ours' is given more than once"):
+        load_recipe(str(tmp_path / "r.toml"))
+
+
+def test_an_extends_chain_may_be_as_long_as_max_extends_and_no_longer(tmp_path):
+    from pipeline.recipe import MAX_EXTENDS
+
+    def chain(n: int) -> str:  # r0 extends r1 ... extends r<n - 1>, which extends nothing
+        for i in range(n):
+            (tmp_path / f"r{i}.toml").write_text(f'extends = "r{i + 1}.toml"\n' if i < n - 1 else "seed = 5\n")
+        return str(tmp_path / "r0.toml")
+
+    assert load_recipe(chain(MAX_EXTENDS)).seed == 5  # the file and MAX_EXTENDS - 1 bases
+    for p in tmp_path.glob("*.toml"):
+        p.unlink()
+    with pytest.raises(RecipeError, match=f"more than {MAX_EXTENDS} recipes in its extends chain"):
+        load_recipe(chain(MAX_EXTENDS + 1))
