@@ -489,18 +489,22 @@ def test_skill_start_without_end_is_a_user_error(tmp_path, monkeypatch, capsys):
     assert_nothing_written(tmp_path / "RUN")
 
 
-@pytest.mark.parametrize("params, words", [
-    ([0.5, 0.12], ("pick takes 4 parameters",)),
-    ([0.5, 0.12, float("nan"), 0.0], ("params.2", "finite number")),
+@pytest.mark.parametrize("skill, params, words", [
+    ("pick", [0.5, 0.12], ("pick at t=1.000 s", "pick takes 4 parameters")),
+    # the event's schema (SkillEvent): a number is finite, one written as a string is no number, a skill is a name
+    ("pick", [0.5, 0.12, float("nan"), 0.0], ("skill event at t=1.000 s", "field 'params.2'", "finite number")),
+    ("pick", ["0.5", "0.12", "0.0115", "0.0"], ("skill event at t=1.000 s", "field 'params.0'",
+                                                "valid number (got '0.5')")),
+    (3, [0.5, 0.12, 0.0115, 0.0], ("skill event at t=1.000 s", "field 'skill'", "valid string (got 3)")),
 ])
-def test_a_skill_event_the_span_schema_refuses_is_one_line_naming_topic_and_skill(tmp_path, monkeypatch, capsys,
-                                                                                  params, words):
+def test_a_skill_event_its_schema_refuses_is_one_line_naming_topic_and_field(tmp_path, monkeypatch, capsys,
+                                                                             skill, params, words):
     keys, skills = box_keyframes()
-    skills = [(skills[0][0], params, *skills[0][2:]), *skills[1:]]
+    skills = [(skill, params, *skills[0][2:]), *skills[1:]]
     bag = write_ros1(tmp_path / "bad.bag", box_messages(keys, skills, Msgs(get_typestore(Stores.ROS1_NOETIC), True)))
     code, out = import_cli(monkeypatch, capsys, bag, write_text(tmp_path / "m.toml", BOX_MAPPING), tmp_path / "RUN")
     assert code == 2 and out.strip().count("\n") == 0, out
-    assert "/skill_events" in out and "pick at t=1.000 s" in out, out
+    assert "/skill_events" in out, out
     for w in words:
         assert w in out, (w, out)
     assert_nothing_written(tmp_path / "RUN")

@@ -10,8 +10,9 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
+from pydantic import BaseModel, ConfigDict, ValidationError
 from rosbags.highlevel import AnyReader
 
 from pipeline.bags.export_record import exported_episode_digests
@@ -19,6 +20,7 @@ from pipeline.bags.mapping import GRIPPER_KEY, Mapping
 from pipeline.bags.series import GripperSeries, PoseSeries
 from pipeline.runs import typestore as tsm
 from planner.errors import UserError
+from planner.schema import Number, Str, first_error, one_of
 from planner.world.scene import JOINT_NAMES
 
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
@@ -208,14 +210,31 @@ def read_bag(path: Path, mapping: Mapping) -> BagData:
                    exported_episode_digests(path))
 
 
-def parse_json_event(path: Path, topic: str, ev: RawEvent) -> dict:
-    """A skill event of a String topic: {"event": "start"|"end", "skill": ..., "params": [...]}."""
+class SkillEvent(BaseModel):
+    """A skill event of a String topic (docs/import-bag.md): the keys the import reads are declared;
+    others a robot logs beside them are kept, never read."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    event: one_of(("start", "end"), "skill event")
+    skill: Optional[Str] = None  # on the start event, and on the end event to pair them when given
+    params: Optional[list[Number]] = None  # on the start event (or on the end event)
+
+
+def parse_json_event(path: Path, topic: str, ev: RawEvent, t: float) -> SkillEvent:
+    """A skill event of a String topic: {"event": "start"|"end", "skill": ..., "params": [...]}; `t`:
+    its time in seconds since the recording's start, for messages."""
+    text = str(ev.payload)[:60]
     try:
         d = json.loads(ev.payload)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, RecursionError):
         d = None
-    if not isinstance(d, dict) or d.get("event") not in ("start", "end"):
-        text = str(ev.payload)[:60]
+    if not isinstance(d, dict):
         raise BagError(f"{path}: topic {topic}: message {text!r} is not a skill event "
                        '(JSON {"event": "start"|"end", "skill": ..., "params": [...]})')
-    return d
+    try:
+        return SkillEvent.model_validate(d)
+    except ValidationError as e:
+        loc, what = first_error(e)
+        raise BagError(f"{path}: topic {topic}: skill event at t={t:.3f} s ({text!r}): field "
+                       f"{'.'.join(map(str, loc))!r}: {what}") from None

@@ -8,7 +8,7 @@ from __future__ import annotations
 from pydantic import ValidationError
 
 from pipeline.bags.mapping import Mapping, SkillSpan, check_spans
-from pipeline.bags.reader import STRING, BagData, BagError, RawEvent, parse_json_event
+from pipeline.bags.reader import STRING, BagData, BagError, RawEvent, SkillEvent, parse_json_event
 from planner.errors import UserError
 from planner.schema import first_error
 
@@ -27,30 +27,29 @@ def _span(path, topic: str, skill: str, params, t0: float, t1: float) -> SkillSp
 def _from_json_events(data: BagData, events: list[RawEvent]) -> list[SkillSpan]:
     path, topic = data.path, data.skills_label
     spans: list[SkillSpan] = []
-    open_: tuple[dict, float] | None = None
+    open_: tuple[SkillEvent, float] | None = None
     for ev in sorted(events, key=lambda e: e.t_ns):
-        d = parse_json_event(path, topic, ev)
         t = (ev.t_ns - data.start_ns) * 1e-9
-        skill = d.get("skill")
-        if d["event"] == "start":
+        e = parse_json_event(path, topic, ev, t)
+        if e.event == "start":
             if open_ is not None:
-                raise BagError(f"{path}: topic {topic}: {skill} starts at t={t:.3f} s while {open_[0].get('skill')} "
+                raise BagError(f"{path}: topic {topic}: {e.skill} starts at t={t:.3f} s while {open_[0].skill} "
                                f"(started at t={open_[1]:.3f} s) has no end event")
-            open_ = (d, t)
+            open_ = (e, t)
             continue
         if open_ is None:
-            raise BagError(f"{path}: topic {topic}: end of {skill} at t={t:.3f} s without a start event")
+            raise BagError(f"{path}: topic {topic}: end of {e.skill} at t={t:.3f} s without a start event")
         start, t0 = open_
-        if skill is not None and start.get("skill") is not None and skill != start["skill"]:
-            raise BagError(f"{path}: topic {topic}: end of {skill} at t={t:.3f} s, but {start['skill']} "
+        if e.skill is not None and start.skill is not None and e.skill != start.skill:
+            raise BagError(f"{path}: topic {topic}: end of {e.skill} at t={t:.3f} s, but {start.skill} "
                            f"started at t={t0:.3f} s")
-        params = start.get("params", d.get("params"))
-        if params is None or not isinstance(params, list):
-            raise BagError(f"{path}: topic {topic}: {start.get('skill')} at t={t0:.3f} s has no params list")
-        spans.append(_span(path, topic, start.get("skill", skill), params, t0, t))
+        params = start.params if start.params is not None else e.params
+        if params is None:
+            raise BagError(f"{path}: topic {topic}: {start.skill} at t={t0:.3f} s has no params list")
+        spans.append(_span(path, topic, start.skill if start.skill is not None else e.skill, params, t0, t))
         open_ = None
     if open_ is not None:
-        raise BagError(f"{path}: topic {topic}: {open_[0].get('skill')} starts at t={open_[1]:.3f} s "
+        raise BagError(f"{path}: topic {topic}: {open_[0].skill} starts at t={open_[1]:.3f} s "
                        "but has no end event")
     return spans
 
