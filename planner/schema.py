@@ -13,6 +13,7 @@ import math
 from numbers import Integral
 from numbers import Real as RealNumber
 from pathlib import Path
+from collections.abc import Callable
 from typing import Annotated, Any
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, ValidationError
@@ -122,12 +123,16 @@ def _short(value: Any) -> str:
 
 
 def validate(model: type[BaseModel], data: Any, path: Path | str, fix: str, line: int | None = None,
-             error: type[UserError] | None = None) -> BaseModel:
-    """`data` checked against `model`; a refusal is one line (raised as `error` when given)."""
+             error: type[UserError] | None = None,
+             version_error: Callable[[str], UserError] | None = None) -> BaseModel:
+    """`data` checked against `model`; a refusal is one line (raised as `error` when given). With
+    `version_error`, a refusal of schema_version is raised as what it makes of that line instead."""
     try:
         return model.model_validate(data)
     except ValidationError as e:
         err = schema_error(e, path, fix, line)
+        if version_error is not None and refuses_version(e):
+            raise version_error(str(err)) from None
         raise (error(str(err)) if error else err) from None
 
 

@@ -15,14 +15,13 @@ from typing import Any
 
 import numpy as np
 from mcap.writer import CompressionType
-from pydantic import ValidationError
 
 from pipeline.runs import typestore as tsm
 from pipeline.runs.schemas import EpisodeMetadata
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 from planner.records import Frame, PlanRecord, Transition
-from planner.schema import refuses_version, schema_error
+from planner.schema import validate
 from planner.state import layout
 
 TOPIC_TF = "/tf"
@@ -146,10 +145,6 @@ def checked_metadata(path: Path, raw: dict[str, str]) -> dict[str, Any]:
     except (ValueError, TypeError, RecursionError) as exc:  # json_keys not a list of names, a value not JSON
         raise EpisodeFileError(f"{path}: `{METADATA_NAME}` metadata is not valid JSON ({one_line(str(exc))}); "
                                f"{METADATA_FIX}") from None
-    try:
-        EpisodeMetadata.model_validate(metadata)
-    except ValidationError as e:
-        if refuses_version(e):
-            raise version_error(path, metadata.get("schema_version")) from None
-        raise EpisodeFileError(str(schema_error(e, path, METADATA_FIX))) from None
+    validate(EpisodeMetadata, metadata, path, METADATA_FIX, error=EpisodeFileError,
+             version_error=lambda _: version_error(path, metadata.get("schema_version")))
     return metadata

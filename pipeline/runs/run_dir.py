@@ -14,16 +14,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pydantic import ValidationError
-
 from pipeline import atomic
 from pipeline.runs.format import EpisodeFileError
 from pipeline.runs.manifest import (
     EPISODES, MANIFEST, RunError, append_entry, parse_manifest, require_valid_lines, write_manifest,
 )
 from pipeline.runs.reader import read_episode_metadata
-from pipeline.runs.schemas import RunInfo, episode_file, schema_error
-from planner.schema import refuses_version
+from pipeline.runs.schemas import RunInfo, episode_file, validate
 from planner.constants import SCHEMA_VERSION
 from planner.digest import sha256_file
 
@@ -96,13 +93,7 @@ def read_run_info(run_dir: Path, fix: str) -> dict:
         raise RunError(f"{path} not found: not a run written by `pipe collect`; {fix}") from None
     except (OSError, ValueError, RecursionError) as e:  # JSONDecodeError, UnicodeDecodeError: ValueErrors
         raise RunError(f"{path} is damaged ({type(e).__name__}); {fix}") from None
-    try:
-        RunInfo.model_validate(info)
-    except ValidationError as e:
-        err = schema_error(e, path, fix)
-        if refuses_version(e):
-            raise RunVersionError(str(err)) from None
-        raise err from None
+    validate(RunInfo, info, path, fix, version_error=RunVersionError)
     return info
 
 
