@@ -110,11 +110,18 @@ def refuses_version(err: ValidationError) -> bool:
     return first_error(err)[0] == ("schema_version",)
 
 
+def refusal(err: ValidationError, whole: str | None = None) -> str:
+    """The first refusal in words: "field 'a.b': what was wrong (got ...)". A refusal of the whole
+    entry is named `whole` when given, else it is what was wrong alone."""
+    loc, what = first_error(err)
+    name = ".".join(map(str, loc)) or whole
+    return f"field {name!r}: {what}" if name else what
+
+
 def schema_error(err: ValidationError, path: Path | str, fix: str, line: int | None = None) -> SchemaError:
     """One line: the file, the line, the first failing field, what was wrong, and the fix."""
-    loc, what = first_error(err)
     where = f"{path} line {line}" if line is not None else str(path)
-    return SchemaError(f"{where}: field {'.'.join(map(str, loc)) or '(whole entry)'!r}: {what}; {fix}")
+    return SchemaError(f"{where}: {refusal(err, '(whole entry)')}; {fix}")
 
 
 def _short(value: Any) -> str:

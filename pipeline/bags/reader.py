@@ -20,7 +20,7 @@ from pipeline.bags.mapping import GRIPPER_KEY, Mapping
 from pipeline.bags.series import GripperSeries, PoseSeries
 from pipeline.runs import typestore as tsm
 from planner.errors import UserError
-from planner.schema import Number, Str, first_error, one_of
+from planner.schema import Number, Str, one_of, refusal
 from planner.world.scene import JOINT_NAMES
 
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
@@ -235,6 +235,4 @@ def parse_json_event(path: Path, topic: str, ev: RawEvent, t: float) -> SkillEve
     try:
         return SkillEvent.model_validate(d)
     except ValidationError as e:
-        loc, what = first_error(e)
-        raise BagError(f"{path}: topic {topic}: skill event at t={t:.3f} s ({text!r}): field "
-                       f"{'.'.join(map(str, loc))!r}: {what}") from None
+        raise BagError(f"{path}: topic {topic}: skill event at t={t:.3f} s ({text!r}): {refusal(e)}") from None

@@ -10,18 +10,14 @@ from pydantic import ValidationError
 from pipeline.bags.mapping import Mapping, SkillSpan, check_spans
 from pipeline.bags.reader import STRING, BagData, BagError, RawEvent, SkillEvent, parse_json_event
 from planner.errors import UserError
-from planner.schema import first_error
+from planner.schema import refusal
 
 
 def _span(path, topic: str, skill: str, params, t0: float, t1: float) -> SkillSpan:
     try:
         return SkillSpan(skill=str(skill), params=tuple(float(x) for x in params), t_start=t0, t_end=t1)
-    except ValidationError as e:
-        loc, what = first_error(e)  # a field's refusal names it; the span's own check names the skill
-        field = f"{'.'.join(map(str, loc))}: " if loc else ""
-        raise BagError(f"{path}: topic {topic}: {skill} at t={t0:.3f} s: {field}{what}") from None
-    except (TypeError, ValueError) as e:  # params that are not numbers
-        raise BagError(f"{path}: topic {topic}: {skill} at t={t0:.3f} s: {e}") from None
+    except ValidationError as e:  # a field's refusal names it; the span's own check names the skill
+        raise BagError(f"{path}: topic {topic}: {skill} at t={t0:.3f} s: {refusal(e)}") from None
 
 
 def _from_json_events(data: BagData, events: list[RawEvent]) -> list[SkillSpan]:
