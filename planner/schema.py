@@ -69,7 +69,8 @@ def config(cls):
     return pydantic_dataclass(frozen=True, config=ConfigDict(extra="forbid"))(cls)
 
 
-# Hand-built values outside the config dataclasses (argparse types, a bag mapping's numbers) check with these.
+# Values outside the config dataclasses (the benchmarks' argparse types, the request dataclasses the CLI
+# fills) are checked with these.
 
 def is_count(v: Any, least: int = 0, most: int | None = None) -> bool:
     """An integer (not a bool) >= least (and <= most, when given)."""

@@ -10,7 +10,7 @@ from pipeline.collect.episode import EpisodeSpec, adopted_entry, collect_episode
 from pipeline.executors import check_executor, check_sim_workers, ensure_ray, hand_over, run_jobs, sim_backend
 from pipeline.recipe import CollectConfig
 from pipeline.reporting import SILENT, Reporter
-from pipeline.runs.run_dir import RunDir, Verification, check_run_dir, episode_file
+from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
 from pipeline.runs.schemas import MAX_EPISODE
 from pipeline.seeds import job_seed
 from pipeline.sole_writer import sole_writer
@@ -142,12 +142,12 @@ class CollectSummary:
 
 
 def _adopted(req: CollectRequest, path: Path) -> dict | None:
-    """The manifest entry of an unlisted file that is the episode this run collects under its name."""
+    """The manifest entry of an unlisted file that is the episode this run collects under its name
+    (verify_run lists it only when the entry names that very file)."""
     number = path.stem.removeprefix("episode_")
-    index = int(number) if number.isdigit() else None  # a name episode_file gives, checked below
-    if index is None or index not in req.indices or episode_file(index) != path.relative_to(req.run_dir).as_posix():
+    if not number.isdigit() or int(number) not in req.indices:
         return None
-    return adopted_entry(req.spec(index), path)
+    return adopted_entry(req.spec(int(number)), path)
 
 
 def collect(req: CollectRequest, *, progress: Reporter = SILENT) -> CollectSummary:
