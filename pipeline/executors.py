@@ -14,15 +14,14 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from planner.errors import UserError
+from planner.schema import one_of
 
 EXECUTORS = ("local", "ray")
+Executor = one_of(EXECUTORS, "executor")  # the declared field of the requests that run jobs
 
 
-def check_executor(executor: str, workers: int, ray_address: str | None = None) -> None:
-    if executor not in EXECUTORS:
-        raise UserError(f"unknown executor {executor!r}; choose one of {', '.join(EXECUTORS)}")
-    if workers < 1:
-        raise UserError(f"--workers must be at least 1, got {workers}")
+def check_executor(executor: str, ray_address: str | None = None) -> None:
+    """The rule between two declared fields: a Ray address only with the Ray executor."""
     if ray_address is not None and executor != "ray":  # it would be ignored: the jobs would run here
         raise UserError(f"--ray-address {ray_address} needs --executor ray; without it the jobs run on this machine")
 
@@ -32,8 +31,6 @@ def check_sim_workers(executor: str, workers: int, sim_workers: int) -> None:
     `sim_workers` busy processes, and more of them than cores only queue for the same cores. On Ray
     they are actors, and the cluster's CPUs bound the jobs in flight instead (`_run_ray`)."""
     cores = os.cpu_count() or 1
-    if sim_workers < 1:
-        raise UserError(f"--sim-workers must be at least 1, got {sim_workers}")
     if sim_workers > 1 and executor == "local" and workers * sim_workers > cores:
         raise UserError(f"--workers {workers} x --sim-workers {sim_workers} = {workers * sim_workers} busy "
                         f"processes on {cores} cores; keep their product at most {cores} "
@@ -50,7 +47,6 @@ def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1
              ray_address: str | None = None, sim_workers: int = 1) -> Iterator[tuple[int, Any]]:
     """Yield (index into specs, result) as jobs finish. `sim_workers` > 1 tells Ray how many
     simulator actors each job starts."""
-    check_executor(executor, workers, ray_address)
     if not specs:
         return
     if executor == "ray":

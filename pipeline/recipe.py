@@ -20,13 +20,13 @@ from typing import Annotated, Union
 from pydantic import Field, TypeAdapter, ValidationError, field_validator, model_validator
 
 from pipeline.augment.config import AugmentConfig
-from pipeline.runs.schemas import MAX_EPISODE, MAX_TRIALS
+from pipeline.runs.schemas import EpisodeCount, TrialCount
 from pipeline.train.config import TrainConfig
 from planner import constants as C
 from planner.domain import PlannerSettings
 from planner.errors import UserError
-from planner.methods import LEARNED, check_methods
-from planner.schema import Bool, Int, Number, Str, TaskName, config, one_of, schema_error
+from planner.methods import LEARNED, UniqueMethods, check_methods
+from planner.schema import AtLeastOne, Bool, ExploreRule, Int, Number, Seed, Str, TaskName, config, schema_error
 
 DATASETS_DIR = Path(__file__).resolve().parents[1] / "datasets"
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")  # a folder name: no '/', no '..', no hidden one
@@ -64,12 +64,11 @@ def _rotation_for(value, task: str, default: tuple[str, ...]) -> tuple[str, ...]
 
 
 Rotation = Union[tuple[str, ...], dict[str, tuple[str, ...]]]  # checked by _rotation
-AtLeastOne = Annotated[Int, Field(ge=1)]
 
 
 @config
 class CollectConfig:
-    episodes: Annotated[dict[TaskName, Annotated[Int, Field(ge=1, le=MAX_EPISODE)]], Field(min_length=1)] = \
+    episodes: Annotated[dict[TaskName, EpisodeCount], Field(min_length=1)] = \
         dataclasses.field(default_factory=lambda: {t: 4 for t in C.TASKS})  # per task, e.g. { rod-in-box = 8 }
     # rotation of planning modes, one list for every task or a table of lists by task;
     # "ours" joins it when MDEs are given
@@ -88,15 +87,10 @@ class CollectConfig:
 
 @config
 class EvalConfig:
-    trials: Annotated[Int, Field(ge=1, le=MAX_TRIALS)] = 10
-    methods: tuple[str, ...] = C.METHODS
+    trials: TrialCount = 10
+    methods: UniqueMethods = C.METHODS
     planner: PlannerSettings = PlannerSettings()
     sim_workers: AtLeastOne = 1  # as collect.sim_workers: the same plans, faster
-
-    @field_validator("methods", mode="before")
-    @classmethod
-    def _methods(cls, v):
-        return check_methods(v, None, unique=True)
 
 
 MAX_COMMITTEE = 32  # MDE sets trained after each round; the built-in committee recipes use 3
@@ -112,7 +106,7 @@ class RoundsConfig:
     # "widen": exploring episodes trust a model below (1 + band) x dmax; "boundary": only within
     # [(1 - band), (1 + band)) x dmax, so their fast queues plan through the uncertain transitions;
     # "disagreement": only where the round's committee of MDE sets disagrees (no band)
-    explore: one_of(C.EXPLORE_RULES, "exploration rule") = "widen"
+    explore: ExploreRule = "widen"
     # MDE sets trained after each round on the same episodes, with training seeds seed, seed + 1, ...:
     # the first is the round's MDEs, the rest join them in the committee of "disagreement"
     committee: Annotated[Int, Field(ge=1, le=MAX_COMMITTEE)] = 1
@@ -142,7 +136,7 @@ class RoundsConfig:
 @config
 class Recipe:
     name: Str
-    seed: Annotated[Int, Field(ge=0)] = 0
+    seed: Seed = 0
     collect: CollectConfig = CollectConfig()
     augment: AugmentConfig = AugmentConfig()  # its seed is the recipe's (see `augment_config`)
     train: TrainConfig = TrainConfig()

@@ -27,7 +27,6 @@ the MDEs are retrained on every round's episodes, earlier episodes keeping their
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline import atomic
@@ -44,7 +43,7 @@ from pipeline.sole_writer import sole_writer
 from pipeline.train.trainer import METRICS_FILE, train_all
 from planner.errors import UserError
 from planner.methods import LEARNED
-from planner.schema import read_json_file
+from planner.schema import AtLeastOne, read_json_file, request
 
 ROUND_FILE = "round.json"
 ROUNDS_FILE = "rounds.json"
@@ -70,15 +69,13 @@ def round_sizes(total: int, rounds: int) -> list[int]:
     return [base + (1 if k < extra else 0) for k in range(rounds)]
 
 
-@dataclass(frozen=True)
+@request
 class RoundsPlan:
     recipe: Recipe
     out: Path
-    rounds: int
+    rounds: AtLeastOne
 
     def __post_init__(self) -> None:
-        if isinstance(self.rounds, bool) or not isinstance(self.rounds, int) or self.rounds < 1:
-            raise UserError(f"--rounds must be an integer >= 1, got {self.rounds!r}")
         for t in recipe_tasks(self.recipe):
             round_sizes(self.recipe.collect.episodes[t], self.rounds)
 

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, TypeVar
+from typing import Annotated, Literal, TypeVar
+
+from pydantic import BeforeValidator
 
 from planner.constants import METHODS
 from planner.errors import UserError
@@ -79,3 +81,9 @@ def check_methods(names: Sequence[str], where: str | None = "methods", unique: b
     if unique and twice:  # each trial of that method would run twice
         raise MethodError(f"{at}{twice[0]!r} is given more than once")
     return names
+
+
+# Declared method lists of configs and requests (a refusal, a MethodError, is a ValueError that pydantic
+# names the field of): a rotation may repeat a method to weight it, an evaluation runs each once.
+Methods = Annotated[tuple[str, ...], BeforeValidator(lambda v: check_methods(v, None))]
+UniqueMethods = Annotated[tuple[str, ...], BeforeValidator(lambda v: check_methods(v, None, unique=True))]

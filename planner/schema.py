@@ -8,6 +8,8 @@ run-format package builds its schemas from these.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
 import math
 from numbers import Integral
@@ -19,7 +21,7 @@ from typing import Annotated, Any
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, ValidationError
 from pydantic.dataclasses import dataclass as pydantic_dataclass
 
-from planner.constants import SCHEMA_VERSION, TASKS
+from planner.constants import EXPLORE_RULES, SCHEMA_VERSION, TASKS
 from planner.errors import UserError
 
 SHA256_PATTERN = r"^[0-9a-f]{64}$"
@@ -41,6 +43,7 @@ def one_of(names: tuple[str, ...], what: str):
 
 
 TaskName = one_of(TASKS, "task")
+ExploreRule = one_of(EXPLORE_RULES, "exploration rule")  # how rounds' exploring episodes trust (planner.mde)
 
 
 def _this_version(v: int) -> int:
@@ -60,6 +63,8 @@ Real = Annotated[float, Strict()]  # an int or a float; inf allowed (a time limi
 Number = Annotated[float, Strict(), Field(allow_inf_nan=False)]  # finite
 Bool = Annotated[bool, Strict()]
 Str = Annotated[str, Strict()]
+Seed = Annotated[Int, Field(ge=0)]  # seeds feed numpy's SeedSequence, which takes no negative entropy
+AtLeastOne = Annotated[Int, Field(ge=1)]  # workers, rounds: a count that cannot be none
 
 
 def config(cls):
@@ -69,8 +74,48 @@ def config(cls):
     return pydantic_dataclass(frozen=True, config=ConfigDict(extra="forbid"))(cls)
 
 
-# Values outside the config dataclasses (the benchmarks' argparse types, the request dataclasses the CLI
-# fills) are checked with these.
+def own_error(err: ValidationError) -> UserError | None:
+    """The UserError a config's own checks raised (its __post_init__, which pydantic wraps), if that
+    is what refused it: such an error names its options and says what to do itself."""
+    first = err.errors()[0]
+    own = first.get("ctx", {}).get("error")
+    return own if not first.get("loc") and isinstance(own, UserError) else None
+
+
+def option_refusal(err: ValidationError, flags: dict[str, str] | None = None) -> str:
+    """A refusal of CLI options in one line, naming the option: the field's `--name`, or what `flags`
+    maps the field to (e.g. {"timeout_s": "--timeout"})."""
+    own = own_error(err)
+    if own is not None:
+        return str(own)
+    loc, what = first_error(err)
+    field = str(loc[0]) if loc else ""
+    return f"{(flags or {}).get(field, '--' + field.replace('_', '-'))}: {what}"
+
+
+def request(cls):
+    """A config dataclass that is a command's door: its fields are the command's arguments, and a
+    refusal, when it is made or replaced, is a UserError of one line naming the option (`OPTIONS`, a
+    ClassVar, maps a field to its option when the option is not --<field>). What its __post_init__
+    raises (checks of the file system and of fields together) comes out as raised."""
+    cls = config(cls)
+    init = cls.__init__
+    names = [f.name for f in dataclasses.fields(cls) if f.init]
+
+    @functools.wraps(init)
+    def checked_init(self, *args: Any, **kwargs: Any) -> None:
+        if len(args) > len(names):
+            raise TypeError(f"{cls.__name__} takes {len(names)} arguments, {len(args)} given")
+        try:  # by name, so that a refusal of a positional argument names its field too
+            init(self, **dict(zip(names, args)), **kwargs)
+        except ValidationError as e:
+            raise own_error(e) or UserError(option_refusal(e, getattr(cls, "OPTIONS", None))) from None
+
+    cls.__init__ = checked_init
+    return cls
+
+
+# Values outside the config dataclasses (the benchmarks' argparse types) are checked with these.
 
 def is_count(v: Any, least: int = 0, most: int | None = None) -> bool:
     """An integer (not a bool) >= least (and <= most, when given)."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,8 +144,9 @@ def test_sim_workers_bounds_follow_the_executor(monkeypatch):
     with pytest.raises(UserError, match="--workers 2 x --sim-workers 2 = 4 busy processes on 2 cores"):
         check_sim_workers("local", 2, 2)
     check_sim_workers("ray", 2, 4)  # the cluster's CPUs bound the jobs in flight instead
-    with pytest.raises(UserError, match="at least 1"):
-        check_sim_workers("ray", 1, 0)
+    from pipeline.collect.runner import CollectRequest
+    with pytest.raises(UserError, match=r"^--sim-workers: Input should be greater than or equal to 1 \(got 0\)$"):
+        CollectRequest(run_dir=Path("/nonexistent/run"), task="rod-in-box", episodes=1, executor="ray", sim_workers=0)
     assert sim_backend("ray") == "ray" and sim_backend("local") == "process"
     # without actors every job is submitted (Ray's CPU accounting bounds them); with them CPUs // S
     assert ray_jobs_in_flight(8, 100, 1) == 100

@@ -10,7 +10,7 @@ from typing import Annotated
 from pydantic import Field
 
 from planner.constants import DEVIATIONS, NOISE_PARAM_SIGMA, NOISE_STATE_SIGMA
-from planner.schema import Int, Number, config, one_of
+from planner.schema import Int, Number, Seed, config, one_of
 
 # Yaw parameters get angular noise, not the 3 cm of positions: 2 degrees, about twice the
 # perception noise on yaw, small next to the 5 degree yaw tolerance of the skills.
@@ -23,7 +23,7 @@ Sigma = Annotated[Number, Field(ge=0)]
 
 @config
 class AugmentConfig:
-    seed: Annotated[Int, Field(ge=0)] = 0
+    seed: Seed = 0
     n_noise: Annotated[Int, Field(ge=0, le=MAX_NOISE_COPIES)] = 20  # noisy copies of the swap-doubled training set
     state_sigma: Sigma = NOISE_STATE_SIGMA
     param_sigma: Sigma = NOISE_PARAM_SIGMA

@@ -14,7 +14,7 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from mcap.reader import make_reader
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -30,21 +30,23 @@ from pipeline.runs.run_dir import listed_episodes, not_a_dir
 from planner.constants import SCHEMA_VERSION
 from planner.digest import sha256_file
 from planner.errors import UserError
+from planner.schema import request
 
 EPISODE_GAP_S = 1.0
 BAG_VERSION = 9
 _NS = 1_000_000_000
 
 
-@dataclass(frozen=True)
+@request
 class ExportRequest:
     run: Path
     out: Path
 
+    OPTIONS: ClassVar[dict[str, str]] = {"run": "RUN"}
+
     def __post_init__(self) -> None:
-        run = Path(self.run)
-        if not run.is_dir():
-            raise UserError(f"{not_a_dir(run)}; give a directory written by `pipe collect` or `pipe import-bag`")
+        if not self.run.is_dir():
+            raise UserError(f"{not_a_dir(self.run)}; give a directory written by `pipe collect` or `pipe import-bag`")
 
 
 @dataclass

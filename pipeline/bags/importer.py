@@ -12,9 +12,10 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import Annotated, ClassVar, Protocol
 
 import numpy as np
+from pydantic import Field
 
 from pipeline import atomic
 from pipeline.bags.mapping import Mapping, load_mapping
@@ -30,6 +31,7 @@ from pipeline.sole_writer import sole_writer
 from planner.digest import sha256_tree
 from planner.errors import UserError
 from planner.records import Frame, PlanRecord, PlanStep, Transition
+from planner.schema import Bool, request
 from planner.skills import terminated
 from planner.state import State
 from planner.tasks import Task
@@ -45,20 +47,20 @@ class ModelSource(Protocol):
     def get(self, name: str): ...
 
 
-@dataclass(frozen=True)
+@request
 class ImportRequest:
-    bags: tuple[Path, ...]
+    bags: Annotated[tuple[Path, ...], Field(min_length=1)]
     mapping_path: Path
     out: Path
-    append: bool = False
+    append: Bool = False
+
+    OPTIONS: ClassVar[dict[str, str]] = {"bags": "BAG", "mapping_path": "--mapping"}
 
     def __post_init__(self) -> None:
-        if not self.bags:
-            raise UserError("give at least one bag to import")
         for bag in self.bags:
-            if not Path(bag).exists():
+            if not bag.exists():
                 raise UserError(f"bag {bag} not found")
-        out = Path(self.out)
+        out = self.out
         if out.exists() and not out.is_dir():
             raise RunError(f"{out} is a file, not a run directory; choose another --out")
         if out.exists() and any(out.iterdir()) and not self.append:

@@ -5,62 +5,60 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Annotated, ClassVar
+
+from pydantic import Field
 
 from pipeline.collect.episode import EpisodeSpec, adopted_entry, collect_episode, load_mdes
-from pipeline.executors import check_executor, check_sim_workers, ensure_ray, hand_over, run_jobs, sim_backend
+from pipeline.executors import Executor, check_executor, check_sim_workers, ensure_ray, hand_over, run_jobs, sim_backend
 from pipeline.recipe import CollectConfig
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.run_dir import RunDir, Verification, check_run_dir
-from pipeline.runs.schemas import MAX_EPISODE
+from pipeline.runs.schemas import EpisodeCount
 from pipeline.seeds import job_seed
 from pipeline.sole_writer import sole_writer
-from planner.constants import DISAGREEMENT, EXPLORE_RULES
+from planner.constants import DISAGREEMENT
 from planner.errors import UserError
-from planner.methods import LEARNED, check_methods
-from planner.schema import is_count, is_number
-from planner.tasks import Task
+from planner.methods import LEARNED, Methods
+from planner.schema import AtLeastOne, ExploreRule, Int, Number, Seed, Str, TaskName, request
 
 
-@dataclass
+@request
 class CollectRequest:
+    """What `pipe collect` (and a reproduction's collect stage) is asked for, declared: a refusal is
+    one line naming the option."""
+
     run_dir: Path
-    task: str
-    episodes: int
-    seed: int = 0
-    workers: int = 1
-    executor: str = "local"
-    ray_address: str | None = None
+    task: TaskName
+    episodes: EpisodeCount
+    seed: Seed = 0
+    workers: AtLeastOne = 1
+    executor: Executor = "local"
+    ray_address: Str | None = None
     config: CollectConfig = field(default_factory=CollectConfig)
-    recipe_name: str = "default"
+    recipe_name: Str = "default"
     mdes_dir: Path | None = None
     # collection rounds (pipeline.rounds): episode numbers start here (seeds follow the number, so a
     # round's episodes start where one-shot collection's episodes of the same numbers do), the
     # planning modes in rotation, and ours' exploration on every other episode of ours
-    first_index: int = 0
-    rotation: tuple[str, ...] | None = None
-    explore_band: float = 0.0
-    explore: str = "widen"  # planner.constants.EXPLORE_RULES
+    first_index: Annotated[Int, Field(ge=0)] = 0
+    rotation: Methods | None = None
+    explore_band: Annotated[Number, Field(ge=0)] = 0.0
+    explore: ExploreRule = "widen"
     # with "disagreement": the MDE dirs that join `mdes_dir` in the committee (planner.mde.Committee)
     committee: tuple[Path, ...] = ()
-    round: int | None = None
-    sim_workers: int = 1  # processes for each plan's simulator predictions: the same episodes, faster
+    round: Annotated[Int, Field(ge=0)] | None = None
+    sim_workers: AtLeastOne = 1  # processes for each plan's simulator predictions: the same episodes, faster
+
+    OPTIONS: ClassVar[dict[str, str]] = {"run_dir": "--out", "mdes_dir": "--mdes"}
 
     def __post_init__(self) -> None:
-        Task(self.task)  # validates the name
-        if not is_count(self.episodes, 1, MAX_EPISODE):
-            raise UserError(f"--episodes must be an integer in [1, {MAX_EPISODE}], got {self.episodes}")
-        check_executor(self.executor, self.workers, self.ray_address)
+        # what the declared fields cannot say alone: their combinations and the file system
+        check_executor(self.executor, self.ray_address)
         check_sim_workers(self.executor, self.workers, self.sim_workers)
         check_run_dir(self.run_dir)
-        if self.mdes_dir is not None and not Path(self.mdes_dir).is_dir():
+        if self.mdes_dir is not None and not self.mdes_dir.is_dir():
             raise UserError(f"MDE directory {self.mdes_dir} does not exist; give a directory written by `pipe train`")
-        if not is_count(self.first_index):
-            raise UserError(f"first episode number must be an integer >= 0, got {self.first_index!r}")
-        if not is_number(self.explore_band, 0):
-            raise UserError(f"exploration band must be a finite number >= 0, got {self.explore_band!r}")
-        if self.explore not in EXPLORE_RULES:
-            raise UserError(f"exploration rule must be one of {', '.join(EXPLORE_RULES)}, got {self.explore!r}")
-        self.committee = tuple(Path(d) for d in self.committee)
         if self.mdes_dir is not None and (self.explore == DISAGREEMENT) != bool(self.committee):
             raise UserError(f"exploration by {DISAGREEMENT} needs a committee of MDE dirs beside --mdes, and only it "
                             f"uses one; got rule {self.explore!r} with {len(self.committee)} other MDE dirs")
@@ -71,7 +69,7 @@ class CollectRequest:
     @property
     def methods(self) -> tuple[str, ...]:
         if self.rotation is not None:
-            return check_methods(self.rotation, "collection rotation")
+            return self.rotation
         # with learned MDEs the planner itself joins the rotation, as in iterative data collection
         return self.config.methods_for(self.task) + ((LEARNED,) if self.mdes_dir is not None else ())
 

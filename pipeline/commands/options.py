@@ -22,7 +22,7 @@ import typer
 from pydantic import ValidationError
 
 from planner.errors import UserError
-from planner.schema import first_error
+from planner.schema import option_refusal
 
 T = TypeVar("T")
 
@@ -113,6 +113,4 @@ def overrides(config: T, flags: dict[str, str] | None = None, **given: Any) -> T
     try:
         return replace(config, **{k: v for k, v in given.items() if v is not None})
     except ValidationError as e:
-        loc, what = first_error(e)
-        field = str(loc[0]) if loc else ""
-        raise UserError(f"{(flags or {}).get(field, '--' + field.replace('_', '-'))}: {what}") from None
+        raise UserError(option_refusal(e, flags)) from None

@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, field
 from pathlib import Path
+from typing import ClassVar
 
 from pipeline import atomic
 from pipeline.evaluate.plots import plot_model_use, plot_planning_time, plot_success
 from pipeline.evaluate.report import report_markdown
 from pipeline.evaluate.results import summarise
 from pipeline.evaluate.trial import TrialSpec, run_trial
-from pipeline.executors import check_executor, check_sim_workers, hand_over, run_jobs, sim_backend
+from pipeline.executors import Executor, check_executor, check_sim_workers, hand_over, run_jobs, sim_backend
 from pipeline.reporting import SILENT, Reporter
-from pipeline.runs.schemas import EVAL_INFO, MAX_TRIALS, RESULTS_FILE
+from pipeline.runs.schemas import EVAL_INFO, RESULTS_FILE, TrialCount
 from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, read_eval_info, read_trials
 from pipeline.seeds import job_seed
 from pipeline.sole_writer import sole_writer
@@ -22,39 +23,40 @@ from planner.constants import METHODS, SCHEMA_VERSION
 from planner.errors import UserError
 from planner.mde import WEIGHTS_FILE, MDESet
 from planner.mde_meta import RECORD_FIELDS, MDEMeta
-from planner.methods import check_methods
+from planner.methods import UniqueMethods
 from planner.planning import PlannerSettings
-from planner.schema import is_count
-from planner.tasks import Task
+from planner.schema import AtLeastOne, Seed, Str, TaskName, request
 
 
-@dataclass(frozen=True)  # checked once, with its MDE set: a changed field would leave the set behind
+@request  # checked once, with its MDE set: frozen, as a changed field would leave the set behind
 class EvalRequest:
-    task: str
+    """What `pipe eval` (and a reproduction's eval stage) is asked for, declared: a refusal is one
+    line naming the option."""
+
+    task: TaskName
     mdes_dir: Path
-    trials: int
+    trials: TrialCount
     out: Path
-    methods: tuple[str, ...] = METHODS
-    seed: int = 0
-    workers: int = 1
-    executor: str = "local"
-    ray_address: str | None = None
+    methods: UniqueMethods = METHODS
+    seed: Seed = 0
+    workers: AtLeastOne = 1
+    executor: Executor = "local"
+    ray_address: Str | None = None
     planner: PlannerSettings = field(default_factory=PlannerSettings)
-    sim_workers: int = 1  # processes for each plan's simulator predictions: the same trials, faster
+    sim_workers: AtLeastOne = 1  # processes for each plan's simulator predictions: the same trials, faster
     # the task's MDE set, checked once here (wrong task or schema: fail before any trial runs); what
     # eval.json and report.md record of it. Each trial worker loads its own.
     mde_set: MDESet = field(init=False, repr=False, compare=False)
 
+    OPTIONS: ClassVar[dict[str, str]] = {"mdes_dir": "--mdes"}
+
     def __post_init__(self) -> None:
-        Task(self.task)
-        object.__setattr__(self, "methods", check_methods(self.methods, "--methods", unique=True))
-        if not is_count(self.trials, 1, MAX_TRIALS):
-            raise UserError(f"--trials must be an integer in [1, {MAX_TRIALS}], got {self.trials}")
-        check_executor(self.executor, self.workers, self.ray_address)
+        # what the declared fields cannot say alone: their combinations and the file system
+        check_executor(self.executor, self.ray_address)
         check_sim_workers(self.executor, self.workers, self.sim_workers)
         if self.out.exists() and not self.out.is_dir():
             raise UserError(f"{self.out} is a file, not an evaluation directory; choose another --out")
-        object.__setattr__(self, "mde_set", MDESet.load(Path(self.mdes_dir), self.task))
+        object.__setattr__(self, "mde_set", MDESet.load(self.mdes_dir, self.task))
 
     def specs(self) -> list[TrialSpec]:
         return [TrialSpec(self.task, m, i, job_seed(self.seed, "eval", self.task, i), self.planner,

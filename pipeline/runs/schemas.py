@@ -14,6 +14,7 @@ wall_time_s, ...); every key a reader reads is declared here, strictly typed and
 from __future__ import annotations
 
 import posixpath
+from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
@@ -22,12 +23,14 @@ from planner.pairs import pair_name
 from planner.search import ANCHOR
 from planner.state import STATE_DIM
 from planner.schema import (  # noqa: F401  (SchemaError, schema_error, validate: used by the readers)
-    Count, Finite, NonNegative, SchemaError, Sha256, TaskName, ThisVersion, one_of, schema_error, validate,
+    Count, Finite, Int, NonNegative, SchemaError, Sha256, TaskName, ThisVersion, one_of, schema_error, validate,
 )
 
 EPISODES = "episodes"  # the folder of a run that holds its episode files
 MAX_EPISODE = 10**7  # far above any run; bounds ids read from a hand-edited manifest, and --episodes
 MAX_TRIALS = 10**7  # the same for an evaluation's trials per method and task (--trials)
+EpisodeCount = Annotated[Int, Field(ge=1, le=MAX_EPISODE)]  # episodes a run holds (--episodes, a recipe's)
+TrialCount = Annotated[Int, Field(ge=1, le=MAX_TRIALS)]  # trials per method and task (--trials, a recipe's)
 
 
 def episode_file(index: int) -> str:

@@ -13,7 +13,7 @@ from planner.constants import (
 )
 from planner.errors import UserError
 from planner.mde_meta import MAX_HIDDEN, MAX_LAYERS
-from planner.schema import Bool, Int, Number, config, one_of
+from planner.schema import Bool, Int, Number, Seed, config, one_of
 
 
 class TrainError(UserError):
@@ -37,7 +37,7 @@ class TrainConfig:
     # epochs without a val improvement before stopping (0: the first such epoch)
     patience: Annotated[Int, Field(ge=0)] = 20
     min_delta: Annotated[Number, Field(ge=0)] = 0.0  # an improvement must beat the best val loss by more than this
-    seed: Annotated[Int, Field(ge=0)] = 0
+    seed: Seed = 0
     # "data": chosen on the validation split (pipeline.train.dmax); "capped": the same, above Table 5
     # only on enough accepted rows; "tested": as capped, and below every validation row only on wrong
     # rows beyond chance; "paper": Table 5

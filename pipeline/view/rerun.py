@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import rerun as rr
 import rerun.blueprint as rrb
@@ -22,27 +23,30 @@ from pipeline.view.episode import EpisodeLogger, MdeLookup
 from pipeline.view.search import SearchLogger
 from pipeline.view.sources import ViewSource, resolve
 from planner.errors import UserError
+from planner.schema import Bool, request
 
 APPLICATION_ID = "mde-pipeline"
 EPISODE_GAP_S = 1.0
 TMP_SUFFIX = ".tmp"
 
 
-@dataclass(frozen=True)
+@request
 class ViewRequest:
     path: Path
     save: Path | None = None
-    spawn: bool = False
+    spawn: Bool = False
     mdes: Path | None = None
+
+    OPTIONS: ClassVar[dict[str, str]] = {"path": "PATH"}
 
     def __post_init__(self) -> None:
         if self.save is not None:
-            save = Path(self.save)
+            save = self.save
             if save.suffix != ".rrd":
                 raise UserError(f"--save {save}: the recording file must end in .rrd")
             if save.is_dir():
                 raise UserError(f"--save {save} is a directory; give a file name ending in .rrd")
-        if self.mdes is not None and not Path(self.mdes).is_dir():
+        if self.mdes is not None and not self.mdes.is_dir():
             raise UserError(f"--mdes {self.mdes} is not a directory; give the directory written by `pipe train`")
 
 

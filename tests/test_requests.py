@@ -1,0 +1,108 @@
+"""The requests the commands fill (collect, eval, rounds, import/export, view) are declared schemas:
+a refusal is one line naming the option, whether the request is made or replaced, and what their
+own checks raise keeps its type."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from pipeline.bags.exporter import ExportRequest
+from pipeline.bags.importer import ImportRequest
+from pipeline.collect.runner import CollectRequest
+from pipeline.evaluate.runner import EvalRequest
+from pipeline.recipe import parse_recipe
+from pipeline.rounds import RoundsPlan
+from pipeline.runs.manifest import RunError
+from pipeline.view.rerun import ViewRequest
+from planner.errors import UserError
+from planner.mde import MDELoadError
+
+TASK = "rod-in-box"
+RUN = Path("/nonexistent/run")
+
+
+def _collect(**given):
+    return CollectRequest(**{"run_dir": RUN, "task": TASK, "episodes": 2, **given})
+
+
+@pytest.mark.parametrize("given, line", [
+    ({"episodes": 0}, "--episodes: Input should be greater than or equal to 1 (got 0)"),
+    ({"episodes": 10**7 + 1}, "--episodes: Input should be less than or equal to 10000000 (got 10000001)"),
+    ({"episodes": True}, "--episodes: Input should be a valid integer (got True)"),
+    ({"episodes": 2.0}, "--episodes: Input should be a valid integer (got 2.0)"),
+    ({"seed": -1}, "--seed: Input should be greater than or equal to 0 (got -1)"),
+    ({"workers": 0}, "--workers: Input should be greater than or equal to 1 (got 0)"),
+    ({"sim_workers": 0}, "--sim-workers: Input should be greater than or equal to 1 (got 0)"),
+    ({"task": "rod-in-cup"}, "--task: unknown task; expected one of rod-in-box, rod-in-drawer (got 'rod-in-cup')"),
+    ({"executor": "dask"}, "--executor: unknown executor; expected one of local, ray (got 'dask')"),
+    ({"run_dir": 3}, "--out: Input is not a valid path for <class 'pathlib.Path'> (got 3)"),
+    ({"rotation": "ours"}, "--rotation: give a list of methods, e.g. ['ours'], not str 'ours' (got 'ours')"),
+    ({"explore_band": float("nan")}, "--explore-band: Input should be a finite number (got nan)"),
+    ({"explore": "seek"}, "--explore: unknown exploration rule; expected one of widen, boundary, disagreement "
+                          "(got 'seek')"),
+    ({"first_index": -1}, "--first-index: Input should be greater than or equal to 0 (got -1)"),
+    ({"surprise": 1}, "--surprise: unknown key (misspelt, or not read by this version) (got 1)"),
+])
+def test_a_collect_request_refuses_a_bad_argument_in_one_line_naming_it(given, line):
+    with pytest.raises(UserError) as e:
+        _collect(**given)
+    assert str(e.value) == line and type(e.value) is UserError
+
+
+def test_a_replaced_request_is_checked_again():
+    req = _collect()
+    with pytest.raises(UserError, match=r"^--episodes: Input should be greater than or equal to 1 \(got 0\)$"):
+        dataclasses.replace(req, episodes=0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        req.episodes = 0  # frozen: what identity() and spec() read cannot change after the check
+
+
+def test_what_a_requests_own_checks_raise_keeps_its_type(tmp_path):
+    a_file = tmp_path / "run"
+    a_file.write_text("")
+    with pytest.raises(RunError, match="is a file, not a run directory"):
+        _collect(run_dir=a_file)
+    with pytest.raises(UserError, match=r"^--ray-address h:1 needs --executor ray"):
+        _collect(ray_address="h:1")
+
+
+def test_a_collect_request_takes_strings_as_paths_and_lists_as_tuples(tmp_path):
+    members = [tmp_path / "seed_1", tmp_path / "seed_2"]
+    for d in (tmp_path / "mdes", *members):
+        d.mkdir()
+    req = _collect(run_dir=str(RUN), mdes_dir=str(tmp_path / "mdes"), committee=[str(d) for d in members],
+                   explore="disagreement", rotation=["ours", "ours", "random-model"])
+    assert req.run_dir == RUN and req.mdes_dir == tmp_path / "mdes" and req.committee == tuple(members)
+    assert req.methods == ("ours", "ours", "random-model")  # a rotation may repeat a mode to weight it
+
+
+def test_an_eval_request_checks_its_arguments_before_its_mde_set(tmp_path):
+    def refused(**given) -> str:
+        with pytest.raises(UserError) as e:
+            EvalRequest(**{"task": TASK, "mdes_dir": tmp_path / "none", "trials": 2, "out": tmp_path / "e", **given})
+        return str(e.value)
+
+    assert refused(trials=0) == "--trials: Input should be greater than or equal to 1 (got 0)"
+    assert refused(methods=("ours", "ours")) == "--methods: 'ours' is given more than once (got ('ours', 'ours'))"
+    assert refused(methods=()).startswith("--methods: no methods given")
+    assert refused(mdes_dir=None) == "--mdes: Input is not a valid path for <class 'pathlib.Path'> (got None)"
+    with pytest.raises(MDELoadError, match="MDE directory .*none not found"):  # the fields pass: then the set
+        EvalRequest(task=TASK, mdes_dir=tmp_path / "none", trials=2, out=tmp_path / "e")
+
+
+def test_the_other_requests_declare_their_arguments(tmp_path):
+    with pytest.raises(UserError, match=r"^--rounds: Input should be greater than or equal to 1 \(got 0\)$"):
+        RoundsPlan(parse_recipe({}, "r.toml"), tmp_path, 0)
+    with pytest.raises(UserError, match=r"^--rounds: Input should be a valid integer \(got True\)$"):
+        RoundsPlan(parse_recipe({}, "r.toml"), tmp_path, True)
+    with pytest.raises(UserError, match=r"^BAG: Tuple should have at least 1 item"):
+        ImportRequest((), tmp_path / "m.toml", tmp_path / "run")
+    with pytest.raises(UserError, match=r"^--append: Input should be a valid boolean"):
+        ImportRequest((tmp_path,), tmp_path / "m.toml", tmp_path / "run", append="yes")
+    with pytest.raises(UserError, match="run directory .* does not exist"):
+        ExportRequest(tmp_path / "none", tmp_path / "bag")
+    with pytest.raises(UserError, match=r"^--spawn: Input should be a valid boolean"):
+        ViewRequest(tmp_path, spawn=1)
