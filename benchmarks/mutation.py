@@ -51,6 +51,8 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/augment/augment.py": ("tests/test_augment.py",),
     "pipeline/recipe.py": ("tests/test_recipe.py",),
     "pipeline/bags/mapping.py": ("tests/test_bags.py",),
+    "pipeline/collect/runner.py": ("tests/test_requests.py",),
+    "planner/schema.py": ("tests/test_schema.py", "tests/test_requests.py"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

@@ -1,5 +1,5 @@
-"""The shared pieces of the declared schemas (pydantic v2): field types, the config dataclass and the
-one-line error.
+"""The shared pieces of the declared schemas (pydantic v2): field types, the config dataclass, the
+request (a config that is a command's door) and the one-line error.
 
 They live in `planner`, not in `pipeline.runs.schemas`, because the planner reads one of the files
 itself (an MDE's meta.json, planner/mde_meta.py) and `planner` must never import `pipeline`; the
@@ -11,9 +11,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-import math
-from numbers import Integral
-from numbers import Real as RealNumber
 from pathlib import Path
 from collections.abc import Callable
 from typing import Annotated, Any
@@ -113,25 +110,6 @@ def request(cls):
 
     cls.__init__ = checked_init
     return cls
-
-
-# Values outside the config dataclasses (the benchmarks' argparse types) are checked with these.
-
-def is_count(v: Any, least: int = 0, most: int | None = None) -> bool:
-    """An integer (not a bool) >= least (and <= most, when given)."""
-    return not isinstance(v, bool) and isinstance(v, Integral) and v >= least and (most is None or v <= most)
-
-
-def is_number(v: Any, lo: float = -math.inf, hi: float = math.inf, *, finite: bool = True) -> bool:
-    """A real number (not a bool) in [lo, hi]; finite unless told otherwise; never NaN. An integer too
-    large for a float is no number here (TOML and JSON can hold one)."""
-    if isinstance(v, bool) or not isinstance(v, RealNumber):
-        return False
-    try:
-        x = float(v)
-    except OverflowError:
-        return False
-    return not math.isnan(x) and (math.isfinite(x) or not finite) and lo <= x <= hi
 
 
 class SchemaError(UserError):

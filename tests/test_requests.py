@@ -106,3 +106,67 @@ def test_the_other_requests_declare_their_arguments(tmp_path):
         ExportRequest(tmp_path / "none", tmp_path / "bag")
     with pytest.raises(UserError, match=r"^--spawn: Input should be a valid boolean"):
         ViewRequest(tmp_path, spawn=1)
+
+
+def _plan(rotation: tuple[str, ...], n: int = 12, **given) -> list[tuple[int, str, float]]:
+    req = _collect(rotation=rotation, episodes=n, explore_band=0.5, round=1, **given)
+    return [(s.index, s.method, s.explore_band) for s in map(req.spec, req.indices)]
+
+
+def test_every_other_turn_of_ours_explores_counted_over_the_rotation():
+    ours = [i for i, m, _ in _plan(("ours", "random-model", "ours")) if m == "ours"]
+    explores = [i for i, _, band in _plan(("ours", "random-model", "ours")) if band]
+    assert ours == [0, 2, 3, 5, 6, 8, 9, 11] and explores == [2, 5, 8, 11]  # ours' turns 1, 3, 5, 7
+    assert [i for i, _, band in _plan(("random-model", "ours")) if band] == [3, 7, 11]
+    assert [i for i, _, band in _plan(("ours",), 6) if band] == [1, 3, 5]
+    assert {band for *_, band in _plan(("ours",), 6)} == {0.0, 0.5}  # the band itself, only when exploring
+    assert not any(band for *_, band in _plan(("simulator-only", "random-model")))
+
+
+def test_a_later_rounds_episodes_are_numbered_and_seeded_as_one_shot_collections(tmp_path):
+    one_shot = _collect(episodes=7)
+    later = _collect(episodes=3, first_index=4, round=1)
+    assert list(later.indices) == [4, 5, 6]
+    for i in later.indices:
+        a, b = one_shot.spec(i), later.spec(i)
+        assert (a.index, a.seed, a.method) == (b.index, b.seed, b.method)
+    assert len({one_shot.spec(i).seed for i in one_shot.indices}) == 7
+    assert _collect(seed=1).spec(0).seed != one_shot.spec(0).seed
+
+
+def test_identity_holds_what_fixes_the_episodes(tmp_path):
+    base = _collect().identity()
+    assert set(base) == {"task", "seed", "methods", "planner", "mdes"} and base["mdes"] is None
+    assert base["methods"] == ["simulator-only", "analytical-only", "random-model"]
+    (tmp_path / "mdes").mkdir()
+    with_mdes = _collect(mdes_dir=tmp_path / "mdes").identity()
+    assert with_mdes["methods"][-1] == "ours" and with_mdes["mdes"] == str((tmp_path / "mdes").resolve())
+    rounds = _collect(round=2, first_index=5, explore_band=0.25).identity()
+    assert {k: rounds[k] for k in ("round", "first_index", "explore_band")} == {
+        "round": 2, "first_index": 5, "explore_band": 0.25}
+    assert "explore" not in rounds and _collect(round=2, explore="boundary").identity()["explore"] == "boundary"
+    assert _collect(explore="boundary").identity() == base  # outside rounds no rule is recorded
+
+
+def test_only_an_episode_file_of_the_run_can_be_adopted(tmp_path):
+    from pipeline.collect.runner import _adopted
+
+    req = _collect(episodes=3, first_index=2)
+    for name in ("episode_000001.mcap", "episode_000005.mcap", "notes.mcap", "episode_x.mcap"):
+        assert _adopted(req, tmp_path / name) is None  # no file is read for these
+
+
+def test_the_collect_summary_counts_the_run():
+    from pipeline.collect.runner import CollectSummary
+    from pipeline.runs.run_dir import Verification
+
+    entries = [{"episode": i, "n_transitions": 2, "skills": ["Pick", "LiftAndDrop"], "planner": m,
+                "plan_found": i != 2, "goal_reached": i == 0} for i, m in enumerate(["ours", "ours", "random-model"])]
+    rows = dict(CollectSummary(RUN, Verification(good=entries[:1], broken=["x"], adopted=[]), entries[1:],
+                               entries).rows())
+    assert rows["episodes"] == "3 (2 collected now, 1 verified)"
+    assert (rows["broken files moved aside"], rows["unlisted files adopted"]) == ("1", "0")
+    assert rows["transitions"] == "6" and rows["transitions per skill"] == "LiftAndDrop 3, Pick 3"
+    assert (rows["plan found"], rows["goal reached"]) == ("2/3", "1/3")
+    assert rows["planning modes"] == "ours 2, random-model 1"
+    assert dict(CollectSummary(RUN, Verification(), [], []).rows())["transitions per skill"] == "-"
