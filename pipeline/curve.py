@@ -10,8 +10,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 from matplotlib.figure import Figure
+from pydantic import BeforeValidator, Field
 
 from pipeline import atomic
 from pipeline.augment.source import EpisodeTransitions
@@ -20,7 +22,8 @@ from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
 from pipeline.reproduce import ReproduceLayout, augment_stage, collect_stage, eval_stage, recipe_tasks, train_stage
 from pipeline.sole_writer import sole_writer
-from planner.errors import UserError
+from planner.methods import UniqueMethods
+from planner.schema import AtLeastOne, Number, request
 
 CURVE_FILE = "curve.json"
 SERIES_MARKERS = ("o", "s", "^", "D", "v")
@@ -46,20 +49,53 @@ class CurvePoint:
         return "size_" + "_".join(str(n) for n in self.episodes.values())
 
 
-def curve_points(recipe: Recipe, fractions: list[float]) -> list[CurvePoint]:
-    if not fractions or any(not 0 < f <= 1 for f in fractions):
-        raise UserError(f"--fractions must be numbers in (0, 1], got {fractions}")
+def _comma_list(value):
+    """A comma-separated option's parts ("0.5, 1" -> ["0.5", "1"]); any other value as given."""
+    return [x.strip() for x in value.split(",") if x.strip()] if isinstance(value, str) else value
+
+
+def _number(text):
+    """A share written as text is read as a number; anything else is left to the field's type."""
+    if not isinstance(text, str):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{text!r} is not a number") from None
+
+
+Share = Annotated[Number, BeforeValidator(_number), Field(gt=0, le=1)]  # of a recipe's episodes per task
+
+
+def _some_shares(value):
+    shares = _comma_list(value)
+    if not shares:
+        raise ValueError("no shares given, e.g. 0.5,1")
+    return shares
+
+
+@request
+class CurveRequest:
+    """What `pipe learning-curve` is asked for, declared: a refusal is one line naming the option."""
+
+    recipe: Recipe
+    out: Path
+    fractions: Annotated[tuple[Share, ...], BeforeValidator(_some_shares)] = (1.0,)
+    methods: Annotated[UniqueMethods, BeforeValidator(_comma_list)] = ("ours",)
+    workers: AtLeastOne = 1
+
+
+def curve_points(recipe: Recipe, fractions: tuple[float, ...]) -> list[CurvePoint]:
     out = []
     for f in sorted(set(fractions)):
         out.append(CurvePoint(f, {t: max(2, round(f * recipe.collect.episodes[t])) for t in recipe_tasks(recipe)}))
     return out
 
 
-def learning_curve(recipe: Recipe, out: Path, fractions: list[float], methods: tuple[str, ...], *,
-                   workers: int = 1, progress: Reporter = SILENT, say=lambda msg: None) -> dict:
-    points = curve_points(recipe, fractions)
-    with sole_writer(Path(out)):  # one learning curve per output directory; each stage holds its own too
-        return _learning_curve(recipe, Path(out), points, methods, workers, progress, say)
+def learning_curve(req: CurveRequest, *, progress: Reporter = SILENT, say=lambda msg: None) -> dict:
+    with sole_writer(req.out):  # one learning curve per output directory; each stage holds its own too
+        return _learning_curve(req.recipe, req.out, curve_points(req.recipe, req.fractions), req.methods,
+                               req.workers, progress, say)
 
 
 def _learning_curve(recipe: Recipe, out: Path, points: list[CurvePoint], methods: tuple[str, ...], workers: int,

@@ -170,3 +170,26 @@ def test_the_collect_summary_counts_the_run():
     assert (rows["plan found"], rows["goal reached"]) == ("2/3", "1/3")
     assert rows["planning modes"] == "ours 2, random-model 1"
     assert dict(CollectSummary(RUN, Verification(), [], []).rows())["transitions per skill"] == "-"
+
+
+def test_a_learning_curve_request_reads_its_comma_separated_options(tmp_path):
+    from pipeline.curve import CurveRequest, curve_points
+
+    rec = parse_recipe({"collect": {"episodes": {"rod-in-box": 12}}}, "r.toml")
+    req = CurveRequest(rec, tmp_path, " 1, 0.5,0.25 ,", "ours, simulator-only")
+    assert req.fractions == (1.0, 0.5, 0.25) and req.methods == ("ours", "simulator-only")
+    assert [p.episodes for p in curve_points(rec, req.fractions)] == [{"rod-in-box": 3}, {"rod-in-box": 6},
+                                                                     {"rod-in-box": 12}]
+
+    def refused(fractions="1", methods="ours") -> str:
+        with pytest.raises(UserError) as e:
+            CurveRequest(rec, tmp_path, fractions, methods)
+        return str(e.value)
+
+    assert refused("0,1") == "--fractions: Input should be greater than 0 (got '0')"
+    assert refused("1,1.01").startswith("--fractions: Input should be less than or equal to 1 (got '1.01')")
+    assert refused("half") == "--fractions: 'half' is not a number (got 'half')"
+    assert refused("nan") == "--fractions: Input should be a finite number (got nan)"
+    assert refused(",") == "--fractions: no shares given, e.g. 0.5,1 (got ',')"
+    assert refused(methods="ours,ours") == "--methods: 'ours' is given more than once (got ['ours', 'ours'])"
+    assert refused(methods="oracle").startswith("--methods: unknown method 'oracle'")

@@ -99,7 +99,7 @@ def test_doctor_repair_waits_for_no_writer(tmp_path, monkeypatch, capsys):
 def test_every_writing_stage_holds_its_directory(tmp_path, stage):
     from pipeline.augment.config import AugmentConfig
     from pipeline.augment.tables import build_tables
-    from pipeline.curve import learning_curve
+    from pipeline.curve import CurveRequest, learning_curve
     from pipeline.recipe import load_recipe
     from pipeline.reproduce import reproduce
     from pipeline.rounds import reproduce_rounds
@@ -110,7 +110,7 @@ def test_every_writing_stage_holds_its_directory(tmp_path, stage):
            "train": lambda: train_all(tmp_path / "no-data", out),
            "reproduce": lambda: reproduce(load_recipe("small"), out),
            "reproduce-rounds": lambda: reproduce_rounds(load_recipe("small"), out, 2),
-           "learning-curve": lambda: learning_curve(load_recipe("small"), out, [0.5, 1.0], ("ours",))}[stage]
+           "learning-curve": lambda: learning_curve(CurveRequest(load_recipe("small"), out, "0.5,1", ("ours",)))}[stage]
     with sole_writer(out):
         with pytest.raises(DirectoryInUse):
             run()

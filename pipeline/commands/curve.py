@@ -20,7 +20,7 @@ def learning_curve_cmd(
                                                   "times the paper's episodes)."),
     out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/curve-<recipe>): "
                                        "runs/, size_*/ (data, mdes, eval), curve.json, curve.png."),
-    fractions: str = typer.Option("0.167,0.333,0.667,1", "--fractions", help="Comma-separated shares of the "
+    fractions: str = typer.Option("0.167,0.333,0.667,1", "--fractions", help="Comma-separated shares (each in (0, 1]) of the "
                                   "recipe's episodes per task, one point each (the first episodes of each run)."),
     methods: str = typer.Option("ours", "--methods", help="Comma-separated planning methods to evaluate at "
                                 "every point."),
@@ -30,22 +30,15 @@ def learning_curve_cmd(
     """Collect the recipe's runs once, then for each fraction train MDEs on the first episodes of every
     run and evaluate the methods on the recipe's held-out seeds (the same at every point); writes
     curve.json and curve.png. Rerunning resumes."""
-    from pipeline.curve import learning_curve
+    from pipeline.curve import CurveRequest, learning_curve
     from pipeline.recipe import load_recipe
-    from planner.errors import UserError
-    from planner.methods import check_methods
 
     rec = load_recipe(recipe)
-    try:
-        shares = [float(x) for x in fractions.split(",") if x.strip()]
-    except ValueError:
-        raise UserError(f"--fractions must be comma-separated numbers, got {fractions!r}") from None
-    chosen = check_methods([m.strip() for m in methods.split(",") if m.strip()], "--methods", unique=True)
     out = out or options.check_out_dir(Path("out") / f"curve-{rec.name}")
+    req = CurveRequest(rec, out, fractions, methods, workers)
     console = Console()
     with progress_bars(quiet) as progress:
-        curve = learning_curve(rec, out, shares, chosen, workers=workers, progress=progress,
-                               say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
+        curve = learning_curve(req, progress=progress, say=lambda m: console.print(f"[bold cyan]== {m}[/bold cyan]"))
     table = Table(title=f"learning curve {rec.name}: {out}")
     for col in ("episodes", "task", "method", "success", "95 % CI", "trusted and wrong", "median plan s"):
         table.add_column(col, overflow="fold")
