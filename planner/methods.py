@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Annotated, Literal, TypeVar
 
-from pydantic import BeforeValidator
+from pydantic import AfterValidator, BeforeValidator
 
 from planner.constants import METHODS
 from planner.errors import UserError
@@ -85,5 +85,6 @@ def check_methods(names: Sequence[str], where: str | None = "methods", unique: b
 
 # Declared method lists of configs and requests (a refusal, a MethodError, is a ValueError that pydantic
 # names the field of): a rotation may repeat a method to weight it, an evaluation runs each once.
+MethodName = Annotated[str, AfterValidator(lambda v: method_spec(v).name)]
 Methods = Annotated[tuple[str, ...], BeforeValidator(lambda v: check_methods(v, None))]
 UniqueMethods = Annotated[tuple[str, ...], BeforeValidator(lambda v: check_methods(v, None, unique=True))]

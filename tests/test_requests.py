@@ -193,3 +193,19 @@ def test_a_learning_curve_request_reads_its_comma_separated_options(tmp_path):
     assert refused(",") == "--fractions: no shares given, e.g. 0.5,1 (got ',')"
     assert refused(methods="ours,ours") == "--methods: 'ours' is given more than once (got ['ours', 'ours'])"
     assert refused(methods="oracle").startswith("--methods: unknown method 'oracle'")
+
+
+def test_a_plan_request_declares_the_method_and_the_simulator_workers(monkeypatch):
+    import os
+
+    from pipeline.commands.plan import PlanRequest
+    from planner.domain import PlannerSettings
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    assert PlanRequest(TASK, 3, "random-model", PlannerSettings()).method == "random-model"
+    with pytest.raises(UserError, match=r"^--method: unknown method 'psychic'; choose one of ours, "):
+        PlanRequest(TASK, 3, "psychic", PlannerSettings())
+    with pytest.raises(UserError, match=r"^--seed: Input should be greater than or equal to 0 \(got -1\)$"):
+        PlanRequest(TASK, -1, "ours", PlannerSettings())
+    with pytest.raises(UserError, match=r"--sim-workers 3 = 3 busy processes on 2 cores"):
+        PlanRequest(TASK, 3, "ours", PlannerSettings(), sim_workers=3)

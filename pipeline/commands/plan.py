@@ -12,7 +12,11 @@ from rich.table import Table
 
 from pipeline.commands import options
 from pipeline.commands.app import app
+from pipeline.executors import check_sim_workers
 from planner.constants import METHODS, TASKS
+from planner.domain import PlannerSettings
+from planner.methods import MethodName
+from planner.schema import AtLeastOne, Seed, TaskName, request
 
 
 def load_preconditions(mdes: Optional[Path], task: str):
@@ -22,6 +26,21 @@ def load_preconditions(mdes: Optional[Path], task: str):
     from planner.mde import MDESet
 
     return MDESet.load(mdes, task)
+
+
+@request
+class PlanRequest:
+    """The arguments of `pipe plan`, declared (the MDEs' files are checked by their loader)."""
+
+    task: TaskName
+    seed: Seed
+    method: MethodName
+    planner: PlannerSettings
+    mdes: Path | None = None
+    sim_workers: AtLeastOne = 1
+
+    def __post_init__(self) -> None:
+        check_sim_workers("local", 1, self.sim_workers)
 
 
 @app.command("plan", short_help="Plan with one method, execute the plan, report statistics.")
@@ -38,23 +57,19 @@ def plan_cmd(
 ) -> None:
     """Plan from the world's start state for the seed, execute the plan in the world and report the plan,
     the planner statistics and whether the goal was reached (on the true state)."""
-    from pipeline.executors import check_sim_workers
-    from planner.methods import method_spec
-    from planner.planning import ModelPool, PlannerSettings, plan_and_execute
+    from planner.planning import ModelPool, plan_and_execute
     from planner.tasks import Task
     from planner.world.world import PybulletWorld
 
-    t = Task(task)
-    method_spec(method)
-    settings = options.overrides(PlannerSettings(), options.TIMEOUT_FLAG, timeout_s=timeout,
-                                 max_expansions=max_expansions)
-    pre = load_preconditions(mdes, task)
-    check_sim_workers("local", 1, sim_workers)
-    pool = ModelPool(t, sim_workers)
+    req = PlanRequest(task, seed, method, options.overrides(PlannerSettings(), options.TIMEOUT_FLAG, timeout_s=timeout,
+                                                            max_expansions=max_expansions), mdes, sim_workers)
+    t = Task(req.task)
+    pre = load_preconditions(req.mdes, req.task)
+    pool = ModelPool(t, req.sim_workers)
     try:
         with PybulletWorld(record=False) as world:
-            start = world.reset(t, seed)
-            outcome = plan_and_execute(world, t, start, method, pool, pre, settings, seed)
+            start = world.reset(t, req.seed)
+            outcome = plan_and_execute(world, t, start, req.method, pool, pre, req.planner, req.seed)
     finally:
         pool.close()
     result, execution, stats, goal = outcome.result, outcome.execution, outcome.result.stats, outcome.goal_reached
