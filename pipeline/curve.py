@@ -23,7 +23,7 @@ from pipeline.reporting import SILENT, Reporter
 from pipeline.reproduce import ReproduceLayout, augment_stage, collect_stage, eval_stage, recipe_tasks, train_stage
 from pipeline.sole_writer import sole_writer
 from planner.methods import UniqueMethods
-from planner.schema import AtLeastOne, Number, request
+from planner.schema import AtLeastOne, NumberText, comma_separated, request
 
 CURVE_FILE = "curve.json"
 SERIES_MARKERS = ("o", "s", "^", "D", "v")
@@ -49,26 +49,11 @@ class CurvePoint:
         return "size_" + "_".join(str(n) for n in self.episodes.values())
 
 
-def _comma_list(value):
-    """A comma-separated option's parts ("0.5, 1" -> ["0.5", "1"]); any other value as given."""
-    return [x.strip() for x in value.split(",") if x.strip()] if isinstance(value, str) else value
-
-
-def _number(text):
-    """A share written as text is read as a number; anything else is left to the field's type."""
-    if not isinstance(text, str):
-        return text
-    try:
-        return float(text)
-    except ValueError:
-        raise ValueError(f"{text!r} is not a number") from None
-
-
-Share = Annotated[Number, BeforeValidator(_number), Field(gt=0, le=1)]  # of a recipe's episodes per task
+Share = Annotated[NumberText, Field(gt=0, le=1)]  # of a recipe's episodes per task
 
 
 def _some_shares(value):
-    shares = _comma_list(value)
+    shares = comma_separated(value)
     if not shares:
         raise ValueError("no shares given, e.g. 0.5,1")
     return shares
@@ -81,7 +66,7 @@ class CurveRequest:
     recipe: Recipe
     out: Path
     fractions: Annotated[tuple[Share, ...], BeforeValidator(_some_shares)] = (1.0,)
-    methods: Annotated[UniqueMethods, BeforeValidator(_comma_list)] = ("ours",)
+    methods: Annotated[UniqueMethods, BeforeValidator(comma_separated)] = ("ours",)
     workers: AtLeastOne = 1
 
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import constants as C
-from planner.skills import SkillError, check_params, drop_misalignment, generate, holding, in_workspace, precondition
+from planner.skills import SkillError, drop_misalignment, generate, holding, in_workspace, precondition
 from planner.state import State
 from planner.tasks import Task
 from planner.world.world import StepInfo, World
@@ -69,16 +69,11 @@ def _preference(task: Task, skill: str, obs: State, a: np.ndarray) -> float:
     return 0.0
 
 
-def run_single_skill(world: World, task: Task, seed: int, skill: str | None, params: str | None) -> ReferenceRun:
-    """One skill with user-given parameters from the seed's start state; the skill's precondition
-    (including the workspace) is checked first, so a bad request fails before anything moves."""
-    if skill is None or params is None:
-        raise SkillError("--skill and --params go together")
-    try:
-        values = [float(x) for x in params.replace(" ", "").split(",") if x]
-    except ValueError:
-        raise SkillError(f"--params must be comma-separated numbers, got {params!r}") from None
-    a = check_params(skill, values)
+def run_single_skill(world: World, task: Task, seed: int, skill: str, params: tuple[float, ...]) -> ReferenceRun:
+    """One skill with user-given parameters (as many as the skill takes) from the seed's start state;
+    the skill's precondition (including the workspace) is checked first, so a bad request fails
+    before anything moves."""
+    a, values = np.asarray(params, dtype=np.float64), list(params)
     obs = world.reset(task, seed)
     if skill not in task.skills:
         raise SkillError(f"{skill} is not a skill of {task.name}; choose one of {', '.join(task.skills)}")

@@ -15,7 +15,7 @@ from pathlib import Path
 from collections.abc import Callable
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, ValidationError
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, Strict, ValidationError
 from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from planner.constants import EXPLORE_RULES, SCHEMA_VERSION, TASKS
@@ -60,6 +60,22 @@ Real = Annotated[float, Strict()]  # an int or a float; inf allowed (a time limi
 Number = Annotated[float, Strict(), Field(allow_inf_nan=False)]  # finite
 Bool = Annotated[bool, Strict()]
 Str = Annotated[str, Strict()]
+def comma_separated(value: Any) -> Any:
+    """A comma-separated option's parts ("0.5, 1" -> ["0.5", "1"]); any other value as given. Put
+    before a tuple field (BeforeValidator) that an option gives as one string."""
+    return [x.strip() for x in value.split(",") if x.strip()] if isinstance(value, str) else value
+
+
+def _number_text(value: Any) -> Any:
+    if not isinstance(value, str):
+        return value  # left to the field's type
+    try:
+        return float(value)
+    except ValueError:
+        raise ValueError(f"{value!r} is not a number") from None
+
+
+NumberText = Annotated[Number, BeforeValidator(_number_text)]  # finite; in an option's text, a number written out
 Seed = Annotated[Int, Field(ge=0)]  # seeds feed numpy's SeedSequence, which takes no negative entropy
 AtLeastOne = Annotated[Int, Field(ge=1)]  # workers, rounds: a count that cannot be none
 

@@ -209,3 +209,24 @@ def test_a_plan_request_declares_the_method_and_the_simulator_workers(monkeypatc
         PlanRequest(TASK, -1, "ours", PlannerSettings())
     with pytest.raises(UserError, match=r"--sim-workers 3 = 3 busy processes on 2 cores"):
         PlanRequest(TASK, 3, "ours", PlannerSettings(), sim_workers=3)
+
+
+def test_a_world_run_request_reads_a_skills_parameters_from_its_option():
+    from pipeline.commands.world import WorldRunRequest
+    from planner.skills import SkillError
+
+    req = WorldRunRequest(TASK, 0, "pick", " 0.5, 0.1,0.0115 ,1.57")
+    assert (req.skill, req.params) == ("pick", (0.5, 0.1, 0.0115, 1.57))
+    assert WorldRunRequest(TASK, 0).skill is None  # the reference plan
+
+    def refused(skill, params, error=UserError) -> str:
+        with pytest.raises(error) as e:
+            WorldRunRequest(TASK, 0, skill, params)
+        return str(e.value)
+
+    assert refused("jump", "1,2") == ("--skill: unknown skill; expected one of pick, lift-and-drop, open-drawer "
+                                      "(got 'jump')")
+    assert refused("pick", "0.5,0.1,x,1") == "--params: 'x' is not a number (got 'x')"
+    assert refused("pick", "0.5,0.1,inf,1") == "--params: Input should be a finite number (got inf)"
+    assert refused("pick", "0.5,0.1,0.0115", SkillError) == "pick takes 4 parameters (x, y, z, yaw), got 3"
+    assert refused("pick", None, SkillError) == refused(None, "1,2", SkillError) == "--skill and --params go together"

@@ -3,15 +3,35 @@
 from __future__ import annotations
 
 import json
-from typing import Optional
+from typing import Annotated, Optional
 
 import typer
+from pydantic import BeforeValidator
 from rich.console import Console
 from rich.table import Table
 
 from pipeline.commands import options
 from pipeline.commands.app import world_app
-from planner.constants import TASKS
+from planner.constants import SKILLS, TASKS
+from planner.schema import NumberText, Seed, TaskName, comma_separated, one_of, request
+from planner.skills import SkillError, check_params
+
+
+@request
+class WorldRunRequest:
+    """The arguments of `pipe world run`, declared; a skill's parameters are checked against the
+    skill (their count) here, against the start state (workspace, precondition) when it is set up."""
+
+    task: TaskName
+    seed: Seed
+    skill: one_of(SKILLS, "skill") | None = None
+    params: Annotated[tuple[NumberText, ...], BeforeValidator(comma_separated)] | None = None
+
+    def __post_init__(self) -> None:
+        if (self.skill is None) != (self.params is None):
+            raise SkillError("--skill and --params go together")
+        if self.skill is not None:
+            check_params(self.skill, self.params)
 
 
 @world_app.command("run", short_help="Execute the reference plan in the world.")
@@ -32,12 +52,13 @@ def world_run(
     from planner.tasks import Task
     from planner.world.world import PybulletWorld
 
-    t = Task(task)
+    req = WorldRunRequest(task, seed, skill, params)
+    t = Task(req.task)
     with PybulletWorld(record=False) as world:
-        if skill is None and params is None:
-            run = run_reference_plan(world, t, seed)
+        if req.skill is None:
+            run = run_reference_plan(world, t, req.seed)
         else:
-            run = run_single_skill(world, t, seed, skill, params)
+            run = run_single_skill(world, t, req.seed, req.skill, req.params)
     skills = [
         {"skill": o.skill, "params": [round(float(x), 6) for x in o.params], "terminated": o.terminated,
          "exec_time_s": round(o.exec_time_s, 4)}
