@@ -75,6 +75,7 @@ def test_a_long_value_is_cut_in_the_message():
     shown = what[what.index("(got ") + 5:-1]
     assert len(shown) == 60 and shown.endswith("...") and shown.startswith("'xxx")
     assert first_error(_refused(task="x" * 58))[1].endswith(f"(got '{'x' * 58}')")  # 60 characters: kept whole
+    assert first_error(_refused(task="x" * 59))[1].endswith(f"(got '{'x' * 56}...)")  # 61: cut to 60
 
 
 def test_refusal_and_schema_error_give_one_line_with_the_file_line_and_fix():
