@@ -18,7 +18,7 @@ from typing import Annotated, Any
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, Strict, ValidationError
 from pydantic.dataclasses import dataclass as pydantic_dataclass
 
-from planner.constants import EXPLORE_RULES, SCHEMA_VERSION, TASKS
+from planner.constants import EXPLORE_RULES, MODELS, SCHEMA_VERSION, SKILLS, TASKS
 from planner.errors import UserError
 
 SHA256_PATTERN = r"^[0-9a-f]{64}$"
@@ -40,6 +40,8 @@ def one_of(names: tuple[str, ...], what: str):
 
 
 TaskName = one_of(TASKS, "task")
+SkillName = one_of(SKILLS, "skill")
+ModelName = one_of(MODELS, "model")
 ExploreRule = one_of(EXPLORE_RULES, "exploration rule")  # how rounds' exploring episodes trust (planner.mde)
 
 

@@ -12,8 +12,8 @@ from rich.table import Table
 
 from pipeline.commands import options
 from pipeline.commands.app import world_app
-from planner.constants import SKILLS, TASKS
-from planner.schema import NumberText, Seed, TaskName, comma_separated, one_of, request
+from planner.constants import TASKS
+from planner.schema import NumberText, Seed, SkillName, TaskName, comma_separated, request
 from planner.skills import SkillError, check_params
 
 
@@ -24,7 +24,7 @@ class WorldRunRequest:
 
     task: TaskName
     seed: Seed
-    skill: one_of(SKILLS, "skill") | None = None
+    skill: SkillName | None = None
     params: Annotated[tuple[NumberText, ...], BeforeValidator(comma_separated)] | None = None
 
     def __post_init__(self) -> None:

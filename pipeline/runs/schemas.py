@@ -18,12 +18,13 @@ from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from planner.constants import DEVIATIONS, METHODS, MODELS, SKILLS, TASK_MODELS, TASK_SKILLS
+from planner.constants import DEVIATIONS, METHODS, MODELS, TASK_MODELS, TASK_SKILLS
 from planner.pairs import pair_name
 from planner.search import ANCHOR
 from planner.state import STATE_DIM
 from planner.schema import (  # noqa: F401  (SchemaError, schema_error, validate: used by the readers)
-    Count, Finite, Int, NonNegative, SchemaError, Sha256, TaskName, ThisVersion, one_of, schema_error, validate,
+    Count, Finite, Int, ModelName, NonNegative, SchemaError, Sha256, SkillName, TaskName, ThisVersion, one_of,
+    schema_error, validate,
 )
 
 EPISODES = "episodes"  # the folder of a run that holds its episode files
@@ -65,7 +66,7 @@ class ManifestLine(BaseModel):
     source_sha256: Sha256 | None = None
     exported_sha256: list[Sha256] = Field(default_factory=list)
     source_bag: str | None = Field(default=None, min_length=1)  # the recording's path, when imported
-    skills: list[one_of(SKILLS, "skill")] = Field(default_factory=list)  # the transitions' skills, in order
+    skills: list[SkillName] = Field(default_factory=list)  # the transitions' skills, in order
     salvaged: bool = False  # a prefix `pipe doctor --repair` kept of a damaged file
 
     @field_validator("file")
@@ -128,8 +129,8 @@ class _Strict(BaseModel):
 
 
 class PlanStep(_Strict):
-    skill: one_of(SKILLS, "skill")
-    model: one_of(MODELS, "model")
+    skill: SkillName
+    model: ModelName
     params: list[Finite]
 
 
@@ -144,10 +145,10 @@ class Verdict(_Strict):
 class ExecutedStep(_Strict):
     """An executed step of a trial: the model it was planned with and every model's verdict on it."""
 
-    skill: one_of(SKILLS, "skill")
-    model: one_of(MODELS, "model")
+    skill: SkillName
+    model: ModelName
     terminated: bool
-    models: dict[one_of(MODELS, "model"), Verdict] = Field(min_length=1)
+    models: dict[ModelName, Verdict] = Field(min_length=1)
 
     @model_validator(mode="after")
     def _planned_with_is_judged(self) -> "ExecutedStep":
@@ -173,7 +174,7 @@ class TrialLine(_Strict):
     plan_found: bool
     goal_reached: bool
     planning_time_s: NonNegative
-    model_evals: dict[one_of(SKILLS, "skill"), dict[one_of(MODELS, "model"), Count]]  # per skill, per model
+    model_evals: dict[SkillName, dict[ModelName, Count]]  # per skill, per model
     plan: list[PlanStep]
     executed: list[ExecutedStep]
     tree: list[TreeNode] = Field(default_factory=list)  # recorded when the evaluation asked for it
@@ -212,8 +213,8 @@ def table_file(name: str) -> str:
 
 
 class DatasetPair(_Strict):
-    skill: one_of(SKILLS, "skill")
-    model: one_of(MODELS, "model")
+    skill: SkillName
+    model: ModelName
     file: str
     sha256: Sha256
     tasks: list[TaskName]
