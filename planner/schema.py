@@ -62,6 +62,10 @@ Real = Annotated[float, Strict()]  # an int or a float; inf allowed (a time limi
 Number = Annotated[float, Strict(), Field(allow_inf_nan=False)]  # finite
 Bool = Annotated[bool, Strict()]
 Str = Annotated[str, Strict()]
+Seed = Annotated[Int, Field(ge=0)]  # seeds feed numpy's SeedSequence, which takes no negative entropy
+AtLeastOne = Annotated[Int, Field(ge=1)]  # workers, rounds: a count that cannot be none
+
+
 def comma_separated(value: Any) -> Any:
     """A comma-separated option's parts ("0.5, 1" -> ["0.5", "1"]); any other value as given. Put
     before a tuple field (BeforeValidator) that an option gives as one string."""
@@ -78,8 +82,6 @@ def _number_text(value: Any) -> Any:
 
 
 NumberText = Annotated[Number, BeforeValidator(_number_text)]  # finite; in an option's text, a number written out
-Seed = Annotated[Int, Field(ge=0)]  # seeds feed numpy's SeedSequence, which takes no negative entropy
-AtLeastOne = Annotated[Int, Field(ge=1)]  # workers, rounds: a count that cannot be none
 
 
 def config(cls):
