@@ -32,6 +32,8 @@ MAX_EPISODE = 10**7  # far above any run; bounds ids read from a hand-edited man
 MAX_TRIALS = 10**7  # the same for an evaluation's trials per method and task (--trials)
 EpisodeCount = Annotated[Int, Field(ge=1, le=MAX_EPISODE)]  # episodes a run holds (--episodes, a recipe's)
 TrialCount = Annotated[Int, Field(ge=1, le=MAX_TRIALS)]  # trials per method and task (--trials, a recipe's)
+# a method named in a file; a file's refusal lists the names (planner.methods.MethodName words the CLI's)
+MethodField = one_of(METHODS, "method")
 
 
 def episode_file(index: int) -> str:
@@ -168,7 +170,7 @@ class TrialLine(_Strict):
     """One line of an evaluation's trials.jsonl: a finished trial (pipeline/evaluate/trial.py)."""
 
     task: TaskName
-    method: one_of(METHODS, "method")
+    method: MethodField
     seed: int = Field(ge=0)
     trial: int | None = Field(default=None, ge=0)
     plan_found: bool
@@ -196,6 +198,7 @@ METRICS_FILE = "metrics.json"  # an MDE directory's training metrics, written la
 EVAL_INFO = "eval.json"  # an evaluation directory's identity: the MDEs and settings a resume must match
 RESULTS_FILE = "results.json"  # an evaluation directory's results per task and method
 SPLITS = ("train", "val", "test")
+SplitName = one_of(SPLITS, "split")
 
 
 def check_one_split_each(splits: dict[str, list[str]]) -> None:
@@ -238,7 +241,7 @@ class Dataset(_Strict):
 
     schema_version: ThisVersion
     parameters: DatasetParameters
-    splits: dict[one_of(SPLITS, "split"), list[str]]
+    splits: dict[SplitName, list[str]]
     episode_tasks: dict[str, TaskName]
     pairs: dict[str, DatasetPair]
     content_hash: Sha256
@@ -276,7 +279,7 @@ class CurveRow(_Strict):
     episodes: dict[TaskName, Count]
     total_episodes: Count
     task: TaskName
-    method: one_of(METHODS, "method")
+    method: MethodField
     trials: Count
     successes: Count
     success_rate: NonNegative
@@ -299,7 +302,7 @@ class RoundInfo(_Strict):
 
     round: Count
     episodes: dict[TaskName, Count]
-    splits: dict[one_of(SPLITS, "split"), list[str]]
+    splits: dict[SplitName, list[str]]
     rows: list[RoundRow]
 
     @model_validator(mode="after")
