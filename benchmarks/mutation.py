@@ -53,6 +53,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/bags/mapping.py": ("tests/test_bags.py",),
     "pipeline/collect/runner.py": ("tests/test_requests.py",),
     "planner/schema.py": ("tests/test_schema.py", "tests/test_requests.py"),
+    "pipeline/runs/checker.py": ("tests/test_episode_io.py", "tests/test_door.py"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

@@ -27,9 +27,9 @@ from pipeline.runs.reader import read_episode, read_episode_metadata
 from pipeline.runs.salvage import salvage_episode
 from planner.digest import sha256_file
 from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest, read_manifest
-from pipeline.runs.kinds import NAMES, other_kind
+from pipeline.runs.kinds import require_run_dir
 from pipeline.runs.run_dir import (
-    BROKEN, RUN_INFO, RunVersionError, free_name, is_run_dir, read_run_info, unlisted_files,
+    BROKEN, RUN_INFO, RunVersionError, free_name, read_run_info, unlisted_files,
 )
 from pipeline.sole_writer import sole_writer
 from planner.errors import UserError
@@ -90,20 +90,6 @@ def _warning(code: str, file: str, message: str) -> Finding:
 
 
 # --------------------------------------------------------------------------- checks
-
-
-def require_run_dir(run_dir: Path) -> None:
-    if not run_dir.exists():
-        raise UserError(f"{run_dir} does not exist; give a run directory written by `pipe collect --out`")
-    if not run_dir.is_dir():
-        raise UserError(f"{run_dir} is a file, not a run directory; give the directory of `pipe collect --out`")
-    if not is_run_dir(run_dir):
-        runs = sorted(p for pattern in ("runs/*", "*/runs/*") for p in run_dir.glob(pattern)  # a reproduction's,
-                      if is_run_dir(p))[:4]  # or its rounds' (OUT/ROUND_k/runs/<task>)
-        other = other_kind(run_dir, "run")
-        hint = (f"; its runs: {', '.join(map(str, runs))}" if runs else
-                f"; it is {NAMES[other[0]]} directory ({other[1]}), and doctor checks runs" if other else "")
-        raise UserError(f"{run_dir} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/){hint}")
 
 
 def _check_run_info(run_dir: Path) -> tuple[list[Finding], str | None]:

@@ -18,9 +18,10 @@ import numpy as np
 
 from pipeline.runs.format import Episode, EpisodeFileError, dumps
 from pipeline.runs.reader import read_episode, read_frames
-from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest
+from pipeline.runs.manifest import MANIFEST, parse_manifest
+from pipeline.runs.kinds import require_run_dir
 from pipeline.runs.run_dir import (
-    EPISODE_SUFFIX, RUN_INFO, check_run_info_if_present, files_on_disk, is_run_dir, unlisted_files,
+    EPISODE_SUFFIX, RUN_INFO, check_run_info_if_present, files_on_disk, unlisted_files,
 )
 from planner.errors import UserError
 from planner.constants import TASKS
@@ -87,9 +88,7 @@ def _resolve(path: Path) -> tuple[str, list[Path]]:
     if not path.exists():
         raise UserError(f"{path} does not exist; give a run directory (pipe collect --out) or an .mcap file")
     if path.is_dir():
-        if not is_run_dir(path):
-            raise UserError(f"{path} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/)")
-        check_run_info_if_present(path)
+        check_run_info_if_present(require_run_dir(path))
         return "run", files_on_disk(path)
     if path.suffix != EPISODE_SUFFIX:
         raise UserError(f"{path} is neither a run directory nor an {EPISODE_SUFFIX} episode file")

@@ -158,3 +158,38 @@ def test_a_stage_never_writes_into_another_stages_directory(tmp_path, monkeypatc
     code, text = run_cli(monkeypatch, capsys, *command, "--out", str(other))
     assert_one_line(code, text, 2, "--out", marker, "choose another --out")
     assert sorted(p.name for p in other.iterdir()) == before
+
+
+READ_RUN = {  # every command that reads a run directory, with what else it needs
+    "inspect": (),
+    "doctor": (),
+    "augment": ("--out", "{tmp}/data"),
+    "export-bag": ("--out", "{tmp}/bag"),
+}
+
+
+@pytest.mark.parametrize("command", list(READ_RUN))
+def test_a_command_reading_a_run_says_what_the_path_is_instead(command, tmp_path, monkeypatch, capsys):
+    """One door for a run directory: each command names a missing path, a file, a reproduction's output
+    (listing its runs) and another stage's directory alike, in one line, before any work starts."""
+    repro = tmp_path / "repro"
+    for task in ("rod-in-box", "rod-in-drawer"):
+        (repro / "runs" / task).mkdir(parents=True)
+        (repro / "runs" / task / "manifest.jsonl").write_text("")
+    evaluation = tmp_path / "eval"
+    evaluation.mkdir()
+    (evaluation / "trials.jsonl").write_text("")
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("x")
+    rest = [a.format(tmp=tmp_path) for a in READ_RUN[command]]
+    cases = {
+        tmp_path / "nope": ("does not exist", "pipe collect --out"),
+        a_file: ("neither a run directory nor an .mcap",) if command == "inspect" else  # it reads episode files too
+                ("is a file, not a run directory",),
+        repro: ("is not a run directory", f"its runs: {repro / 'runs' / 'rod-in-box'}, {repro / 'runs' / 'rod-in-drawer'}"),
+        evaluation: ("is not a run directory", "it is an evaluation directory (trials.jsonl), not a run"),
+    }
+    for path, words in cases.items():
+        code, text = run_cli(monkeypatch, capsys, command, str(path), *rest)
+        assert_one_line(code, text, 2, str(path), *words)
+    assert not (tmp_path / "data").exists() and not (tmp_path / "bag").exists()

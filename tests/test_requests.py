@@ -102,7 +102,7 @@ def test_the_other_requests_declare_their_arguments(tmp_path):
         ImportRequest((), tmp_path / "m.toml", tmp_path / "run")
     with pytest.raises(UserError, match=r"^--append: Input should be a valid boolean"):
         ImportRequest((tmp_path,), tmp_path / "m.toml", tmp_path / "run", append="yes")
-    with pytest.raises(UserError, match="run directory .* does not exist"):
+    with pytest.raises(UserError, match=r"none does not exist; give a run directory"):
         ExportRequest(tmp_path / "none", tmp_path / "bag")
     with pytest.raises(UserError, match=r"^--spawn: Input should be a valid boolean"):
         ViewRequest(tmp_path, spawn=1)

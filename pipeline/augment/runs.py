@@ -15,7 +15,7 @@ from pipeline.augment.source import DatasetError, EpisodeTransitions
 from pipeline.runs.reader import read_episode
 from planner.digest import sha256_file
 from pipeline.runs.manifest import MANIFEST, RunError, episode_path, parse_manifest, read_manifest
-from pipeline.runs.run_dir import files_on_disk, not_a_dir, read_run_info
+from pipeline.runs.run_dir import files_on_disk, read_run_info
 from planner.errors import UserError
 
 FIX = "run `pipe doctor RUN` to see every problem, then rerun `pipe collect` with the same settings"
@@ -27,9 +27,8 @@ def episode_id(run_dir: Path, entry: dict) -> str:
 
 
 def verified_entries(run: Path, contents: dict[str, str]) -> list[dict]:
-    """The manifest entries of one run, each checked against its file (`contents`: sha256 -> where seen)."""
-    if not run.is_dir():
-        raise DatasetError(f"{not_a_dir(run)}; give directories written by `pipe collect`")
+    """The manifest entries of one run directory, each checked against its file (`contents`: sha256 ->
+    where seen)."""
     manifest = parse_manifest(run)
     if manifest.problems:
         raise DatasetError(manifest.problems[0].message)
@@ -103,4 +102,4 @@ def load_runs(run_dirs: Sequence[Path], on_episode: Callable[[], None] | None = 
 
 
 def count_episodes(run_dirs: Sequence[Path]) -> int:
-    return sum(len(read_manifest(Path(r))[0]) for r in run_dirs if Path(r).is_dir())
+    return sum(len(read_manifest(Path(r))[0]) for r in run_dirs)

@@ -26,7 +26,8 @@ from pipeline.runs import typestore as tsm
 from pipeline.runs.format import TOPIC_TYPES, EpisodeFileError
 from pipeline.runs.manifest import EPISODES
 from pipeline.runs.reader import read_episode_metadata
-from pipeline.runs.run_dir import listed_episodes, not_a_dir
+from pipeline.runs.kinds import require_run_dir
+from pipeline.runs.run_dir import listed_episodes
 from planner.constants import SCHEMA_VERSION
 from planner.digest import sha256_file
 from planner.errors import UserError
@@ -45,8 +46,7 @@ class ExportRequest:
     OPTIONS: ClassVar[dict[str, str]] = {"run": "RUN"}
 
     def __post_init__(self) -> None:
-        if not self.run.is_dir():
-            raise UserError(f"{not_a_dir(self.run)}; give a directory written by `pipe collect` or `pipe import-bag`")
+        require_run_dir(self.run)
 
 
 @dataclass

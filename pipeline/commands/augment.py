@@ -35,9 +35,12 @@ def augment_cmd(
     from pipeline.augment.runs import count_episodes, load_runs
     from pipeline.augment.tables import build_tables
     from pipeline.recipe import load_recipe
+    from pipeline.runs.kinds import require_run_dir
 
     base = load_recipe(recipe).augment if recipe else AugmentConfig()
     config = options.overrides(base, seed=seed, n_noise=n_noise, deviation=deviation)
+    for run in runs:
+        require_run_dir(run)
     with progress_bars(quiet) as progress:
         progress.start("read runs", count_episodes(runs))
         sources = load_runs(runs, on_episode=progress.advance)

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.runs.manifest import MANIFEST
-from pipeline.runs.run_dir import RUN_INFO
+from pipeline.runs.manifest import MANIFEST, RunError
+from pipeline.runs.run_dir import RUN_INFO, is_run_dir
 from pipeline.runs.schemas import DATASET_FILE, EPISODES, EVAL_INFO, METRICS_FILE, RESULTS_FILE, TABLES_DIR
 from pipeline.runs.trials import TRIALS
 
@@ -28,3 +28,22 @@ def other_kind(path: Path, kind: str) -> tuple[str, str] | None:
                 if (Path(path) / name).exists():
                     return other, name
     return None
+
+
+def require_run_dir(path: Path) -> Path:
+    """`path` when it is a run directory (what `pipe collect --out` or `pipe import-bag --out` wrote);
+    otherwise one line saying what it is: missing, a file, a reproduction's output (its runs listed) or
+    another stage's directory. The door of every command that reads a run."""
+    path = Path(path)
+    if not path.exists():
+        raise RunError(f"{path} does not exist; give a run directory written by `pipe collect --out`")
+    if not path.is_dir():
+        raise RunError(f"{path} is a file, not a run directory; give the directory of `pipe collect --out`")
+    if not is_run_dir(path):
+        runs = sorted(p for pattern in ("runs/*", "*/runs/*") for p in path.glob(pattern)  # a reproduction's,
+                      if is_run_dir(p))[:4]  # or its rounds' (OUT/ROUND_k/runs/<task>)
+        other = other_kind(path, "run")
+        hint = (f"; its runs: {', '.join(map(str, runs))}" if runs else
+                f"; it is {NAMES[other[0]]} directory ({other[1]}), not a run" if other else "")
+        raise RunError(f"{path} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/){hint}")
+    return path

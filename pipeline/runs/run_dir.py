@@ -29,11 +29,6 @@ BROKEN = "broken"
 EPISODE_SUFFIX = ".mcap"
 
 
-def not_a_dir(path: Path) -> str:
-    """Why `path`, given where a run directory belongs, is none: it is missing, or a file."""
-    return f"{path} is a file, not a run directory" if path.exists() else f"run directory {path} does not exist"
-
-
 def is_run_dir(path: Path) -> bool:
     return path.is_dir() and any((path / name).exists() for name in (RUN_INFO, MANIFEST, EPISODES))
 
