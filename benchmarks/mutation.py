@@ -54,6 +54,8 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/collect/runner.py": ("tests/test_requests.py",),
     "planner/schema.py": ("tests/test_schema.py", "tests/test_requests.py"),
     "pipeline/runs/checker.py": ("tests/test_episode_io.py", "tests/test_door.py"),
+    "pipeline/runs/content.py": ("tests/test_door.py", "tests/test_episode_io.py"),
+    "pipeline/augment/runs.py": ("tests/test_door.py", "tests/test_fuzz_door.py"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

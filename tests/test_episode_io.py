@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap.writer import Writer as McapWriter
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
@@ -16,7 +17,7 @@ from pipeline.runs.reader import read_episode, read_episode_metadata, read_frame
 from pipeline.runs.salvage import salvage_episode
 from pipeline.runs.writer import write_episode
 from planner.digest import sha256_file
-from pipeline.runs.format import EpisodeFileError
+from pipeline.runs.format import TF_MIN_RATE_HZ, EpisodeFileError
 from planner.constants import SCHEMA_VERSION
 from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
 from planner.state import STATE_DIM, layout
@@ -321,10 +322,104 @@ def test_damaged_file_raises_episode_file_error(damaged: Path) -> None:
         assert "schema version" in message and "re-record" in message
 
 
+# what `pipe doctor` names each damage: its code, and for a truncated file the messages a salvage recovers
+DAMAGE_ISSUES = {
+    "truncated-50": ("truncated", "; 401 messages are readable: `pipe doctor --repair` salvages them"),
+    "cut-last-10": ("truncated", f"; {2 * N_FRAMES + 3} messages are readable"),  # all: only the end is cut
+    "zero-byte": ("empty", "zero-byte file"),
+    "garbage": ("not-mcap", "bad magic bytes"),
+    "magic-then-garbage": ("not-mcap", "no valid MCAP header"),
+    "wrong-version": ("schema-version", "schema version"),
+}
+
+
 def test_damaged_file_gives_error_issues(damaged: Path) -> None:
     issues = check_episode(damaged)
-    assert any(i.severity == "error" for i in issues), issues
-    assert all(i.code != "internal" for i in issues), issues
+    code, words = DAMAGE_ISSUES[damaged.stem]
+    assert [(i.severity, i.code) for i in issues] == [("error", code)], issues
+    assert words in issues[0].message
+
+
+def _rewrite(src: Path, dst: Path, *, profile: str = episode_format.PROFILE, drop: tuple[str, ...] = (),
+             types: dict[str, str] | None = None, encodings: dict[str, str] | None = None,
+             twice: str | None = None, garble: str | None = None, metadata=lambda md: md) -> Path:
+    """`src` written again message for message, with one fault: another profile, a topic dropped, a
+    topic's type or encoding renamed, a topic's first message written twice or garbled, the episode
+    metadata changed (None: left out)."""
+    with open(src, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        messages = list(reader.iter_messages(log_time_order=False))
+        records = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
+    with open(dst, "wb") as out:
+        writer = McapWriter(out)
+        writer.start(profile=profile)
+        ids = {}
+        for cid, c in summary.channels.items():
+            if c.topic not in drop:
+                schema = summary.schemas[c.schema_id]
+                sid = writer.register_schema((types or {}).get(c.topic, schema.name), schema.encoding, schema.data)
+                ids[cid] = writer.register_channel(c.topic, (encodings or {}).get(c.topic, c.message_encoding), sid)
+        done = set()
+        for _, channel, m in messages:
+            if channel.id in ids:
+                first = channel.topic not in done
+                done.add(channel.topic)
+                data = m.data[:4] + b"\xff" * 3 if first and channel.topic == garble else m.data
+                for _ in range(2 if first and channel.topic == twice else 1):
+                    writer.add_message(ids[channel.id], m.log_time, data, m.publish_time)
+        for name, md in records:
+            md = metadata(md) if name == episode_format.METADATA_NAME else md
+            if md is not None:
+                writer.add_metadata(name, md)
+        writer.finish()
+    return dst
+
+
+F = episode_format
+FAULTS = {  # fault -> (rewrite arguments, the issues doctor reports: severity, code, words of the message)
+    "as written": ({}, []),
+    "another profile": ({"profile": "ros1"}, [("error", "profile", "'ros1', expected 'ros2'")]),
+    "no joint states": ({"drop": (F.TOPIC_JOINT_STATES,)},
+                        [("error", "missing-topic", f"required topic {F.TOPIC_JOINT_STATES} is absent")]),
+    "another tf type": ({"types": {F.TOPIC_TF: "geometry_msgs/msg/TransformStamped"}},
+                        [("error", "topic-type", "/tf has type geometry_msgs/msg/TransformStamped"),
+                         ("error", "decode", f"{N_FRAMES} messages do not deserialise (first: /tf at 0 ns")]),
+    "tf as json": ({"encodings": {F.TOPIC_TF: "json"}},
+                   [("error", "encoding", "channel /tf is not a ros2msg schema with cdr messages"),
+                    ("error", "decode", f"{N_FRAMES} messages do not deserialise")]),
+    "one garbled joint state": ({"garble": F.TOPIC_JOINT_STATES},
+                                [("error", "decode", "1 messages do not deserialise (first: /joint_states at 0 ns")]),
+    "no metadata": ({"metadata": lambda md: None}, [("error", "no-metadata", "no `episode` metadata record")]),
+    "no state layout": ({"metadata": lambda md: {k: v for k, v in md.items() if k != "state_layout"}},
+                        [("warning", "metadata", "metadata has no state_layout")]),
+    "two plans": ({"twice": F.TOPIC_PLAN}, [("error", "plan-count", "2 messages on /mde/plan, expected 1")]),
+    "no state layout, two plans": (  # a metadata warning does not end the check
+        {"metadata": lambda md: {k: v for k, v in md.items() if k != "state_layout"}, "twice": F.TOPIC_PLAN},
+        [("warning", "metadata", "no state_layout"), ("error", "plan-count", "2 messages on /mde/plan")]),
+    "a transition twice": ({"twice": F.TOPIC_TRANSITION},
+                           [("error", "transition-index", "transition index 0 appears twice"),
+                            ("error", "transition-count", "3 transitions, metadata says 2"),
+                            ("warning", "transition-index", "not 0, 1, 2")]),
+}
+
+
+@pytest.mark.parametrize("fault", list(FAULTS))
+def test_doctor_names_each_fault_of_a_readable_file(fault: str, tmp_path: Path, good_file: Path) -> None:
+    kwargs, want = FAULTS[fault]
+    issues = check_episode(_rewrite(good_file, tmp_path / "episode.mcap", **kwargs))
+    assert [(i.severity, i.code) for i in issues] == [(s, c) for s, c, _ in want], issues
+    for issue, (_, _, words) in zip(issues, want):
+        assert words in issue.message, issue
+
+
+def test_an_episode_without_transitions_is_a_warning(tmp_path: Path) -> None:
+    ep = make_episode()
+    ep["transitions"] = []
+    ep["plan"].steps.clear()
+    write_episode(tmp_path / "episode.mcap", **ep)
+    issues = check_episode(tmp_path / "episode.mcap")
+    assert [(i.severity, i.code) for i in issues] == [("warning", "no-transitions")], issues
 
 
 def test_missing_file(tmp_path: Path) -> None:
@@ -366,6 +461,18 @@ def test_low_tf_rate_is_a_warning(tmp_path: Path) -> None:
     write_episode(path, **make_episode(seed=6, n_frames=20, dt=0.1))  # 10 Hz
     issues = check_episode(path)
     assert [(i.severity, i.code) for i in issues] == [("warning", "tf-rate")]
+
+
+def test_tf_at_exactly_the_contract_rate_passes_and_a_gap_names_its_transition(tmp_path: Path) -> None:
+    path = tmp_path / "exact.mcap"
+    write_episode(path, **make_episode(seed=6, n_frames=40, dt=1 / TF_MIN_RATE_HZ))  # 20 Hz, the floor
+    assert check_episode(path) == []
+    ep = make_episode(seed=6, n_frames=100, dt=0.02)  # 50 Hz; transition 1 runs from 1.0 s to 1.98 s
+    ep["frames"] = [f for f in ep["frames"] if not 1.39 < f.t < 1.69]  # none from 1.38 s to 1.70 s
+    write_episode(path, **ep)
+    issues = check_episode(path)
+    assert [(i.severity, i.code) for i in issues] == [("warning", "tf-rate")], issues
+    assert "during transition 1 (lift-and-drop): 0.320 s without a sample (3.1 Hz)" in issues[0].message
 
 
 # --------------------------------------------------------------------------- salvage
