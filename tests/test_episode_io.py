@@ -563,6 +563,37 @@ def test_doctor_refuses_what_augment_refuses(tmp_path: Path, case: str) -> None:
         collect_rows([EpisodeTransitions("e", "rod-in-box", read_episode(path).transitions)])
 
 
+def _set_predicted(t: Transition, value) -> None:
+    t.predictions[0].predicted = value
+
+
+PROBLEMS = {  # one change to transition 1, and every problem augment finds in it (doctor's file check
+    # stops at a non-finite value first, so these are read from the transition itself)
+    "as made": (lambda t: None, []),
+    "a deviation of exactly 0": (lambda t: setattr(t.predictions[0], "deviation", 0.0), []),
+    "infinite parameters only": (lambda t: setattr(t, "params", np.full(4, np.inf)),
+                                 ["non-finite state or parameters (NaN/inf); fix or drop the episode"]),
+    "a NaN in the state only": (lambda t: t.state_before.__setitem__(3, np.nan),
+                                ["non-finite state or parameters (NaN/inf); fix or drop the episode"]),
+    "one prediction NaN": (lambda t: _set_predicted(t, np.full(STATE_DIM, np.nan)),
+                           [f"predicted or observed next state of simulator is not {STATE_DIM} finite values; "
+                            "fix or drop the episode"]),
+    "a short observed next state": (lambda t: setattr(t, "state_after", t.state_after[:5]), [
+        f"predicted or observed next state of {m} is not {STATE_DIM} finite values; fix or drop the episode"
+        for m in MODELS]),
+}
+
+
+@pytest.mark.parametrize("case", list(PROBLEMS))
+def test_augment_finds_each_problem_of_a_transition(case: str) -> None:
+    from pipeline.runs.content import transition_problems
+
+    change, want = PROBLEMS[case]
+    t = make_episode(seed=7, n_frames=4)["transitions"][1]  # three predictions
+    change(t)
+    assert list(transition_problems(t)) == want
+
+
 def test_doctor_ok_episode_is_accepted_by_augment(good_file: Path) -> None:
     from pipeline.augment.source import EpisodeTransitions, collect_rows
 
