@@ -56,6 +56,8 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/runs/checker.py": ("tests/test_episode_io.py", "tests/test_door.py"),
     "pipeline/runs/content.py": ("tests/test_door.py", "tests/test_episode_io.py"),
     "pipeline/augment/runs.py": ("tests/test_door.py", "tests/test_fuzz_door.py"),
+    "pipeline/runs/manifest.py": ("tests/test_door.py", "tests/test_fuzz_door.py"),
+    "pipeline/runs/kinds.py": ("tests/test_door.py", "tests/test_cli_errors.py"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

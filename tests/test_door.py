@@ -425,15 +425,16 @@ def test_inspect_says_where_a_runs_manifest_and_files_disagree(run, monkeypatch,
     assert report["manifest_problems"][1] == "1 episode file(s) not in manifest.jsonl"
 
 
-def test_doctor_points_from_a_reproduction_or_another_stages_directory_to_the_runs(run, monkeypatch, capsys, tmp_path):
-    repro = tmp_path / "repro"
-    shutil.copytree(run, repro / "runs" / TASK)
+def test_doctor_points_from_the_output_of_rounds_to_its_first_four_runs(run, monkeypatch, capsys, tmp_path):
+    # a reproduction's output and another stage's directory: tests/test_cli_errors.py, for every reader of runs
+    repro = tmp_path / "rounds"
+    for k in range(3):
+        for task in ("rod-in-box", "rod-in-drawer"):
+            shutil.copytree(run, repro / f"ROUND_{k}" / "runs" / task)
     code, text = run_cli(monkeypatch, capsys, "doctor", str(repro))
-    one_line_exit_2(code, text, "not a run directory", f"its runs: {repro / 'runs' / TASK}")
-    (tmp_path / "ev").mkdir()
-    (tmp_path / "ev" / "trials.jsonl").write_text("")
-    code, text = run_cli(monkeypatch, capsys, "doctor", str(tmp_path / "ev"))
-    one_line_exit_2(code, text, "an evaluation directory (trials.jsonl)")
+    listed = [repro / f"ROUND_{k}" / "runs" / t for k in (0, 1) for t in ("rod-in-box", "rod-in-drawer")]
+    line = one_line_exit_2(code, text, "not a run directory", f"its runs: {', '.join(map(str, listed))}")
+    assert "ROUND_2" not in line
 
 
 # --------------------------------------------------------------------------- found by a bad-input audit
