@@ -193,3 +193,24 @@ def test_a_command_reading_a_run_says_what_the_path_is_instead(command, tmp_path
         code, text = run_cli(monkeypatch, capsys, command, str(path), *rest)
         assert_one_line(code, text, 2, str(path), *words)
     assert not (tmp_path / "data").exists() and not (tmp_path / "bag").exists()
+
+
+def test_train_and_compare_point_from_a_reproduction_to_its_dataset_and_evaluation(tmp_path, monkeypatch, capsys):
+    repro = tmp_path / "repro"
+    for marker in ("runs/rod-in-box/run.json", "data/dataset.json", "eval/trials.jsonl",
+                   "ROUND_1/eval/trials.jsonl"):
+        (repro / marker).parent.mkdir(parents=True, exist_ok=True)
+        (repro / marker).write_text("")
+    run = repro / "runs" / "rod-in-box"
+    cases = [
+        (["train", str(repro), "--out", str(tmp_path / "M")], f"; its datasets: {repro / 'data'}"),
+        (["train", str(run), "--out", str(tmp_path / "M")], "; it is a run directory (run.json), not a dataset"),
+        (["compare", str(repro), str(repro / "eval")],
+         f"; its evaluations: {repro / 'ROUND_1' / 'eval'}, {repro / 'eval'}"),
+        (["compare", str(repro / "data"), str(repro / "eval")],
+         "; it is a dataset directory (dataset.json), not an evaluation"),
+    ]
+    for args, words in cases:
+        code, text = run_cli(monkeypatch, capsys, *args)
+        assert_one_line(code, text, 2, words)
+    assert not (tmp_path / "M").exists()

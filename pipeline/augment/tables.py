@@ -23,6 +23,7 @@ from pipeline.augment.source import (
     DatasetError, EpisodeTransitions, PairRows, collect_rows,
 )
 from pipeline.augment.splits import SPLITS, extend_split, split_episodes
+from pipeline.runs.kinds import pointer
 from pipeline.runs.schemas import DATASET_FILE, TABLES_DIR, Dataset, table_file, validate
 from pipeline.runs.table_schema import AUGMENTATIONS, MAX_ABS_VALUE, table_columns, table_problem
 from pipeline.sole_writer import sole_writer
@@ -185,7 +186,8 @@ def read_dataset(data_dir: str | os.PathLike) -> dict:
     path = Path(data_dir) / DATASET_FILE
     rebuild = "rebuild it with `pipe augment`"
     if not path.exists():
-        raise DatasetError(f"{path} not found; run `pipe augment` to build the dataset first")
+        raise DatasetError(f"{path} not found; run `pipe augment` to build the dataset first"
+                           f"{pointer(Path(data_dir), 'dataset')}")
     dataset = read_json_file(path, DatasetError, rebuild)
     if not isinstance(dataset, dict):
         raise DatasetError(f"{path} is not a JSON object; {rebuild}")

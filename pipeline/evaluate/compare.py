@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.evaluate.results import judged_steps, wilson_interval
+from pipeline.runs.kinds import pointer
 from pipeline.runs.trials import TRIALS, read_trials
 from planner.constants import METHODS, TASKS
 from planner.errors import UserError
@@ -52,7 +53,8 @@ def evaluation_trials(path: Path) -> list[dict]:
     path = Path(path)
     if not (path / TRIALS).is_file():
         what = "does not exist" if not path.exists() else f"has no {TRIALS}"
-        raise UserError(f"{path} {what}; give an evaluation directory written by `pipe eval --out`")
+        raise UserError(f"{path} {what}; give an evaluation directory written by `pipe eval --out`"
+                        f"{pointer(path, 'evaluation')}")
     return read_trials(path)
 
 

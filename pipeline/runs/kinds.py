@@ -18,6 +18,10 @@ MARKERS: dict[str, tuple[str, ...]] = {
     "evaluation": (TRIALS, EVAL_INFO, RESULTS_FILE),
 }
 NAMES = {"run": "a run", "dataset": "a dataset", "MDE": "an MDE", "evaluation": "an evaluation"}
+PLURALS = {"run": "runs", "dataset": "datasets", "MDE": "MDE directories", "evaluation": "evaluations"}
+# where a reproduction keeps its stages' directories: OUT/runs/<task>, OUT/data, OUT/mdes, OUT/eval, and
+# collection in rounds the same under OUT/ROUND_k/
+_WITHIN = ("*", "*/*", "*/*/*")
 
 
 def other_kind(path: Path, kind: str) -> tuple[str, str] | None:
@@ -30,6 +34,17 @@ def other_kind(path: Path, kind: str) -> tuple[str, str] | None:
     return None
 
 
+def pointer(path: Path, kind: str) -> str:
+    """The end of a refusal of `path` given as `kind`'s directory: where under it `kind`'s directories
+    are (a reproduction's output; the first four), else which other stage's directory it is, else ""."""
+    found = sorted({p for pattern in _WITHIN for p in Path(path).glob(pattern)
+                    if p.is_dir() and any((p / name).exists() for name in MARKERS[kind])})[:4]
+    if found:
+        return f"; its {PLURALS[kind]}: {', '.join(map(str, found))}"
+    other = other_kind(path, kind)
+    return f"; it is {NAMES[other[0]]} directory ({other[1]}), not {NAMES[kind]}" if other else ""
+
+
 def require_run_dir(path: Path) -> Path:
     """`path` when it is a run directory (what `pipe collect --out` or `pipe import-bag --out` wrote);
     otherwise one line saying what it is: missing, a file, a reproduction's output (its runs listed) or
@@ -40,10 +55,5 @@ def require_run_dir(path: Path) -> Path:
     if not path.is_dir():
         raise RunError(f"{path} is a file, not a run directory; give the directory of `pipe collect --out`")
     if not is_run_dir(path):
-        runs = sorted(p for pattern in ("runs/*", "*/runs/*") for p in path.glob(pattern)  # a reproduction's,
-                      if is_run_dir(p))[:4]  # or its rounds' (OUT/ROUND_k/runs/<task>)
-        other = other_kind(path, "run")
-        hint = (f"; its runs: {', '.join(map(str, runs))}" if runs else
-                f"; it is {NAMES[other[0]]} directory ({other[1]}), not a run" if other else "")
-        raise RunError(f"{path} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/){hint}")
+        raise RunError(f"{path} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/){pointer(path, 'run')}")
     return path
