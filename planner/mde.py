@@ -192,6 +192,13 @@ def per_task_sets(mdes_dir: str | os.PathLike) -> list[str]:
     return [t for t in TASKS if any((Path(mdes_dir) / t).glob(f"*/{META_FILE}"))]
 
 
+def _sets_below(root: Path) -> str:
+    """Where MDE directories lie under `root` (a reproduction's OUT/mdes, its rounds' OUT/ROUND_k/mdes; the
+    first four), as the end of a refusal of `root`; "" when none does."""
+    found = sorted({m.parent.parent for pattern in ("*", "*/*") for m in root.glob(f"{pattern}/*__*/{META_FILE}")})
+    return f"; its MDE directories: {', '.join(map(str, found[:4]))}" if found else ""
+
+
 def task_mdes_dir(mdes_dir: str | os.PathLike, task: str) -> Path:
     """The directory of `task`'s MDEs in an MDE set written by `pipe train`: `<mdes_dir>/<task>/` when it
     trained one set per task (`per_task`), else `mdes_dir` itself, whose MDEs pool every task."""
@@ -246,7 +253,8 @@ class MDESet:
         root = task_mdes_dir(mdes_dir, task)
         dirs = sorted(p for p in root.iterdir() if p.is_dir() and (p / META_FILE).is_file())
         if not dirs:
-            raise MDELoadError(f"no MDEs (<skill>__<model>/{META_FILE}) in {root}; run `pipe train` first")
+            raise MDELoadError(f"no MDEs (<skill>__<model>/{META_FILE}) in {root}; run `pipe train` first"
+                               f"{_sets_below(root)}")
         mdes: dict[tuple[str, str], MDE] = {}
         metas: dict[str, dict] = {}
         for d in dirs:

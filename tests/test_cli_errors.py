@@ -195,10 +195,10 @@ def test_a_command_reading_a_run_says_what_the_path_is_instead(command, tmp_path
     assert not (tmp_path / "data").exists() and not (tmp_path / "bag").exists()
 
 
-def test_train_and_compare_point_from_a_reproduction_to_its_dataset_and_evaluation(tmp_path, monkeypatch, capsys):
+def test_train_compare_and_plan_point_from_a_reproduction_to_its_dataset_evaluations_and_mdes(tmp_path, monkeypatch, capsys):
     repro = tmp_path / "repro"
     for marker in ("runs/rod-in-box/run.json", "data/dataset.json", "eval/trials.jsonl",
-                   "ROUND_1/eval/trials.jsonl"):
+                   "ROUND_1/eval/trials.jsonl", "mdes/pick__simulator/meta.json", "ROUND_1/mdes/pick__simulator/meta.json"):
         (repro / marker).parent.mkdir(parents=True, exist_ok=True)
         (repro / marker).write_text("")
     run = repro / "runs" / "rod-in-box"
@@ -209,6 +209,8 @@ def test_train_and_compare_point_from_a_reproduction_to_its_dataset_and_evaluati
          f"; its evaluations: {repro / 'ROUND_1' / 'eval'}, {repro / 'eval'}"),
         (["compare", str(repro / "data"), str(repro / "eval")],
          "; it is a dataset directory (dataset.json), not an evaluation"),
+        (["plan", "--task", "rod-in-box", "--seed", "1", "--mdes", str(repro)],
+         f"; its MDE directories: {repro / 'ROUND_1' / 'mdes'}, {repro / 'mdes'}"),
     ]
     for args, words in cases:
         code, text = run_cli(monkeypatch, capsys, *args)
