@@ -1,6 +1,7 @@
 """What kind of directory a path already is, told by the files each stage writes at its top, so that
 an --out of one stage never writes into another stage's directory (trials into a run, episodes into
-an evaluation)."""
+an evaluation), and a stage given the wrong directory to read says which one it is, or where under it
+the right ones are."""
 
 from __future__ import annotations
 
