@@ -6,9 +6,9 @@ module's fast unit tests notice.
     ./run python benchmarks/mutation.py --json mutation.json        # also write the outcomes
 
 Each mutant is written into a private copy of the project (the checkout is never touched) and the
-module's test files run there with `pytest -x` under a timeout. A mutant is *killed* when the tests
-fail (or time out: listed apart, since a loaded machine can slow a surviving mutant past the timeout),
-*survives* when they pass. Mutations, applied to the module's AST:
+module's tests (files or node ids) run there with `pytest -x` under a timeout. A mutant is *killed*
+when the tests fail (or time out: listed apart, since a loaded machine can slow a surviving mutant
+past the timeout), *survives* when they pass. Mutations, applied to the module's AST:
 
 - arithmetic  + <-> -, * <-> /, // -> /, % -> //, ** -> *  (also in augmented assignments)
 - comparison  < <-> <=, > <-> >=, == <-> !=, in <-> not in, is <-> is not
@@ -37,7 +37,7 @@ from arguments import indices, new_file, seconds  # benchmarks/ is on the path w
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# module -> its fast unit tests (files that do not exist yet are skipped)
+# module -> its fast unit tests: files, or pytest node ids (file::test) where a file holds slow tests too
 MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: most mutants die there
     "planner/search.py": ("tests/test_search_keys.py", "tests/test_search.py"),
     "planner/mde.py": ("tests/test_mde_checks.py", "tests/test_mde.py"),
@@ -58,6 +58,10 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/augment/runs.py": ("tests/test_door.py", "tests/test_fuzz_door.py"),
     "pipeline/runs/manifest.py": ("tests/test_door.py", "tests/test_fuzz_door.py"),
     "pipeline/runs/kinds.py": ("tests/test_door.py", "tests/test_cli_errors.py"),
+    "pipeline/doctor.py": (  # the doctor tests of a real collection (tests/test_collect.py), not the whole file
+        "tests/test_door.py", "tests/test_collect.py::test_doctor_run_level_findings",
+        "tests/test_collect.py::test_doctor_names_what_is_wrong_with_run_json",
+        "tests/test_collect.py::test_inspect_and_doctor_report_damaged_files"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,
@@ -210,7 +214,7 @@ def run(modules: list[str], timeout: float, verbose: bool, only: set[int] | None
         copy_root = Path(d)
         _copy_project(copy_root)
         for module in modules:
-            tests = [t for t in MODULES[module] if (copy_root / t).is_file()]  # as copied at the start
+            tests = [t for t in MODULES[module] if (copy_root / t.split("::")[0]).is_file()]  # as copied at the start
             if not tests:  # nothing tests this module: every mutant survives
                 print(f"{module}: no test files", flush=True)
                 results += [m for m, _ in mutants(module) if only is None or m.index in only]

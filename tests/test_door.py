@@ -513,3 +513,96 @@ def test_a_table_value_beyond_metres_and_radians_is_refused(tmp_path):
     assert table_problem(df, "pick") is None
     df.loc[0, "param_x"] = 1e300
     assert "at most 1000" in table_problem(df, "pick")
+
+
+# --------------------------------------------------------------------------- doctor on a run, one fault each
+
+
+def _no_manifest(run: Path) -> None:
+    (run / MANIFEST).unlink()
+
+
+def _lines_changed(**change):
+    def apply(run: Path) -> None:
+        lines = lines_of(run)
+        lines[1].update(change)
+        write_lines(run, lines)
+    return apply
+
+
+EP = [f"episodes/episode_{i:06d}.mcap" for i in range(3)]
+DOCTOR_FAULTS = {  # fault -> the findings (severity, code, file) and the words of the first
+    "as made": (lambda run: None, [], ""),
+    "no manifest": (_no_manifest, [("warning", "no-manifest", MANIFEST)] + [("error", "unlisted", f) for f in EP],
+                    "no episode has finished yet"),
+    "a transition count off": (_lines_changed(n_transitions=5), [("error", "manifest-mismatch", EP[1])],
+                               "n_transitions: manifest 5, file 2"),
+    "a salvaged file's count": (_lines_changed(n_transitions=1, salvaged=True), [], ""),  # a salvage keeps a prefix
+    "a salvaged file's seed off": (_lines_changed(n_transitions=1, salvaged=True, seed=7),
+                                   [("error", "manifest-mismatch", EP[1])], "seed: manifest 7, file 1"),
+}
+
+
+@pytest.mark.parametrize("fault", list(DOCTOR_FAULTS))
+def test_doctor_reports_each_fault_of_a_run(run, fault):
+    from pipeline.doctor import diagnose
+
+    change, want, words = DOCTOR_FAULTS[fault]
+    change(run)
+    report = diagnose(run)
+    assert [(f.severity, f.code, f.file) for f in report.findings] == want
+    assert words in (report.findings[0].message if want else "")
+    assert (len(report.errors), len(report.warnings), report.ok) == (
+        sum(s == "error" for s, _, _ in want), sum(s == "warning" for s, _, _ in want), not any(
+            s == "error" for s, _, _ in want))
+    assert report.files_checked == (0 if fault == "no manifest" else 3)
+
+
+def test_doctor_checks_the_sha256_of_a_file_with_warnings(run, monkeypatch):
+    import pipeline.doctor as doctor
+    from pipeline.runs.checker import Issue
+
+    real = doctor.check_episode
+    monkeypatch.setattr(doctor, "check_episode", lambda path: [*real(path), Issue("warning", "tf-rate", "slow /tf")])
+    lines = lines_of(run)
+    lines[2]["sha256"] = "0" * 64
+    write_lines(run, lines)
+    found = [(f.severity, f.code, f.file) for f in doctor.diagnose(run).findings]
+    assert found == [("warning", "tf-rate", f) for f in EP] + [("error", "sha256", EP[2])]
+
+
+def _truncate(path: Path, keep: float | int) -> bytes:
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * keep) if isinstance(keep, float) else keep])
+    return path.read_bytes()
+
+
+def test_doctor_repair_salvages_a_cut_file_beside_what_broken_already_holds(run):
+    from pipeline.doctor import diagnose, repair
+
+    (run / "broken").mkdir()
+    (run / "broken" / "earlier.mcap").write_bytes(b"kept")
+    cut = _truncate(run / EP[1], 0.6)
+    assert [f.code for f in diagnose(run).errors] == ["truncated"]
+    report = repair(run)
+    assert [r.file for r in report.repairs] == [EP[1]] and not report.repair_failures and report.ok
+    assert sorted(p.name for p in (run / "broken").iterdir()) == ["earlier.mcap", "episode_000001.mcap.orig"]
+    assert (run / "broken" / "earlier.mcap").read_bytes() == b"kept"
+    assert (run / "broken" / "episode_000001.mcap.orig").read_bytes() == cut
+    line = lines_of(run)[1]
+    assert line["salvaged"] is True and line["salvaged_from"] == "broken/episode_000001.mcap.orig"
+    assert [x["episode"] for x in lines_of(run)] == [0, 1, 2]
+
+
+def test_doctor_repair_that_finds_nothing_to_salvage_leaves_the_run_as_it_was(run):
+    from pipeline.doctor import repair
+
+    cut = _truncate(run / EP[1], 200)  # the header and a little more: no whole message
+    manifest = (run / MANIFEST).read_bytes()
+    report = repair(run)
+    assert [(f.code, f.file) for f in report.repair_failures] == [("repair-failed", EP[1])] and not report.repairs
+    assert report.repair_failures[0].message == (  # the salvage's scratch file is not named
+        "nothing usable to salvage (no `episode` metadata record; not an episode file of this pipeline); rerun "
+        "`pipe collect` with the same settings to re-collect it")
+    assert (run / EP[1]).read_bytes() == cut and (run / MANIFEST).read_bytes() == manifest
+    assert not (run / "broken").exists()  # the folder it made for the salvage is gone again
