@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pipeline.runs.manifest import MANIFEST, RunError
-from pipeline.runs.run_dir import RUN_INFO, is_run_dir
+from pipeline.runs.run_dir import RUN_INFO
 from pipeline.runs.schemas import DATASET_FILE, EPISODES, EVAL_INFO, METRICS_FILE, RESULTS_FILE, TABLES_DIR
 from pipeline.runs.trials import TRIALS
 
@@ -25,6 +25,11 @@ PLURALS = {"run": "runs", "dataset": "datasets", "MDE": "MDE directories", "eval
 _WITHIN = ("*", "*/*", "*/*/*")
 
 
+def is_kind(path: Path, kind: str) -> bool:
+    """Whether `path` is a directory with one of the files `kind`'s stage writes at its top."""
+    return path.is_dir() and any((path / name).exists() for name in MARKERS[kind])
+
+
 def other_kind(path: Path, kind: str) -> tuple[str, str] | None:
     """(kind, marker) of the first other stage's file at the top of `path`, or None."""
     for other, names in MARKERS.items():
@@ -38,8 +43,7 @@ def other_kind(path: Path, kind: str) -> tuple[str, str] | None:
 def pointer(path: Path, kind: str) -> str:
     """The end of a refusal of `path` given as `kind`'s directory: where under it `kind`'s directories
     are (a reproduction's output; the first four), else which other stage's directory it is, else ""."""
-    found = sorted({p for pattern in _WITHIN for p in Path(path).glob(pattern)
-                    if p.is_dir() and any((p / name).exists() for name in MARKERS[kind])})[:4]
+    found = sorted({p for pattern in _WITHIN for p in Path(path).glob(pattern) if is_kind(p, kind)})[:4]
     if found:
         return f"; its {PLURALS[kind]}: {', '.join(map(str, found))}"
     other = other_kind(path, kind)
@@ -55,6 +59,6 @@ def require_run_dir(path: Path) -> Path:
         raise RunError(f"{path} does not exist; give a run directory written by `pipe collect --out`")
     if not path.is_dir():
         raise RunError(f"{path} is a file, not a run directory; give the directory of `pipe collect --out`")
-    if not is_run_dir(path):
+    if not is_kind(path, "run"):
         raise RunError(f"{path} is not a run directory (no {RUN_INFO}, {MANIFEST} or {EPISODES}/){pointer(path, 'run')}")
     return path

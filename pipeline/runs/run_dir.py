@@ -29,10 +29,6 @@ BROKEN = "broken"
 EPISODE_SUFFIX = ".mcap"
 
 
-def is_run_dir(path: Path) -> bool:
-    return path.is_dir() and any((path / name).exists() for name in (RUN_INFO, MANIFEST, EPISODES))
-
-
 def files_on_disk(run_dir: Path) -> list[Path]:
     """The finished episode files under episodes/, listed or not (temporaries end in .tmp)."""
     return sorted((Path(run_dir) / EPISODES).glob(f"*{EPISODE_SUFFIX}"))
