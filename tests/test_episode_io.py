@@ -376,6 +376,10 @@ def _rewrite(src: Path, dst: Path, *, profile: str = episode_format.PROFILE, dro
     return dst
 
 
+def _no_layout(md: dict) -> dict:
+    return {k: v for k, v in md.items() if k != "state_layout"}
+
+
 F = episode_format
 FAULTS = {  # fault -> (rewrite arguments, the issues doctor reports: severity, code, words of the message)
     "as written": ({}, []),
@@ -391,11 +395,11 @@ FAULTS = {  # fault -> (rewrite arguments, the issues doctor reports: severity, 
     "one garbled joint state": ({"garble": F.TOPIC_JOINT_STATES},
                                 [("error", "decode", "1 messages do not deserialise (first: /joint_states at 0 ns")]),
     "no metadata": ({"metadata": lambda md: None}, [("error", "no-metadata", "no `episode` metadata record")]),
-    "no state layout": ({"metadata": lambda md: {k: v for k, v in md.items() if k != "state_layout"}},
+    "no state layout": ({"metadata": _no_layout},
                         [("warning", "metadata", "metadata has no state_layout")]),
     "two plans": ({"twice": F.TOPIC_PLAN}, [("error", "plan-count", "2 messages on /mde/plan, expected 1")]),
     "no state layout, two plans": (  # a metadata warning does not end the check
-        {"metadata": lambda md: {k: v for k, v in md.items() if k != "state_layout"}, "twice": F.TOPIC_PLAN},
+        {"metadata": _no_layout, "twice": F.TOPIC_PLAN},
         [("warning", "metadata", "no state_layout"), ("error", "plan-count", "2 messages on /mde/plan")]),
     "a transition twice": ({"twice": F.TOPIC_TRANSITION},
                            [("error", "transition-index", "transition index 0 appears twice"),
