@@ -128,11 +128,19 @@ def test_world_run_bad_skill_and_parameters():
 
 def test_a_command_stopped_at_its_door_prints_its_error_alone(tmp_path):
     """The progress display starts with the first piece of work, so nothing (not even an empty line)
-    goes to stdout before a door's error."""
-    for args in (("view", tmp_path / "nope"), ("export-bag", tmp_path / "nope", "--out", tmp_path / "bag")):
+    goes to stdout before a door's error: for augment, every run is verified before its bar starts."""
+    from test_door import make_run
+
+    changed = make_run(tmp_path / "changed", 2)
+    with (changed / "episodes" / "episode_000001.mcap").open("ab") as f:
+        f.write(b"x")
+    for args, word in ((("view", tmp_path / "nope"), "nope"),
+                       (("export-bag", tmp_path / "nope", "--out", tmp_path / "bag"), "nope"),
+                       (("augment", changed, "--out", tmp_path / "data"), "episode_000001.mcap: sha256 differs")):
         res = pipe(*args)
-        assert_user_error(res, "nope")
+        assert_user_error(res, word)
         assert res.stdout == "", (args, res.stdout)
+    assert not (tmp_path / "data").exists()
 
 
 def test_options_that_would_be_ignored_are_refused(tmp_path):

@@ -8,13 +8,14 @@ refused with one line; nothing is skipped silently.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 from pipeline.augment.source import DatasetError, EpisodeTransitions
 from pipeline.runs.reader import read_episode
 from planner.digest import sha256_file
-from pipeline.runs.manifest import MANIFEST, RunError, episode_path, parse_manifest, read_manifest
+from pipeline.reporting import SILENT, Reporter
+from pipeline.runs.manifest import MANIFEST, RunError, episode_path, parse_manifest
 from pipeline.runs.run_dir import files_on_disk, read_run_info
 from planner.errors import UserError
 
@@ -69,8 +70,9 @@ def verified_entries(run: Path, contents: dict[str, str]) -> list[dict]:
     return sorted(manifest.entries, key=lambda e: e["episode"])
 
 
-def load_runs(run_dirs: Sequence[Path], on_episode: Callable[[], None] | None = None) -> list[EpisodeTransitions]:
-    """Every manifest episode of every run, all verified before the first is read."""
+def load_runs(run_dirs: Sequence[Path], progress: Reporter = SILENT) -> list[EpisodeTransitions]:
+    """Every manifest episode of every run, all verified before the first is read (and before the
+    progress bar starts, so a refused run's line stands alone)."""
     checked: list[tuple[Path, list[dict]]] = []
     contents: dict[str, str] = {}
     seen: dict[str, Path] = {}
@@ -91,15 +93,11 @@ def load_runs(run_dirs: Sequence[Path], on_episode: Callable[[], None] | None = 
                                        f"{contents[sha]}, which is given too: the same recording may be used "
                                        f"once; leave one of the two runs out")
     out: list[EpisodeTransitions] = []
+    progress.start("read runs", sum(len(entries) for _, entries in checked))
     for run, entries in checked:
         for e in entries:
             ep = read_episode(run / e["file"])
             # the task its line (checked against run.json above) gives: the one declared source of it
             out.append(EpisodeTransitions(episode_id(run, e), e["task"], ep.transitions))
-            if on_episode:
-                on_episode()
+            progress.advance()
     return out
-
-
-def count_episodes(run_dirs: Sequence[Path]) -> int:
-    return sum(len(read_manifest(Path(r))[0]) for r in run_dirs)

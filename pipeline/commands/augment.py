@@ -32,7 +32,7 @@ def augment_cmd(
     15 % of the rest validation, both before augmentation), and the training split augmented by rod swap
     and Gaussian noise (1 cm on state, 3 cm on parameter positions)."""
     from pipeline.augment.config import AugmentConfig
-    from pipeline.augment.runs import count_episodes, load_runs
+    from pipeline.augment.runs import load_runs
     from pipeline.augment.tables import build_tables
     from pipeline.recipe import load_recipe
     from pipeline.runs.kinds import require_run_dir
@@ -42,8 +42,7 @@ def augment_cmd(
     for run in runs:
         require_run_dir(run)
     with progress_bars(quiet) as progress:
-        progress.start("read runs", count_episodes(runs))
-        sources = load_runs(runs, on_episode=progress.advance)
+        sources = load_runs(runs, progress)
     dataset = build_tables(sources, out, config)
     table = Table(title=f"dataset: {out} (deviation: {config.deviation})")
     for col in ("pair", "train", "val", "test", "episodes train/val/test"):
