@@ -9,7 +9,7 @@ import numpy as np
 from planner import constants as C
 from planner.errors import UserError
 from planner.geometry import finger_rects, overlap, rod_rect
-from planner.state import State, wrap_angle
+from planner.state import State, fold_half_turn, wrap_angle
 from planner.tasks import Task
 
 
@@ -27,11 +27,6 @@ def check_params(skill: str, params) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise SkillError(f"{skill} parameters must be finite")
     return a
-
-
-def fold_half_turn(yaw: float) -> float:
-    """A yaw folded into [-pi/2, pi/2): the gripper is symmetric under a half turn."""
-    return float((yaw + math.pi / 2) % math.pi - math.pi / 2)
 
 
 def in_workspace(x: float, y: float, z: float | None = None) -> bool:
@@ -61,7 +56,7 @@ def drop_misalignment(state: State, params: np.ndarray) -> float:
     if held is None:
         return math.pi / 2
     rod_yaw_after = state.rod(held)[3] + (params[3] - state.ee[3])
-    return abs(fold_half_turn(rod_yaw_after - math.pi / 2))
+    return float(abs(fold_half_turn(rod_yaw_after - math.pi / 2)))
 
 
 def drawer_open(state: State) -> bool:
@@ -141,7 +136,7 @@ def _pick_candidates(task: Task, state: State, rng) -> list[np.ndarray]:
     each with the two hand yaws a half turn apart where the wrist reaches them; in random order."""
     x, y, z, yaw = state.rod(task.target_rod)
     axis = np.array([-math.sin(yaw), math.cos(yaw)])  # the rod's long axis
-    across = fold_half_turn(yaw + math.pi / 2)
+    across = float(fold_half_turn(yaw + math.pi / 2))
     yaws = [across] + [h for h in (across + math.pi, across - math.pi) if abs(h) <= C.HAND_YAW_LIMIT][:1]
     zg = max(float(z), C.ROD_HEIGHT / 2)
     cands = [np.array([x + o * axis[0], y + o * axis[1], zg, h]) for o in C.GRASP_OFFSETS for h in yaws]

@@ -47,6 +47,11 @@ def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
     return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
 
 
+def fold_half_turn(a: float | np.ndarray) -> float | np.ndarray:
+    """Angle folded into [-pi/2, pi/2): a rod, and the gripper, look the same turned by pi."""
+    return (np.asarray(a) + math.pi / 2) % math.pi - math.pi / 2
+
+
 def layout() -> dict:
     """The state layout as written into every file's metadata."""
     return {"fields": list(STATE_FIELDS), "units": "m, rad", "objects": list(OBJECTS)}

@@ -15,12 +15,13 @@ from __future__ import annotations
 import numpy as np
 
 from planner import constants as C
-from planner.state import DRAWER, EE, GRIPPER, ROD0, ROD1, wrap_angle
+from planner.geometry import FINGER_FOOTPRINT
+from planner.state import DRAWER, EE, GRIPPER, ROD0, ROD1, fold_half_turn, wrap_angle
 from planner.tasks import Task
 
 CONTACT_MARGIN = 0.02  # a finger this close behind the front counts as touching it
-FINGER_HALF = 0.011  # half a finger pad, along the closing direction
-FINGER_HALF_SIDE = 0.010
+FINGER_HALF = FINGER_FOOTPRINT[0] / 2  # half a finger pad, along the closing direction
+FINGER_HALF_SIDE = FINGER_FOOTPRINT[1] / 2  # and across it
 
 
 def _goal_pose(skill: str, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -37,10 +38,6 @@ def _width_after(skill: str, states: np.ndarray, params: np.ndarray) -> np.ndarr
     if skill == "lift-and-drop":
         return np.full(len(states), C.GRIPPER_OPEN_WIDTH)
     return states[:, GRIPPER].copy()
-
-
-def _fold(yaw: np.ndarray) -> np.ndarray:
-    return (yaw + np.pi / 2) % np.pi - np.pi / 2
 
 
 class _Analytical:
@@ -84,7 +81,7 @@ class AnalyticalPickPlace(_Analytical):
         r = rod[:, :2] - ee[idx, :2]
         new_xy = goal_pos[:, :2] + np.stack([c * r[:, 0] - s * r[:, 1], s * r[:, 0] + c * r[:, 1]], axis=1)
         new_z = self._drop_height(new_xy, states[idx])
-        new_yaw = _fold(rod[:, 3] + dyaw)
+        new_yaw = fold_half_turn(rod[:, 3] + dyaw)
         for k, n in enumerate(idx):
             sl = ROD0 if nearest[n] == 0 else ROD1
             out[n, sl] = [new_xy[k, 0], new_xy[k, 1], new_z[k], new_yaw[k]]

@@ -13,6 +13,7 @@ from planner.world.bullet import p
 import pybullet_data
 
 from planner import constants as C
+from planner.state import fold_half_turn
 from planner.world.profile import PhysicsProfile
 
 PANDA_URDF = "franka_panda/panda.urdf"
@@ -208,8 +209,7 @@ def ee_quat(yaw: float) -> tuple[float, float, float, float]:
 
 def rod_yaw(q) -> float:
     """Rod heading folded into [-pi/2, pi/2): a rod looks the same turned by pi."""
-    y = yaw_of_quat(q)
-    return (y + math.pi / 2) % math.pi - math.pi / 2
+    return float(fold_half_turn(yaw_of_quat(q)))
 
 
 def rod_quat(yaw: float):

@@ -18,7 +18,7 @@ import numpy as np
 from planner import constants as C
 from planner.records import Frame
 from planner.skills import check_params
-from planner.state import DRAWER, EE, GRIPPER, ROD0, ROD1, ROD_YAWS, State
+from planner.state import DRAWER, EE, GRIPPER, ROD0, ROD1, ROD_YAWS, State, fold_half_turn
 from planner.tasks import Task
 from planner.world.bullet import p
 from planner.world.controller import Controller
@@ -167,8 +167,7 @@ class PybulletWorld:
         for pose in (EE, ROD0, ROD1):  # x, y, z then yaw
             v[pose.start:pose.start + 3] += rng.normal(0.0, pr.obs_pos_sigma, 3)
             v[pose.start + 3] += rng.normal(0.0, pr.obs_yaw_sigma)
-        for i in ROD_YAWS:  # a rod looks the same turned by pi
-            v[i] = (v[i] + np.pi / 2) % np.pi - np.pi / 2
+        v[list(ROD_YAWS)] = fold_half_turn(v[list(ROD_YAWS)])
         v[GRIPPER] += rng.normal(0.0, pr.obs_width_sigma)
         if self.task.has_drawer:
             v[DRAWER] += rng.normal(0.0, pr.obs_pos_sigma, 3)
