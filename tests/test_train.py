@@ -18,8 +18,10 @@ from pipeline.augment.tables import build_tables, load_table
 from pipeline.train.io import CheckpointError, load_mlp, load_weights, save_weights
 from pipeline.train.loss import asymmetric_loss
 from pipeline.train.model import make_mlp
+from pipeline.runs.table_schema import table_columns
 from pipeline.train.trainer import (
-    TrainConfig, TrainError, deterministic_torch, early_stop_rows, fit, pair_seed, summary_rows, train_all, train_pair,
+    TrainConfig, TrainError, deterministic_torch, early_stop_rows, fit, pair_seed, precondition_rates, summary_rows,
+    train_all, train_pair,
 )
 from planner.constants import SCHEMA_VERSION
 from planner.features import feature_names
@@ -139,6 +141,7 @@ def test_scalers_use_the_train_split_only(early_stopping):
         f = rng.normal(size=(n, len(cols))) + shift
         df = pd.DataFrame(f, columns=cols)
         df["deviation"], df["split"], df["task"], df["augmentation"] = 0.01 + shift, split, "rod-in-box", "none"
+        df["wrong"] = False
         rows.append(df)
     df = pd.concat(rows, ignore_index=True)
     res = train_pair(df, "pick", "simulator", TrainConfig(max_epochs=2, early_stopping=early_stopping))
@@ -157,6 +160,7 @@ def test_early_stop_rows_are_five_percent_seeded_and_never_all():
     a, b = early_stop_rows(1000, 7), early_stop_rows(1000, 7)
     assert a.sum() == 50 and np.array_equal(a, b) and not np.array_equal(a, early_stop_rows(1000, 8))
     assert early_stop_rows(2, 0).sum() == 1 and early_stop_rows(1, 0).sum() == 0
+    assert early_stop_rows(3, 0).sum() == 1 and early_stop_rows(30, 0).sum() == 2  # 5 % rounded, at least one
     with pytest.raises(ValueError, match="early-stopping"):
         TrainConfig(early_stopping="test")
 
@@ -171,6 +175,32 @@ def test_recovers_a_known_deviation_function(trained):
     assert m["test_mae_cm"] < 1.5, m  # stated bound: under 1.5 cm on held-out episodes
     # 0.1 m vs 0.002 m, dmax 3 cm: the precondition should separate them
     assert m["precision"] > 0.9 and m["recall"] > 0.9
+
+
+def test_precondition_rates_by_hand():
+    # dmax 0.03 on four rows, none on the fifth (a task without a threshold is not judged)
+    pred = np.array([0.01, 0.03, 0.02, 0.05, 0.0])
+    wrong = np.array([True, False, False, True, True])
+    dmax = np.array([0.03, 0.03, 0.03, 0.03, np.nan])
+    assert precondition_rates(pred, wrong, dmax) == {  # 0.03 itself is not below dmax: distrusted
+        "n_judged": 4, "trusted": 2, "trusted_and_wrong": 1, "distrusted_and_right": 1,
+        "trusted_and_wrong_rate": 0.5, "distrusted_and_right_rate": 0.5}
+    right = precondition_rates(pred[:3], np.array([False, False, True]), dmax[:3])
+    assert (right["trusted_and_wrong_rate"], right["distrusted_and_right_rate"]) == (0.5, 1.0)
+    none = precondition_rates(np.array([0.5]), np.array([False]), np.array([0.03]))
+    assert none["trusted_and_wrong_rate"] is None and none["distrusted_and_right_rate"] == 1.0
+    everywhere = precondition_rates(np.array([0.0, 0.0, 0.0]), np.array([False, True, True]), np.full(3, 0.03))
+    assert everywhere["trusted_and_wrong_rate"] == pytest.approx(2 / 3) and everywhere["distrusted_and_right_rate"] is None
+
+
+def test_metrics_describe_the_observed_deviations_and_the_time_it_took(trained):
+    root, ds, metrics = trained
+    for name, m in metrics["pairs"].items():
+        df = load_table(root / "DATA", name, ds)
+        observed = df.loc[df["augmentation"] == "none", "deviation"]
+        assert m["deviation_mean_cm"] == pytest.approx(observed.mean() * 100)
+        assert m["deviation_std_cm"] == pytest.approx(observed.to_numpy().std() * 100)
+        assert 0 < m["train_time_s"] < 300
 
 
 def test_outputs_meta_and_plots(trained):
@@ -215,7 +245,7 @@ def test_missing_pair_and_empty_table(trained, tmp_path):
     with pytest.raises(TrainError, match="not a <skill>__<model>"):
         train_all(root / "DATA", tmp_path, pairs=["nonsense"])
     with pytest.raises(TrainError, match="empty"):
-        train_pair(pd.DataFrame(columns=[*feature_names("pick"), "deviation", "split", "task"]), "pick", "simulator", TrainConfig())
+        train_pair(pd.DataFrame(columns=table_columns("pick")), "pick", "simulator", TrainConfig())
     with pytest.raises(TrainError, match="dataset.json"):
         train_all(tmp_path / "nowhere", tmp_path / "out")
 
@@ -387,6 +417,42 @@ def test_no_validation_rows_trains_to_max_epochs_with_a_warning():
     res = fit(x, y, x[:0], y[:0], TrainConfig(max_epochs=7, seed=0))
     assert res.epochs_run == 7 == res.best_epoch and not res.stopped_early
     assert res.warnings and all(torch.equal(res.best_state[k], res.last_state[k]) for k in res.best_state)
+
+
+def test_train_loss_is_the_epochs_mean_over_rows_and_an_unchanged_val_loss_is_no_improvement():
+    # a learning rate too small to move any float32 weight: every epoch sees the same network, so its
+    # train loss is the loss on all rows, its val loss never beats the first, and training stops after
+    # `patience` epochs without improvement
+    rng = np.random.default_rng(2)
+    x, y = rng.normal(size=(50, 3)), rng.normal(size=50)
+    res = fit(x, y, x[:9], y[:9], TrainConfig(max_epochs=40, patience=4, batch_size=16, lr=1e-30, seed=0))
+    assert (res.best_epoch, res.epochs_run, res.stopped_early) == (1, 5, True)
+    assert all(torch.equal(res.best_state[k], res.last_state[k]) for k in res.best_state)
+    net = make_mlp(3)
+    net.load_state_dict(res.last_state)
+    xs = torch.as_tensor(res.x_scaler.transform(x), dtype=torch.float32)
+    ys = torch.as_tensor(res.y_scaler.transform(y.reshape(-1, 1)).reshape(-1), dtype=torch.float32)
+    with torch.no_grad():
+        whole = asymmetric_loss(net(xs), ys).item()
+    assert res.train_loss == pytest.approx([whole] * 5, rel=1e-5)
+    assert len(set(res.val_loss)) == 1
+
+
+def test_an_improvement_must_beat_the_best_by_min_delta():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, size=(64, 3))
+    y = np.sin(3 * x[:, 0]) + x[:, 1] ** 2
+    free = fit(x, y, x[:16], y[:16], TrainConfig(max_epochs=30, patience=3, seed=1))
+    assert free.best_epoch > 5  # it learns the function: the val loss keeps falling
+    strict = fit(x, y, x[:16], y[:16], TrainConfig(max_epochs=30, patience=3, min_delta=10.0, seed=1))
+    assert (strict.best_epoch, strict.epochs_run) == (1, 4)
+
+
+def test_one_training_row_and_one_validation_row_are_enough_to_fit_and_stop():
+    x, y = np.array([[0.1, 0.2, 0.3]]), np.array([0.05])
+    res = fit(x, y, x + 0.01, y, TrainConfig(max_epochs=30, patience=3, seed=0))
+    assert res.warnings == [] and len(res.val_loss) == res.epochs_run == len(res.train_loss)
+    assert 1 <= res.best_epoch <= res.epochs_run and np.isfinite(res.val_loss).all()
 
 
 def test_an_interrupted_training_resumes_where_it_stopped_with_the_same_bytes(two_pairs, tmp_path, monkeypatch):

@@ -188,7 +188,7 @@ def precondition_rates(pred: np.ndarray, wrong: np.ndarray, dmax: np.ndarray) ->
 
 def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) -> PairResult:
     """Train on the `train` rows, stop early on 5 % of them (or on `val`), choose dmax on `val`, report
-    metrics on `test` (original units)."""
+    metrics on `test` (original units). `df`: one pair's table as `load_table` returns it (its schema held)."""
     name = pair_name(skill, model)
     if len(df) == 0:
         raise TrainError(f"table of {name} is empty; collect episodes that execute {skill}")
@@ -217,9 +217,9 @@ def train_pair(df: pd.DataFrame, skill: str, model: str, config: TrainConfig) ->
     test_tasks = parts["test"]["task"].astype(str)
     test_dmax = np.array([dmax.get(t, np.nan) for t in test_tasks], dtype=np.float64)
     m = error_metrics(pred, y_test, test_dmax, row_dmax(test_tasks, skill), config.c1, config.c2)
-    rates = precondition_rates(pred, parts["test"]["wrong"].to_numpy(bool), test_dmax) if "wrong" in df else {}
+    rates = precondition_rates(pred, parts["test"]["wrong"].to_numpy(bool), test_dmax)
     tasks = sorted(set(df["task"].astype(str)))
-    observed = df.loc[df["augmentation"] == "none", "deviation"].to_numpy(np.float64) if "augmentation" in df else xy["train"][1]
+    observed = df.loc[df["augmentation"] == "none", "deviation"].to_numpy(np.float64)
     metrics = {
         "skill": skill,
         "model": model,
