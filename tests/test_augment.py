@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import random
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -130,6 +131,19 @@ def test_swap_is_an_involution_and_moves_the_right_columns():
     assert np.array_equal(g[:, 3:], f[:, 3:])
 
 
+def test_features_are_the_planar_distances_then_the_parameters_by_hand():
+    s = np.zeros(STATE_DIM)
+    s[0:4] = [0.4, 0.0, 0.25, 1.0]  # the hand, 25 cm up: heights and yaws are not features
+    s[4:8] = [0.5, 0.12, 0.0115, 0.3]
+    s[8:12] = [0.3, 0.15, 0.05, -2.0]
+    a = np.array([0.45, -0.1, 0.18, 0.7])
+    f = features(s, a)
+    assert f.shape == (1, 7)
+    assert np.allclose(f[0], [math.hypot(0.1, 0.12), math.hypot(0.1, 0.15), math.hypot(0.2, 0.03),
+                              0.45, -0.1, 0.18, 0.7], rtol=0, atol=1e-12)
+    assert list(feature_names("pick")) == [*DISTANCE_FEATURES, *(f"param_{p}" for p in SKILL_PARAMS["pick"])]
+
+
 # --- tables -------------------------------------------------------------------------------
 
 
@@ -152,6 +166,14 @@ def test_tables_columns_and_files(built):
         assert df["transition"].dtype == np.int64
         assert set(df["augmentation"]) <= {"none", "swap", "noise"}
         assert entry["rows"] == {s: int((df["split"] == s).sum()) for s in ("train", "val", "test")}
+        train = df[df["split"] == "train"]
+        n_obs = int((train["augmentation"] == "none").sum())
+        assert entry["train_by_augmentation"] == {"none": n_obs, "swap": n_obs, "noise": 2 * n_obs * 5}
+        observed = df[df["augmentation"] == "none"]
+        assert entry["transitions"] == {s: int((observed["split"] == s).sum()) for s in ("train", "val", "test")}
+        assert entry["transitions"]["train"] == n_obs
+        assert entry["episodes"] == {s: observed.loc[observed["split"] == s, "source_episode"].nunique()
+                                     for s in ("train", "val", "test")}
         assert load_table(out, name, ds).equals(df)
 
 
@@ -273,6 +295,28 @@ def test_duplicate_episode_ids_are_refused(tmp_path):
         build_tables(eps, tmp_path, AugmentConfig(seed=0, n_noise=1))
 
 
+def test_a_row_beyond_the_table_bound_is_refused_naming_its_first_episode():
+    from pipeline.augment.tables import rows_to_frame
+    from pipeline.runs.table_schema import MAX_ABS_VALUE
+
+    n = 4
+    s = np.zeros((n, STATE_DIM))
+    rows = PairRows(s, np.zeros((n, 4)), np.full(n, MAX_ABS_VALUE), np.zeros(n, bool),
+                    np.array(["epA", "epB", "epC", "epD"], dtype=object), np.arange(n, dtype=np.int64),
+                    np.full(n, "rod-in-box", dtype=object), np.full(n, "none", dtype=object))
+    split = np.full(n, "train", dtype=object)
+    assert len(rows_to_frame(rows, "pick", split)) == n  # the bound itself fits
+    rows.params[0, 0] = -MAX_ABS_VALUE  # a parameter at the bound: fits too
+    assert len(rows_to_frame(rows, "pick", split)) == n
+    for field, i, value in (("deviation", 1, MAX_ABS_VALUE * 1.001), ("deviation", 1, np.nan),
+                            ("params", 1, -MAX_ABS_VALUE * 1.001), ("params", 1, np.inf)):
+        bad = PairRows(**{**vars(rows), field: getattr(rows, field).copy()})
+        getattr(bad, field)[i if field == "deviation" else (i, 1)] = value
+        getattr(bad, field)[2 if field == "deviation" else (2, 1)] = value
+        with pytest.raises(DatasetError, match="^episode epB: non-finite features or deviations, or beyond 1000"):
+            rows_to_frame(bad, "pick", split)
+
+
 def test_empty_episodes_do_not_take_a_split_slot(tmp_path):
     eps = make_episodes(4) + [EpisodeTransitions("no-plan", "rod-in-box", [])]
     ds = build_tables(eps, tmp_path, AugmentConfig(seed=0, n_noise=0))
@@ -340,3 +384,22 @@ def test_a_pair_whose_recorded_tasks_differ_from_its_rows_is_refused(built, tmp_
     (copy / "dataset.json").write_text(json.dumps(d))
     with pytest.raises(DatasetError, match="holds rows of"):
         load_table(copy, "pick__simulator")
+
+
+def test_a_dataset_reformatted_with_its_keys_reordered_still_reads_and_a_symlinked_table_does_not(built, tmp_path):
+    import shutil
+
+    from pipeline.augment.tables import read_dataset
+
+    out, _, ds = built
+    copy = Path(shutil.copytree(out, tmp_path / "data"))
+    reordered = dict(reversed(list(ds.items())))
+    (copy / "dataset.json").write_text(json.dumps(reordered, indent=4))  # e.g. a tool that pretty-prints
+    assert read_dataset(copy) == ds
+    name = sorted(ds["pairs"])[0]
+    table = copy / ds["pairs"][name]["file"]
+    aside = tmp_path / "aside.parquet"
+    table.rename(aside)
+    table.symlink_to(aside)  # the same bytes, through a link
+    with pytest.raises(DatasetError, match="missing or not a regular file"):
+        load_table(copy, name)

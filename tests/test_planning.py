@@ -224,3 +224,47 @@ def test_cost_is_horizontal_plus_vertical_hand_travel():
     assert dom.cost(a, None, b) == pytest.approx(0.7, abs=1e-12)
     assert dom.cost(b, None, a) == pytest.approx(0.7, abs=1e-12)
     assert dom.cost(a, None, a) == 0.0
+
+
+# --- the model pool and a plan's outcome ------------------------------------------------------------
+
+
+def test_a_pool_builds_each_model_once_and_hands_the_simulator_to_its_workers_only_when_asked(monkeypatch):
+    made, pools = [], []
+    monkeypatch.setattr(planning, "make_model", lambda name, task: made.append(name) or StubModel(name))
+    import planner.models.sim_pools as sim_pools
+
+    monkeypatch.setattr(sim_pools, "simulator_pool",
+                        lambda task, workers, backend: pools.append((task.name, workers, backend)) or "shared")
+    task = Task("rod-in-box")
+    pool = planning.ModelPool(task)
+    a = pool.get("analytical-pick-place")
+    assert pool.get("analytical-pick-place") is a and pool.get("simulator").name == "simulator"
+    assert made == ["analytical-pick-place", "simulator"] and pools == []
+    assert planning.ModelPool(task, sim_workers=2, sim_backend="ray").get("simulator") == "shared"
+    assert pools == [("rod-in-box", 2, "ray")] and made == ["analytical-pick-place", "simulator"]
+    closed = []
+    a.close = lambda: closed.append("a")
+    with pool:
+        pass
+    assert closed == ["a"]
+    pool.get("analytical-pick-place")  # a closed pool builds afresh
+    assert made == ["analytical-pick-place", "simulator", "analytical-pick-place"]
+
+
+def _result(found: bool) -> planning.SearchResult:
+    from planner.search import SearchStats
+
+    return planning.SearchResult("ours", found, "goal" if found else "exhausted", [], 1.0 if found else None,
+                                 SearchStats(expansions={}, model_evals={}))
+
+
+def test_an_outcome_reaches_the_goal_only_when_its_execution_did():
+    missed = planning.PlanOutcome(_result(True), planning.PlanExecution(steps=[], goal_reached=False))
+    reached = planning.PlanOutcome(_result(True), planning.PlanExecution(steps=[], goal_reached=True))
+    none = planning.PlanOutcome(_result(False), None)
+    assert (missed.goal_reached, reached.goal_reached, none.goal_reached) == (False, True, False)
+    assert planning.PlanExecution().goal_reached is False
+    assert none.to_dict()["aborted_at"] is None and none.to_dict()["goal_reached"] is False
+    aborted = planning.PlanOutcome(_result(True), planning.PlanExecution(aborted_at=1))
+    assert aborted.to_dict()["aborted_at"] == 1

@@ -7,8 +7,10 @@ import pytest
 from conftest import make_state
 
 from planner import constants as C
-from planner.skills import SkillError, check_params, generate, precondition, terminated
-from planner.state import State
+from planner.geometry import rod_rect
+from planner.skills import (SkillError, check_params, drawer_open, drop_misalignment, generate, holding, in_workspace,
+                            nearest_rod, precondition, reachable_hand_yaw, rods_near_gripper, terminated)
+from planner.state import State, fold_half_turn
 from planner.tasks import Task
 
 DRAWER_CLOSED = (0.40, C.DRAWER_FRONT_Y_CLOSED, 0.045)
@@ -227,3 +229,176 @@ def test_unknown_task_is_a_user_error():
 
     with pytest.raises(TaskError):
         Task("rod-in-sock")
+
+
+# --- the helpers the preconditions and generators are built on, worked by hand --------------------
+
+
+@pytest.mark.parametrize("yaw, folded", [
+    (0.0, 0.0), (0.3, 0.3), (-0.3, -0.3), (math.pi / 2, -math.pi / 2), (-math.pi / 2, -math.pi / 2),
+    (math.pi, 0.0), (2.0, 2.0 - math.pi), (-2.0, math.pi - 2.0), (7.0, 7.0 - 2 * math.pi),
+])
+def test_fold_half_turn_lands_in_the_half_open_quarter_turns(yaw, folded):
+    assert fold_half_turn(yaw) == pytest.approx(folded, abs=1e-12)
+
+
+def test_the_workspace_includes_its_bounds_and_checks_z_only_when_given():
+    (x0, x1), (y0, y1), (z0, z1) = C.WORKSPACE_X, C.WORKSPACE_Y, C.WORKSPACE_Z
+    for x, y in ((x0, y0), (x1, y1), (x0, y1), (x1, y0)):
+        assert in_workspace(x, y) and in_workspace(x, y, z0) and in_workspace(x, y, z1)
+    mid = ((x0 + x1) / 2, (y0 + y1) / 2)
+    for x, y in ((x0 - 1e-9, mid[1]), (x1 + 1e-9, mid[1]), (mid[0], y0 - 1e-9), (mid[0], y1 + 1e-9)):
+        assert not in_workspace(x, y) and not in_workspace(x, y, z0)
+    assert not in_workspace(*mid, z0 - 1e-9) and not in_workspace(*mid, z1 + 1e-9)
+    assert in_workspace(*mid, None)
+
+
+def test_a_rod_is_at_the_hand_strictly_within_half_its_length():
+    half = C.ROD_LENGTH / 2
+    at_bound = make_state(ee=(0.0, 0.0, 0.0, 0.0), rod0=(half, 0.0, 0.0, 0.0), rod1=(0.0, 0.0, half - 1e-9, 0.0))
+    assert rods_near_gripper(at_bound) == [1]
+
+
+def test_the_rod_in_hand_is_the_nearer_in_the_plane_and_only_with_the_gripper_closed():
+    # both rods within l/2 of the hand; rod1 nearer in the plane although rod0 is nearer in 3-D and
+    # nearer by |rod + ee| (the sum a sign slip would take)
+    ee = (0.5, 0.1, 0.02, 0.0)
+    s = make_state(ee=ee, rod0=(0.5, 0.04, 0.02, 0.0), rod1=(0.54, 0.1, 0.08, 0.0), width=C.ROD_WIDTH)
+    assert rods_near_gripper(s) == [0, 1] and holding(s) == 1
+    s2 = make_state(ee=ee, rod0=(0.47, 0.1, 0.02, 0.0), rod1=(0.5, 0.17, 0.02, 0.0), width=C.ROD_WIDTH)
+    assert holding(s2) == 0
+    assert holding(s.replace(gripper_width=C.W_OPEN)) is None  # at the open width: open
+    assert holding(s.replace(gripper_width=C.W_OPEN - 1e-6)) == 1
+
+
+def _misalignment_from_x(rod_yaw: float) -> float:
+    """The angle (0..pi/2) between a rod's long side, from its footprint, and the world x axis."""
+    c = rod_rect(0.0, 0.0, rod_yaw).corners()
+    long_side = (c[0] + c[1]) / 2 - (c[2] + c[3]) / 2
+    return math.acos(abs(long_side[0]) / np.linalg.norm(long_side))
+
+
+@pytest.mark.parametrize("rod_yaw, hand_yaw, drop_yaw", [
+    (0.2, 1.0, 0.5), (0.0, math.pi / 2, 0.0), (1.3, -0.4, 1.9), (-0.7, 0.3, -1.6), (0.1, 0.1, 0.1),
+])
+def test_drop_misalignment_is_the_turned_rods_angle_to_the_world_x_axis(rod_yaw, hand_yaw, drop_yaw):
+    s = make_state(ee=(0.5, 0.12, 0.0115, hand_yaw), rod0=(0.5, 0.12, 0.0115, rod_yaw), width=C.ROD_WIDTH)
+    params = np.array([0.43, -0.127, 0.18, drop_yaw])
+    want = _misalignment_from_x(rod_yaw + drop_yaw - hand_yaw)  # the rod turns with the hand
+    assert drop_misalignment(s, params) == pytest.approx(want, abs=1e-9)
+    assert drop_misalignment(s.replace(gripper_width=0.07), params) == math.pi / 2  # nothing in hand
+
+
+def test_the_drawer_is_open_from_its_threshold_on():
+    assert drawer_open(make_state(drawer=(0.4, C.DRAWER_OPEN_Y, 0.045)))
+    assert not drawer_open(make_state(drawer=(0.4, C.DRAWER_OPEN_Y + 1e-9, 0.045)))
+
+
+def _segment_distance(rod, x: float, y: float) -> float:
+    """Distance from (x, y) to the rod's centre line, its ends taken from the footprint's short sides."""
+    c = rod_rect(rod[0], rod[1], rod[3]).corners()
+    a, b = (c[0] + c[1]) / 2, (c[2] + c[3]) / 2
+    pts = a + np.linspace(0.0, 1.0, 4001)[:, None] * (b - a)
+    return float(np.min(np.linalg.norm(pts - np.array([x, y]), axis=1)))
+
+
+def test_the_rod_a_grasp_takes_is_the_one_whose_centre_line_passes_closest():
+    rng = np.random.default_rng(7)
+    checked = 0
+    while checked < 300:
+        r0 = (*rng.uniform([0.3, -0.2], [0.6, 0.2]), 0.0115, rng.uniform(-math.pi, math.pi))
+        r1 = (*rng.uniform([0.3, -0.2], [0.6, 0.2]), 0.0115, rng.uniform(-math.pi, math.pi))
+        x, y = rng.uniform([0.25, -0.25], [0.65, 0.25])
+        d0, d1 = _segment_distance(r0, x, y), _segment_distance(r1, x, y)
+        if abs(d0 - d1) < 1e-3:  # too close to call with a sampled segment
+            continue
+        assert nearest_rod(make_state(rod0=r0, rod1=r1), x, y) == (0 if d0 < d1 else 1), (r0, r1, x, y)
+        checked += 1
+
+
+def test_pick_targets_the_rod_at_the_grasps_x_and_y(box_task):
+    # a grasp on rod1, which lies flat, while rod0 leans on a wall where the grasp's x and z (taken
+    # for a y) would point: the precondition looks at rod1 and accepts
+    s = make_state(rod0=(0.33, 0.0115, 0.05, 0.0), rod1=(0.3, 0.15, 0.0115, 0.0))
+    assert precondition(box_task, "pick", s, [0.3, 0.15, 0.0115, math.pi / 2])
+
+
+def test_pick_at_rod1_refuses_fingers_landing_on_rod0(box_task):
+    task = box_task
+    s = make_state(rod0=(0.54, 0.10, 0.0115, 0.0), rod1=(0.5, 0.10, 0.0115, 0.0))
+    assert not precondition(task, "pick", s, [0.5, 0.10, 0.0115, math.pi / 2])
+    far = make_state(rod0=(0.62, 0.10, 0.0115, 0.0), rod1=(0.5, 0.10, 0.0115, 0.0))
+    assert precondition(task, "pick", far, [0.5, 0.10, 0.0115, math.pi / 2])
+
+
+def test_one_drop_asked_for_is_one_drop_given(box_task):
+    s = make_state(ee=(0.5, 0.12, 0.0115, math.pi / 2), rod0=(0.5, 0.12, 0.0115, 0.0), width=C.ROD_WIDTH)
+    assert len(generate(box_task, "lift-and-drop", s, np.random.default_rng(0), n=1)) == 1
+
+
+@pytest.mark.parametrize("yaw, current, want", [
+    (0.3, 0.0, 0.3), (0.3, 2.5, 0.3),
+    (1.8, -1.0, 1.8 - math.pi), (1.8, 1.5, 1.8), (-1.8, 1.0, -1.8 + math.pi), (-1.8, -1.5, -1.8),
+    (C.HAND_YAW_LIMIT, C.HAND_YAW_LIMIT, C.HAND_YAW_LIMIT), (5.0, 0.0, 5.0 - 2 * math.pi),
+])
+def test_the_hand_takes_the_nearest_reachable_half_turn(yaw, current, want):
+    assert reachable_hand_yaw(yaw, current) == pytest.approx(want, abs=1e-12)
+
+
+def test_a_yaw_outside_the_wrists_reach_at_every_half_turn_has_no_hand_yaw(monkeypatch):
+    monkeypatch.setattr(C, "HAND_YAW_LIMIT", 0.1)
+    assert reachable_hand_yaw(1.0, 0.0) is None
+    assert reachable_hand_yaw(0.1, 0.0) == pytest.approx(0.1)
+
+
+def test_termination_tolerances_are_strict_and_the_gripper_widths_inclusive():
+    origin = np.array([0.0, 0.0, 0.0, 0.0])
+    assert not terminated("pick", origin, np.array([C.EPS_P, 0.0, 0.0]), 0.0, C.ROD_WIDTH)
+    assert terminated("pick", origin, np.array([C.EPS_P - 1e-9, 0.0, 0.0]), 0.0, C.ROD_WIDTH)
+    assert terminated("pick", origin, np.zeros(3), 0.9 * C.EPS_PSI, C.ROD_WIDTH)
+    assert terminated("pick", origin, np.zeros(3), math.pi - 0.9 * C.EPS_PSI, C.ROD_WIDTH)  # a half turn off
+    assert not terminated("pick", origin, np.zeros(3), 1.1 * C.EPS_PSI, C.ROD_WIDTH)
+    assert terminated("pick", origin, np.zeros(3), 0.0, C.ROD_WIDTH + C.GRIPPER_CLOSED_TOL)
+    assert not terminated("pick", origin, np.zeros(3), 0.0, C.ROD_WIDTH + C.GRIPPER_CLOSED_TOL + 1e-9)
+    assert not terminated("lift-and-drop", origin, np.zeros(3), 0.0, C.W_OPEN)
+    assert terminated("lift-and-drop", origin, np.zeros(3), 0.0, C.W_OPEN + 1e-9)
+
+
+def test_the_drawer_is_grasped_with_the_hand_parallel_to_its_front(drawer_task):
+    s = make_state(drawer=DRAWER_CLOSED, rod0=(0.4, -0.25, 0.0115, 0.0), rod1=(0.3, -0.25, 0.0115, 0.0))
+    assert [c[3] for c in generate(drawer_task, "open-drawer", s, np.random.default_rng(2))] == \
+        [math.pi / 2] * C.PARAMS_PER_SKILL
+
+
+def test_pick_offers_each_grasp_at_the_reachable_half_turns_of_the_hand(box_task):
+    # rod yaw 0.2708: across it the hand is at -1.3 rad, and a half turn on (1.84) is within the wrist's
+    # 2 rad as well; the other half turn (-4.44) is not
+    yaw = -1.3 - math.pi / 2 + math.pi
+    cands = generate(box_task, "pick", make_state(rod0=(0.5, 0.12, 0.0115, yaw)), np.random.default_rng(0), n=10)
+    assert sorted({round(float(c[3]), 9) for c in cands}) == [-1.3, round(-1.3 + math.pi, 9)]
+    assert len(cands) == 2 * len(C.GRASP_OFFSETS)
+    # across a rod at -0.2708 the hand is at 1.3 rad, and the reachable half turn lies below (-1.84)
+    turned = generate(box_task, "pick", make_state(rod0=(0.5, 0.12, 0.0115, 1.3 - math.pi / 2)),
+                      np.random.default_rng(0), n=10)
+    assert sorted({round(float(c[3]), 9) for c in turned}) == [round(1.3 - math.pi, 9), 1.3]
+    # at rod yaw 0 the hand is at -pi/2, and +pi/2 is the other reachable half turn
+    flat = generate(box_task, "pick", make_state(rod0=(0.5, 0.12, 0.0115, 0.0)), np.random.default_rng(0), n=10)
+    assert sorted({round(float(c[3]), 9) for c in flat}) == [round(-math.pi / 2, 9), round(math.pi / 2, 9)]
+
+
+@pytest.mark.parametrize("rod_z, grasp_z", [(0.0115, 0.0115), (0.004, C.ROD_HEIGHT / 2), (0.015, 0.015)])
+def test_pick_grasps_at_the_rods_height_never_below_its_half_height(box_task, rod_z, grasp_z):
+    s = make_state(rod0=(0.5, 0.12, rod_z, 0.3))
+    cands = generate(box_task, "pick", s, np.random.default_rng(0), n=10)
+    assert cands and all(c[2] == grasp_z for c in cands)
+
+
+def test_drops_spread_around_the_goal_and_to_both_sides_of_the_yaw_centre(box_task):
+    s = make_state(ee=(0.5, 0.12, 0.0115, math.pi / 2), rod0=(0.5, 0.12, 0.0115, 0.0), width=C.ROD_WIDTH)
+    cands = np.array(generate(box_task, "lift-and-drop", s, np.random.default_rng(5), n=200))
+    off = cands[:, :2] - np.asarray(box_task.drop_point(s))[:2]
+    # every quarter around the goal is used, and the yaw lies on both sides of its centre
+    quarters = {(bool(dx > 0), bool(dy > 0)) for dx, dy in off}
+    assert len(quarters) == 4
+    turn = np.array([fold_half_turn(c[3] - C.DROP_YAW_CENTRE) for c in cands])
+    assert turn.min() < -0.05 and turn.max() > 0.05

@@ -12,6 +12,7 @@ from pipeline.runs import typestore as tsm
 from pipeline.runs.format import WORLD_FRAME, dumps
 from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
 
+
 def to_ns(t: float) -> int:
     if not math.isfinite(t) or t < 0:
         raise ValueError(f"simulated time must be finite and >= 0, got {t}")
@@ -26,7 +27,6 @@ def f64(values: Any) -> np.ndarray:
 def owned(values: Any) -> np.ndarray:
     """A copy: deserialised arrays are views into the raw message buffer."""
     return np.array(values, dtype=np.float64)
-
 
 
 def header_msg(t: float, frame_id: str = WORLD_FRAME) -> Any:
@@ -166,5 +166,3 @@ def frame_from_msgs(tf: Any, joints: Any) -> Frame:
         joint_positions=tuple(float(x) for x in joints.position),
         joint_velocities=tuple(float(x) for x in joints.velocity),
     )
-
-
