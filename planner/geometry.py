@@ -33,9 +33,6 @@ class Rect:
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         return np.array([c, s]), np.array([-s, c])
 
-    def grown(self, margin: float) -> "Rect":
-        return Rect(self.cx, self.cy, self.hx + margin, self.hy + margin, self.yaw)
-
     def contains(self, x: float, y: float) -> bool:
         ux, uy = self.axes()
         d = np.array([x - self.cx, y - self.cy])

@@ -24,22 +24,25 @@ STATE_FIELDS: tuple[str, ...] = (
 STATE_DIM = len(STATE_FIELDS)
 INDEX = {name: i for i, name in enumerate(STATE_FIELDS)}
 
-EE = slice(0, 4)
-ROD0 = slice(4, 8)
-ROD1 = slice(8, 12)
+
+def pose_slice(obj: str) -> slice:
+    """Slice of an object's (x, y, z, yaw) in the state vector."""
+    if obj not in OBJECTS:  # the drawer's front has a position only
+        raise ValueError(f"{obj!r} has no pose; the objects with one: {', '.join(OBJECTS)}")
+    i = INDEX[f"{obj}_x"]
+    return slice(i, i + len(POSE_FIELDS))
+
+
+EE = pose_slice("ee")
+ROD0 = pose_slice("rod0")
+ROD1 = pose_slice("rod1")
 RODS = (ROD0, ROD1)
-GRIPPER = 12
-DRAWER = slice(13, 16)
+GRIPPER = INDEX["gripper_width"]
+DRAWER = slice(INDEX["drawer_x"], INDEX["drawer_z"] + 1)
 # x, y, z of the hand, the rods and the drawer front; the yaws of the hand and the rods
 POSITIONS = tuple(INDEX[f"{o}_{c}"] for o in (*OBJECTS, "drawer") for c in ("x", "y", "z"))
 YAWS = tuple(INDEX[f"{o}_yaw"] for o in OBJECTS)
 ROD_YAWS = (INDEX["rod0_yaw"], INDEX["rod1_yaw"])
-
-
-def pose_slice(obj: str) -> slice:
-    """Slice of an object's (x, y, z, yaw) in the state vector."""
-    i = OBJECTS.index(obj) * 4
-    return slice(i, i + 4)
 
 
 def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
