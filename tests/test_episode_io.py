@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -604,3 +605,18 @@ def test_doctor_ok_episode_is_accepted_by_augment(good_file: Path) -> None:
     assert check_episode(good_file) == []
     rows, _ = collect_rows([EpisodeTransitions("e", "rod-in-box", read_episode(good_file).transitions)])
     assert sum(len(r) for r in rows.values()) == 5  # 2 + 3 predictions
+
+
+@pytest.mark.parametrize("t, ns", [(0.0, 0), (1.5, 1_500_000_000), (2.0000000004, 2_000_000_000), (3e-9, 3)])
+def test_simulated_time_becomes_nanoseconds(t, ns):
+    from pipeline.runs.codec import to_ns
+
+    assert to_ns(t) == ns
+
+
+@pytest.mark.parametrize("t", [-1e-9, -1.0, math.inf, math.nan])
+def test_a_time_before_the_start_or_not_finite_is_no_stamp(t):
+    from pipeline.runs.codec import to_ns
+
+    with pytest.raises(ValueError, match="simulated time must be finite and >= 0"):
+        to_ns(t)
