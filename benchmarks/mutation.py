@@ -76,6 +76,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "planner/domain.py": ("tests/test_planning.py", "tests/test_search.py"),
     "pipeline/runs/codec.py": ("tests/test_episode_io.py",),
     "planner/world/judge.py": ("tests/test_goal_judge.py",),
+    "planner/tasks.py": ("tests/test_tasks.py", "tests/test_skills.py"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,
