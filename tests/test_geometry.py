@@ -139,3 +139,13 @@ def test_the_fixture_footprints_are_the_simulated_box_and_the_chest_with_its_dra
         assert np.all(lo - c.min(0) <= 0.01) and np.all(c.max(0) - hi <= 0.01)  # within 1 cm of them
     finally:
         p.disconnect(chest.client)
+
+
+@pytest.mark.parametrize("footprint", ["box", "drawer"])
+def test_a_fixture_margin_grows_the_footprint_on_every_side(footprint):
+    from planner.geometry import box_rect, drawer_sweep_rect
+
+    make = box_rect if footprint == "box" else drawer_sweep_rect
+    a, b = make(), make(0.02)
+    assert (b.cx, b.cy, b.yaw) == (a.cx, a.cy, a.yaw)
+    assert (b.hx - a.hx, b.hy - a.hy) == pytest.approx((0.02, 0.02))
