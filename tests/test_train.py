@@ -201,6 +201,8 @@ def test_metrics_describe_the_observed_deviations_and_the_time_it_took(trained):
         assert m["deviation_mean_cm"] == pytest.approx(observed.mean() * 100)
         assert m["deviation_std_cm"] == pytest.approx(observed.to_numpy().std() * 100)
         assert 0 < m["train_time_s"] < 300
+    assert 0 < metrics["total_time_s"] < 600 and metrics["seed"] == 5
+    assert metrics["hyperparameters"] == {k: v for k, v in dataclasses.asdict(TrainConfig()).items() if k != "seed"}
 
 
 def test_outputs_meta_and_plots(trained):
