@@ -77,6 +77,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/runs/codec.py": ("tests/test_episode_io.py",),
     "planner/world/judge.py": ("tests/test_goal_judge.py",),
     "planner/tasks.py": ("tests/test_tasks.py", "tests/test_skills.py"),
+    "planner/world/profile.py": ("tests/test_profile.py",),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,
