@@ -78,6 +78,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "planner/world/judge.py": ("tests/test_goal_judge.py",),
     "planner/tasks.py": ("tests/test_tasks.py", "tests/test_skills.py"),
     "planner/world/profile.py": ("tests/test_profile.py",),
+    "planner/world/sync.py": ("tests/test_sync.py",),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,
