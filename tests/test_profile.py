@@ -27,8 +27,9 @@ def test_each_episode_draws_every_uncertain_quantity_within_its_range_and_over_a
         assert values[:, 0].min() < lo + 0.05 * (hi - lo) and values[:, 1].max() > hi - 0.05 * (hi - lo), name
     ee = np.array([d.ee_bias for d in draws])
     assert np.allclose(ee.std(axis=0), RANGES.ee_bias_sigma, rtol=0.15) and np.allclose(ee.mean(axis=0), 0, atol=3e-4)
+    assert ee.shape == (400, 3)  # x, y, z
     yaw = np.array([d.yaw_bias for d in draws])
-    assert yaw.std() == pytest.approx(RANGES.yaw_bias_sigma, rel=0.15)
+    assert yaw.std() == pytest.approx(RANGES.yaw_bias_sigma, rel=0.15) and abs(yaw.mean()) < 0.002
     for d in draws:  # what is not uncertain is the same in every world
         assert (d.time_step, d.solver_iterations, d.finger_friction) == \
             (RANGES.time_step, RANGES.solver_iterations, RANGES.finger_friction)
