@@ -10,6 +10,7 @@ import concurrent.futures as cf
 import itertools
 import multiprocessing as mp
 import os
+import signal
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -55,8 +56,11 @@ def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1
         for i, spec in enumerate(specs):
             yield i, fn(spec)
     else:
-        # spawn: workers start clean (no inherited pybullet clients or torch threads)
-        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        # spawn: workers start clean (no inherited pybullet clients or torch threads). A terminal's
+        # Ctrl-C reaches the whole process group: the workers ignore it and finish the job they hold,
+        # which is then handed over below, so no finished output is left unrecorded
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                    initializer=_ignore_interrupts) as pool:
             futures = {pool.submit(fn, spec): i for i, spec in enumerate(specs)}
             handed: set[cf.Future] = set()
             try:
@@ -77,6 +81,10 @@ def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1
                     if f not in handed and not f.cancelled() and f.exception() is None:
                         yield futures[f], f.result()
                 raise
+
+
+def _ignore_interrupts() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def hand_over(jobs: Iterator[tuple[int, Any]], handle: Callable[[int, Any], None]) -> None:
