@@ -1,3 +1,4 @@
+import math
 import os
 
 import numpy as np
@@ -15,6 +16,11 @@ def box_task() -> Task:
 @pytest.fixture
 def drawer_task() -> Task:
     return Task("rod-in-drawer")
+
+
+def rotation(yaw: float) -> np.ndarray:
+    """The 2-D rotation by `yaw`: a frame's x and y axes in the world, as its columns."""
+    return np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
 
 
 def make_state(ee=(0.4, 0.0, 0.25, 0.0), rod0=(0.5, 0.12, 0.0115, 0.0), rod1=(0.3, 0.15, 0.0115, 0.0),

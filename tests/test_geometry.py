@@ -5,18 +5,15 @@ import math
 
 import numpy as np
 import pytest
+from conftest import rotation
 
 from planner import constants as C
 from planner.geometry import FINGER_FOOTPRINT, Rect, finger_rects, inside, overlap, rod_rect
 
 
-def _rotation(yaw: float) -> np.ndarray:
-    return np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
-
-
 def _local(r: Rect, p) -> np.ndarray:
     """A world point in the rectangle's own frame."""
-    return _rotation(r.yaw).T @ (np.asarray(p, dtype=float) - [r.cx, r.cy])
+    return rotation(r.yaw).T @ (np.asarray(p, dtype=float) - [r.cx, r.cy])
 
 
 def test_corners_and_axes_by_hand():
@@ -26,7 +23,7 @@ def test_corners_and_axes_by_hand():
     assert np.allclose(q.corners(), [[-0.25, 0.5], [-0.25, -0.5], [0.25, -0.5], [0.25, 0.5]])
     for yaw in (0.0, 0.4, 2.0, -1.1):
         ux, uy = Rect(0, 0, 1, 1, yaw).axes()
-        assert np.allclose(np.column_stack([ux, uy]), _rotation(yaw))
+        assert np.allclose(np.column_stack([ux, uy]), rotation(yaw))
 
 
 def test_a_rectangle_contains_what_lies_within_its_half_sizes_in_its_own_frame():
@@ -96,10 +93,10 @@ def test_a_rods_footprint_is_its_width_across_and_length_along_plus_the_margin(m
 def test_the_finger_pads_sit_either_side_of_the_hand_along_its_y_axis():
     yaw, width = 0.6, 0.05
     pads = finger_rects(0.4, 0.1, yaw, width)
-    hand_y = _rotation(yaw) @ [0.0, 1.0]  # the fingers close along the hand's local y
+    hand_y = rotation(yaw) @ [0.0, 1.0]  # the fingers close along the hand's local y
     centres = [np.array([p.cx, p.cy]) - [0.4, 0.1] for p in pads]
     for c in centres:
-        assert abs(c @ _rotation(yaw)[:, 0]) < 1e-12  # nothing along the hand's x
+        assert abs(c @ rotation(yaw)[:, 0]) < 1e-12  # nothing along the hand's x
         assert abs(c @ hand_y) == pytest.approx(width / 2 + FINGER_FOOTPRINT[0] / 2)
     assert centres[0] @ hand_y < 0 < centres[1] @ hand_y or centres[1] @ hand_y < 0 < centres[0] @ hand_y
     for p in pads:

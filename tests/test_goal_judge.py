@@ -3,7 +3,9 @@ chest edge is never in the goal; one lying inside is. Rods are placed by hand an
 
 import math
 
+import numpy as np
 import pytest
+from conftest import rotation
 
 from planner import constants as C
 from planner.tasks import Task
@@ -117,9 +119,8 @@ def test_the_box_judge_takes_a_rod_whose_corners_are_all_within_the_inner_walls_
     p.resetBasePositionAndOrientation(sc.box, [bx, by, BOX_COM_Z], p.getQuaternionFromEuler([0, 0, turn]),
                                       physicsClientId=sc.client)  # the centre of mass sits above the frame
     lx, ly, dz, pitch = case
-    c, s = math.cos(turn), math.sin(turn)
-    _put(world, bx + c * lx - s * ly, by + s * lx + c * ly, C.BOX_FLOOR_THICK + C.ROD_HEIGHT / 2 + dz,
-         turn + math.pi / 2, pitch)
+    x, y = np.array([bx, by]) + rotation(turn) @ [lx, ly]
+    _put(world, x, y, C.BOX_FLOOR_THICK + C.ROD_HEIGHT / 2 + dz, turn + math.pi / 2, pitch)
     assert world.goal_reached() is inside
 
 

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import make_state
+from conftest import make_state, rotation
 
 from planner import constants as C
 from planner.deviation import deviation
@@ -54,10 +54,6 @@ def test_pick_place_carries_the_rod_and_drops_it_to_the_floor(box_task):
     assert out.gripper_width == pytest.approx(C.GRIPPER_OPEN_WIDTH)
 
 
-def _turned(v, yaw: float) -> np.ndarray:
-    return np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]) @ np.asarray(v)
-
-
 def test_pick_place_keeps_the_rod_fixed_in_the_hand_at_any_turn(box_task):
     m = AnalyticalPickPlace(box_task)
     hand_yaw, goal_yaw, rod_yaw = 0.4, 1.1, 1.2  # the hand turns by 0.7: the rod to 1.9, seen as 1.9 - pi
@@ -65,8 +61,8 @@ def test_pick_place_keeps_the_rod_fixed_in_the_hand_at_any_turn(box_task):
     s = make_state(ee=(*ee, 0.0115, hand_yaw), rod0=(*rod, 0.0115, rod_yaw), width=C.ROD_WIDTH)
     goal = np.array([0.40, -0.12])
     out = one(m, "lift-and-drop", s, [*goal, 0.18, goal_yaw])
-    in_hand = _turned(rod - ee, -hand_yaw)  # the rod's offset in the hand's frame, before and after
-    np.testing.assert_allclose(out.rod(0)[:2], goal + _turned(in_hand, goal_yaw), atol=1e-12)
+    in_hand = rotation(-hand_yaw) @ (rod - ee)  # the rod's offset in the hand's frame, before and after
+    np.testing.assert_allclose(out.rod(0)[:2], goal + rotation(goal_yaw) @ in_hand, atol=1e-12)
     assert out.rod(0)[3] == pytest.approx(rod_yaw + goal_yaw - hand_yaw - math.pi, abs=1e-12)
 
 

@@ -271,10 +271,16 @@ def test_the_rod_in_hand_is_the_nearer_in_the_plane_and_only_with_the_gripper_cl
     assert holding(s.replace(gripper_width=C.W_OPEN - 1e-6)) == 1
 
 
+def _centre_line(x: float, y: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ends of a rod's centre line: the middles of its footprint's short sides."""
+    c = rod_rect(x, y, yaw).corners()
+    return (c[0] + c[1]) / 2, (c[2] + c[3]) / 2
+
+
 def _misalignment_from_x(rod_yaw: float) -> float:
     """The angle (0..pi/2) between a rod's long side, from its footprint, and the world x axis."""
-    c = rod_rect(0.0, 0.0, rod_yaw).corners()
-    long_side = (c[0] + c[1]) / 2 - (c[2] + c[3]) / 2
+    a, b = _centre_line(0.0, 0.0, rod_yaw)
+    long_side = a - b
     return math.acos(abs(long_side[0]) / np.linalg.norm(long_side))
 
 
@@ -295,9 +301,8 @@ def test_the_drawer_is_open_from_its_threshold_on():
 
 
 def _segment_distance(rod, x: float, y: float) -> float:
-    """Distance from (x, y) to the rod's centre line, its ends taken from the footprint's short sides."""
-    c = rod_rect(rod[0], rod[1], rod[3]).corners()
-    a, b = (c[0] + c[1]) / 2, (c[2] + c[3]) / 2
+    """Distance from (x, y) to the rod's centre line."""
+    a, b = _centre_line(rod[0], rod[1], rod[3])
     pts = a + np.linspace(0.0, 1.0, 4001)[:, None] * (b - a)
     return float(np.min(np.linalg.norm(pts - np.array([x, y]), axis=1)))
 
