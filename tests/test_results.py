@@ -155,6 +155,54 @@ def test_report_markdown_paper_columns_for_a_method_without_paper_numbers():
     assert "| random-model | 1/1 | 1.00 | [0.21, 1.00] | 1.000 | 1.000 | - | - | 10/10 | 0.40 [0.17, 0.69] |" in md
 
 
+def test_report_markdown_names_each_dmax_rule():
+    res = summarise([trial("rod-in-box", "ours", 1, True, 1.0)])
+
+    def header(dmax: str, precision: float | None = 0.95) -> str:
+        meta = {"mdes": "m", "trials": 1, "seed": 0, "deviation": "contact", "dmax": dmax, "dmax_precision": precision}
+        return report_markdown(res, meta).splitlines()[2]
+
+    assert header("paper", None).startswith("MDEs: `m` (labels: the `contact` deviation; dmax appendix Table 5); ")
+    assert "; dmax chosen on validation data for precision 0.95); " in header("data")
+    assert ("; dmax chosen on validation data for precision 0.9, above the tolerance only on >= 10 accepted); "
+            in header("capped", 0.9))
+    assert ("; dmax chosen on validation data for precision 0.95, above the tolerance only on >= 20 accepted, below "
+            "every row only on wrong rows beyond chance (p < 0.05)); ") in header("tested")
+
+
+def test_report_markdown_model_use_and_the_models_verdicts_by_hand():
+    pick = {"skill": "pick", "model": "analytical-pick-place", "params": [0.0]}
+
+    def executed(model: str, fast_wrong: bool) -> dict:
+        return {"model": model, "models": {"simulator": {"wrong": False}, "analytical-pick-place": {"wrong": fast_wrong}}}
+
+    ours = {**trial("rod-in-box", "ours", 1, True, 1.0),
+            "plan": [pick, {**pick, "model": "simulator"}, {**pick, "skill": "lift-and-drop"}],
+            # planned with the fast model and wrong where the simulator was right; the fast model right twice
+            # on steps planned with the simulator
+            "executed": [executed("analytical-pick-place", True), executed("simulator", False),
+                         executed("simulator", False)]}
+    md = report_markdown(summarise([ours, trial("rod-in-box", "simulator-only", 1, True, 2.0)]), {})
+    lo, hi = wilson_by_quadratic(1, 3)
+    assert ("| ours | lift-and-drop: analytical-pick-place 100%; pick: analytical-pick-place 50%, simulator 50% | 3 | "
+            f"1/3 = 0.333 [{lo:.3f}, {hi:.3f}] | 1 | 2/2 = 1.000 |") in md.splitlines()
+    assert "| simulator-only | - | 0 | - | - | - |" in md.splitlines()
+    assert "## Learned preconditions on the held-out test episodes" not in md
+
+
+def test_report_markdown_lists_the_test_split_preconditions_of_the_pairs_that_have_them():
+    res = summarise([trial("rod-in-box", "ours", 1, True, 1.0)])
+    tested = {"n_judged": 5, "trusted": 4, "trusted_and_wrong": 1, "distrusted_and_right": 0}
+    metrics = {"pick__simulator": {"test_preconditions": tested, "dmax": {"rod-in-box": 0.03, "rod-in-drawer": 0.0251}},
+               "lift-and-drop__simulator": {"test_preconditions": tested},
+               "pick__analytical-pick-place": {"test_preconditions": None}}
+    lines = report_markdown(res, {"mde_metrics": metrics}).splitlines()
+    at = lines.index("## Learned preconditions on the held-out test episodes")
+    assert lines[at + 4:at + 6] == ["| lift-and-drop__simulator |  | 5 | 4 | 1 | 0 |",
+                                    "| pick__simulator | rod-in-box 0.030, rod-in-drawer 0.025 | 5 | 4 | 1 | 0 |"]
+    assert lines[at + 6] == ""
+
+
 # --- trials file: cut lines, duplicates, resume ----------------------------------------------------
 
 

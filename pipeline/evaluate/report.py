@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pipeline.evaluate.paper import PAPER_RESULTS, PAPER_TRIALS
 from pipeline.evaluate.results import time_ratio, wilson_interval
+from pipeline.train.dmax import dmax_rule
 
 
 def _pct(x: float) -> str:
@@ -31,9 +32,7 @@ def report_markdown(results: dict, meta: dict) -> str:
     lines = ["# Evaluation report", ""]
     trained = ""
     if meta.get("deviation"):
-        rule = "chosen on validation data for precision " + str(meta.get("dmax_precision")) \
-            if meta.get("dmax") == "data" else "appendix Table 5"
-        trained = f" (labels: the `{meta['deviation']}` deviation; dmax {rule})"
+        trained = f" (labels: the `{meta['deviation']}` deviation; dmax {dmax_rule(meta['dmax'], meta['dmax_precision'])})"
     lines.append(f"MDEs: `{meta.get('mdes')}`{trained}; trials per method and task: {meta.get('trials')}; base seed "
                  f"{meta.get('seed')}. Every method plans from the same held-out starts (seeds), and success "
                  f"is judged on the world's true poses after executing the plan (the target rod lying flat "

@@ -109,11 +109,23 @@ def dmax_per_task(skill: str, tasks: np.ndarray, pred: np.ndarray, deviation: np
             out[task], source[task] = float(DMAX[task][skill]), "paper (Table 5): no validation rows of this task"
         else:
             out[task] = choose_dmax(pred[mask], deviation[mask], DMAX[task][skill], precision, mode)
-            cap = f", above the tolerance only on >= {min_rows_above_tolerance(precision)} accepted" if mode in CAPPED_MODES else ""
-            if mode == "tested":
-                cap += f", below every row only on wrong rows beyond chance (p < {DMAX_EVIDENCE_LEVEL})"
-            source[task] = f"data: precision >= {precision} on {int(mask.sum())} validation rows{cap}"
+            source[task] = f"data: precision >= {precision} on {int(mask.sum())} validation rows{_limits(mode, precision)}"
     return out, source
+
+
+def _limits(mode: str, precision: float) -> str:
+    """What a data-chosen mode asks before dmax leaves the tolerance, as a clause ("" for `data`)."""
+    cap = f", above the tolerance only on >= {min_rows_above_tolerance(precision)} accepted" if mode in CAPPED_MODES else ""
+    if mode == "tested":
+        cap += f", below every row only on wrong rows beyond chance (p < {DMAX_EVIDENCE_LEVEL})"
+    return cap
+
+
+def dmax_rule(mode: str, precision: float | None) -> str:
+    """How a mode sets dmax, in words (the evaluation report's header)."""
+    if mode == "paper":
+        return "appendix Table 5"
+    return f"chosen on validation data for precision {precision}{_limits(mode, precision)}"
 
 
 def trusted_nowhere(skill: str, model: str, dmax: dict[str, float], tasks: np.ndarray, pred: np.ndarray) -> list[str]:
