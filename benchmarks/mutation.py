@@ -79,6 +79,21 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "planner/tasks.py": ("tests/test_tasks.py", "tests/test_skills.py"),
     "planner/world/profile.py": ("tests/test_profile.py",),
     "planner/world/sync.py": ("tests/test_sync.py",),
+    "pipeline/rounds.py": (  # the rounds' plan and report by hand, not the end-to-end rounds of tests/test_rounds.py
+        "tests/test_round_report.py", "tests/test_requests.py",
+        "tests/test_rounds.py::test_round_sizes_split_the_budget_evenly_earlier_rounds_larger",
+        "tests/test_rounds.py::test_the_exploration_rule_is_checked_and_recorded_only_when_not_the_default",
+        "tests/test_rounds.py::test_exploration_by_disagreement_needs_a_committee_and_gives_it_to_the_exploring_episodes",
+        "tests/test_rounds.py::test_later_rounds_may_keep_baselines_beside_ours_and_ours_explores_every_other_turn",
+        "tests/test_rounds.py::test_the_paper_rounds_recipe_is_the_paper_budget_in_three_rounds_with_a_baseline_kept_in_the_drawer"),
+    "pipeline/round_labels.py": ("tests/test_round_report.py",),
+    "pipeline/curve.py": ("tests/test_round_report.py", "tests/test_requests.py"),
+    "pipeline/evaluate/report.py": ("tests/test_results.py",),
+    "pipeline/atomic.py": ("tests/test_atomic.py",),
+    "pipeline/runs/trials.py": ("tests/test_results.py", "tests/test_door_eval.py", "tests/test_door_files.py"),
+    "pipeline/sole_writer.py": ("tests/test_sole_writer.py",),
+    "planner/methods.py": ("tests/test_search.py", "tests/test_search_keys.py", "tests/test_mde_checks.py",
+                           "tests/test_requests.py"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -369,6 +370,14 @@ def test_evaluated_methods_are_each_given_once_a_rotation_may_repeat():
     with pytest.raises(MethodError, match="more than once"):
         check_methods(["ours", "ours"], "--methods", unique=True)
     assert check_methods(["ours", "ours", "random-model"], "collect.methods") == ("ours", "ours", "random-model")
+    assert check_methods(["ours", "random-model"], "--methods", unique=True) == ("ours", "random-model")
+    for bad, words in (("ours", "give a list of methods, e.g. ['ours'], not str 'ours'"),
+                       (3, "give a list of methods, e.g. [3], not int 3"), ((), "no methods given"),
+                       (["ours", "best"], "unknown method 'best'")):
+        with pytest.raises(MethodError, match=re.escape(f"collect.methods: {words}")):
+            check_methods(bad, "collect.methods")
+    with pytest.raises(MethodError, match="^unknown method 'best'"):  # no key to name: the caller's error does
+        check_methods(["best"], None)
 
 
 def test_a_per_task_set_is_found_under_its_task_and_a_missing_task_is_named(tmp_path):

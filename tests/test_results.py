@@ -206,6 +206,22 @@ def test_report_markdown_lists_the_test_split_preconditions_of_the_pairs_that_ha
 # --- trials file: cut lines, duplicates, resume ----------------------------------------------------
 
 
+def test_a_cut_last_line_is_dropped_before_appending_and_whole_files_are_left_alone(tmp_path):
+    from pipeline.runs.trials import drop_cut_line
+
+    drop_cut_line(tmp_path)  # no trials yet
+    assert not (tmp_path / TRIALS).exists()
+    for whole in (b"", b'{"a": 1}\n{"b": 2}\n'):
+        (tmp_path / TRIALS).write_bytes(whole)
+        before = (tmp_path / TRIALS).stat().st_ino
+        drop_cut_line(tmp_path)
+        assert (tmp_path / TRIALS).read_bytes() == whole and (tmp_path / TRIALS).stat().st_ino == before  # not rewritten
+    for cut, kept in ((b'{"a": 1}\n{"b": ', b'{"a": 1}\n'), (b'{"a', b"")):
+        (tmp_path / TRIALS).write_bytes(cut)
+        drop_cut_line(tmp_path)
+        assert (tmp_path / TRIALS).read_bytes() == kept
+
+
 def test_write_outputs_skips_a_cut_last_line(tmp_path):
     ts = trials()
     text = "".join(json.dumps(t) + "\n" for t in ts) + '{"task": "rod-in-box", "meth'

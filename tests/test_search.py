@@ -323,6 +323,15 @@ def test_method_specs_cover_every_method_and_reject_unknown_names():
     assert all(isinstance(method_spec(m), MethodSpec) for m in METHODS)
     with pytest.raises(ValueError):
         method_spec("ours-but-faster")
+    # the paper's methods: only ours and one-queue ask learned preconditions (so only they load MDEs),
+    # only ours has a queue per model; the baselines take all models, the simulator's or the fastest's
+    assert [m for m in METHODS if method_spec(m).use_preconditions] == ["ours", "one-queue"]
+    assert [m for m in METHODS if method_spec(m).multi_queue] == ["ours"]
+    models = ["sim", "mid", "fast"]
+    assert {m: method_spec(m).select(models) for m in METHODS} == {
+        "ours": models, "one-queue": models, "simulator-only": ["sim"], "analytical-only": ["fast"],
+        "random-model": models}
+    assert [m for m in METHODS if method_spec(m).choice == "random"] == ["random-model"]
     assert task_search_params("rod-in-drawer") == {"weights": (10.0, 1.1, 1.0), "epsilon": 10.0}
 
 

@@ -54,17 +54,15 @@ def read_trials(out: Path) -> list[dict]:
     return trials
 
 
-def drop_cut_line(out: Path) -> bool:
+def drop_cut_line(out: Path) -> None:
     """Rewrite trials.jsonl without a last line cut by a crash (before appending to it again, so the
-    cut line never ends up between whole ones); True if there was one."""
+    cut line never ends up between whole ones)."""
     path = Path(out) / TRIALS
     if not path.is_file():
-        return False
+        return
     data = path.read_bytes()
-    if not data or data.endswith(b"\n"):
-        return False
-    atomic.write_bytes(path, data[: data.rfind(b"\n") + 1])
-    return True
+    if data and not data.endswith(b"\n"):
+        atomic.write_bytes(path, data[: data.rfind(b"\n") + 1])
 
 
 def append_trial(out: Path, trial: dict) -> None:

@@ -1,0 +1,89 @@
+"""Crash-safe writing by hand: a file appears whole or not at all, a log line cut by a crash is ended
+before the next one, and the staging folders of processes that no longer run are cleared."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from pipeline import atomic
+
+
+def test_a_write_that_fails_leaves_neither_its_file_nor_its_temporary_and_keeps_the_old_file(tmp_path):
+    path = tmp_path / "new" / "sub" / "a.json"  # folders made as needed
+    with pytest.raises(RuntimeError):
+        with atomic.atomic_output(path) as f:
+            f.write(b"half")
+            raise RuntimeError("killed")
+    assert list(path.parent.iterdir()) == []
+    atomic.write_json(path, {"a": 1})
+    assert path.read_text() == '{\n  "a": 1\n}\n' and list(path.parent.iterdir()) == [path]
+    with pytest.raises(KeyboardInterrupt):
+        with atomic.atomic_output(path) as f:
+            f.write(b"{")
+            raise KeyboardInterrupt
+    assert path.read_text() == '{\n  "a": 1\n}\n' and list(path.parent.iterdir()) == [path]
+    atomic.write_bytes(path, b"new")
+    assert path.read_bytes() == b"new"
+
+
+def test_append_line_ends_a_line_cut_by_a_crash_before_it_appends(tmp_path):
+    log = tmp_path / "manifest.jsonl"
+    atomic.append_line(log, "one")  # a new file
+    atomic.append_line(log, "two\n")  # a line given with its newline gets no second one
+    assert log.read_bytes() == b"one\ntwo\n"
+    log.write_bytes(log.read_bytes() + b'{"cut')
+    atomic.append_line(log, "three")
+    assert log.read_bytes() == b'one\ntwo\n{"cut\nthree\n'
+    one = tmp_path / "one.jsonl"
+    one.write_bytes(b"{")  # a line cut after its first byte
+    atomic.append_line(one, "x")
+    assert one.read_bytes() == b"{\nx\n"
+    empty = tmp_path / "empty.jsonl"
+    empty.write_bytes(b"")
+    atomic.append_line(empty, "só")
+    assert empty.read_bytes() == "só\n".encode()
+
+
+def test_a_staging_folder_is_private_and_those_of_processes_that_no_longer_run_are_cleared(tmp_path):
+    out = tmp_path / "export"
+    with atomic.staged_dir(tmp_path / "new" / "sub" / "export", "exporting") as staging:  # folders made as needed
+        assert staging.parent == tmp_path / "new" / "sub" and staging.is_dir()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        kept = [f".export.exporting-{live.pid}", ".export.exporting-x", f".export.other-{dead.pid}"]
+        for name in kept + [f".export.exporting-{dead.pid}"]:
+            (tmp_path / name).mkdir()
+        mine = tmp_path / f".export.exporting-{os.getpid()}"
+        mine.mkdir()
+        (mine / "left").write_text("by an earlier attempt of this process")
+        with atomic.staged_dir(out, "exporting") as staging:
+            assert staging == mine and list(staging.iterdir()) == []  # begun afresh
+            assert sorted(p.name for p in tmp_path.iterdir() if p.name != "new") == sorted(kept + [mine.name])
+            (staging / "part").write_text("x")
+        assert not mine.exists()
+        with pytest.raises(RuntimeError):
+            with atomic.staged_dir(out, "exporting") as staging:
+                (staging / "part").write_text("x")
+                raise RuntimeError("failed")
+        assert sorted(p.name for p in tmp_path.iterdir() if p.name != "new") == sorted(kept)
+        assert live.poll() is None  # asked whether it runs, not signalled
+    finally:
+        live.kill()
+        live.wait()
+
+
+def test_fsync_tree_reaches_every_file_of_a_nested_tree(tmp_path, monkeypatch):
+    for rel in ("a", "d/b", "d/e/c"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(rel)
+    synced = []
+    real = atomic.fsync_file
+    monkeypatch.setattr(atomic, "fsync_file", lambda p: (synced.append(p), real(p)))
+    atomic.fsync_tree(tmp_path)
+    assert sorted(synced) == [tmp_path / "a", tmp_path / "d/b", tmp_path / "d/e/c"]
