@@ -92,6 +92,12 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/atomic.py": ("tests/test_atomic.py",),
     "pipeline/runs/trials.py": ("tests/test_results.py", "tests/test_door_eval.py", "tests/test_door_files.py"),
     "pipeline/sole_writer.py": ("tests/test_sole_writer.py",),
+    "pipeline/runs/salvage.py": ("tests/test_episode_io.py", "tests/test_door.py"),
+    "pipeline/runs/reader.py": ("tests/test_episode_io.py", "tests/test_door.py"),
+    "pipeline/runs/writer.py": ("tests/test_episode_io.py",),
+    "pipeline/bags/spans.py": ("tests/test_bags.py",),
+    "pipeline/bags/series.py": ("tests/test_bags.py",),
+    "pipeline/bags/states.py": ("tests/test_bags.py",),
     "planner/methods.py": ("tests/test_search.py", "tests/test_search_keys.py", "tests/test_mde_checks.py",
                            "tests/test_requests.py"),
 }

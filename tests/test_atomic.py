@@ -54,7 +54,10 @@ def test_a_staging_folder_is_private_and_those_of_processes_that_no_longer_run_a
         assert staging.parent == tmp_path / "new" / "sub" and staging.is_dir()
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    # a signal would end it, even where the test runs under nohup
+    live = subprocess.Popen([sys.executable, "-c", "import signal, time; signal.signal(signal.SIGHUP, signal.SIG_DFL); "
+                             "print('ready', flush=True); time.sleep(60)"], stdout=subprocess.PIPE)
+    assert live.stdout.readline() == b"ready\n"
     try:
         kept = [f".export.exporting-{live.pid}", ".export.exporting-x", f".export.other-{dead.pid}"]
         for name in kept + [f".export.exporting-{dead.pid}"]:
@@ -75,7 +78,7 @@ def test_a_staging_folder_is_private_and_those_of_processes_that_no_longer_run_a
         assert live.poll() is None  # asked whether it runs, not signalled
     finally:
         live.kill()
-        live.wait()
+        live.communicate()
 
 
 def test_fsync_tree_reaches_every_file_of_a_nested_tree(tmp_path, monkeypatch):
