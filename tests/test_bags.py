@@ -559,6 +559,98 @@ def test_inline_skills_and_mapping_checks():
             {"skill": "lift-and-drop", "params": [0.4, -0.1, 0.18, 0.0], "t_start": 1, "t_end": 3}]})
 
 
+def test_skill_spans_pair_events_by_hand_on_a_recording_that_starts_late():
+    from types import SimpleNamespace
+
+    from pipeline.bags.reader import STRING, BagData, BagError, RawEvent
+    from pipeline.bags.series import GripperSeries
+    from pipeline.bags.spans import skill_spans
+
+    origin = 7_000_000_000  # the recording's first message, 7 s after the epoch
+    base = {"task": "rod-in-box", "topics": {"ee": "/a", "rod0": "/b", "rod1": "/c", "gripper": "/w"},
+            "skills": {"topic": "/s"}}
+    mapping = mapping_from_dict(base)
+    pick, drop = [0.5, 0.1, 0.01, 0.0], [0.4, -0.1, 0.18, 0.0]
+
+    def spans(events: list[tuple[float, object]], msgtype: str = STRING):
+        data = BagData(Path("r.bag"), "mcap", origin, {}, GripperSeries("/w", np.zeros(0, np.int64), np.zeros(0)),
+                       [RawEvent(origin + round(t * 1e9), p, msgtype) for t, p in events], "/s")
+        return [(s.skill, list(s.params), s.t_start, s.t_end) for s in skill_spans(data, mapping)]
+
+    def event(**fields) -> str:
+        return json.dumps(fields)
+
+    # given out of order; an end may name its skill or not, and the params may come with either event
+    assert spans([(3.0, event(event="start", skill="lift-and-drop")), (1.0, event(event="start", skill="pick", params=pick)),
+                  (4.5, event(event="end", params=drop)), (2.0, event(event="end", skill="pick"))]) == [
+        ("pick", pick, pytest.approx(1.0), pytest.approx(2.0)), ("lift-and-drop", drop, pytest.approx(3.0), pytest.approx(4.5))]
+    # the skill may be named on the end event alone
+    assert spans([(1.0, event(event="start", params=pick)), (2.0, event(event="end", skill="pick"))])[0][0] == "pick"
+    with pytest.raises(BagError, match=r"end of lift-and-drop at t=2.000 s, but pick started at t=1.000 s"):
+        spans([(1.0, event(event="start", skill="pick", params=pick)), (2.0, event(event="end", skill="lift-and-drop"))])
+    with pytest.raises(BagError, match=r"pick at t=1.000 s has no params list"):
+        spans([(1.0, event(event="start", skill="pick")), (2.0, event(event="end"))])
+    # this project's own transition messages, stamped at the skill's end with its start and end times
+    done = SimpleNamespace(skill="pick", params=pick, t_start=10.0, t_end=10.25)
+    assert spans([(2.0, done)], msgtype="mde_msgs/msg/Transition") == [
+        ("pick", pick, pytest.approx(1.75), pytest.approx(2.0))]
+
+
+def test_frames_start_when_every_topic_has_spoken_and_keep_only_grid_points_with_news():
+    from pipeline.bags.reader import BagData
+    from pipeline.bags.series import GripperSeries, PoseSeries
+    from pipeline.bags.states import frames
+
+    ms = 1_000_000
+    q = (0.0, 0.0, 0.0, 1.0)
+
+    def poses(*t_ms):
+        return PoseSeries.from_samples("/p", [(t * ms, (t / 1000, 0.0, 0.0), q) for t in t_ms])
+
+    def data(ee, rod0, rod1, grip):
+        gripper = GripperSeries.from_samples("/w", [(t * ms, 0.01, ("f1", "f2"), (t / 1000, t / 1000)) for t in grip])
+        return BagData(Path("r.bag"), "mcap", 0, {"ee": poses(*ee), "rod0": poses(*rod0), "rod1": poses(*rod1)}, gripper)
+
+    # every topic has a sample from 40 ms on (rod1's first); at 20 Hz the points 40, 90, ..., 340 ms see
+    # ee's samples at 50, 100, 150 ms, the gripper's at 120 ms and rod0's second at 300 ms (the point past
+    # the last sample shows it); 240 and 290 ms bring nothing new and are left out
+    got = frames(data(ee=(0, 50, 100, 150), rod0=(20, 300), rod1=(40,), grip=(10, 120)), 20.0)
+    assert [round(f.t, 6) for f in got] == [0.04, 0.09, 0.14, 0.19, 0.34]
+    assert [(f.poses["ee"][0][0], f.poses["rod0"][0][0], f.joint_positions[0]) for f in got] == [
+        (0.0, 0.02, 0.01), (0.05, 0.02, 0.01), (0.1, 0.02, 0.12), (0.15, 0.02, 0.12), (0.15, 0.3, 0.12)]
+    assert got[0].joint_names == ("f1", "f2") and got[0].poses["rod1"] == ((0.04, 0.0, 0.0), q)
+    once = frames(data(ee=(500,), rod0=(500,), rod1=(500,), grip=(500,)), 20.0)  # one sample each, at once
+    assert [f.t for f in once] == [0.5]
+
+
+def test_the_state_at_a_time_is_each_topics_latest_pose_and_a_pose_older_than_allowed_is_refused():
+    from pipeline.bags.reader import BagData, BagError
+    from pipeline.bags.series import GripperSeries, PoseSeries
+    from pipeline.bags.states import state_at
+
+    ms = 1_000_000
+    mapping = mapping_from_dict({"task": "rod-in-drawer", "max_pose_age_s": 0.5, "skills": {"topic": "/s"},
+                                 "topics": {"ee": "/a", "rod0": "/b", "rod1": "/c", "gripper": "/w", "drawer": "/d"}})
+
+    def series(label: str, yaw: float, *t_ms, quat=rod_quat):
+        return PoseSeries.from_samples(label, [(t * ms, (0.4, 0.1 * i, 0.02), quat(yaw)) for i, t in enumerate(t_ms)])
+
+    gripper = GripperSeries.from_samples("/w", [(150 * ms, 0.03, ("f",), (0.015,)), (900 * ms, 0.05, ("f",), (0.025,))])
+    data = BagData(Path("r.bag"), "mcap", 0, {"ee": series("/a", 2.5, 0, 600, quat=ee_quat), "rod0": series("/b", 2.5, 100),
+                                              "rod1": series("/c", -0.4, 200), "drawer": series("/d", 0.3, 300)}, gripper)
+    s = state_at(data, mapping, 600 * ms, "the pick start").vec  # rod0's pose is 0.5 s old: just not stale
+    # the hand's heading as it is; a rod's folded by a half turn; the drawer's position alone; the latest
+    # gripper width at or before the time
+    np.testing.assert_allclose(s, [0.4, 0.1, 0.02, 2.5, 0.4, 0.0, 0.02, 2.5 - math.pi, 0.4, 0.0, 0.02, -0.4, 0.03,
+                                   0.4, 0.0, 0.02], atol=1e-9)
+    with pytest.raises(BagError, match=r"r.bag: topic /b: its latest message before the pick end \(t=0.601 s\) is "
+                                       r"0.501 s old, more than max_pose_age_s=0.5"):
+        state_at(data, mapping, 601 * ms, "the pick end")
+    with pytest.raises(BagError, match=r"topic /b has no message at or before the start \(t=0.050 s; its first is at "
+                                       r"t=0.100 s\)"):
+        state_at(data, mapping, 50 * ms, "the start")
+
+
 @pytest.mark.parametrize("change, words", [
     ({"max_pose_age_s": True}, "'max_pose_age_s': Input should be a valid number"),  # a TOML boolean is no number
     ({"params": [True, 0.1, 0.01, 0.0]}, r"'skills.entries.0.params.0': Input should be a valid number"),

@@ -214,6 +214,32 @@ def test_metadata_whose_json_keys_are_not_a_list_of_names_is_refused(tmp_path: P
             episode_format.checked_metadata(path, {**raw, episode_format.JSON_KEYS_FIELD: json_keys})
 
 
+def test_messages_are_numbered_per_topic_and_the_data_section_carries_its_crc(good_file: Path) -> None:
+    from mcap.records import Channel, DataEnd, Message
+    from mcap.stream_reader import StreamReader
+
+    with open(good_file, "rb") as f:
+        records = list(StreamReader(f, validate_crcs=True).records)
+    topics = {r.id: r.topic for r in records if isinstance(r, Channel)}
+    numbers: dict[str, list[int]] = {}
+    for r in records:
+        if isinstance(r, Message):
+            numbers.setdefault(topics[r.channel_id], []).append(r.sequence)
+    assert len(numbers) == 4 and all(n == list(range(len(n))) for n in numbers.values()), numbers
+    (end,) = [r for r in records if isinstance(r, DataEnd)]
+    assert end.data_section_crc != 0
+
+
+def test_frames_may_share_a_time_but_not_go_back(tmp_path: Path) -> None:
+    ep = make_episode(seed=3, n_frames=5)
+    ep["frames"][2].t = ep["frames"][1].t  # two samples of one instant
+    write_episode(tmp_path / "same.mcap", **ep)
+    ep["frames"][2].t = ep["frames"][1].t - 1e-3
+    with pytest.raises(ValueError, match="frame times must not decrease"):
+        write_episode(tmp_path / "back.mcap", **ep)
+    assert not (tmp_path / "back.mcap").exists()
+
+
 def test_write_returns_sha_and_leaves_no_tmp(tmp_path: Path, episode: dict) -> None:
     path = tmp_path / "episode_000001.mcap"
     digest = write_episode(path, **episode)
@@ -314,13 +340,15 @@ def damaged(
 
 
 def test_damaged_file_raises_episode_file_error(damaged: Path) -> None:
-    for read in (read_episode, read_episode_metadata):
+    for read in (read_episode, read_episode_metadata, read_frames):
         with pytest.raises(EpisodeFileError) as info:
             read(damaged)
         message = str(info.value)
         assert str(damaged) in message and "\n" not in message
-    if damaged.stem == "wrong-version":
-        assert "schema version" in message and "re-record" in message
+        if damaged.stem == "wrong-version":
+            assert "schema version" in message and "re-record" in message
+        if damaged.stem == "zero-byte":
+            assert message == f"{damaged}: empty file (0 bytes); delete it and re-record the episode"
 
 
 # what `pipe doctor` names each damage: its code, and for a truncated file the messages a salvage recovers
@@ -433,6 +461,20 @@ def test_missing_file(tmp_path: Path) -> None:
     assert [i.code for i in check_episode(tmp_path / "nope.mcap")] == ["missing"]
 
 
+def test_a_failure_of_the_decompressor_or_of_anything_else_is_named_by_its_kind() -> None:
+    import zstandard
+
+    from pipeline.runs.reader import describe_error, error_advice
+
+    class ZstdFrameError(Exception):  # another binding's error, known by its name alone
+        pass
+
+    assert describe_error(zstandard.ZstdError("bad frame\nheader")) == "compressed chunk is corrupt (bad frame header)"
+    assert describe_error(ZstdFrameError("short")) == "compressed chunk is corrupt (short)"
+    assert describe_error(KeyError("x")) == "corrupt, or not an episode of this pipeline (KeyError: 'x')"
+    assert error_advice(KeyError("x")) == "re-record the episode"
+
+
 def test_flipped_byte_is_detected(tmp_path: Path, good_file: Path) -> None:
     data = bytearray(good_file.read_bytes())
     data[len(data) // 3] ^= 0xFF  # inside a compressed chunk
@@ -440,8 +482,9 @@ def test_flipped_byte_is_detected(tmp_path: Path, good_file: Path) -> None:
     path.write_bytes(bytes(data))
     issues = check_episode(path)
     assert any(i.severity == "error" for i in issues), issues
-    with pytest.raises(EpisodeFileError):
-        read_episode(path)
+    for read in (read_episode, read_frames):
+        with pytest.raises(EpisodeFileError):
+            read(path)
 
 
 # --------------------------------------------------------------------------- doctor

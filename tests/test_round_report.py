@@ -158,6 +158,12 @@ def test_the_curve_plot_has_a_panel_per_task_and_metric_and_a_line_per_series(dr
     curve.plot_curve(rows, tmp_path / "curve.png", series="collection")
     fig, _ = drawn[1]
     assert len(fig.axes) == 2 and tuple(fig.get_size_inches()) == pytest.approx((9.6, 3.6))
+    # one task, both series at one budget: 1.5 % of one episode apart
+    curve.plot_curve([_point(BOX, "rounds", 8, 0.5), _point(BOX, "one-shot", 8, 0.5)], tmp_path / "one.png",
+                     series="collection")
+    fig, _ = drawn[2]
+    assert tuple(fig.get_size_inches()) == pytest.approx((4.8, 3.6))
+    assert [list(c.lines[0].get_xdata()) for c in fig.axes[0].containers] == [[7.9925], [8.0075]]
 
 
 # --- the labels each round's episodes gave ---------------------------------------------------------
@@ -218,6 +224,12 @@ def test_the_rounds_labels_come_from_the_last_rounds_data_and_one_shots_of_the_s
     in_rounds = round_labels(labelled, firsts, "rounds")
     assert rounds._labels(plan, one_shot=False) == in_rounds
     assert rounds._labels(plan, one_shot=True) == in_rounds + round_labels(labelled, firsts, "one-shot")
+    two = rounds.RoundsPlan(_recipe({BOX: 7, DRAWER: 4}), tmp_path / "two", 2)
+    shutil.copytree(labelled, two.layout(1).data)
+    shutil.copytree(labelled, two.one_shot_layout(1).data)
+    halves = {BOX: [0, 4, 7], DRAWER: [0, 2, 4]}
+    assert rounds._labels(two, one_shot=True) == (round_labels(labelled, halves, "rounds")
+                                                  + round_labels(labelled, halves, "one-shot"))
     single = rounds.RoundsPlan(_recipe({BOX: 7, DRAWER: 4}), tmp_path / "single", 1)
     shutil.copytree(labelled, single.layout(0).data)
     assert rounds._labels(single, one_shot=True) == round_labels(labelled, {BOX: [0, 7], DRAWER: [0, 4]}, "rounds")
@@ -280,11 +292,11 @@ def test_the_rounds_report_by_hand():
 
 
 def test_the_rounds_report_names_a_committee_and_per_task_mdes_and_leaves_out_empty_sections():
-    lean = {**SUMMARY, "committee": 3, "explore": "disagreement", "per_task_mdes": True, "paired": [], "labels": [],
+    lean = {**SUMMARY, "committee": 2, "explore": "disagreement", "per_task_mdes": True, "paired": [], "labels": [],
             "points": [{k: v for k, v in SUMMARY["points"][0].items() if k != "round"}]}
     text = rounds.rounds_report(lean)
     assert text.startswith("# Collection in rounds: recipe paper, 2 rounds, exploration by the disagreement of a "
-                           "committee of 3 MDE sets\n")
+                           "committee of 2 MDE sets\n")
     assert "MDEs: one per task, skill and model." in text
     assert f"| rounds | - | 20 | {BOX} | 4/4 |" in text  # a row written before rounds were numbered
     assert "## Rounds against one-shot" not in text and "## Labels" not in text
@@ -299,7 +311,7 @@ class _Stages:
     and write only the directories the next requests check for."""
 
     def __init__(self, monkeypatch):
-        self.collected, self.committees, self.learned, self.labelled = [], [], [], []
+        self.collected, self.committees, self.learned, self.labelled, self.plotted = [], [], [], [], []
         monkeypatch.setattr(rounds, "collect", lambda req, progress: self.collected.append(req))
         monkeypatch.setattr(rounds, "train_all", self._train)
         monkeypatch.setattr(rounds, "_learn_and_eval", self._learn)
@@ -307,6 +319,7 @@ class _Stages:
         monkeypatch.setattr(rounds, "read_trials", lambda d: d)
         monkeypatch.setattr(rounds, "compare_trials", lambda a, b: [{"a": str(a), "b": str(b)}])
         monkeypatch.setattr(rounds, "rounds_report", lambda summary: "report")
+        monkeypatch.setattr(rounds, "plot_curve", lambda rows, path, **how: self.plotted.append((rows, path, how)))
 
     def _train(self, data, out, seed, config, plots):
         self.committees.append((data, out, seed, plots))
@@ -336,7 +349,8 @@ def test_rounds_ask_each_stage_for_their_share_and_resume_after_the_last_finishe
                      methods={DRAWER: ["ours", "analytical-only"]})
     out = tmp_path / "out"
     plan = rounds.RoundsPlan(recipe, out, 3)
-    summary = rounds.reproduce_rounds(recipe, out, 3, one_shot=True, workers=2)
+    said: list[str] = []
+    summary = rounds.reproduce_rounds(recipe, out, 3, one_shot=True, workers=2, say=said.append)
 
     asked = [(r.run_dir, r.task, r.episodes, r.first_index, r.rotation, r.mdes_dir, r.explore, r.committee, r.round,
               r.workers) for r in stages.collected]
@@ -382,7 +396,12 @@ def test_rounds_ask_each_stage_for_their_share_and_resume_after_the_last_finishe
         "methods": {BOX: ["ours"], DRAWER: ["ours", "analytical-only"]}, "per_task_mdes": False}
     assert summary["labels"] == [{"collection": "rounds"}, {"collection": "one-shot"}]
     assert json.loads((out / rounds.ROUNDS_FILE).read_text()) == summary
-    assert (out / "report.md").read_text() == "report" and (out / "rounds.png").stat().st_size > 0
+    assert (out / "report.md").read_text() == "report"
+    assert stages.plotted == [(summary["points"], out / "rounds.png", {"series": "collection", "trusted_and_wrong": True})]
+    assert said[:4] == [f"round 0: collect {BOX}: 3 episodes", f"round 0: collect {DRAWER}: 2 episodes",
+                        f"round 0: train on {{'{BOX}': 3, '{DRAWER}': 2}} episodes, evaluate ours",
+                        "round 0: train committee member 2 of 3 (seed 8)"]
+    assert f"round 1: collect {DRAWER}: 2 episodes, planned by ours, analytical-only in rotation" in said
     for k in range(3):
         info = json.loads((rnd[k].root / rounds.ROUND_FILE).read_text())
         assert (info["round"], info["episodes"]) == (k, budgets[k])
@@ -391,8 +410,10 @@ def test_rounds_ask_each_stage_for_their_share_and_resume_after_the_last_finishe
     # alone, its episodes pinned to the splits the finished rounds recorded
     for s in (stages.collected, stages.committees, stages.learned):
         s.clear()
-    again = rounds.reproduce_rounds(recipe, out, 3, workers=2)
+    said.clear()
+    again = rounds.reproduce_rounds(recipe, out, 3, workers=2, say=said.append)
     assert stages.collected == stages.committees == stages.learned == []
+    assert said == [f"round {k}: done earlier" for k in range(3)]
     assert again["points"] == summary["points"][:6]
     (rnd[2].root / rounds.ROUND_FILE).unlink()
     for path in (rnd[2].mdes, plan.committee(1)[1]):  # the first member of round 1's committee had finished
@@ -401,3 +422,41 @@ def test_rounds_ask_each_stage_for_their_share_and_resume_after_the_last_finishe
     assert [(r.round, r.task) for r in stages.collected] == [(2, BOX), (2, DRAWER)]
     assert [c[1] for c in stages.committees] == plan.committee(1)[1:]
     assert stages.learned == [(rnd[2].root, runs[2], pinned_after[1], None)]
+
+
+def test_a_learning_curve_trains_and_evaluates_each_point_on_its_prefix_of_one_collection(tmp_path, monkeypatch):
+    calls: list[tuple] = []
+
+    def prefix(keep) -> dict[str, list[int]]:
+        return {t: [n for n in range(14) if keep(EpisodeTransitions(f"{t}/episode_{n:06d}", t))] for t in (BOX, DRAWER)}
+
+    def evaluate(recipe, mdes, out, *, methods, workers, progress, say):
+        calls.append(("eval", mdes, out, methods, workers))
+        return {BOX: {m: _results(3, 4) for m in methods}}
+
+    monkeypatch.setattr(curve, "collect_stage", lambda recipe, lay, **how: calls.append(("collect", lay.root,
+                                                                                          how["workers"])))
+    monkeypatch.setattr(curve, "augment_stage", lambda recipe, runs, data, keep: calls.append(("augment", runs, data,
+                                                                                               prefix(keep))))
+    monkeypatch.setattr(curve, "train_stage", lambda recipe, data, mdes: calls.append(("train", data, mdes)))
+    monkeypatch.setattr(curve, "eval_stage", evaluate)
+    monkeypatch.setattr(curve, "plot_curve", lambda rows, path: calls.append(("plot", path)))
+    req = curve.CurveRequest(_recipe({BOX: 12, DRAWER: 5}), tmp_path, "1,0.5", "ours,simulator-only", 2)
+    said: list[str] = []
+    got = curve.learning_curve(req, say=said.append)
+
+    runs = [tmp_path / "runs" / BOX, tmp_path / "runs" / DRAWER]
+    half, full = tmp_path / "size_6_2", tmp_path / "size_12_5"
+    methods = ("ours", "simulator-only")
+    assert calls == [
+        ("collect", tmp_path, 2),
+        ("augment", runs, half / "data", {BOX: list(range(6)), DRAWER: [0, 1]}),
+        ("train", half / "data", half / "mdes"), ("eval", half / "mdes", half / "eval", methods, 2),
+        ("augment", runs, full / "data", {BOX: list(range(12)), DRAWER: list(range(5))}),
+        ("train", full / "data", full / "mdes"), ("eval", full / "mdes", full / "eval", methods, 2),
+        ("plot", tmp_path / "curve.png")]
+    assert said == [f"size_6_2: {{'{BOX}': 6, '{DRAWER}': 2}} episodes", f"size_12_5: {{'{BOX}': 12, '{DRAWER}': 5}} episodes"]
+    assert [(r["fraction"], r["episodes"], r["method"]) for r in got["points"]] == [
+        (f, n, m) for f, n in ((0.5, {BOX: 6, DRAWER: 2}), (1.0, {BOX: 12, DRAWER: 5})) for m in methods]
+    assert (got["recipe"], got["seed"]) == ("r", 7)
+    assert json.loads((tmp_path / curve.CURVE_FILE).read_text()) == got
