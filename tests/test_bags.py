@@ -581,13 +581,16 @@ def test_skill_spans_pair_events_by_hand_on_a_recording_that_starts_late():
         return json.dumps(fields)
 
     # given out of order; an end may name its skill or not, and the params may come with either event
-    assert spans([(3.0, event(event="start", skill="lift-and-drop")), (1.0, event(event="start", skill="pick", params=pick)),
+    assert spans([(3.0, event(event="start", skill="lift-and-drop")),
+                  (1.0, event(event="start", skill="pick", params=pick)),
                   (4.5, event(event="end", params=drop)), (2.0, event(event="end", skill="pick"))]) == [
-        ("pick", pick, pytest.approx(1.0), pytest.approx(2.0)), ("lift-and-drop", drop, pytest.approx(3.0), pytest.approx(4.5))]
+        ("pick", pick, pytest.approx(1.0), pytest.approx(2.0)),
+        ("lift-and-drop", drop, pytest.approx(3.0), pytest.approx(4.5))]
     # the skill may be named on the end event alone
     assert spans([(1.0, event(event="start", params=pick)), (2.0, event(event="end", skill="pick"))])[0][0] == "pick"
     with pytest.raises(BagError, match=r"end of lift-and-drop at t=2.000 s, but pick started at t=1.000 s"):
-        spans([(1.0, event(event="start", skill="pick", params=pick)), (2.0, event(event="end", skill="lift-and-drop"))])
+        spans([(1.0, event(event="start", skill="pick", params=pick)),
+               (2.0, event(event="end", skill="lift-and-drop"))])
     with pytest.raises(BagError, match=r"pick at t=1.000 s has no params list"):
         spans([(1.0, event(event="start", skill="pick")), (2.0, event(event="end"))])
     # this project's own transition messages, stamped at the skill's end with its start and end times
@@ -609,7 +612,8 @@ def test_frames_start_when_every_topic_has_spoken_and_keep_only_grid_points_with
 
     def data(ee, rod0, rod1, grip):
         gripper = GripperSeries.from_samples("/w", [(t * ms, 0.01, ("f1", "f2"), (t / 1000, t / 1000)) for t in grip])
-        return BagData(Path("r.bag"), "mcap", 0, {"ee": poses(*ee), "rod0": poses(*rod0), "rod1": poses(*rod1)}, gripper)
+        topics = {"ee": poses(*ee), "rod0": poses(*rod0), "rod1": poses(*rod1)}
+        return BagData(Path("r.bag"), "mcap", 0, topics, gripper)
 
     # every topic has a sample from 40 ms on (rod1's first); at 20 Hz the points 40, 90, ..., 340 ms see
     # ee's samples at 50, 100, 150 ms, the gripper's at 120 ms and rod0's second at 300 ms (the point past
@@ -636,8 +640,9 @@ def test_the_state_at_a_time_is_each_topics_latest_pose_and_a_pose_older_than_al
         return PoseSeries.from_samples(label, [(t * ms, (0.4, 0.1 * i, 0.02), quat(yaw)) for i, t in enumerate(t_ms)])
 
     gripper = GripperSeries.from_samples("/w", [(150 * ms, 0.03, ("f",), (0.015,)), (900 * ms, 0.05, ("f",), (0.025,))])
-    data = BagData(Path("r.bag"), "mcap", 0, {"ee": series("/a", 2.5, 0, 600, quat=ee_quat), "rod0": series("/b", 2.5, 100),
-                                              "rod1": series("/c", -0.4, 200), "drawer": series("/d", 0.3, 300)}, gripper)
+    topics = {"ee": series("/a", 2.5, 0, 600, quat=ee_quat), "rod0": series("/b", 2.5, 100),
+              "rod1": series("/c", -0.4, 200), "drawer": series("/d", 0.3, 300)}
+    data = BagData(Path("r.bag"), "mcap", 0, topics, gripper)
     s = state_at(data, mapping, 600 * ms, "the pick start").vec  # rod0's pose is 0.5 s old: just not stale
     # the hand's heading as it is; a rod's folded by a half turn; the drawer's position alone; the latest
     # gripper width at or before the time

@@ -397,7 +397,8 @@ def test_rounds_ask_each_stage_for_their_share_and_resume_after_the_last_finishe
     assert summary["labels"] == [{"collection": "rounds"}, {"collection": "one-shot"}]
     assert json.loads((out / rounds.ROUNDS_FILE).read_text()) == summary
     assert (out / "report.md").read_text() == "report"
-    assert stages.plotted == [(summary["points"], out / "rounds.png", {"series": "collection", "trusted_and_wrong": True})]
+    how = {"series": "collection", "trusted_and_wrong": True}
+    assert stages.plotted == [(summary["points"], out / "rounds.png", how)]
     assert said[:4] == [f"round 0: collect {BOX}: 3 episodes", f"round 0: collect {DRAWER}: 2 episodes",
                         f"round 0: train on {{'{BOX}': 3, '{DRAWER}': 2}} episodes, evaluate ours",
                         "round 0: train committee member 2 of 3 (seed 8)"]
@@ -455,7 +456,8 @@ def test_a_learning_curve_trains_and_evaluates_each_point_on_its_prefix_of_one_c
         ("augment", runs, full / "data", {BOX: list(range(12)), DRAWER: list(range(5))}),
         ("train", full / "data", full / "mdes"), ("eval", full / "mdes", full / "eval", methods, 2),
         ("plot", tmp_path / "curve.png")]
-    assert said == [f"size_6_2: {{'{BOX}': 6, '{DRAWER}': 2}} episodes", f"size_12_5: {{'{BOX}': 12, '{DRAWER}': 5}} episodes"]
+    assert said == [f"size_6_2: {{'{BOX}': 6, '{DRAWER}': 2}} episodes",
+                    f"size_12_5: {{'{BOX}': 12, '{DRAWER}': 5}} episodes"]
     assert [(r["fraction"], r["episodes"], r["method"]) for r in got["points"]] == [
         (f, n, m) for f, n in ((0.5, {BOX: 6, DRAWER: 2}), (1.0, {BOX: 12, DRAWER: 5})) for m in methods]
     assert (got["recipe"], got["seed"]) == ("r", 7)

@@ -32,7 +32,8 @@ def report_markdown(results: dict, meta: dict) -> str:
     lines = ["# Evaluation report", ""]
     trained = ""
     if meta.get("deviation"):
-        trained = f" (labels: the `{meta['deviation']}` deviation; dmax {dmax_rule(meta['dmax'], meta['dmax_precision'])})"
+        rule = dmax_rule(meta["dmax"], meta["dmax_precision"])
+        trained = f" (labels: the `{meta['deviation']}` deviation; dmax {rule})"
     lines.append(f"MDEs: `{meta.get('mdes')}`{trained}; trials per method and task: {meta.get('trials')}; base seed "
                  f"{meta.get('seed')}. Every method plans from the same held-out starts (seeds), and success "
                  f"is judged on the world's true poses after executing the plan (the target rod lying flat "

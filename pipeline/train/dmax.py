@@ -109,13 +109,16 @@ def dmax_per_task(skill: str, tasks: np.ndarray, pred: np.ndarray, deviation: np
             out[task], source[task] = float(DMAX[task][skill]), "paper (Table 5): no validation rows of this task"
         else:
             out[task] = choose_dmax(pred[mask], deviation[mask], DMAX[task][skill], precision, mode)
-            source[task] = f"data: precision >= {precision} on {int(mask.sum())} validation rows{_limits(mode, precision)}"
+            limits = _limits(mode, precision)
+            source[task] = f"data: precision >= {precision} on {int(mask.sum())} validation rows{limits}"
     return out, source
 
 
 def _limits(mode: str, precision: float) -> str:
     """What a data-chosen mode asks before dmax leaves the tolerance, as a clause ("" for `data`)."""
-    cap = f", above the tolerance only on >= {min_rows_above_tolerance(precision)} accepted" if mode in CAPPED_MODES else ""
+    cap = ""
+    if mode in CAPPED_MODES:
+        cap = f", above the tolerance only on >= {min_rows_above_tolerance(precision)} accepted"
     if mode == "tested":
         cap += f", below every row only on wrong rows beyond chance (p < {DMAX_EVIDENCE_LEVEL})"
     return cap
