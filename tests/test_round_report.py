@@ -442,6 +442,8 @@ def test_a_learning_curve_trains_and_evaluates_each_point_on_its_prefix_of_one_c
     monkeypatch.setattr(curve, "train_stage", lambda recipe, data, mdes: calls.append(("train", data, mdes)))
     monkeypatch.setattr(curve, "eval_stage", evaluate)
     monkeypatch.setattr(curve, "plot_curve", lambda rows, path: calls.append(("plot", path)))
+    plain = curve.CurveRequest(_recipe({BOX: 12, DRAWER: 5}), tmp_path)  # the request alone: the whole budget, ours
+    assert (plain.fractions, plain.methods, plain.workers) == ((1.0,), ("ours",), 1)
     req = curve.CurveRequest(_recipe({BOX: 12, DRAWER: 5}), tmp_path, "1,0.5", "ours,simulator-only", 2)
     said: list[str] = []
     got = curve.learning_curve(req, say=said.append)
