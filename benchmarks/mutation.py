@@ -98,6 +98,8 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/bags/spans.py": ("tests/test_bags.py",),
     "pipeline/bags/series.py": ("tests/test_bags.py",),
     "pipeline/bags/states.py": ("tests/test_bags.py",),
+    "pipeline/runs/run_dir.py": ("tests/test_run_dir.py", "tests/test_door.py", "tests/test_fuzz_door.py",
+                                 "tests/test_door_files.py"),
     "planner/methods.py": ("tests/test_search.py", "tests/test_search_keys.py", "tests/test_mde_checks.py",
                            "tests/test_requests.py"),
 }
