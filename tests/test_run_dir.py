@@ -133,3 +133,17 @@ def test_an_unlisted_file_the_run_would_collect_under_its_name_is_adopted(tmp_pa
     assert v.adopted == [] and v.broken == ["episodes/episode_000001.mcap: not in the manifest; moved to "
                                             "broken/episode_000001.mcap"]
     assert [json.loads(line) for line in (root / MANIFEST).read_text().splitlines()] == [entries[0]]
+
+
+def test_a_resumed_run_is_checked_before_it_is_touched_and_its_manifest_rewritten_only_when_needed(tmp_path):
+    root = tmp_path / "run"
+    run, entries = _run_with_episodes(root, 2)
+    inode = (root / MANIFEST).stat().st_ino
+    assert run.check(IDENTITY) is False and run.open(IDENTITY, new=False).good == entries  # opened again
+    assert (root / MANIFEST).stat().st_ino == inode  # a clean run's manifest is left as it is
+    (root / MANIFEST).write_text((root / MANIFEST).read_text() + json.dumps(entries[1]) + "\n")  # a line twice
+    assert verify_run(root).broken == []
+    assert [json.loads(line) for line in (root / MANIFEST).read_text().splitlines()] == entries
+    (root / MANIFEST).write_text((root / MANIFEST).read_text() + json.dumps({**entries[1], "file": "../x.mcap"}) + "\n")
+    with pytest.raises(RunError, match="line 3"):  # a line that could lead out of the run: refused at the check
+        run.check(IDENTITY)
