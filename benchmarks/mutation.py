@@ -102,6 +102,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
                                  "tests/test_door_files.py"),
     "pipeline/runs/schemas.py": ("tests/test_schemas.py", "tests/test_door.py", "tests/test_fuzz_door.py",
                                  "tests/test_door_files.py", "tests/test_run_dir.py"),
+    "planner/mde_meta.py": ("tests/test_schemas.py", "tests/test_mde_checks.py", "tests/test_results.py"),
     "planner/methods.py": ("tests/test_search.py", "tests/test_search_keys.py", "tests/test_mde_checks.py",
                            "tests/test_requests.py"),
 }

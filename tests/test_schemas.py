@@ -1,5 +1,5 @@
-"""The run-format schemas at their bounds: each declared limit accepts its edge value and refuses the
-one past it, and strict records take no text for a number."""
+"""The declared file schemas at their bounds (the run format's and an MDE's meta.json): each declared
+limit accepts its edge value and refuses the one past it, and strict records take no text for a number."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from pipeline.runs.schemas import (
     PlanStats, RoundInfo, RunInfo, TrialCount, TrialLine, check_relative_file, episode_file,
 )
 from planner.constants import SCHEMA_VERSION
+from planner.mde_meta import MAX_ABS_DMAX, MAX_HIDDEN, MAX_LAYERS, MAX_STD, MIN_STD, Architecture, MDEMeta, Stats
 
 LINE = {"episode": 3, "file": episode_file(3), "task": "rod-in-box", "seed": 0, "planner": "ours",
         "n_transitions": 0, "plan_found": True, "goal_reached": False, "sha256": "a" * 64}
@@ -19,6 +20,8 @@ ROW = {"episodes": {"rod-in-box": 4}, "total_episodes": 4, "task": "rod-in-box",
        "successes": 1, "success_rate": 0.5, "success_ci95": [0.1, 0.9], "trusted_and_wrong_rate": None,
        "planning_time_s_median": 0.2}
 EVAL_TASK = {"seed": 1, "planner": {}, "mdes_digest": "b" * 64}
+NET = {"in_dim": 1, "hidden": 64, "layers": 2, "activation": "relu"}
+STATS = {"mean": [0.0, 0.0], "std": [1.0, 1.0]}
 TRIAL = {"task": "rod-in-box", "method": "ours", "seed": 0, "plan_found": False, "goal_reached": False,
          "planning_time_s": 0.0, "model_evals": {}, "plan": [], "executed": []}
 
@@ -42,6 +45,13 @@ BOUNDS = [
     (DatasetParameters, {"deviation": "paper", "seed": 0, "n_noise": 0}, "seed", 0, -1),
     (EvalTask, EVAL_TASK, "seed", 0, -1),
     (BagFile, {"path": "a.mcap"}, "path", "a", ""),
+    (Architecture, NET, "in_dim", 1, 0),
+    (Architecture, NET, "hidden", 1, 0),
+    (Architecture, NET, "hidden", MAX_HIDDEN, MAX_HIDDEN + 1),
+    (Architecture, NET, "layers", 1, 0),
+    (Architecture, NET, "layers", MAX_LAYERS, MAX_LAYERS + 1),
+    (Stats, STATS, "std", [MIN_STD, MAX_STD], [MIN_STD / 2, 1.0]),
+    (Stats, STATS, "std", [MIN_STD, MAX_STD], [1.0, MAX_STD * 2]),
     (CurveRow, ROW, "success_ci95", [0.1, 0.9], [0.1, 0.5, 0.9]),
     (CurveRow, ROW, "success_ci95", [0.1, 0.9], [0.5]),
     (CurveRow, ROW, "trusted_and_wrong_ci95", [0.0, 0.2], [0.0, 0.1, 0.2]),
@@ -100,3 +110,18 @@ def test_a_round_file_holds_rows_of_its_own_round_and_budget_only():
             RoundInfo.model_validate({**info, "rows": [{**row, **other}]})
     with pytest.raises(ValidationError, match="episode 'a' is in both the train and the val split"):
         RoundInfo.model_validate({**info, "splits": {"train": ["a"], "val": ["a"]}})
+
+
+def test_an_mde_threshold_lies_within_a_hundred_metres_either_way_and_its_architecture_is_strict(tmp_path):
+    import json
+
+    from mde_helpers import write_hand_mde
+
+    meta = json.loads((write_hand_mde(tmp_path, "pick", "simulator", ["rod-in-box"]) / "meta.json").read_text())
+    for edge in (-MAX_ABS_DMAX, MAX_ABS_DMAX):
+        assert MDEMeta.model_validate({**meta, "dmax": {"rod-in-box": edge}}).dmax == {"rod-in-box": edge}
+    for past in (-MAX_ABS_DMAX - 1, MAX_ABS_DMAX + 1):
+        with pytest.raises(ValidationError):
+            MDEMeta.model_validate({**meta, "dmax": {"rod-in-box": past}})
+    with pytest.raises(ValidationError):
+        Architecture.model_validate({**NET, "hidden": "64"})
