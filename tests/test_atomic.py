@@ -62,6 +62,7 @@ def test_a_staging_folder_is_private_and_those_of_processes_that_no_longer_run_a
         kept = [f".export.exporting-{live.pid}", ".export.exporting-x", f".export.other-{dead.pid}"]
         for name in kept + [f".export.exporting-{dead.pid}"]:
             (tmp_path / name).mkdir()
+            (tmp_path / name / "bag.mcap").write_bytes(b"")  # what a SIGKILL leaves: a folder with files
         mine = tmp_path / f".export.exporting-{os.getpid()}"
         mine.mkdir()
         (mine / "left").write_text("by an earlier attempt of this process")

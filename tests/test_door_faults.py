@@ -208,22 +208,3 @@ def test_a_ctrl_c_inside_the_recording_still_hands_over_the_running_jobs():
         hand_over(run_jobs(_job(), [("fast", 0.0), ("slow", 1.5), ("later", 0.0), ("last", 0.0)], workers=2),
                   record)
     assert got[0] == "fast" and "slow" in got and len(got) == len(set(got))  # none lost, none twice
-
-
-def test_a_staging_folder_of_a_killed_process_is_removed_and_a_live_ones_kept(tmp_path):
-    import subprocess
-
-    from pipeline import atomic
-
-    out = tmp_path / "bag"
-    dead = subprocess.Popen(["true"])
-    dead.wait()
-    left = tmp_path / f".bag.exporting-{dead.pid}"  # what a SIGKILL leaves
-    live = tmp_path / f".bag.exporting-{os.getppid()}"  # another export still running
-    for d in (left, live):
-        d.mkdir()
-        (d / "bag.mcap").write_bytes(b"")
-    with atomic.staged_dir(out, "exporting") as staging:
-        assert staging.is_dir() and staging.name == f".bag.exporting-{os.getpid()}"
-        assert not left.exists() and live.exists()
-    assert not staging.exists()

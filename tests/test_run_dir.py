@@ -71,21 +71,11 @@ def test_verifying_a_run_removes_unfinished_temporaries_and_counts_them(tmp_path
 
 
 def _run_with_episodes(root, n: int):
-    """A run of `n` small episode files, each listed in the manifest."""
-    from test_episode_io import make_episode
+    """A run of `n` small episode files, each listed in the manifest (tests/test_door.py's), and its lines."""
+    from test_door import make_run
 
-    from pipeline.runs.schemas import episode_file
-    from pipeline.runs.writer import write_episode
-
-    run = RunDir(root)
-    run.open(IDENTITY, new=True)
-    entries = []
-    for i in range(n):
-        sha = write_episode(run.episode_path(i), **make_episode(seed=i, n_frames=3))
-        entries.append({"episode": i, "file": episode_file(i), "task": "rod-in-box", "seed": 2, "planner": "ours",
-                        "n_transitions": 2, "plan_found": True, "goal_reached": False, "sha256": sha})
-        run.append(entries[-1])
-    return run, entries
+    make_run(root, n)
+    return RunDir(root), [json.loads(line) for line in (root / MANIFEST).read_text().splitlines()]
 
 
 def test_verifying_a_run_keeps_good_episodes_and_moves_every_other_file_aside(tmp_path):
@@ -138,12 +128,13 @@ def test_an_unlisted_file_the_run_would_collect_under_its_name_is_adopted(tmp_pa
 def test_a_resumed_run_is_checked_before_it_is_touched_and_its_manifest_rewritten_only_when_needed(tmp_path):
     root = tmp_path / "run"
     run, entries = _run_with_episodes(root, 2)
+    made = {"task": "rod-in-box", "seed": 0}  # what make_run's run.json records
     inode = (root / MANIFEST).stat().st_ino
-    assert run.check(IDENTITY) is False and run.open(IDENTITY, new=False).good == entries  # opened again
+    assert run.check(made) is False and run.open(made, new=False).good == entries  # opened again
     assert (root / MANIFEST).stat().st_ino == inode  # a clean run's manifest is left as it is
     (root / MANIFEST).write_text((root / MANIFEST).read_text() + json.dumps(entries[1]) + "\n")  # a line twice
     assert verify_run(root).broken == []
     assert [json.loads(line) for line in (root / MANIFEST).read_text().splitlines()] == entries
     (root / MANIFEST).write_text((root / MANIFEST).read_text() + json.dumps({**entries[1], "file": "../x.mcap"}) + "\n")
     with pytest.raises(RunError, match="line 3"):  # a line that could lead out of the run: refused at the check
-        run.check(IDENTITY)
+        run.check(made)
