@@ -105,6 +105,12 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "planner/mde_meta.py": ("tests/test_schemas.py", "tests/test_mde_checks.py", "tests/test_results.py"),
     "planner/methods.py": ("tests/test_search.py", "tests/test_search_keys.py", "tests/test_mde_checks.py",
                            "tests/test_requests.py"),
+    "pipeline/runs/format.py": ("tests/test_episode_io.py",),
+    "pipeline/bags/reader.py": ("tests/test_bags.py",),
+    "pipeline/bags/importer.py": ("tests/test_bags.py",),
+    "pipeline/bags/exporter.py": ("tests/test_bags.py",),
+    "pipeline/augment/source.py": ("tests/test_augment.py", "tests/test_door.py"),
+    "pipeline/inspect.py": ("tests/test_inspect.py",),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

@@ -295,6 +295,13 @@ def test_duplicate_episode_ids_are_refused(tmp_path):
         build_tables(eps, tmp_path, AugmentConfig(seed=0, n_noise=1))
 
 
+def test_an_empty_episode_id_is_refused(tmp_path):
+    eps = make_episodes(4)
+    eps[2].episode = ""
+    with pytest.raises(DatasetError, match="episode id must be a non-empty string, got ''"):
+        build_tables(eps, tmp_path, AugmentConfig(seed=0, n_noise=1))
+
+
 def test_a_row_beyond_the_table_bound_is_refused_naming_its_first_episode():
     from pipeline.augment.tables import rows_to_frame
     from pipeline.runs.table_schema import MAX_ABS_VALUE

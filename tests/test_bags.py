@@ -47,7 +47,9 @@ def box_keyframes() -> tuple[list[tuple[float, State]], list[tuple[str, list[flo
     pick = [0.50, 0.12, 0.0115, 0.3 - math.pi / 2]
     s1 = s0.with_vec(slice(0, 4), pick).replace(gripper_width=0.023)
     drop = [0.43, -0.127, 0.18, 0.0]
-    s2 = s1.with_vec(slice(0, 4), drop).with_vec(slice(4, 8), [0.43, -0.127, 0.0115, 0.0]).replace(gripper_width=0.07)
+    # dropped with the hand at yaw 0, the rod lies across it (yaw -pi/2, a half turn from pi/2): along the box
+    s2 = s1.with_vec(slice(0, 4), drop).with_vec(slice(4, 8), [0.43, -0.127, 0.0115, -math.pi / 2]).replace(
+        gripper_width=0.07)
     keys = [(0.0, s0), (1.0, s0), (2.0, s1), (2.5, s1), (4.0, s2), (5.0, s2)]
     skills = [("pick", pick, 1.0, 2.0), ("lift-and-drop", drop, 2.5, 4.0)]
     return keys, skills
@@ -179,15 +181,21 @@ def write_ros1(path: Path, messages) -> Path:
     return path
 
 
-def write_ros2(path: Path, messages, storage=StoragePlugin.SQLITE3) -> Path:
+def write_ros2(path: Path, messages, storage=StoragePlugin.SQLITE3, latency_ns: int = 0) -> Path:
+    """`latency_ns`: how much later than its header stamp a stamped message is received (logged)."""
     msgs = Msgs(get_typestore(Stores.ROS2_HUMBLE), ros1=False)
+    logged = [(topic, typ, t + (latency_ns if hasattr(msg, "header") or typ == TF_TYPE else 0), msg)
+              for topic, typ, t, msg in messages]
     with Writer2(path, version=9, storage_plugin=storage) as w:
         conns = {}
-        for topic, typ, t, msg in sorted(messages, key=lambda m: m[2]):
+        for topic, typ, t, msg in sorted(logged, key=lambda m: m[2]):
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, typ, typestore=msgs.ts)
             w.write(conns[topic], BASE_NS + t, msgs.serialize(msg, typ))
     return path
+
+
+TF_TYPE = "tf2_msgs/msg/TFMessage"  # stamped in each of its transforms
 
 
 BOX_MAPPING = """
@@ -259,6 +267,8 @@ def check_imported(run: Path, task: str, keys, skills) -> None:
     assert bad == 0 and len(entries) == 1
     e = entries[0]
     assert (e["task"], e["planner"], e["n_transitions"], e["episode"]) == (task, "imported", len(skills), 0)
+    goal = bool(Task(task).is_goal(State(expected_states(keys, skills)[-1][1])))
+    assert (e["plan_found"], e["goal_reached"], e["skills"]) == (True, goal, [name for name, *_ in skills])
     path = run / e["file"]
     issues = check_episode(path)
     assert not [i for i in issues if i.severity == "error"], issues
@@ -266,13 +276,22 @@ def check_imported(run: Path, task: str, keys, skills) -> None:
     ep = read_episode(path)
     assert ep.metadata["source"] == "import-bag" and ep.metadata["mapping"]["task"] == task
     assert ep.metadata["schema_version"] >= 1 and "source_bag" in ep.metadata
+    md = ep.metadata
+    assert (md["seed"], md["episode"], md["planner"], md["plan_found"], md["goal_reached"]) == (0, 0, "imported", True,
+                                                                                               goal)
+    assert md["time_origin_ns"] == BASE_NS  # the recording's first sample (or stamp) is t = 0
+    assert (ep.plan.method, ep.plan.plan_found, ep.plan.stats) == ("imported", True,
+                                                                    {"source": "import-bag", "n_skills": len(skills)})
+    assert [(st.skill, st.model) for st in ep.plan.steps] == [(name, "imported") for name, *_ in skills]
+    for st, tr in zip(ep.plan.steps, ep.transitions, strict=True):
+        np.testing.assert_array_equal(st.predicted, tr.state_after)
     t = Task(task)
     for tr, (name, params, t0, t1), (before, after) in zip(ep.transitions, skills, expected_states(keys, skills), strict=True):
         assert tr.skill == name
         np.testing.assert_allclose(tr.params, params, atol=1e-12)
         np.testing.assert_allclose(tr.state_before, before, atol=1e-6)
         np.testing.assert_allclose(tr.state_after, after, atol=1e-6)
-        assert (tr.t_start, tr.t_end) == pytest.approx((t0, t1), abs=1e-9)
+        assert (tr.t_start, tr.t_end, tr.exec_time_s) == pytest.approx((t0, t1, t1 - t0), abs=1e-9)
         assert [p.model for p in tr.predictions] == list(TASK_MODELS[task])
         for p in tr.predictions:
             assert p.deviation == pytest.approx(float(deviation(p.predicted, tr.state_after)), abs=1e-12)
@@ -299,6 +318,7 @@ def test_ros1_bag_imports_into_a_checked_run(box_run):
                                                                       ep.transitions[0].params[None])[0]
     np.testing.assert_allclose(sim.predicted, direct, atol=1e-9)  # the simulator model is deterministic
     assert ep.transitions[0].terminated and ep.transitions[1].terminated  # the hand reached the commanded poses
+    assert ep.metadata["goal_reached"] is True  # rod0 dropped into the box: the last transition's state
 
 
 def test_rosbag2_with_tf_jointstate_and_header_time(tmp_path, monkeypatch, capsys):
@@ -311,6 +331,24 @@ def test_rosbag2_with_tf_jointstate_and_header_time(tmp_path, monkeypatch, capsy
     check_imported(tmp_path / "RUN", "rod-in-drawer", keys, skills)
     frames = read_frames(tmp_path / "RUN/episodes/episode_000000.mcap")
     assert frames[0].joint_names == (*ARM, *FINGERS)  # the bag's own joint states pass through
+
+
+def test_header_time_is_the_stamp_not_the_arrival(tmp_path, monkeypatch, capsys):
+    """Poses received 0.2 s after they were stamped: `time = "header"` reads them at their stamps (the
+    motion as it was), the default log time at their arrival (the motion 0.2 s late)."""
+    keys, skills = drawer_keyframes()
+    bag = write_ros2(tmp_path / "late_bag", drawer_messages(keys, skills, Msgs(get_typestore(Stores.ROS2_HUMBLE), False)),
+                     latency_ns=200_000_000)
+    code, out = import_cli(monkeypatch, capsys, bag, write_text(tmp_path / "m.toml", DRAWER_MAPPING), tmp_path / "RUN")
+    assert code == 0, out
+    check_imported(tmp_path / "RUN", "rod-in-drawer", keys, skills)
+    by_log = write_text(tmp_path / "log.toml", DRAWER_MAPPING.replace('time = "header"\n', ""))
+    code, out = import_cli(monkeypatch, capsys, bag, by_log, tmp_path / "LOG")
+    assert code == 0, out
+    ep = read_episode(tmp_path / "LOG/episodes/episode_000000.mcap")
+    late = State(state_at(keys, skills[0][3] - 0.2)).vec  # at the open's end, what the poses said 0.2 s before
+    np.testing.assert_allclose(ep.transitions[0].state_after[:3], late[:3], atol=1e-6)
+    assert np.abs(ep.transitions[0].state_after - expected_states(keys, skills)[0][1]).max() > 0.01
 
 
 def test_append_adds_an_episode(box_run, tmp_path):
@@ -467,6 +505,7 @@ def test_missing_topic_is_a_user_error(box_bag, tmp_path, monkeypatch, capsys):
     code, out = import_cli(monkeypatch, capsys, box_bag, mapping, tmp_path / "RUN")
     assert code == 2
     assert "/mocap/rod9" in out and "not in the bag" in out and "Traceback" not in out
+    assert "(its topics: /franka/ee_pose, /gripper/width, /mocap/rod0, /mocap/rod1, /skill_events)" in out
     assert_nothing_written(tmp_path / "RUN")
 
 
@@ -527,7 +566,30 @@ def test_stale_pose_is_a_user_error(tmp_path, monkeypatch, capsys):
     bag = write_ros1(tmp_path / "sparse.bag", msgs)
     mapping = write_text(tmp_path / "m.toml", BOX_MAPPING)
     code, out = import_cli(monkeypatch, capsys, bag, mapping, tmp_path / "RUN")
-    assert code == 2 and "/mocap/rod1" in out and "max_pose_age_s" in out
+    assert code == 2 and "topic /mocap/rod1: its latest message" in out and "max_pose_age_s" in out
+    assert_nothing_written(tmp_path / "RUN")
+
+
+def test_a_gripper_joint_the_joint_states_lack_is_named(tmp_path, monkeypatch, capsys):
+    keys, skills = drawer_keyframes()
+    bag = write_ros2(tmp_path / "robot_bag", drawer_messages(keys, skills, Msgs(get_typestore(Stores.ROS2_HUMBLE), False)))
+    mapping = write_text(tmp_path / "m.toml", DRAWER_MAPPING.replace('"panda_finger_joint2"', '"left_finger"'))
+    code, out = import_cli(monkeypatch, capsys, bag, mapping, tmp_path / "RUN")
+    assert code == 2 and out.strip().count("\n") == 0, out
+    assert ("topic /franka/joint_states (gripper) message at t=0.000 s lacks the position of joint left_finger "
+            f"(it has {', '.join(JOINT_NAMES)}); set topics.gripper.joints") in out, out
+    assert_nothing_written(tmp_path / "RUN")
+
+
+def test_a_skill_event_that_is_no_json_object_is_quoted_cut_short(tmp_path, monkeypatch, capsys):
+    keys, skills = box_keyframes()
+    msgs = Msgs(get_typestore(Stores.ROS1_NOETIC), True)
+    noise = "x" * 100
+    bag = write_ros1(tmp_path / "noisy.bag", [*box_messages(keys, skills, msgs),
+                                               ("/skill_events", "std_msgs/msg/String", 500_000_000, msgs.string(noise))])
+    code, out = import_cli(monkeypatch, capsys, bag, write_text(tmp_path / "m.toml", BOX_MAPPING), tmp_path / "RUN")
+    assert code == 2, out
+    assert f"topic /skill_events: message {'x' * 60!r} is not a skill event" in out, out
     assert_nothing_written(tmp_path / "RUN")
 
 

@@ -214,6 +214,16 @@ def test_metadata_whose_json_keys_are_not_a_list_of_names_is_refused(tmp_path: P
             episode_format.checked_metadata(path, {**raw, episode_format.JSON_KEYS_FIELD: json_keys})
 
 
+def test_metadata_text_does_not_depend_on_key_order() -> None:
+    """Workers build the same metadata in any order; the file and the fingerprints must not see it."""
+    a = {"seed": 3, "planner": {"b": 1, "a": np.float64(0.5)}, "task": "rod-in-box", "path": Path("runs/x")}
+    b = {"task": "rod-in-box", "path": Path("runs/x"), "planner": {"a": 0.5, "b": np.int64(1)}, "seed": 3}
+    assert episode_format.dumps(a) == episode_format.dumps(b) == (
+        '{"path": "runs/x", "planner": {"a": 0.5, "b": 1}, "seed": 3, "task": "rod-in-box"}')
+    assert episode_format.encode_metadata(a) == episode_format.encode_metadata(b)
+    assert episode_format.encode_metadata(a)[episode_format.JSON_KEYS_FIELD] == '["path", "planner", "seed"]'
+
+
 def test_messages_are_numbered_per_topic_and_the_data_section_carries_its_crc(good_file: Path) -> None:
     from mcap.records import Channel, DataEnd, Message
     from mcap.stream_reader import StreamReader
@@ -513,8 +523,11 @@ def test_low_tf_rate_is_a_warning(tmp_path: Path) -> None:
 
 def test_tf_at_exactly_the_contract_rate_passes_and_a_gap_names_its_transition(tmp_path: Path) -> None:
     path = tmp_path / "exact.mcap"
-    write_episode(path, **make_episode(seed=6, n_frames=40, dt=1 / TF_MIN_RATE_HZ))  # 20 Hz, the floor
+    assert TF_MIN_RATE_HZ == 20.0  # the file contract (DESIGN.md): the numbers below are written for it
+    write_episode(path, **make_episode(seed=6, n_frames=40, dt=0.05))  # 20 Hz, the floor
     assert check_episode(path) == []
+    write_episode(path, **make_episode(seed=6, n_frames=40, dt=0.0505))  # 19.8 Hz: just below it
+    assert [(i.severity, i.code) for i in check_episode(path)] == [("warning", "tf-rate")]
     ep = make_episode(seed=6, n_frames=100, dt=0.02)  # 50 Hz; transition 1 runs from 1.0 s to 1.98 s
     ep["frames"] = [f for f in ep["frames"] if not 1.39 < f.t < 1.69]  # none from 1.38 s to 1.70 s
     write_episode(path, **ep)

@@ -29,8 +29,8 @@ def yaw_q(yaw: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
 
 
-def make_episode(path: Path, task: str = "rod-in-box", seed: int = 0) -> str:
-    """Frames with every Panda link, both rods and the fixture; two transitions with all models' predictions."""
+def make_frames(task: str = "rod-in-box") -> list[Frame]:
+    """N_FRAMES frames at 25 Hz with every Panda link, both rods and the task's fixture."""
     frames = []
     for i in range(N_FRAMES):
         poses = {name: ((0.02 * k, 0.0, 0.1 + 0.005 * i), (0.0, 0.0, 0.0, 1.0)) for k, name in enumerate(LINK_FRAMES)}
@@ -40,6 +40,12 @@ def make_episode(path: Path, task: str = "rod-in-box", seed: int = 0) -> str:
             front = drawer_front_closed()
             poses["drawer"] = ((front[0], front[1] - 0.001 * i, front[2]), (0.0, 0.0, 0.0, 1.0))
         frames.append(Frame(i * DT, poses, JOINT_NAMES, tuple([0.01] * 9)))
+    return frames
+
+
+def make_episode(path: Path, task: str = "rod-in-box", seed: int = 0) -> str:
+    """make_frames' frames; two transitions with all models' predictions."""
+    frames = make_frames(task)
     drawer = drawer_front_closed() if task == "rod-in-drawer" else (0.0, 0.0, 0.0)
     s0 = State.from_parts([0.4, 0, 0.25, 0], [0.5, 0.12, 0.0115, 0.3], [0.3, 0.15, 0.0115, -0.2], 0.07, drawer).vec
     s1 = s0.copy()
