@@ -111,6 +111,11 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/bags/exporter.py": ("tests/test_bags.py",),
     "pipeline/augment/source.py": ("tests/test_augment.py", "tests/test_door.py"),
     "pipeline/inspect.py": ("tests/test_inspect.py",),
+    "pipeline/view/geometry.py": ("tests/test_view.py",),
+    "pipeline/view/episode.py": ("tests/test_view.py",),
+    "pipeline/view/search.py": ("tests/test_view.py",),
+    "pipeline/view/sources.py": ("tests/test_view.py",),
+    "pipeline/train/io.py": ("tests/test_train.py", "tests/test_mde.py"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

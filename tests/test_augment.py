@@ -410,3 +410,39 @@ def test_a_dataset_reformatted_with_its_keys_reordered_still_reads_and_a_symlink
     table.symlink_to(aside)  # the same bytes, through a link
     with pytest.raises(DatasetError, match="missing or not a regular file"):
         load_table(copy, name)
+
+
+def test_each_row_carries_its_predictions_deviation_and_the_judges_verdict():
+    from pipeline.augment.source import collect_rows
+    from planner.deviation import contact_deviation, wrong
+
+    eps = make_episodes(3)
+    shift = {}  # (episode, transition, model) -> how far the prediction puts rod1 off, along x
+    for ep in eps:
+        for t in ep.transitions:
+            for j, p in enumerate(t.predictions):
+                shift[(ep.episode, t.index, p.model)] = d = 0.02 * (j + 1) * (t.index + 1)
+                p.predicted = p.predicted.copy()
+                p.predicted[ROD1.start] += d
+    by_key = {(ep.episode, t.index): t for ep in eps for t in ep.transitions}
+    for measure in ("paper", "contact"):
+        rows, tasks = collect_rows(reversed(eps), measure)  # in any order: rows sorted by episode
+        assert tasks == {ep.episode: "rod-in-box" for ep in eps}
+        assert sorted(rows) == [("lift-and-drop", m) for m in ("analytical-pick-place", "simulator")] + [
+            ("pick", m) for m in ("analytical-pick-place", "simulator")]
+        verdicts = []
+        for (skill, model), r in rows.items():
+            assert list(r.episode) == sorted(r.episode) and set(r.task) == {"rod-in-box"}
+            assert set(r.augmentation) == {"none"}
+            for i, (episode, index) in enumerate(zip(r.episode, r.transition)):
+                t = by_key[(episode, index)]
+                pred = next(p.predicted for p in t.predictions if p.model == model)
+                assert t.skill == skill
+                want = 0.5 * shift[(episode, index, model)] if measure == "paper" else contact_deviation(
+                    pred, t.state_after, "rod-in-box")
+                assert r.deviation[i] == pytest.approx(want, abs=1e-12)
+                assert r.wrong[i] == wrong(pred, t.state_after, "rod-in-box", skill)
+                np.testing.assert_array_equal(r.states[i], t.state_before)
+                np.testing.assert_array_equal(r.params[i], t.params)
+                verdicts.append(bool(r.wrong[i]))
+        assert True in verdicts and False in verdicts  # the judge's verdict is read, not a constant

@@ -385,6 +385,22 @@ def test_append_adds_an_episode(box_run, tmp_path):
     assert [e["episode"] for e in entries] == [0, 1]
     assert read_episode(copy / entries[1]["file"]).metadata["episode"] == 1
     assert not [i for i in check_episode(copy / entries[1]["file"]) if i.severity == "error"]
+    third = tmp_path / "third.bag"
+    third.write_bytes(Path(bag).read_bytes() + b"\0\0")
+    import_bags(ImportRequest((third,), mapping, copy, append=True))  # numbered after the highest
+    assert [(e["episode"], e["file"]) for e in read_manifest(copy)[0]] == [
+        (i, f"episodes/episode_{i:06d}.mcap") for i in range(3)]
+
+
+def test_append_into_a_folder_that_is_no_run_yet_starts_at_episode_0(box_bag, tmp_path):
+    from pipeline.bags.importer import ImportRequest, import_bags
+
+    out = tmp_path / "RUN"
+    out.mkdir()
+    (out / "notes.txt").write_text("the robot's recordings of Monday")
+    import_bags(ImportRequest((box_bag,), write_text(tmp_path / "m.toml", BOX_MAPPING), out, append=True))
+    assert [e["episode"] for e in read_manifest(out)[0]] == [0]
+    assert (out / "notes.txt").read_text() == "the robot's recordings of Monday"
 
 
 # the mapping of a bag written by `pipe export-bag` (or of a run's episode file): its own topics
@@ -484,11 +500,24 @@ def test_export_of_a_written_run(tmp_path):
     (run / "manifest.jsonl").write_text("\n".join(lines) + "\n")
     s = export_run(ExportRequest(run, tmp_path / "bag"))
     assert [e["offset_s"] for e in s.episodes] == pytest.approx([0.0, 2.0])  # 1 s episode + 1 s gap
+    assert [(e["episode"], e["sha256"], e["task"]) for e in s.episodes] == [
+        (i, json.loads(line)["sha256"], "rod-in-box") for i, line in enumerate(lines)]
     with AnyReader([tmp_path / "bag"]) as r:
-        tf_times = [t for c, t, _ in r.messages() if c.topic == "/tf"]
-        stamps = [r.deserialize(raw, c.msgtype).header.stamp for c, _, raw in r.messages() if c.topic == "/mde/transition"]
+        logged = [(c.topic, t, r.deserialize(raw, c.msgtype)) for c, t, raw in r.messages()]
+    tf_times = [t for topic, t, _ in logged if topic == "/tf"]
+    stamps = [m.header.stamp for topic, _, m in logged if topic == "/mde/transition"]
     assert len(tf_times) == 52 and tf_times == sorted(tf_times)
     assert [st.sec + st.nanosec * 1e-9 for st in stamps] == pytest.approx([1.0, 3.0])  # stamps moved with log time
+    # every stamp moved by its episode's offset to the nanosecond: the frames' stamps are their log times
+    tf_stamps = [tr.header.stamp.sec * 10**9 + tr.header.stamp.nanosec for topic, _, m in logged if topic == "/tf"
+                 for tr in m.transforms]
+    assert tf_stamps == tf_times and tf_times[26] - tf_times[25] == 10**9  # the 1 s gap
+    assert all(0 <= tr.header.stamp.nanosec < 10**9 for topic, _, m in logged if topic == "/tf" for tr in m.transforms)
+    assert (s.messages, s.duration_s, s.already) == (len(logged), pytest.approx(max(t for _, t, _ in logged) * 1e-9),
+                                                     False)
+    again = export_run(ExportRequest(run, tmp_path / "bag"))  # the finished export, as a rerun finds it
+    assert (again.already, again.messages, again.episodes) == (True, s.messages, s.episodes)
+    assert again.duration_s == pytest.approx(s.duration_s)
 
 
 # --------------------------------------------------------------------------- bad input
