@@ -392,6 +392,21 @@ def test_append_adds_an_episode(box_run, tmp_path):
         (i, f"episodes/episode_{i:06d}.mcap") for i in range(3)]
 
 
+def test_recordings_imported_together_are_numbered_in_order_and_the_models_closed(box_bag, tmp_path, monkeypatch):
+    from pipeline.bags.importer import ImportRequest, import_bags
+    from planner.planning import ModelPool
+
+    closed = []
+    close = ModelPool.close
+    monkeypatch.setattr(ModelPool, "close", lambda self: (closed.append(self), close(self)))
+    other = tmp_path / "other.bag"
+    other.write_bytes(box_bag.read_bytes() + b"\0")  # another recording of the same motion
+    import_bags(ImportRequest((box_bag, other), write_text(tmp_path / "m.toml", BOX_MAPPING), tmp_path / "RUN"))
+    entries = read_manifest(tmp_path / "RUN")[0]
+    assert [(e["episode"], Path(e["source_bag"]).name) for e in entries] == [(0, "robot.bag"), (1, "other.bag")]
+    assert len(closed) == 1  # the import's own simulator pool, once its predictions are made
+
+
 def test_append_into_a_folder_that_is_no_run_yet_starts_at_episode_0(box_bag, tmp_path):
     from pipeline.bags.importer import ImportRequest, import_bags
 
@@ -601,11 +616,13 @@ def test_stale_pose_is_a_user_error(tmp_path, monkeypatch, capsys):
 
 def test_a_gripper_joint_the_joint_states_lack_is_named(tmp_path, monkeypatch, capsys):
     keys, skills = drawer_keyframes()
-    bag = write_ros2(tmp_path / "robot_bag", drawer_messages(keys, skills, Msgs(get_typestore(Stores.ROS2_HUMBLE), False)))
+    msgs = [m for m in drawer_messages(keys, skills, Msgs(get_typestore(Stores.ROS2_HUMBLE), False))
+            if not (m[0] == "/franka/joint_states" and m[2] < 500_000_000)]  # the joints speak from t = 0.52 s on
+    bag = write_ros2(tmp_path / "robot_bag", msgs)
     mapping = write_text(tmp_path / "m.toml", DRAWER_MAPPING.replace('"panda_finger_joint2"', '"left_finger"'))
     code, out = import_cli(monkeypatch, capsys, bag, mapping, tmp_path / "RUN")
     assert code == 2 and out.strip().count("\n") == 0, out
-    assert ("topic /franka/joint_states (gripper) message at t=0.000 s lacks the position of joint left_finger "
+    assert ("topic /franka/joint_states (gripper) message at t=0.520 s lacks the position of joint left_finger "
             f"(it has {', '.join(JOINT_NAMES)}); set topics.gripper.joints") in out, out
     assert_nothing_written(tmp_path / "RUN")
 

@@ -16,7 +16,9 @@ from rerun.chunk import RrdReader
 from pipeline.runs.writer import write_episode
 from planner.constants import DMAX
 from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
-from planner.state import STATE_DIM, State
+from pipeline.runs.reader import read_episode
+from pipeline.view.geometry import drawer_parts_local
+from planner.state import DRAWER, EE, ROD0, ROD1, STATE_DIM, State
 from planner.world.scene import JOINT_NAMES, LINK_FRAMES, drawer_front_closed
 
 N_FRAMES = 40
@@ -152,6 +154,42 @@ def test_episode_default_output_and_drawer(tmp_path, monkeypatch, capsys):
     assert "/world/fixtures/chest/walls" in rrd.rows
     for m in MODELS["rod-in-drawer"]:
         assert rrd.rows[f"/world/predicted/{m}/drawer"] == 2
+
+
+def test_observed_states_and_ghosts_stand_where_and_when_the_episode_says(tmp_path, monkeypatch, capsys):
+    """Each transition: the observed state at the skill's start and end, each model's prediction from the
+    start on, on the run's timeline (the second episode 1 s after the first); a drawer's parts moved by
+    the state's drawer front."""
+    run = make_run(tmp_path / "RUN", n=2, task="rod-in-drawer")
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--save", str(tmp_path / "v.rrd"), "--quiet")
+    assert code == 0, text
+    rrd = Rrd(tmp_path / "v.rrd")
+    starts = (0.0, (N_FRAMES - 1) * DT + 1.0)
+    eps = [read_episode(run / f"episodes/episode_{i:06d}.mcap") for i in range(2)]
+    steps = [(t0, tr) for t0, ep in zip(starts, eps) for tr in ep.transitions]
+    observed = [(t0 + t, s) for t0, tr in steps for t, s in ((tr.t_start, tr.state_before), (tr.t_end, tr.state_after))]
+
+    def at(entity: str, column: str) -> list[tuple[float, list[float]]]:
+        return sorted(zip(rrd.times[entity], (v[0] for v in rrd.columns[entity][column]), strict=True),
+                      key=lambda row: row[0])
+
+    def close(got, want) -> None:
+        assert [t for t, _ in got] == pytest.approx([t for t, _ in want])
+        for (_, g), (_, w) in zip(got, want, strict=True):
+            np.testing.assert_allclose(g, w, atol=1e-6)
+
+    for i, rod in ((0, ROD0), (1, ROD1)):
+        close(at(f"/world/observed/rod{i}", "Boxes3D:centers"), [(t, s[rod][:3]) for t, s in observed])
+    close(at("/world/observed/ee", "Points3D:positions"), [(t, s[EE][:3]) for t, s in observed])
+    drawer_parts = np.asarray(drawer_parts_local()[1])
+    for j, m in enumerate(MODELS["rod-in-drawer"]):
+        assert all(tr.predictions[j].model == m for _, tr in steps)
+        ghosts = [(t0 + tr.t_start, tr.predictions[j].predicted) for t0, tr in steps]
+        close(at(f"/world/predicted/{m}/rod0", "Boxes3D:centers"), [(t, p[ROD0][:3]) for t, p in ghosts])
+        got = rrd.columns[f"/world/predicted/{m}/drawer"]["Boxes3D:centers"]
+        for g, (_, p) in zip(got, ghosts, strict=True):
+            np.testing.assert_allclose(g, drawer_parts + p[DRAWER], atol=1e-6)
+        assert rrd.times[f"/plots/deviation/{m}"] == pytest.approx([t0 + tr.t_end for t0, tr in steps])
 
 
 def test_mdes_plot_predicted_true_and_dmax(tmp_path, monkeypatch, capsys):
