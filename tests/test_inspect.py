@@ -192,6 +192,8 @@ def test_a_runs_manifest_problems_are_named(tmp_path):
     problems = inspect_path(run).manifest_problems
     assert len(problems) == 3 and problems[1:] == [f"1 episode file(s) not in {MANIFEST}",
                                                     f"1 file(s) listed in {MANIFEST} but missing"]
+    (run / MANIFEST).unlink()  # a run (its run.json says so) whose manifest is gone
+    assert inspect_path(run).manifest_problems[-1] == f"3 episode file(s) not in {MANIFEST}"
 
 
 def _keys(value) -> set[str]:

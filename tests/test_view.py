@@ -14,7 +14,7 @@ from mde_helpers import write_hand_mde
 from rerun.chunk import RrdReader
 
 from pipeline.runs.writer import write_episode
-from planner.constants import DMAX
+from planner.constants import BOX_CENTER, DMAX
 from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
 from pipeline.runs.reader import read_episode
 from pipeline.view.geometry import drawer_parts_local
@@ -124,6 +124,8 @@ def test_run_recording_holds_scene_ghosts_and_deviation(tmp_path, monkeypatch, c
     assert "Asset3D:blob" in rrd.static["/world/panda/panda_link3/mesh"]
     assert "Boxes3D:half_sizes" in rrd.static["/world/rod0/box"]
     assert rrd.rows["/world/fixtures/box/walls"] == 1
+    np.testing.assert_allclose(rrd.columns["/world/fixtures/box"]["Transform3D:translation"], [[[*BOX_CENTER, 0.0]]],
+                               atol=1e-6)  # the box frame: its centre, on the floor
     # one time step per /tf frame; the second episode starts 1 s after the first ends
     times = sorted(set(rrd.times["/world/rod0"]))
     assert len(times) == 2 * N_FRAMES == rrd.rows["/world/rod0"]
@@ -180,6 +182,8 @@ def test_observed_states_and_ghosts_stand_where_and_when_the_episode_says(tmp_pa
 
     for i, rod in ((0, ROD0), (1, ROD1)):
         close(at(f"/world/observed/rod{i}", "Boxes3D:centers"), [(t, s[rod][:3]) for t, s in observed])
+        close(at(f"/world/observed/rod{i}", "Boxes3D:quaternions"),  # a turn by the rod's yaw about z
+              [(t, [0.0, 0.0, math.sin(s[rod][3] / 2), math.cos(s[rod][3] / 2)]) for t, s in observed])
     close(at("/world/observed/ee", "Points3D:positions"), [(t, s[EE][:3]) for t, s in observed])
     drawer_parts = np.asarray(drawer_parts_local()[1])
     for j, m in enumerate(MODELS["rod-in-drawer"]):
