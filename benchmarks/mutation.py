@@ -49,7 +49,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/train/loss.py": ("tests/test_loss.py",),
     "pipeline/evaluate/compare.py": ("tests/test_compare.py",),
     "pipeline/augment/augment.py": ("tests/test_augment.py",),
-    "pipeline/recipe.py": ("tests/test_recipe.py",),
+    "pipeline/recipe.py": ("tests/test_recipe.py", "tests/test_config_bounds.py"),
     "pipeline/bags/mapping.py": ("tests/test_bags.py",),
     "pipeline/collect/runner.py": ("tests/test_requests.py",),
     "planner/schema.py": ("tests/test_schema.py", "tests/test_requests.py"),
@@ -73,7 +73,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "planner/geometry.py": ("tests/test_geometry.py", "tests/test_skills.py", "tests/test_models.py",
                             "tests/test_supports_hand.py"),
     "planner/state.py": ("tests/test_state.py", "tests/test_skills.py", "tests/test_models.py", "tests/test_planning.py"),
-    "planner/domain.py": ("tests/test_planning.py", "tests/test_search.py"),
+    "planner/domain.py": ("tests/test_planning.py", "tests/test_search.py", "tests/test_config_bounds.py"),
     "pipeline/runs/codec.py": ("tests/test_episode_io.py",),
     "planner/world/judge.py": ("tests/test_goal_judge.py",),
     "planner/tasks.py": ("tests/test_tasks.py", "tests/test_skills.py"),
@@ -116,6 +116,9 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/view/search.py": ("tests/test_view.py",),
     "pipeline/view/sources.py": ("tests/test_view.py",),
     "pipeline/train/io.py": ("tests/test_train.py", "tests/test_mde.py"),
+    "pipeline/train/config.py": ("tests/test_config_bounds.py",),
+    "pipeline/augment/config.py": ("tests/test_config_bounds.py",),
+    "pipeline/seeds.py": ("tests/test_results.py",),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

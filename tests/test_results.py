@@ -281,6 +281,17 @@ def test_eval_specs_use_held_out_seeds(tmp_path, monkeypatch):
         (m, i, seeds[i]) for i in range(3) for m in ("ours", "simulator-only")]
 
 
+def test_job_seeds_stay_those_the_published_results_were_made_with():
+    """docs/results.md's episodes and trials start from these seeds: a change would quietly make its
+    figures irreproducible."""
+    assert [job_seed(0, "collect", "rod-in-box", i) for i in range(3)] == [1839233791, 872880836, 2018726115]
+    assert job_seed(0, "eval", "rod-in-box", 0) == 238126281
+    assert (job_seed(7, "collect", "rod-in-drawer", 5), job_seed(7, "eval", "rod-in-drawer", 5)) == (1813642217,
+                                                                                                  1353188093)
+    assert max(job_seed(s, "eval", t, i) for s in range(3) for t in ("rod-in-box", "rod-in-drawer")
+               for i in range(200)) < 2**31  # what every seed consumer takes
+
+
 def test_evaluate_resumes_only_the_missing_trials(tmp_path, monkeypatch):
     req, ran, seeds = fake_eval(tmp_path, monkeypatch)
     out = req.out
