@@ -119,6 +119,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/train/config.py": ("tests/test_config_bounds.py",),
     "pipeline/augment/config.py": ("tests/test_config_bounds.py",),
     "pipeline/seeds.py": ("tests/test_results.py",),
+    "pipeline/evaluate/runner.py": ("tests/test_results.py", "tests/test_door_eval.py"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

@@ -90,3 +90,12 @@ def test_an_unknown_key_is_refused():
     for cls in (TrainConfig, AugmentConfig, PlannerSettings, EvalConfig, CollectConfig, RoundsConfig):
         with pytest.raises(ValidationError):
             cls(epochs=3)
+
+
+def test_the_defaults_are_the_papers():
+    """Appendix Table 4 and section 7.3: what a run without a recipe's overrides trains with."""
+    t = TrainConfig()
+    assert (t.hidden, t.layers, t.lr, t.weight_decay, t.c1, t.c2) == (64, 2, 5e-3, 5e-3, 3.0, 1.0)
+    a = AugmentConfig()
+    assert (a.state_sigma, a.param_sigma) == (0.01, 0.03)  # 1 cm on state features, 3 cm on parameters
+    assert (C.TEST_FRACTION, C.EARLY_STOP_FRACTION) == (0.15, 0.05)  # held out for testing; of the augmented set
