@@ -3,17 +3,21 @@ time ratios, report.md's content, and the trials file (cut lines, duplicates, re
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import shutil
 from pathlib import Path
 
 import pytest
+from safetensors.numpy import load_file, save_file
 
 from pipeline.evaluate import runner
 from pipeline.evaluate.report import report_markdown
 from pipeline.evaluate.results import summarise, time_ratio, wilson_interval
 from pipeline.runs.trials import TRIALS
 from pipeline.seeds import job_seed
+from planner.mde import MDESet
 
 Z95 = 1.959964
 
@@ -272,6 +276,38 @@ def fake_eval(tmp_path, monkeypatch) -> tuple[runner.EvalRequest, list, list[int
     return req, ran, seeds
 
 
+def test_the_mde_digest_follows_what_the_planner_loads_and_nothing_else(tmp_path, monkeypatch):
+    """A retraining that gives the same weights and thresholds resumes an evaluation; other weights or
+    another dmax do not."""
+    req, _, _ = fake_eval(tmp_path, monkeypatch)
+
+    def digest() -> str:
+        return runner.mdes_digest(MDESet.load(req.mdes_dir, "rod-in-box"))
+
+    before = digest()
+    pair = req.mdes_dir / "pick__simulator"
+    meta = json.loads((pair / "meta.json").read_text())
+
+    def edit(**changes) -> None:
+        (pair / "meta.json").write_text(json.dumps({**meta, **changes}))
+
+    shutil.copy(pair / "weights.safetensors", pair / "last.safetensors")
+    sha = meta["weights"]["sha256"]["weights.safetensors"]
+    edit(deviation="paper", dataset_hash="a" * 64, hyperparameters={"lr": 0.1}, metrics={"warnings": ["retrained"]},
+         weights={**meta["weights"], "sha256": {"weights.safetensors": sha, "last.safetensors": sha}})
+    assert digest() == before  # the training's records and its last epoch's weights: not planned with
+    edit(dmax={"rod-in-box": 0.029})
+    assert digest() != before
+    edit()
+    assert digest() == before
+    tensors = load_file(str(pair / "weights.safetensors"))
+    tensors["2.bias"] = tensors["2.bias"] + 1e-3  # the output's bias moved by a millimetre
+    save_file(tensors, str(pair / "weights.safetensors"))
+    edit(weights={**meta["weights"], "sha256": {
+        "weights.safetensors": hashlib.sha256((pair / "weights.safetensors").read_bytes()).hexdigest()}})
+    assert digest() != before
+
+
 def test_eval_specs_use_held_out_seeds(tmp_path, monkeypatch):
     req, _, seeds = fake_eval(tmp_path, monkeypatch)
     assert len(set(seeds)) == 3
@@ -299,8 +335,23 @@ def test_evaluate_resumes_only_the_missing_trials(tmp_path, monkeypatch):
     out.mkdir()
     (out / TRIALS).write_text("".join(json.dumps(runner.run_trial(s)) + "\n" for s in req.specs()[:3]))
     ran.clear()
-    res = runner.evaluate(req)
+
+    class Progress:
+        def __init__(self) -> None:
+            self.lines: list[str] = []
+
+        def start(self, label: str, total: int) -> None:
+            self.lines.append(f"{label} / {total}")
+
+        def advance(self, info: str = "") -> None:
+            self.lines.append(info)
+
+    progress = Progress()
+    res = runner.evaluate(req, progress=progress)
     assert ran == [("simulator-only", 1), ("ours", 2), ("simulator-only", 2)]
+    # the goals counted are this run's: trial 1 failed, trial 2 succeeded for both methods
+    assert progress.lines == ["eval rod-in-box / 3", "simulator-only: goal 0 so far", "ours: goal 1 so far",
+                              "simulator-only: goal 2 so far"]
     assert res["rod-in-box"]["ours"]["seeds"] == sorted(seeds) == res["rod-in-box"]["simulator-only"]["seeds"]
     assert res["rod-in-box"]["ours"]["successes"] == 2  # trials 0 and 2
     # everything done: a rerun runs nothing and changes nothing

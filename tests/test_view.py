@@ -194,6 +194,11 @@ def test_observed_states_and_ghosts_stand_where_and_when_the_episode_says(tmp_pa
         for g, (_, p) in zip(got, ghosts, strict=True):
             np.testing.assert_allclose(g, drawer_parts + p[DRAWER], atol=1e-6)
         assert rrd.times[f"/plots/deviation/{m}"] == pytest.approx([t0 + tr.t_end for t0, tr in steps])
+    # the ghosts of a skill go when the next one starts, and those of an episode's last when the next episode
+    # starts: one recursive clear of every model's ghosts each time
+    clears = sorted(zip(rrd.times["/world/predicted"], rrd.columns["/world/predicted"]["Clear:is_recursive"],
+                        strict=True), key=lambda row: row[0])
+    assert clears == [(pytest.approx(t), [True]) for t in sorted([*starts, *(t0 + tr.t_start for t0, tr in steps)])]
 
 
 def test_mdes_plot_predicted_true_and_dmax(tmp_path, monkeypatch, capsys):
