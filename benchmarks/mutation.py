@@ -120,6 +120,9 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/augment/config.py": ("tests/test_config_bounds.py",),
     "pipeline/seeds.py": ("tests/test_results.py",),
     "pipeline/evaluate/runner.py": ("tests/test_results.py", "tests/test_door_eval.py"),
+    "planner/digest.py": ("tests/test_digest.py",),
+    "planner/pairs.py": ("tests/test_digest.py",),
+    "pipeline/train/model.py": ("tests/test_train.py", "tests/test_mde.py"),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,
