@@ -533,6 +533,9 @@ def test_export_of_a_written_run(tmp_path):
     again = export_run(ExportRequest(run, tmp_path / "bag"))  # the finished export, as a rerun finds it
     assert (again.already, again.messages, again.episodes) == (True, s.messages, s.episodes)
     assert again.duration_s == pytest.approx(s.duration_s)
+    (run / "manifest.jsonl").unlink()  # a bare folder of episode files: their digests computed here
+    bare = export_run(ExportRequest(run, tmp_path / "bare"))
+    assert [e["sha256"] for e in bare.episodes] == [e["sha256"] for e in s.episodes]
 
 
 # --------------------------------------------------------------------------- bad input

@@ -16,20 +16,14 @@ def make_mlp(in_dim: int, hidden: int = MDE_HIDDEN, layers: int = MDE_LAYERS) ->
     """Linear(in, h)-ReLU-[Linear(h, h)-ReLU]*(layers-1)-Linear(h, 1).
 
     No dropout (the original's Dropout(0.5) is left out: early stopping does the regularising).
-    Parameter names are `<index>.weight` / `<index>.bias`, which the numpy inference relies on.
+    Parameter names are `<index>.weight` / `<index>.bias`, which the numpy inference relies on. The
+    shape comes from a checked TrainConfig or meta.json (at least 1 of each).
     """
-    if in_dim < 1 or hidden < 1 or layers < 1:
-        raise ValueError(f"bad MLP shape: in_dim={in_dim}, hidden={hidden}, layers={layers}")
     mods: list[nn.Module] = [nn.Linear(in_dim, hidden), nn.ReLU()]
     for _ in range(layers - 1):
         mods += [nn.Linear(hidden, hidden), nn.ReLU()]
     mods.append(nn.Linear(hidden, 1))
     return nn.Sequential(*mods)
-
-
-def linear_keys(layers: int) -> list[tuple[str, str]]:
-    """(weight, bias) state-dict keys of the Linear layers of `make_mlp(..., layers)`, in order."""
-    return [(f"{2 * i}.weight", f"{2 * i}.bias") for i in range(layers + 1)]
 
 
 @dataclass(frozen=True)
