@@ -123,6 +123,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "planner/digest.py": ("tests/test_digest.py",),
     "planner/pairs.py": ("tests/test_digest.py",),
     "pipeline/train/model.py": ("tests/test_train.py", "tests/test_mde.py"),
+    "pipeline/reproduce.py": ("tests/test_reproduce_stages.py",),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

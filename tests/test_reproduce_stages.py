@@ -1,0 +1,108 @@
+"""`pipe reproduce`'s orchestration with every stage recorded instead of run: which requests each
+stage is given (tasks, budgets, seeds, workers, the recipe's settings) and where each reads and writes.
+The stages themselves run for real in test_reproduce.py."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from mde_helpers import write_hand_mde
+
+from pipeline import reproduce as rp
+from pipeline.augment.source import EpisodeTransitions
+from pipeline.recipe import parse_recipe
+
+BOX, DRAWER = "rod-in-box", "rod-in-drawer"
+PAIRS = {BOX: [("pick", m) for m in ("simulator", "analytical-pick-place")] +
+         [("lift-and-drop", m) for m in ("simulator", "analytical-pick-place")]}
+
+
+def _recipe(episodes: dict[str, int]):
+    return parse_recipe({
+        "name": "tiny", "seed": 5, "collect": {"episodes": episodes, "sim_workers": 1},
+        "augment": {"n_noise": 2, "deviation": "paper"}, "train": {"max_epochs": 3, "dmax": "paper"},
+        "eval": {"trials": 6, "methods": ["ours", "simulator-only"], "planner": {"max_expansions": 77}},
+    }, "tiny.toml")
+
+
+class _Stages:
+    def __init__(self, monkeypatch):
+        self.calls: list[tuple] = []
+        monkeypatch.setattr(rp, "collect", lambda req, progress: self.calls.append(("collect", req)) or f"summary {req.task}")
+        monkeypatch.setattr(rp, "load_runs", self._load_runs)
+        monkeypatch.setattr(rp, "build_tables", self._build_tables)
+        monkeypatch.setattr(rp, "train_all", self._train_all)
+        monkeypatch.setattr(rp, "evaluate", lambda req, progress: self.calls.append(("eval", req)) or {req.task: "r"})
+
+    def _load_runs(self, run_dirs):
+        self.calls.append(("load", list(run_dirs)))
+        return [EpisodeTransitions(f"{Path(d).name}/episode_{n:06d}", Path(d).name) for d in run_dirs for n in range(2)]
+
+    def _build_tables(self, sources, data, config, pinned=None):
+        self.calls.append(("augment", [s.episode for s in sources], data, config, pinned))
+        return {"tables": 9}
+
+    def _train_all(self, data, mdes, seed, config):
+        self.calls.append(("train", data, mdes, seed, config))
+        for skill, model in PAIRS[BOX]:  # what eval's requests load
+            write_hand_mde(mdes, skill, model, [BOX])
+        return {"pairs": 4}
+
+
+def test_reproduce_runs_each_stage_on_the_recipes_settings_in_order(tmp_path, monkeypatch):
+    stages = _Stages(monkeypatch)
+    recipe = _recipe({BOX: 3})
+    said: list[str] = []
+    res = rp.reproduce(recipe, tmp_path / "out", workers=2, say=said.append)
+    lay = res.layout
+    assert [c[0] for c in stages.calls] == ["collect", "load", "augment", "train", "eval"]
+    (_, col), (_, loaded), (_, episodes, data, aug, pinned), (_, tdata, mdes, seed, tcfg), (_, ev) = stages.calls
+    assert (col.run_dir, col.task, col.episodes, col.seed, col.workers, col.recipe_name) == (
+        tmp_path / "out" / "runs" / BOX, BOX, 3, 5, 2, "tiny")
+    assert col.config == recipe.collect and col.sim_workers == 1
+    assert loaded == [lay.run(BOX)] and episodes == [f"{BOX}/episode_000000", f"{BOX}/episode_000001"]
+    assert (data, aug.seed, aug.n_noise, aug.deviation, pinned) == (tmp_path / "out" / "data", 5, 2, "paper", None)
+    assert (tdata, mdes, seed, tcfg.seed, tcfg.max_epochs, tcfg.dmax) == (lay.data, lay.mdes, 5, 5, 3, "paper")
+    assert (ev.task, ev.mdes_dir, ev.trials, ev.out, ev.methods, ev.seed, ev.workers) == (
+        BOX, tmp_path / "out" / "mdes", 6, tmp_path / "out" / "eval", ("ours", "simulator-only"), 5, 2)
+    assert ev.planner.max_expansions == 77 and ev.sim_workers == 1
+    assert res.collected == {BOX: f"summary {BOX}"} and res.dataset == {"tables": 9}
+    assert res.metrics == {"pairs": 4} and res.results == {BOX: "r"}
+    assert list(res.stage_seconds) == ["collect", "augment", "train", "eval"]
+    assert all(s >= 0 for s in res.stage_seconds.values())
+    assert said == [f"collect {BOX}: 3 episodes", "augment", "train", f"eval {BOX}: 6 trials x 2 methods"]
+
+
+def test_only_the_recipes_tasks_are_collected_and_evaluated_in_task_order(tmp_path, monkeypatch):
+    stages = _Stages(monkeypatch)
+    recipe = _recipe({DRAWER: 2, BOX: 4})
+    assert rp.recipe_tasks(recipe) == [BOX, DRAWER]
+    assert rp.recipe_tasks(_recipe({DRAWER: 2})) == [DRAWER]
+    rp.collect_stage(recipe, rp.ReproduceLayout(tmp_path), workers=1)
+    assert [(c[1].task, c[1].episodes, c[1].run_dir) for c in stages.calls] == [
+        (BOX, 4, tmp_path / "runs" / BOX), (DRAWER, 2, tmp_path / "runs" / DRAWER)]
+
+
+def test_the_augment_stage_keeps_what_it_is_told_and_pins_splits(tmp_path, monkeypatch):
+    stages = _Stages(monkeypatch)
+    recipe = _recipe({BOX: 2})
+    pinned = {f"{BOX}/episode_000000": "test"}
+    rp.augment_stage(recipe, [tmp_path / BOX], tmp_path / "data", keep=lambda e: e.episode.endswith("1"), pinned=pinned)
+    (_, _), (_, episodes, data, config, got) = stages.calls
+    assert episodes == [f"{BOX}/episode_000001"] and got == pinned and config == recipe.augment_config()
+
+
+def test_the_eval_stage_takes_other_methods_when_given(tmp_path, monkeypatch):
+    stages = _Stages(monkeypatch)
+    for skill, model in PAIRS[BOX]:
+        write_hand_mde(tmp_path / "mdes", skill, model, [BOX])
+    rp.eval_stage(_recipe({BOX: 2}), tmp_path / "mdes", tmp_path / "eval", methods=("ours",))
+    assert [c[1].methods for c in stages.calls] == [("ours",)]
+
+
+@pytest.mark.parametrize("name, path", [("runs", "runs"), ("data", "data"), ("mdes", "mdes"), ("eval", "eval")])
+def test_the_layout_names_each_stages_directory(tmp_path, name, path):
+    lay = rp.ReproduceLayout(tmp_path)
+    assert getattr(lay, name) == tmp_path / path
+    assert lay.run(DRAWER) == tmp_path / "runs" / DRAWER
