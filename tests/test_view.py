@@ -125,7 +125,8 @@ def test_run_recording_holds_scene_ghosts_and_deviation(tmp_path, monkeypatch, c
     assert "Boxes3D:half_sizes" in rrd.static["/world/rod0/box"]
     assert rrd.rows["/world/fixtures/box/walls"] == 1
     np.testing.assert_allclose(rrd.columns["/world/fixtures/box"]["Transform3D:translation"], [[[*BOX_CENTER, 0.0]]],
-                               atol=1e-6)  # the box frame: its centre, on the floor
+                               atol=1e-6)  # the box frame: its centre, on the floor, unturned
+    assert rrd.columns["/world/fixtures/box"]["Transform3D:quaternion"] == [[[0.0, 0.0, 0.0, 1.0]]]
     # one time step per /tf frame; the second episode starts 1 s after the first ends
     times = sorted(set(rrd.times["/world/rod0"]))
     assert len(times) == 2 * N_FRAMES == rrd.rows["/world/rod0"]
@@ -153,6 +154,12 @@ def test_episode_default_output_and_drawer(tmp_path, monkeypatch, capsys):
     assert out.is_file() and str(out) in text  # says where it saved
     rrd = Rrd(out)
     assert rrd.rows["/world/drawer"] == N_FRAMES + 1  # the closed start pose, then every frame
+    at_start = [i for i, t in enumerate(rrd.times["/world/drawer"]) if t == 0.0]  # the start pose and frame 0's
+    assert len(at_start) == 2
+    for i in at_start:
+        np.testing.assert_allclose(rrd.columns["/world/drawer"]["Transform3D:translation"][i], [drawer_front_closed()],
+                                   atol=1e-6)
+        assert rrd.columns["/world/drawer"]["Transform3D:quaternion"][i] == [[0.0, 0.0, 0.0, 1.0]]
     assert "/world/fixtures/chest/walls" in rrd.rows
     for m in MODELS["rod-in-drawer"]:
         assert rrd.rows[f"/world/predicted/{m}/drawer"] == 2
