@@ -5,6 +5,7 @@ The stages themselves run for real in test_reproduce.py."""
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from mde_helpers import write_hand_mde
@@ -54,6 +55,8 @@ def test_reproduce_runs_each_stage_on_the_recipes_settings_in_order(tmp_path, mo
     stages = _Stages(monkeypatch)
     recipe = _recipe({BOX: 3})
     said: list[str] = []
+    clock = iter([0.0, 2.0, 10.0, 13.0, 20.0, 27.0, 30.0, 41.0])  # each stage's start and end
+    monkeypatch.setattr(rp, "time", SimpleNamespace(perf_counter=lambda: next(clock)))  # this module's clock only
     res = rp.reproduce(recipe, tmp_path / "out", workers=2, say=said.append)
     lay = res.layout
     assert [c[0] for c in stages.calls] == ["collect", "load", "augment", "train", "eval"]
@@ -69,8 +72,7 @@ def test_reproduce_runs_each_stage_on_the_recipes_settings_in_order(tmp_path, mo
     assert ev.planner.max_expansions == 77 and ev.sim_workers == 1
     assert res.collected == {BOX: f"summary {BOX}"} and res.dataset == {"tables": 9}
     assert res.metrics == {"pairs": 4} and res.results == {BOX: "r"}
-    assert list(res.stage_seconds) == ["collect", "augment", "train", "eval"]
-    assert all(s >= 0 for s in res.stage_seconds.values())
+    assert res.stage_seconds == {"collect": 2.0, "augment": 3.0, "train": 7.0, "eval": 11.0}
     assert said == [f"collect {BOX}: 3 episodes", "augment", "train", f"eval {BOX}: 6 trials x 2 methods"]
 
 
