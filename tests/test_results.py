@@ -308,6 +308,27 @@ def test_the_mde_digest_follows_what_the_planner_loads_and_nothing_else(tmp_path
     assert digest() != before
 
 
+def test_the_reports_settings_are_those_the_mdes_were_trained_with(tmp_path, monkeypatch):
+    req, _, _ = fake_eval(tmp_path, monkeypatch)
+    assert runner.mde_settings(req.mde_set) == {}  # made by hand: no training recorded
+    metrics = {"test_preconditions": {}, "warnings": []}
+    for i, pair in enumerate(sorted(req.mdes_dir.iterdir())):
+        meta = json.loads((pair / "meta.json").read_text())
+        meta.update(deviation="contact", hyperparameters={"dmax": "tested", "dmax_precision": 0.9},
+                    metrics=metrics if i < 2 else None)
+        (pair / "meta.json").write_text(json.dumps(meta))
+    got = runner.mde_settings(MDESet.load(req.mdes_dir, "rod-in-box"))
+    assert got == {"deviation": "contact", "dmax": "tested", "dmax_precision": 0.9,
+                   "mde_metrics": {"lift-and-drop__analytical-pick-place": metrics, "lift-and-drop__simulator": metrics}}
+    for pair in req.mdes_dir.iterdir():  # trained before the deviation was recorded: the paper's
+        meta = json.loads((pair / "meta.json").read_text())
+        meta.pop("deviation")
+        meta["hyperparameters"] = {}
+        (pair / "meta.json").write_text(json.dumps(meta))
+    got = runner.mde_settings(MDESet.load(req.mdes_dir, "rod-in-box"))
+    assert (got["deviation"], got["dmax"], got["dmax_precision"]) == ("paper", "paper", None)
+
+
 def test_eval_specs_use_held_out_seeds(tmp_path, monkeypatch):
     req, _, seeds = fake_eval(tmp_path, monkeypatch)
     assert len(set(seeds)) == 3
