@@ -55,7 +55,7 @@ def test_reproduce_runs_each_stage_on_the_recipes_settings_in_order(tmp_path, mo
     stages = _Stages(monkeypatch)
     recipe = _recipe({BOX: 3})
     said: list[str] = []
-    clock = iter([0.0, 2.0, 10.0, 13.0, 20.0, 27.0, 30.0, 41.0])  # each stage's start and end
+    clock = iter([1.0, 3.0, 10.0, 13.0, 20.0, 27.0, 30.0, 41.0])  # each stage's start and end
     monkeypatch.setattr(rp, "time", SimpleNamespace(perf_counter=lambda: next(clock)))  # this module's clock only
     res = rp.reproduce(recipe, tmp_path / "out", workers=2, say=said.append)
     lay = res.layout
