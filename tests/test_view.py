@@ -17,7 +17,7 @@ from pipeline.runs.writer import write_episode
 from planner.constants import BOX_CENTER, DMAX
 from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
 from pipeline.runs.reader import read_episode
-from pipeline.view.geometry import drawer_parts_local
+from pipeline.view.geometry import ANCHOR_COLOR, MODEL_COLORS, box_parts_world, drawer_parts_local
 from planner.state import DRAWER, EE, ROD0, ROD1, STATE_DIM, State
 from planner.world.scene import JOINT_NAMES, LINK_FRAMES, drawer_front_closed
 
@@ -250,6 +250,18 @@ def test_eval_dir_search_tree(tmp_path, monkeypatch, capsys):
     assert "Points3D:positions" in pts and "Points3D:colors" in pts
     assert len(rrd.static_values["/search/rod-in-box/ours/seed_3/queue_anchor/target_rod"]["Points3D:positions"][0]) == 5
     assert len(rrd.static_values["/search/rod-in-box/ours/seed_3/queue_analytical-pick-place/ee"]["Points3D:positions"][0]) == 3
+    # each node where its state puts the target rod and the hand, in its queue's colour
+    for queue, nodes in (("anchor", tree[:5]), ("analytical-pick-place", tree[5:])):
+        base = f"/search/rod-in-box/ours/seed_3/queue_{queue}"
+        for part, sl in (("target_rod", ROD0), ("ee", EE)):
+            np.testing.assert_allclose(rrd.static_values[f"{base}/{part}"]["Points3D:positions"][0],
+                                       [n["state"][sl][:3] for n in nodes], atol=1e-6)
+        r, g, b = ANCHOR_COLOR if queue == "anchor" else MODEL_COLORS[queue]
+        rgba = (r << 24) | (g << 16) | (b << 8) | 255  # rerun packs a colour into one integer
+        assert set(rrd.static_values[f"{base}/target_rod"]["Points3D:colors"][0]) == {rgba}
+    _, centre = box_parts_world()
+    np.testing.assert_allclose(rrd.static_values["/search/rod-in-box/fixtures"]["Boxes3D:centers"][0],
+                               np.asarray(centre) + [*BOX_CENTER, 0.0], atol=1e-6)  # the box where the world has it
     assert not any("/search/rod-in-box/simulator-only" in e for e in rrd.static)
     assert rrd.scalars("/plots/eval/rod-in-box/simulator-only/planning_time_s") == [9.0]
     assert rrd.scalars("/plots/eval/rod-in-box/ours/model_evals/analytical-pick-place") == [9.0]
