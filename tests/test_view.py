@@ -208,6 +208,15 @@ def test_observed_states_and_ghosts_stand_where_and_when_the_episode_says(tmp_pa
     assert clears == [(pytest.approx(t), [True]) for t in sorted([*starts, *(t0 + tr.t_start for t0, tr in steps)])]
 
 
+def test_a_bare_folder_of_episodes_is_recorded_beside_itself(tmp_path, monkeypatch, capsys):
+    run = make_run(tmp_path / "RUN")
+    (run / "manifest.jsonl").unlink()  # episodes/ alone: a run all the same
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--quiet")
+    assert code == 0, text
+    assert (tmp_path / "RUN.rrd").is_file() and str(tmp_path / "RUN.rrd") in text  # RUN/ -> RUN.rrd, beside it
+    assert len(set(Rrd(tmp_path / "RUN.rrd").times["/world/rod0"])) == 2 * N_FRAMES  # both episodes
+
+
 def test_mdes_plot_predicted_true_and_dmax(tmp_path, monkeypatch, capsys):
     run = make_run(tmp_path / "RUN", n=1)
     mdes = make_mdes(tmp_path / "MDES")
