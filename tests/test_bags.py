@@ -21,6 +21,7 @@ from rosbags.typesys import Stores, get_typestore
 from pipeline.bags.mapping import MappingError, mapping_from_dict
 from pipeline.runs.checker import check_episode
 from pipeline.runs.reader import read_episode, read_frames
+from pipeline.runs.typestore import TF_MESSAGE
 from pipeline.runs.writer import write_episode
 from pipeline.runs.manifest import read_manifest
 from planner.constants import TASK_MODELS
@@ -111,7 +112,7 @@ class Msgs:
 
     def tf(self, t_ns: int, frames: dict[str, tuple]):
         T = self.T
-        return T["tf2_msgs/msg/TFMessage"](transforms=[T["geometry_msgs/msg/TransformStamped"](
+        return T[TF_MESSAGE](transforms=[T["geometry_msgs/msg/TransformStamped"](
             header=self.header(t_ns), child_frame_id=name, transform=T["geometry_msgs/msg/Transform"](
                 translation=T["geometry_msgs/msg/Vector3"](x=float(p[0]), y=float(p[1]), z=float(p[2])),
                 rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
@@ -158,7 +159,7 @@ def drawer_messages(keys, skills, msgs: Msgs, drop_last_end: bool = False):
     out = []
     for t in sample_times(keys):
         s = State(state_at(keys, t * 1e-9))
-        out.append(("/tf", "tf2_msgs/msg/TFMessage", t, msgs.tf(BASE_NS + t, {
+        out.append(("/tf", TF_MESSAGE, t, msgs.tf(BASE_NS + t, {
             "panda_link0": ((0, 0, 0), (0, 0, 0, 1)), "tcp": (s.ee[:3], ee_quat(s.ee[3]))})))
         for i in (0, 1):
             r = s.rod(i)
@@ -184,7 +185,7 @@ def write_ros1(path: Path, messages) -> Path:
 def write_ros2(path: Path, messages, storage=StoragePlugin.SQLITE3, latency_ns: int = 0) -> Path:
     """`latency_ns`: how much later than its header stamp a stamped message is received (logged)."""
     msgs = Msgs(get_typestore(Stores.ROS2_HUMBLE), ros1=False)
-    logged = [(topic, typ, t + (latency_ns if hasattr(msg, "header") or typ == TF_TYPE else 0), msg)
+    logged = [(topic, typ, t + (latency_ns if hasattr(msg, "header") or typ == TF_MESSAGE else 0), msg)
               for topic, typ, t, msg in messages]
     with Writer2(path, version=9, storage_plugin=storage) as w:
         conns = {}
@@ -193,9 +194,6 @@ def write_ros2(path: Path, messages, storage=StoragePlugin.SQLITE3, latency_ns: 
                 conns[topic] = w.add_connection(topic, typ, typestore=msgs.ts)
             w.write(conns[topic], BASE_NS + t, msgs.serialize(msg, typ))
     return path
-
-
-TF_TYPE = "tf2_msgs/msg/TFMessage"  # stamped in each of its transforms
 
 
 BOX_MAPPING = """
@@ -524,10 +522,9 @@ def test_export_of_a_written_run(tmp_path):
     assert len(tf_times) == 52 and tf_times == sorted(tf_times)
     assert [st.sec + st.nanosec * 1e-9 for st in stamps] == pytest.approx([1.0, 3.0])  # stamps moved with log time
     # every stamp moved by its episode's offset to the nanosecond: the frames' stamps are their log times
-    tf_stamps = [tr.header.stamp.sec * 10**9 + tr.header.stamp.nanosec for topic, _, m in logged if topic == "/tf"
-                 for tr in m.transforms]
-    assert tf_stamps == tf_times and tf_times[26] - tf_times[25] == 10**9  # the 1 s gap
-    assert all(0 <= tr.header.stamp.nanosec < 10**9 for topic, _, m in logged if topic == "/tf" for tr in m.transforms)
+    tf_stamps = [tr.header.stamp for topic, _, m in logged if topic == "/tf" for tr in m.transforms]
+    assert [st.sec * 10**9 + st.nanosec for st in tf_stamps] == tf_times and tf_times[26] - tf_times[25] == 10**9
+    assert all(0 <= st.nanosec < 10**9 for st in tf_stamps)  # a whole second carried into sec
     assert (s.messages, s.duration_s, s.already) == (len(logged), pytest.approx(max(t for _, t, _ in logged) * 1e-9),
                                                      False)
     again = export_run(ExportRequest(run, tmp_path / "bag"))  # the finished export, as a rerun finds it

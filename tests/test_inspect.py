@@ -18,20 +18,21 @@ import planner.constants as C
 from pipeline.inspect import TIMING_KEYS, episode_content, episode_fingerprint, inspect_path
 from pipeline.runs.format import EpisodeFileError
 from pipeline.runs.manifest import MANIFEST
+from pipeline.runs.schemas import episode_file
 from pipeline.runs.writer import write_episode
 from planner.deviation import SUPPORTS, supports
 from planner.errors import UserError
 from planner.records import ModelPrediction, PlanRecord, PlanStep, Transition
-from planner.state import State
+from planner.state import ROD0, ROD1, State
 
 TASK = "rod-in-box"
 SIM, ANA = "simulator", "analytical-pick-place"
 BOX_Z = C.BOX_FLOOR_THICK + C.ROD_HEIGHT / 2  # a rod lying flat on the box floor
-ROD1 = [0.3, 0.15, 0.0115, -0.2]
-S0 = State.from_parts([0.4, 0.0, 0.25, 0.0], [0.5, 0.12, 0.0115, 0.3], ROD1, 0.07).vec  # both rods on the floor
-S1 = State.from_parts([0.5, 0.12, 0.0115, 0.3], [0.5, 0.12, 0.0115, 0.3], ROD1, 0.02).vec  # rod0 in the hand
-S2 = State.from_parts([*C.BOX_CENTER, 0.2, 0.0], [*C.BOX_CENTER, BOX_Z, 0.0], ROD1, 0.07).vec  # rod0 in the box
-ROD1_X = 8  # index of rod1's x in the state
+ROD1_POSE = [0.3, 0.15, 0.0115, -0.2]
+S0 = State.from_parts([0.4, 0.0, 0.25, 0.0], [0.5, 0.12, 0.0115, 0.3], ROD1_POSE, 0.07).vec  # both rods on the floor
+S1 = State.from_parts([0.5, 0.12, 0.0115, 0.3], [0.5, 0.12, 0.0115, 0.3], ROD1_POSE, 0.02).vec  # rod0 in the hand
+S2 = State.from_parts([*C.BOX_CENTER, 0.2, 0.0], [*C.BOX_CENTER, BOX_Z, 0.0], ROD1_POSE, 0.07).vec  # rod0 in the box
+ROD1_X = ROD1.start  # rod1's x in the state
 
 
 def moved(state: np.ndarray, index: int, by: float) -> np.ndarray:
@@ -41,8 +42,8 @@ def moved(state: np.ndarray, index: int, by: float) -> np.ndarray:
 
 
 # rod0 dropped on the floor beside the box instead of into it: one rod on the wrong support
-MISSED = State.from_parts([*C.BOX_CENTER, 0.2, 0.0], [C.BOX_CENTER[0], 0.0, 0.0115, 0.0], ROD1, 0.07).vec
-MISSED_PAPER = 0.5 * float(np.linalg.norm(MISSED[4:7] - S2[4:7]))
+MISSED = State.from_parts([*C.BOX_CENTER, 0.2, 0.0], [C.BOX_CENTER[0], 0.0, 0.0115, 0.0], ROD1_POSE, 0.07).vec
+MISSED_PAPER = 0.5 * float(np.linalg.norm(MISSED[ROD0][:3] - S2[ROD0][:3]))
 
 
 def _support(state: np.ndarray, rod: int) -> str:
@@ -95,7 +96,7 @@ def hand_run(tmp_path_factory) -> Path:
     run = tmp_path_factory.mktemp("hand") / "run"
     (run / "episodes").mkdir(parents=True)
     for i in range(len(EPISODES)):
-        write_hand_episode(run / "episodes" / f"episode_{i:06d}.mcap", i)
+        write_hand_episode(run / episode_file(i), i)
     return run
 
 
@@ -132,7 +133,7 @@ def test_the_json_form_adds_the_totals(hand_run):
 
 
 def test_one_file_is_summarised_alone(hand_run):
-    f = hand_run / "episodes" / "episode_000002.mcap"
+    f = hand_run / episode_file(2)
     r = inspect_path(f)
     assert (r.kind, r.episodes, r.plan_found, r.goal_reached, r.transitions_per_skill) == ("file", 1, 0, 0, {"pick": 1})
     assert r.goal_rate == 0.0

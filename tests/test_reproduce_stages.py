@@ -8,15 +8,13 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-from mde_helpers import write_hand_mde
+from test_door import make_all_pairs
 
 from pipeline import reproduce as rp
 from pipeline.augment.source import EpisodeTransitions
 from pipeline.recipe import parse_recipe
 
 BOX, DRAWER = "rod-in-box", "rod-in-drawer"
-PAIRS = {BOX: [("pick", m) for m in ("simulator", "analytical-pick-place")] +
-         [("lift-and-drop", m) for m in ("simulator", "analytical-pick-place")]}
 
 
 def _recipe(episodes: dict[str, int]):
@@ -46,8 +44,7 @@ class _Stages:
 
     def _train_all(self, data, mdes, seed, config):
         self.calls.append(("train", data, mdes, seed, config))
-        for skill, model in PAIRS[BOX]:  # what eval's requests load
-            write_hand_mde(mdes, skill, model, [BOX])
+        make_all_pairs(mdes)  # what eval's requests load
         return {"pairs": 4}
 
 
@@ -97,8 +94,7 @@ def test_the_augment_stage_keeps_what_it_is_told_and_pins_splits(tmp_path, monke
 
 def test_the_eval_stage_takes_other_methods_when_given(tmp_path, monkeypatch):
     stages = _Stages(monkeypatch)
-    for skill, model in PAIRS[BOX]:
-        write_hand_mde(tmp_path / "mdes", skill, model, [BOX])
+    make_all_pairs(tmp_path / "mdes")
     rp.eval_stage(_recipe({BOX: 2}), tmp_path / "mdes", tmp_path / "eval", methods=("ours",))
     assert [c[1].methods for c in stages.calls] == [("ours",)]
 

@@ -190,7 +190,7 @@ def test_observed_states_and_ghosts_stand_where_and_when_the_episode_says(tmp_pa
     for i, rod in ((0, ROD0), (1, ROD1)):
         close(at(f"/world/observed/rod{i}", "Boxes3D:centers"), [(t, s[rod][:3]) for t, s in observed])
         close(at(f"/world/observed/rod{i}", "Boxes3D:quaternions"),  # a turn by the rod's yaw about z
-              [(t, [0.0, 0.0, math.sin(s[rod][3] / 2), math.cos(s[rod][3] / 2)]) for t, s in observed])
+              [(t, yaw_q(s[rod][3])) for t, s in observed])
     close(at("/world/observed/ee", "Points3D:positions"), [(t, s[EE][:3]) for t, s in observed])
     drawer_parts = np.asarray(drawer_parts_local()[1])
     for j, m in enumerate(MODELS["rod-in-drawer"]):
