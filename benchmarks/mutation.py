@@ -124,6 +124,17 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "planner/pairs.py": ("tests/test_digest.py",),
     "pipeline/train/model.py": ("tests/test_train.py", "tests/test_mde.py"),
     "pipeline/reproduce.py": ("tests/test_reproduce_stages.py",),
+    "pipeline/runs/table_schema.py": ("tests/test_train.py", "tests/test_augment.py", "tests/test_door.py"),
+    "pipeline/bags/export_record.py": ("tests/test_bags.py",),
+    "pipeline/commands/options.py": ("tests/test_out_dir.py", "tests/test_cli_errors.py", "tests/test_config_bounds.py",
+                                     "tests/test_requests.py"),
+    "pipeline/commands/progress.py": ("tests/test_progress.py",),
+    "pipeline/executors.py": ("tests/test_executors.py", "tests/test_sim_pool.py::test_sim_workers_bounds_follow_the_executor",
+                              "tests/test_collect.py::test_ray_address_follows_rays_conventions",
+                              "tests/test_door_faults.py::test_a_pool_hands_over_jobs_that_finish_after_an_interrupt",
+                              "tests/test_door_faults.py::test_a_ctrl_c_inside_the_recording_still_hands_over_the_running_jobs"),
+    "pipeline/evaluate/trial.py": ("tests/test_trial.py",),
+    "pipeline/collect/episode.py": ("tests/test_episode_spec.py",),
 }
 
 BINOPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.FloorDiv: ast.Div,

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.constants import DMAX, SCHEMA_VERSION
+from planner.constants import DMAX, SCHEMA_VERSION, TASK_MODELS, TASK_SKILLS
 from planner.features import feature_names
 
 Y_MEAN = 0.0225
@@ -50,3 +50,11 @@ def write_hand_mde(root: Path, skill: str, model: str, tasks: list[str], y_mean:
             "dmax": {t: DMAX[t].get(skill, 0.05) for t in tasks}}  # Table 5, as `pipe train --dmax paper` writes
     (d / "meta.json").write_text(json.dumps(meta))
     return d
+
+
+def write_hand_mdes(root: Path, task: str) -> Path:
+    """The hand MDE for every (skill, model) pair `task` plans with: a set the planner loads whole."""
+    for skill in TASK_SKILLS[task]:
+        for model in TASK_MODELS[task]:
+            write_hand_mde(root, skill, model, [task])
+    return root

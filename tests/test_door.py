@@ -9,6 +9,7 @@ import os
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from cli_helpers import assert_one_line, run_cli
 from test_view import make_episode, make_mdes
@@ -501,18 +502,49 @@ def test_a_recipe_with_a_byte_order_mark_reads(tmp_path):
     assert load_recipe(str(recipe)).name == "bom"
 
 
-def test_a_table_value_beyond_metres_and_radians_is_refused(tmp_path):
-    # 1e300 passed as finite, overflowed training to inf and left a meta.json no reader accepts
+def pick_table(n: int = 1):
+    """A pick table of `n` rows that fits the schema."""
     import pandas as pd
 
-    from pipeline.runs.table_schema import table_columns, table_problem
+    from pipeline.runs.table_schema import table_columns
 
     row = {c: 0.1 for c in table_columns("pick")}
     row.update(wrong=False, split="train", source_episode="e", transition=0, augmentation="none", task=TASK)
-    df = pd.DataFrame([row]).astype({"transition": "int64"})
+    return pd.DataFrame([row] * n).astype({"transition": "int64"})
+
+
+def test_a_table_value_beyond_metres_and_radians_is_refused(tmp_path):
+    # 1e300 passed as finite, overflowed training to inf and left a meta.json no reader accepts
+    from pipeline.runs.table_schema import table_problem
+
+    df = pick_table()
     assert table_problem(df, "pick") is None
+    df.loc[0, "param_x"] = -1e3  # the bound itself fits
+    df.loc[0, "deviation"] = 1e3
+    assert table_problem(df, "pick") is None
+    df.loc[0, "deviation"] = np.nextafter(1e3, np.inf)
+    assert "'deviation'" in table_problem(df, "pick") and "at most 1000" in table_problem(df, "pick")
+    df.loc[0, "deviation"] = 0.1
     df.loc[0, "param_x"] = 1e300
     assert "at most 1000" in table_problem(df, "pick")
+
+
+def test_a_table_holds_its_columns_in_order_and_no_others():
+    from pipeline.runs.table_schema import table_problem
+
+    df = pick_table()
+    assert "column 'extra' not in DataFrameSchema" in table_problem(df.assign(extra=1.0), "pick")
+    assert "column 'task' out-of-order" in table_problem(df[list(df.columns[-1:]) + list(df.columns[:-1])], "pick")
+    assert "'transition'" in table_problem(df.astype({"transition": "float64"}), "pick")  # not coerced
+    assert len(table_problem(df.assign(**{"x" * 400: 1.0}), "pick")) == 300  # one line, of bounded length
+
+
+def test_a_table_problem_is_the_first_one_alone():
+    from pipeline.runs.table_schema import table_problem
+
+    df = pick_table(3).assign(param_x=1e4, deviation=-1.0)
+    assert table_problem(df, "pick") == ("Column 'param_x' failed series or dataframe validator 0: "
+                                         "<Check <lambda>: finite, at most 1000 in size>")
 
 
 # --------------------------------------------------------------------------- doctor on a run, one fault each

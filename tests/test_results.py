@@ -258,12 +258,9 @@ def test_a_trial_recorded_twice_is_refused_naming_both_lines(tmp_path):
 
 def fake_eval(tmp_path, monkeypatch) -> tuple[runner.EvalRequest, list, list[int]]:
     """An EvalRequest of 3 trials x 2 methods whose trials are stand-ins (no world), logging what ran."""
-    from mde_helpers import write_hand_mde
+    from mde_helpers import write_hand_mdes
 
-    mdes = tmp_path / "MDES"
-    for skill in ("pick", "lift-and-drop"):  # every pair RodInBox plans with: a planner refuses fewer
-        for model in ("simulator", "analytical-pick-place"):
-            write_hand_mde(mdes, skill, model, ["rod-in-box"])
+    mdes = write_hand_mdes(tmp_path / "MDES", "rod-in-box")  # a planner refuses fewer pairs
     ran: list[tuple[str, int]] = []
 
     def fake_trial(spec):

@@ -14,7 +14,7 @@ from mde_helpers import write_hand_mde
 from rerun.chunk import RrdReader
 
 from pipeline.runs.writer import write_episode
-from planner.constants import BOX_CENTER, DMAX
+from planner.constants import BOX_CENTER, DMAX, TASK_MODELS
 from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
 from pipeline.runs.reader import read_episode
 from pipeline.view.geometry import ANCHOR_COLOR, MODEL_COLORS, box_parts_world, drawer_parts_local
@@ -23,8 +23,6 @@ from planner.world.scene import JOINT_NAMES, LINK_FRAMES, drawer_front_closed
 
 N_FRAMES = 40
 DT = 0.04  # 25 Hz, as the world records
-MODELS = {"rod-in-box": ("simulator", "analytical-pick-place"),
-          "rod-in-drawer": ("simulator", "analytical-drawer", "analytical-pick-place")}
 
 
 def yaw_q(yaw: float) -> tuple[float, float, float, float]:
@@ -45,8 +43,10 @@ def make_frames(task: str = "rod-in-box") -> list[Frame]:
     return frames
 
 
-def make_episode(path: Path, task: str = "rod-in-box", seed: int = 0) -> str:
-    """make_frames' frames; two transitions with all models' predictions."""
+def make_episode(path: Path, task: str = "rod-in-box", seed: int = 0, metadata: dict | None = None,
+                 stats: dict | None = None) -> str:
+    """make_frames' frames; two transitions with all models' predictions. `metadata` replaces the
+    file's few keys, `stats` its plan's empty statistics."""
     frames = make_frames(task)
     drawer = drawer_front_closed() if task == "rod-in-drawer" else (0.0, 0.0, 0.0)
     s0 = State.from_parts([0.4, 0, 0.25, 0], [0.5, 0.12, 0.0115, 0.3], [0.3, 0.15, 0.0115, -0.2], 0.07, drawer).vec
@@ -56,13 +56,14 @@ def make_episode(path: Path, task: str = "rod-in-box", seed: int = 0) -> str:
     for k, (a, b) in enumerate([(0, 15), (15, N_FRAMES - 1)]):
         skill = ("pick", "lift-and-drop")[k]
         preds = [ModelPrediction(m, s1 + 0.01 * (j + 1), 0.01 * (j + 1) + 0.001 * k, 0.002)
-                 for j, m in enumerate(MODELS[task])]
+                 for j, m in enumerate(TASK_MODELS[task])]
         before = (s0, s1)[k]  # lift-and-drop starts with the hand at rod0
         transitions.append(Transition(k, skill, np.array([0.5, 0.12, 0.0115, 0.3]), before, s1, True, (b - a) * DT,
                                       a * DT, b * DT, preds))
-    plan = PlanRecord("ours", True, [PlanStep(t.skill, t.params, "simulator", t.state_after) for t in transitions], {})
-    return write_episode(path, metadata={"task": task, "seed": seed, "planner": "ours", "goal_reached": False},
-                         frames=frames, transitions=transitions, plan=plan)
+    plan = PlanRecord("ours", True, [PlanStep(t.skill, t.params, "simulator", t.state_after) for t in transitions],
+                      stats or {})
+    metadata = metadata or {"task": task, "seed": seed, "planner": "ours", "goal_reached": False}
+    return write_episode(path, metadata=metadata, frames=frames, transitions=transitions, plan=plan)
 
 
 def make_run(run: Path, n: int = 2, task: str = "rod-in-box") -> Path:
@@ -134,12 +135,12 @@ def test_run_recording_holds_scene_ghosts_and_deviation(tmp_path, monkeypatch, c
     assert times[N_FRAMES] == pytest.approx(end + 1.0)
     assert rrd.rows["/world/panda/panda_hand"] == 2 * N_FRAMES
     # ghosts: every model's predicted rods, per transition
-    for m in MODELS["rod-in-box"]:
+    for m in TASK_MODELS["rod-in-box"]:
         assert rrd.rows[f"/world/predicted/{m}/rod0"] == 4
         assert rrd.rows[f"/world/predicted/{m}/rod1"] == 4
         assert rrd.scalars(f"/plots/deviation/{m}") == pytest.approx(
-            [d for _ in range(2) for d in (0.01 * (MODELS["rod-in-box"].index(m) + 1),
-                                           0.01 * (MODELS["rod-in-box"].index(m) + 1) + 0.001)])
+            [d for _ in range(2) for d in (0.01 * (TASK_MODELS["rod-in-box"].index(m) + 1),
+                                           0.01 * (TASK_MODELS["rod-in-box"].index(m) + 1) + 0.001)])
     ghost_colors = rrd.columns["/world/predicted/simulator/rod0"]["Boxes3D:colors"][0]
     assert ghost_colors[0] & 0xFF < 255  # translucent (alpha in the low byte)
     assert "/plots/mde/simulator/predicted" not in rrd.rows  # no --mdes, no MDE plots
@@ -161,7 +162,7 @@ def test_episode_default_output_and_drawer(tmp_path, monkeypatch, capsys):
                                    atol=1e-6)
         assert rrd.columns["/world/drawer"]["Transform3D:quaternion"][i] == [[0.0, 0.0, 0.0, 1.0]]
     assert "/world/fixtures/chest/walls" in rrd.rows
-    for m in MODELS["rod-in-drawer"]:
+    for m in TASK_MODELS["rod-in-drawer"]:
         assert rrd.rows[f"/world/predicted/{m}/drawer"] == 2
 
 
@@ -193,7 +194,7 @@ def test_observed_states_and_ghosts_stand_where_and_when_the_episode_says(tmp_pa
               [(t, yaw_q(s[rod][3])) for t, s in observed])
     close(at("/world/observed/ee", "Points3D:positions"), [(t, s[EE][:3]) for t, s in observed])
     drawer_parts = np.asarray(drawer_parts_local()[1])
-    for j, m in enumerate(MODELS["rod-in-drawer"]):
+    for j, m in enumerate(TASK_MODELS["rod-in-drawer"]):
         assert all(tr.predictions[j].model == m for _, tr in steps)
         ghosts = [(t0 + tr.t_start, tr.predictions[j].predicted) for t0, tr in steps]
         close(at(f"/world/predicted/{m}/rod0", "Boxes3D:centers"), [(t, p[ROD0][:3]) for t, p in ghosts])
