@@ -129,6 +129,8 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/commands/options.py": ("tests/test_out_dir.py", "tests/test_cli_errors.py", "tests/test_config_bounds.py",
                                      "tests/test_requests.py"),
     "pipeline/commands/progress.py": ("tests/test_progress.py",),
+    "pipeline/evaluate/plots.py": ("tests/test_eval_plots.py",),
+    "pipeline/view/rerun.py": ("tests/test_view.py",),
     "pipeline/executors.py": ("tests/test_executors.py", "tests/test_sim_pool.py::test_sim_workers_bounds_follow_the_executor",
                               "tests/test_collect.py::test_ray_address_follows_rays_conventions",
                               "tests/test_door_faults.py::test_a_pool_hands_over_jobs_that_finish_after_an_interrupt",

@@ -131,7 +131,7 @@ class FakeWorld:
 
 def fake_collection(monkeypatch, planned: list) -> None:
     """collect_episode with the world and the planner replaced: the search finds no plan in 0.123456 s;
-    the clock reads 10.0 s at the start and 12.5 s at the end."""
+    the clock reads 10.0 s at the start and 12.3456 s at the end."""
     from pipeline.collect import episode
 
     def plan(world, task, start, method, pool, pre, settings, seed):
@@ -142,7 +142,7 @@ def fake_collection(monkeypatch, planned: list) -> None:
     monkeypatch.setattr(episode, "PybulletWorld", FakeWorld)
     monkeypatch.setattr(episode, "plan_and_execute", plan)
     monkeypatch.setattr(episode, "package_version", lambda: "9.9.9")
-    monkeypatch.setattr(episode, "time", SimpleNamespace(perf_counter=iter([10.0, 12.5]).__next__))
+    monkeypatch.setattr(episode, "time", SimpleNamespace(perf_counter=iter([10.0, 12.3456]).__next__))
 
 
 @pytest.mark.parametrize("spec", [ONE_SHOT, replace(ROUND, mdes_dir=None, explore_band=0.0, round=0)],
@@ -160,7 +160,7 @@ def test_an_episode_file_records_what_planned_it_and_is_adopted_as_collection_li
     path = tmp_path / spec.file
     assert entry == {"episode": 3, "file": spec.file, "task": TASK, "seed": 1234, "planner": spec.method,
                      "n_transitions": 0, "plan_found": False, "goal_reached": False, "sha256": sha256_file(path),
-                     "stop_reason": "timeout", "planning_time_s": 0.1235, "wall_time_s": 2.5, "skills": [],
+                     "stop_reason": "timeout", "planning_time_s": 0.1235, "wall_time_s": 2.346, "skills": [],
                      **spec.extra}
     meta = read_episode(path).metadata
     assert {k: meta[k] for k in metadata_of(spec)} == metadata_of(
@@ -180,7 +180,8 @@ def test_an_episode_plans_with_its_mdes_as_its_round_says(tmp_path, monkeypatch)
     a, b, c = (str(tmp_path / name) for name in ("A", "B", "C"))
     planned: list = []
     monkeypatch.setattr(episode, "_MDES", {})
-    base = replace(ROUND, run_dir=str(tmp_path / "RUN"), mdes_dir=a, explore_band=0.0)
+    base = EpisodeSpec(run_dir=str(tmp_path / "RUN"), index=3, task=TASK, seed=1234, method="ours", planner=SETTINGS,
+                       base_seed=7, recipe="small", mdes_dir=a, round=1)  # no exploration unless asked
     for spec in (base, replace(base, explore_band=0.25), replace(base, explore="boundary", explore_band=0.25),
                  replace(base, explore="disagreement", committee=(b, c))):
         fake_collection(monkeypatch, planned)

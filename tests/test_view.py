@@ -306,3 +306,36 @@ def test_save_needs_rrd_suffix(tmp_path, monkeypatch, capsys):
     make_episode(ep)
     code, text = run_cli(monkeypatch, capsys, "view", str(ep), "--save", str(tmp_path / "x.png"))
     assert code == 2 and ".rrd" in text
+
+
+def test_save_and_mdes_are_checked_before_anything_is_read(tmp_path):
+    from pipeline.view.rerun import ViewRequest
+    from planner.errors import UserError
+
+    (tmp_path / "dir.rrd").mkdir()
+    (tmp_path / "f").write_text("")
+    for kwargs, message in (
+            ({"save": tmp_path / "x.png"}, f"--save {tmp_path / 'x.png'}: the recording file must end in .rrd"),
+            ({"save": tmp_path / "dir.rrd"}, f"--save {tmp_path / 'dir.rrd'} is a directory; give a file name ending "
+                                             "in .rrd"),
+            ({"mdes": tmp_path / "f"}, f"--mdes {tmp_path / 'f'} is not a directory; give the directory written by "
+                                       "`pipe train`"),
+            ({"mdes": tmp_path / "none"}, "is not a directory")):
+        with pytest.raises(UserError) as e:
+            ViewRequest(path=tmp_path / "RUN", **kwargs)
+        assert message in str(e.value)
+    assert ViewRequest(path=tmp_path / "RUN", save=tmp_path / "new" / "v.rrd", mdes=tmp_path).spawn is False
+
+
+def test_a_viewer_that_cannot_start_is_one_line_and_leaves_no_recording(tmp_path, monkeypatch, capsys):
+    import rerun as rr
+
+    def no_display(self, **kwargs):
+        raise RuntimeError("Failed to spawn the viewer: no display\nmore detail")
+
+    monkeypatch.setattr(rr.RecordingStream, "spawn", no_display)
+    run = make_run(tmp_path / "RUN", n=1)
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--spawn", "--quiet")
+    assert code == 2 and text.strip() == ("error: could not start the rerun viewer (RuntimeError: Failed to spawn "
+                                          "the viewer: no display); use --save FILE.rrd instead")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["RUN"]
