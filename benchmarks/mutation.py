@@ -131,6 +131,13 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/commands/progress.py": ("tests/test_progress.py",),
     "pipeline/evaluate/plots.py": ("tests/test_eval_plots.py",),
     "pipeline/view/rerun.py": ("tests/test_view.py",),
+    "planner/world/world.py": tuple(f"tests/test_world.py::{t}" for t in (  # not the two whole reference plans
+        "test_terminated_skills_meet_their_conditions", "test_same_seed_same_world_and_outcome",
+        "test_observed_state_is_noisy_but_close", "test_world_profile_differs_from_model_profile",
+        "test_frames_are_recorded_at_25_hz", "test_seed_must_be_an_integer",
+        "test_a_start_replayed_under_another_seeds_physics_profile",
+        "test_world_refuses_use_before_reset_and_after_close",
+        "test_a_recorded_frame_shows_the_world_the_true_state_reads")),
     "pipeline/executors.py": ("tests/test_executors.py", "tests/test_sim_pool.py::test_sim_workers_bounds_follow_the_executor",
                               "tests/test_collect.py::test_ray_address_follows_rays_conventions",
                               "tests/test_door_faults.py::test_a_pool_hands_over_jobs_that_finish_after_an_interrupt",

@@ -151,3 +151,42 @@ def test_world_refuses_use_before_reset_and_after_close():
         with pytest.raises(WorldError, match="closed"):
             call()
     world.close()  # closing twice is harmless
+
+
+def test_a_recorded_frame_shows_the_world_the_true_state_reads():
+    """The start frame and the frames of a skill put the hand, the rods and the drawer where the true
+    state has them, on a clock that starts at the reset; a world that does not record keeps none."""
+    from planner.skills import generate
+    from planner.world.profile import WorldProfileRanges
+    from planner.world.world import seed_rngs
+
+    task = Task("rod-in-drawer")
+    with PybulletWorld(record=True) as w:
+        w.reset(task, 4)
+        assert w.profile == WorldProfileRanges().draw(seed_rngs(4)[1])  # the seed's own physics stream
+        (start,) = w.start_frames
+        true = w.true_state()
+
+        def agrees(frame, state):
+            assert all(len(xyz) == 3 and len(q) == 4 and abs(np.linalg.norm(q) - 1) < 1e-6
+                       for xyz, q in frame.poses.values())
+            np.testing.assert_allclose(frame.poses["ee"][0], state.ee[:3], atol=1e-9)
+            np.testing.assert_allclose(frame.poses["rod0"][0], state.rod(0)[:3], atol=1e-9)
+            np.testing.assert_allclose(frame.poses["rod1"][0], state.rod(1)[:3], atol=1e-9)
+            np.testing.assert_allclose(frame.poses["drawer"][0], state.drawer, atol=1e-9)
+            # the Panda's first joint sits 0.333 m above its base (its kinematics' d1)
+            base, link1 = frame.poses["panda_link0"][0], frame.poses["panda_link1"][0]
+            assert link1[2] - base[2] == pytest.approx(0.333, abs=1e-6)
+            assert frame.poses["chest"] == ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+        assert start.t == 0.0
+        agrees(start, true)
+        params = generate(task, "open-drawer", w.observe(), np.random.default_rng(0), n=1)[0]
+        _, info = w.execute("open-drawer", params)
+        assert info.t_start == 0.0 and info.t_end == pytest.approx(info.exec_time_s) and info.t_end > 1.0
+        assert info.frames[-1].t == pytest.approx(info.t_end)
+        assert 0.0 < info.wall_time_s < 120.0
+        agrees(info.frames[-1], info.true_state)
+    with PybulletWorld(record=False) as w:
+        w.reset(task, 4)
+        assert w.start_frames == []
