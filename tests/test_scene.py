@@ -1,0 +1,118 @@
+"""The pybullet scene measured with rays: its box, chest, drawer and rods have the faces that
+planner.constants gives them, the sizes every judge (planner.deviation.supports, the goal tests) and
+the analytical models take for the real fixtures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner import constants as C
+from planner.world.bullet import p
+from planner.world.profile import model_profile
+from planner.world.scene import build_scene, drawer_front_closed
+
+FAR = 0.5  # rays start this far from what they measure
+
+
+def _scene(task: str):
+    s = build_scene(task, model_profile(task))
+    yield s
+    p.disconnect(physicsClientId=s.client)
+
+
+@pytest.fixture(scope="module")
+def box_scene():
+    yield from _scene("rod-in-box")
+
+
+@pytest.fixture(scope="module")
+def drawer_scene():
+    yield from _scene("rod-in-drawer")
+
+
+def hit(scene, start, end) -> tuple[int, np.ndarray] | None:
+    """The body and point where the ray from `start` to `end` first meets a surface."""
+    body, _, _, point, _ = p.rayTest(start, end, physicsClientId=scene.client)[0]
+    return None if body < 0 else (body, np.array(point))
+
+
+def down(scene, x, y):
+    return hit(scene, (x, y, FAR), (x, y, -0.01))
+
+
+def along(scene, start, axis: int, sign: float):
+    end = list(start)
+    end[axis] += sign * FAR
+    return hit(scene, start, end)
+
+
+def test_the_rods_are_as_wide_long_and_high_as_the_real_ones(box_scene):
+    scene = box_scene
+    rod = scene.rods[0]
+    p.resetBasePositionAndOrientation(rod, (0.5, -0.6, C.ROD_HEIGHT / 2), (0, 0, 0, 1), physicsClientId=scene.client)
+    body, top = down(scene, 0.5, -0.6)
+    assert body == rod and top[2] == pytest.approx(C.ROD_HEIGHT, abs=1e-6)
+    z = C.ROD_HEIGHT / 2
+    assert along(scene, (0.5 - FAR / 2, -0.6, z), 0, 1)[1][0] == pytest.approx(0.5 - C.ROD_WIDTH / 2, abs=1e-6)
+    assert along(scene, (0.5, -0.6 - FAR / 2, z), 1, 1)[1][1] == pytest.approx(-0.6 - C.ROD_LENGTH / 2, abs=1e-6)
+
+
+def test_the_box_has_its_inner_size_depth_walls_and_floor(box_scene):
+    scene = box_scene
+    cx, cy = C.BOX_CENTER
+    ix, iy, t = C.BOX_INNER[0] / 2, C.BOX_INNER[1] / 2, C.BOX_WALL
+    body, floor = down(scene, cx, cy)
+    assert body == scene.box and floor[2] == pytest.approx(C.BOX_FLOOR_THICK, abs=1e-6)
+    assert down(scene, cx + ix + t / 2, cy)[1][2] == pytest.approx(C.BOX_DEPTH, abs=1e-6)  # a wall's top
+    inside = (cx, cy, C.BOX_DEPTH / 2)
+    assert along(scene, inside, 0, 1)[1][0] == pytest.approx(cx + ix, abs=1e-6)
+    assert along(scene, inside, 0, -1)[1][0] == pytest.approx(cx - ix, abs=1e-6)
+    assert along(scene, inside, 1, 1)[1][1] == pytest.approx(cy + iy, abs=1e-6)
+    assert along(scene, inside, 1, -1)[1][1] == pytest.approx(cy - iy, abs=1e-6)
+    outside = (cx + ix + t + FAR / 2, cy, C.BOX_DEPTH / 2)
+    assert along(scene, outside, 0, -1)[1][0] == pytest.approx(cx + ix + t, abs=1e-6)  # walls BOX_WALL thick
+
+
+def test_the_chest_and_its_closed_drawer_have_their_floor_sides_front_and_top(drawer_scene):
+    scene = drawer_scene
+    fx, fy, fz = drawer_front_closed()
+    t, hx = C.DRAWER_WALL, C.DRAWER_INNER_X / 2
+    y_in = fy + t / 2 + 0.03  # inside the drawer, in front of the chest's opening
+    assert y_in < C.CHEST_FRONT_Y
+    body, floor = down(scene, fx, y_in)
+    assert body == scene.chest and floor[2] == pytest.approx(C.DRAWER_FLOOR_Z, abs=1e-6)
+    inside = (fx, y_in, C.DRAWER_FLOOR_Z + C.DRAWER_SIDE_HEIGHT / 2)
+    assert along(scene, inside, 0, 1)[1][0] == pytest.approx(fx + hx, abs=1e-6)
+    assert along(scene, inside, 0, -1)[1][0] == pytest.approx(fx - hx, abs=1e-6)
+    assert along(scene, inside, 1, -1)[1][1] == pytest.approx(fy + t / 2, abs=1e-6)  # the front's inner face
+    assert down(scene, fx + hx + t / 2, y_in)[1][2] == pytest.approx(C.DRAWER_FLOOR_Z + C.DRAWER_SIDE_HEIGHT, abs=1e-6)
+    front = along(scene, (fx, fy - FAR / 2, fz), 1, 1)[1]
+    assert front[1] == pytest.approx(fy - t / 2, abs=1e-6)
+    assert down(scene, fx, fy)[1][2] == pytest.approx(C.DRAWER_BOTTOM_Z + C.DRAWER_FRONT_HEIGHT, abs=1e-6)
+    body, top = down(scene, C.CHEST_CENTER_X, C.CHEST_FRONT_Y + C.CHEST_DEPTH / 2)
+    assert body == scene.chest and top[2] == pytest.approx(C.CHEST_HEIGHT, abs=1e-6)
+    edge = along(scene, (C.CHEST_CENTER_X, fy, C.CHEST_HEIGHT - C.CHEST_WALL / 2), 1, 1)[1]
+    assert edge[1] == pytest.approx(C.CHEST_FRONT_Y, abs=1e-6)  # the top panel starts at the opening
+
+
+def test_the_drawer_slides_out_along_minus_y_by_its_travel(drawer_scene):
+    scene = drawer_scene
+    fx, fy, fz = drawer_front_closed()
+    p.resetJointState(scene.chest, 0, C.DRAWER_TRAVEL, 0.0, physicsClientId=scene.client)
+    try:
+        front = along(scene, (fx, fy - C.DRAWER_TRAVEL - FAR / 2, fz), 1, 1)[1]
+        assert front[1] == pytest.approx(fy - C.DRAWER_TRAVEL - C.DRAWER_WALL / 2, abs=1e-6)
+        pos = p.getLinkState(scene.chest, 0, computeForwardKinematics=1, physicsClientId=scene.client)[4]
+        np.testing.assert_allclose(pos, (fx, fy - C.DRAWER_TRAVEL, fz), atol=1e-9)
+        # driven hard either way, the joint stops at its ends: closed, and out by its travel
+        for velocity, end in ((0.5, C.DRAWER_TRAVEL), (-0.5, 0.0)):
+            p.setJointMotorControl2(scene.chest, 0, p.VELOCITY_CONTROL, targetVelocity=velocity, force=200,
+                                    physicsClientId=scene.client)
+            for _ in range(round(1.0 / model_profile("rod-in-drawer").time_step)):
+                p.stepSimulation(physicsClientId=scene.client)
+            assert p.getJointState(scene.chest, 0, physicsClientId=scene.client)[0] == pytest.approx(end, abs=1e-4)
+    finally:
+        p.setJointMotorControl2(scene.chest, 0, p.VELOCITY_CONTROL, targetVelocity=0,
+                                force=model_profile("rod-in-drawer").drawer_joint_friction, physicsClientId=scene.client)
+        p.resetJointState(scene.chest, 0, 0.0, 0.0, physicsClientId=scene.client)
