@@ -20,6 +20,12 @@ def drawn(monkeypatch):
     return figures
 
 
+def in_one_row(fig) -> bool:
+    """The figure's panels side by side, left to right in the order drawn."""
+    return [a.get_subplotspec().get_geometry() for a in fig.axes] == [(1, len(fig.axes), i, i)
+                                                                    for i in range(len(fig.axes))]
+
+
 def bars(ax) -> list[tuple[float, float, float]]:
     """(x centre, bottom, height) of each bar."""
     return [(round(p.get_x() + p.get_width() / 2, 9), p.get_y(), p.get_height())
@@ -41,6 +47,7 @@ def test_success_is_a_bar_per_method_with_its_wilson_interval(drawn, tmp_path):
     (fig, path), = drawn
     assert path == tmp_path / "success.png"
     assert tuple(fig.get_size_inches()) == pytest.approx((9.0, 3.6))  # 4.5 inches per task
+    assert in_one_row(fig)
     box, drawer = fig.axes
     assert [a.get_title() for a in fig.axes] == [f"{BOX}: success (95 % Wilson)", f"{DRAWER}: success (95 % Wilson)"]
     assert box.get_ylabel() == "success rate" and box.get_ylim() == (0, 1.05)
@@ -58,6 +65,7 @@ def test_planning_time_is_a_box_per_method_of_its_own_trials(drawn, tmp_path):
         {"task": DRAWER, "method": "ours", "planning_time_s": 5.0}]
     plots.plot_planning_time(trials, RESULTS, tmp_path / "time.png")
     (fig, _), = drawn
+    assert tuple(fig.get_size_inches()) == pytest.approx((9.0, 3.6)) and in_one_row(fig)
     box, drawer = fig.axes
     assert box.get_title() == f"{BOX}: planning time" and box.get_yscale() == "log"
     assert box.get_ylabel() == "seconds (log)"
@@ -73,6 +81,7 @@ def test_model_use_stacks_each_models_share_per_method_and_skill_with_evaluation
     (fig, _), = drawn
     box, drawer = fig.axes
     assert tuple(fig.get_size_inches()) == pytest.approx((11.0, 4.2))  # at least 5.5 inches per task
+    assert in_one_row(fig)
     # skills in the task's order, whatever order the results list them in
     labels = [t.get_text() for t in box.get_xticklabels()]
     assert labels == ["ours\npick", "ours\nlift-and-drop", "simulator-only\npick", "simulator-only\nlift-and-drop"]
@@ -89,6 +98,15 @@ def test_model_use_stacks_each_models_share_per_method_and_skill_with_evaluation
     assert bars(drawer) == [(0, 0, 0.25), (1, 0, 0.0), (0, 0.25, 0.75), (1, 0, 0.0)]
     assert [t.get_text() for t in drawer.texts] == ["2", "0"]
     assert drawer.get_legend_handles_labels()[1] == [SIM, DRW]
+
+
+def test_model_use_widens_every_panel_for_the_task_with_the_most_bars(drawn, tmp_path):
+    use = {"trials": 1, "model_evals_per_skill": {"pick": {SIM: 1}, "lift-and-drop": {SIM: 1}}}
+    results = {BOX: {f"method-{k}": use for k in range(7)}, DRAWER: {"ours": use}}  # 14 bars and 2
+    plots.plot_model_use(results, tmp_path / "use.png")
+    (fig, _), = drawn
+    assert tuple(fig.get_size_inches()) == pytest.approx((2 * 7.0, 4.2))  # half an inch per bar, per task
+    assert len(bars(fig.axes[0])) == 14 and len(bars(fig.axes[1])) == 2
 
 
 def test_model_use_without_any_evaluation_has_no_legend(drawn, tmp_path):

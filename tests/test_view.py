@@ -119,8 +119,12 @@ def test_run_recording_holds_scene_ghosts_and_deviation(tmp_path, monkeypatch, c
     out = tmp_path / "view.rrd"
     code, text = run_cli(monkeypatch, capsys, "view", str(run), "--save", str(out), "--quiet")
     assert code == 0, text
+    assert text.splitlines() == ["2 episode(s), 4 transitions, 0 trial(s)",
+                                 f"saved the recording to {out}; open it with: rerun {out}"]
     assert out.is_file() and not (tmp_path / "view.rrd.tmp").exists()
     rrd = Rrd(out)
+    columns = {name for entity in rrd.columns.values() for name in entity}
+    assert "sim_time" in columns and not {"log_time", "log_tick"} & columns  # the episodes' clock alone
     # the scene: links with meshes, rods with boxes, the box
     assert "Asset3D:blob" in rrd.static["/world/panda/panda_link3/mesh"]
     assert "Boxes3D:half_sizes" in rrd.static["/world/rod0/box"]
@@ -339,3 +343,18 @@ def test_a_viewer_that_cannot_start_is_one_line_and_leaves_no_recording(tmp_path
     assert code == 2 and text.strip() == ("error: could not start the rerun viewer (RuntimeError: Failed to spawn "
                                           "the viewer: no display); use --save FILE.rrd instead")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["RUN"]
+
+
+def test_a_recording_that_cannot_be_streamed_is_one_line_and_leaves_no_file(tmp_path, monkeypatch, capsys):
+    import rerun as rr
+
+    def gone(self, *args, **kwargs):
+        raise RuntimeError("the viewer went away\nconnection reset")
+
+    monkeypatch.setattr(rr.RecordingStream, "flush", gone)
+    run = make_run(tmp_path / "RUN", n=1)
+    out = tmp_path / "v.rrd"
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--save", str(out), "--quiet")
+    assert code == 2 and text.strip() == ("error: could not stream to the rerun viewer (the viewer went away); use "
+                                          "--save FILE.rrd instead")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["RUN"]  # neither the recording nor its temporary
