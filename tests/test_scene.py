@@ -116,3 +116,25 @@ def test_the_drawer_slides_out_along_minus_y_by_its_travel(drawer_scene):
         p.setJointMotorControl2(scene.chest, 0, p.VELOCITY_CONTROL, targetVelocity=0,
                                 force=model_profile("rod-in-drawer").drawer_joint_friction, physicsClientId=scene.client)
         p.resetJointState(scene.chest, 0, 0.0, 0.0, physicsClientId=scene.client)
+
+
+def test_the_pandas_joints_links_and_limits_are_the_urdfs(box_scene):
+    """The joint indices, names, limits and link frames the controller and the recordings use are those
+    of the Panda model pybullet loads."""
+    from planner.world.scene import (
+        ARM_JOINTS, ARM_LOWER, ARM_MAX_VELOCITY, ARM_UPPER, EE_LINK, FINGER_JOINTS, JOINT_NAMES, LINK_FRAMES,
+    )
+
+    def joint(j):
+        return p.getJointInfo(box_scene.panda, j, physicsClientId=box_scene.client)
+
+    assert [joint(j)[1].decode() for j in ARM_JOINTS + FINGER_JOINTS] == list(JOINT_NAMES)
+    assert [joint(j)[2] for j in ARM_JOINTS] == [p.JOINT_REVOLUTE] * 7
+    assert [joint(j)[2] for j in FINGER_JOINTS] == [p.JOINT_PRISMATIC] * 2
+    assert tuple(joint(j)[8] for j in ARM_JOINTS) == ARM_LOWER and tuple(joint(j)[9] for j in ARM_JOINTS) == ARM_UPPER
+    assert all(ARM_MAX_VELOCITY <= joint(j)[11] for j in ARM_JOINTS)  # within every joint's rated speed
+    assert joint(EE_LINK)[12].decode() == "panda_grasptarget"
+    for name, link in LINK_FRAMES.items():
+        if link >= 0 and name != "ee":
+            assert joint(link)[12].decode() == name
+    assert LINK_FRAMES["panda_link0"] == -1 and LINK_FRAMES["ee"] == EE_LINK
