@@ -96,6 +96,8 @@ DRAWER_FRONT_Y_CLOSED = 0.11  # the state's drawer position is the front panel's
 DRAWER_TRAVEL = 0.21  # prismatic joint range [0, travel]
 DRAWER_OPEN_Y = 0.08  # the drawer is "open" when its front y <= this
 DRAWER_FLOOR_Z = DRAWER_BOTTOM_Z + DRAWER_BOTTOM_THICK  # upper face of the drawer bottom
+CHEST_CLEARANCE = 0.005  # between each side of the drawer and the chest's
+CHEST_INNER_HALF_X = DRAWER_INNER_X / 2 + DRAWER_WALL + CHEST_CLEARANCE  # to a chest side's inner face
 
 # --- start-state distributions ----------------------------------------------------------------
 BOX_ROD_X = (0.40, 0.58)

@@ -65,7 +65,7 @@ def supports(states: np.ndarray, task: str) -> np.ndarray:
             inner = _in_rect(x, y, fx, (y0 + y1) / 2, C.DRAWER_INNER_X / 2, (y1 - y0) / 2)
             flat_in = inner & (z <= C.DRAWER_FLOOR_Z + C.ROD_HEIGHT / 2 + C.FLAT_Z_TOL)
             chest = _in_rect(x, y, C.CHEST_CENTER_X, C.CHEST_FRONT_Y + C.CHEST_DEPTH / 2,
-                             C.DRAWER_INNER_X / 2 + C.DRAWER_WALL + C.CHEST_WALL + 0.005, C.CHEST_DEPTH / 2)
+                             C.CHEST_INNER_HALF_X + C.CHEST_WALL, C.CHEST_DEPTH / 2)
             on_top = chest & (np.abs(z - (C.CHEST_HEIGHT + C.ROD_HEIGHT / 2)) <= C.FLAT_Z_TOL)
             sup = np.where(flat_in, _S["drawer-bottom"], np.where(
                 on_top, _S["chest-top"], np.where(on_floor & ~inner, _S["floor"], _S["drawer-wall"])))

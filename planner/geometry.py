@@ -82,5 +82,5 @@ def drawer_sweep_rect(margin: float = 0.0) -> Rect:
     """Footprint of the chest plus everything the drawer can sweep when fully opened."""
     y0 = C.DRAWER_FRONT_Y_CLOSED - C.DRAWER_TRAVEL - C.DRAWER_WALL
     y1 = C.CHEST_FRONT_Y + C.CHEST_DEPTH
-    hx = C.DRAWER_INNER_X / 2 + C.DRAWER_WALL + 0.005 + C.CHEST_WALL
+    hx = C.CHEST_INNER_HALF_X + C.CHEST_WALL
     return Rect(C.CHEST_CENTER_X, (y0 + y1) / 2, hx + margin, (y1 - y0) / 2 + margin, 0.0)

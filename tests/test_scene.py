@@ -138,3 +138,27 @@ def test_the_pandas_joints_links_and_limits_are_the_urdfs(box_scene):
         if link >= 0 and name != "ee":
             assert joint(link)[12].decode() == name
     assert LINK_FRAMES["panda_link0"] == -1 and LINK_FRAMES["ee"] == EE_LINK
+
+
+def test_the_chest_has_its_sides_back_and_top_panel_around_the_drawer(drawer_scene):
+    scene = drawer_scene
+    cx, t = C.CHEST_CENTER_X, C.CHEST_WALL
+    back = C.CHEST_FRONT_Y + C.CHEST_DEPTH
+    behind_drawer = (cx, (C.DRAWER_FRONT_Y_CLOSED + C.DRAWER_LENGTH + back) / 2, C.CHEST_HEIGHT / 2)
+    assert behind_drawer[1] > C.DRAWER_FRONT_Y_CLOSED + C.DRAWER_LENGTH + C.DRAWER_WALL / 2  # past the drawer's back
+    # the sides leave CHEST_CLEARANCE either side of the drawer, and are CHEST_WALL thick
+    assert C.CHEST_INNER_HALF_X == pytest.approx(C.DRAWER_INNER_X / 2 + C.DRAWER_WALL + C.CHEST_CLEARANCE)
+    assert along(scene, behind_drawer, 0, 1)[1][0] == pytest.approx(cx + C.CHEST_INNER_HALF_X, abs=1e-6)
+    assert along(scene, behind_drawer, 0, -1)[1][0] == pytest.approx(cx - C.CHEST_INNER_HALF_X, abs=1e-6)
+    outside = (cx + C.CHEST_INNER_HALF_X + t + FAR / 2, behind_drawer[1], C.CHEST_HEIGHT / 2)
+    assert along(scene, outside, 0, -1)[1][0] == pytest.approx(cx + C.CHEST_INNER_HALF_X + t, abs=1e-6)
+    outside = (cx - C.CHEST_INNER_HALF_X - t - FAR / 2, behind_drawer[1], C.CHEST_HEIGHT / 2)
+    assert along(scene, outside, 0, 1)[1][0] == pytest.approx(cx - C.CHEST_INNER_HALF_X - t, abs=1e-6)
+    # the back closes the chest CHEST_DEPTH behind the opening; the top panel is CHEST_WALL thick
+    assert along(scene, behind_drawer, 1, 1)[1][1] == pytest.approx(back - t, abs=1e-6)
+    assert along(scene, (cx, back + FAR / 2, C.CHEST_HEIGHT / 2), 1, -1)[1][1] == pytest.approx(back, abs=1e-6)
+    assert along(scene, behind_drawer, 2, 1)[1][2] == pytest.approx(C.CHEST_HEIGHT - t, abs=1e-6)
+    for x in (cx - C.CHEST_INNER_HALF_X - t / 2, cx + C.CHEST_INNER_HALF_X + t / 2):  # the top over the sides
+        assert down(scene, x, behind_drawer[1])[1][2] == pytest.approx(C.CHEST_HEIGHT, abs=1e-6)
+    beside = down(scene, cx + C.CHEST_INNER_HALF_X + t + 1e-3, behind_drawer[1])  # no wider: the floor
+    assert beside[0] != scene.chest and beside[1][2] == pytest.approx(0.0, abs=1e-9)

@@ -91,7 +91,7 @@ def box_walls() -> list[tuple[tuple[float, float, float], tuple[float, float, fl
 def chest_walls() -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
     """Chest sides, back and top panel, in world coordinates (the chest base sits at the origin)."""
     cx, y0, depth, hgt, t = C.CHEST_CENTER_X, C.CHEST_FRONT_Y, C.CHEST_DEPTH, C.CHEST_HEIGHT, C.CHEST_WALL
-    inner_half = C.DRAWER_INNER_X / 2 + C.DRAWER_WALL + 0.005
+    inner_half = C.CHEST_INNER_HALF_X
     yc = y0 + depth / 2
     return [
         ((t / 2, depth / 2, hgt / 2), (cx + inner_half + t / 2, yc, hgt / 2)),
