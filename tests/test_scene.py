@@ -37,6 +37,16 @@ def hit(scene, start, end) -> tuple[int, np.ndarray] | None:
     return None if body < 0 else (body, np.array(point))
 
 
+def solid(scene, point) -> bool:
+    """Whether a 1 mm ball at `point` touches the drawer (the chest's moving link)."""
+    ball = p.createMultiBody(0, p.createCollisionShape(p.GEOM_SPHERE, radius=0.001, physicsClientId=scene.client),
+                             -1, point, physicsClientId=scene.client)
+    try:
+        return bool(p.getClosestPoints(scene.chest, ball, 0.0, linkIndexA=0, physicsClientId=scene.client))
+    finally:
+        p.removeBody(ball, physicsClientId=scene.client)
+
+
 def down(scene, x, y):
     return hit(scene, (x, y, FAR), (x, y, -0.01))
 
@@ -64,7 +74,11 @@ def test_the_box_has_its_inner_size_depth_walls_and_floor(box_scene):
     ix, iy, t = C.BOX_INNER[0] / 2, C.BOX_INNER[1] / 2, C.BOX_WALL
     body, floor = down(scene, cx, cy)
     assert body == scene.box and floor[2] == pytest.approx(C.BOX_FLOOR_THICK, abs=1e-6)
-    assert down(scene, cx + ix + t / 2, cy)[1][2] == pytest.approx(C.BOX_DEPTH, abs=1e-6)  # a wall's top
+    for x, y in ((cx + ix + t / 2, cy), (cx - ix - t / 2, cy), (cx, cy + iy + t / 2), (cx, cy - iy - t / 2),
+                 (cx + ix + t / 2, cy + iy + t / 2), (cx - ix - t / 2, cy - iy - t / 2)):  # each wall, two corners
+        assert down(scene, x, y)[1][2] == pytest.approx(C.BOX_DEPTH, abs=1e-6)
+    for x, y in ((cx, cy - iy - t - 1e-3), (cx + ix + t + 1e-3, cy)):  # just outside: the floor
+        assert down(scene, x, y)[0] != scene.box
     inside = (cx, cy, C.BOX_DEPTH / 2)
     assert along(scene, inside, 0, 1)[1][0] == pytest.approx(cx + ix, abs=1e-6)
     assert along(scene, inside, 0, -1)[1][0] == pytest.approx(cx - ix, abs=1e-6)
@@ -72,6 +86,8 @@ def test_the_box_has_its_inner_size_depth_walls_and_floor(box_scene):
     assert along(scene, inside, 1, -1)[1][1] == pytest.approx(cy - iy, abs=1e-6)
     outside = (cx + ix + t + FAR / 2, cy, C.BOX_DEPTH / 2)
     assert along(scene, outside, 0, -1)[1][0] == pytest.approx(cx + ix + t, abs=1e-6)  # walls BOX_WALL thick
+    outside = (cx, cy - iy - t - FAR / 2, C.BOX_DEPTH / 2)
+    assert along(scene, outside, 1, 1)[1][1] == pytest.approx(cy - iy - t, abs=1e-6)
 
 
 def test_the_chest_and_its_closed_drawer_have_their_floor_sides_front_and_top(drawer_scene):
@@ -90,6 +106,23 @@ def test_the_chest_and_its_closed_drawer_have_their_floor_sides_front_and_top(dr
     front = along(scene, (fx, fy - FAR / 2, fz), 1, 1)[1]
     assert front[1] == pytest.approx(fy - t / 2, abs=1e-6)
     assert down(scene, fx, fy)[1][2] == pytest.approx(C.DRAWER_BOTTOM_Z + C.DRAWER_FRONT_HEIGHT, abs=1e-6)
+    # the front and the bottom as wide as the drawer with its sides, the bottom resting on DRAWER_BOTTOM_Z
+    edge_x = fx + hx + t / 2
+    assert along(scene, (edge_x, fy - FAR / 2, fz), 1, 1)[1][1] == pytest.approx(fy - t / 2, abs=1e-6)
+    assert hit(scene, (edge_x, y_in, 0.001), (edge_x, y_in, FAR))[1][2] == pytest.approx(C.DRAWER_BOTTOM_Z, abs=1e-6)
+    # the sides run the drawer's length to the back, which closes it (probed: rays miss parts of this
+    # compound shape inside the chest that collisions find)
+    y_back = fy + C.DRAWER_LENGTH - t / 2  # the back's inner face
+    assert along(scene, inside, 1, 1)[1][1] == pytest.approx(y_back, abs=1e-6)
+    mid, low, high = (C.DRAWER_FLOOR_Z + dz for dz in (C.DRAWER_SIDE_HEIGHT / 2, 0.003, C.DRAWER_SIDE_HEIGHT - 0.003))
+    for side in (1, -1):
+        assert solid(scene, (fx + side * (hx + t / 2), y_back - 0.005, mid))
+        assert not solid(scene, (fx + side * (hx - 0.003), y_back - 0.005, mid))
+        assert not solid(scene, (fx + side * (hx + t / 2), y_back + t + 0.003, mid))  # no longer than the drawer
+    for z in (low, mid, high):
+        assert solid(scene, (fx, y_back + t / 2, z)) and solid(scene, (fx + hx - 0.003, y_back + t / 2, z))
+        assert not solid(scene, (fx, y_back - 0.003, z)) and not solid(scene, (fx, y_back + t + 0.003, z))
+    assert not solid(scene, (fx, y_back + t / 2, C.DRAWER_FLOOR_Z + C.DRAWER_SIDE_HEIGHT + 0.003))
     body, top = down(scene, C.CHEST_CENTER_X, C.CHEST_FRONT_Y + C.CHEST_DEPTH / 2)
     assert body == scene.chest and top[2] == pytest.approx(C.CHEST_HEIGHT, abs=1e-6)
     edge = along(scene, (C.CHEST_CENTER_X, fy, C.CHEST_HEIGHT - C.CHEST_WALL / 2), 1, 1)[1]
