@@ -117,6 +117,8 @@ def test_the_chest_and_its_closed_drawer_have_their_floor_sides_front_and_top(dr
     mid, low, high = (C.DRAWER_FLOOR_Z + dz for dz in (C.DRAWER_SIDE_HEIGHT / 2, 0.003, C.DRAWER_SIDE_HEIGHT - 0.003))
     for side in (1, -1):
         assert solid(scene, (fx + side * (hx + t / 2), y_back - 0.005, mid))
+        assert solid(scene, (fx + side * (hx + t / 2), y_in, high)) and solid(scene, (fx + side * (hx + t / 2), y_in, low))
+        assert not solid(scene, (fx + side * (hx + t / 2), y_in, C.DRAWER_FLOOR_Z + C.DRAWER_SIDE_HEIGHT + 0.003))
         assert not solid(scene, (fx + side * (hx - 0.003), y_back - 0.005, mid))
         assert not solid(scene, (fx + side * (hx + t / 2), y_back + t + 0.003, mid))  # no longer than the drawer
     for z in (low, mid, high):
@@ -191,6 +193,19 @@ def test_the_chest_has_its_sides_back_and_top_panel_around_the_drawer(drawer_sce
     assert along(scene, behind_drawer, 1, 1)[1][1] == pytest.approx(back - t, abs=1e-6)
     assert along(scene, (cx, back + FAR / 2, C.CHEST_HEIGHT / 2), 1, -1)[1][1] == pytest.approx(back, abs=1e-6)
     assert along(scene, behind_drawer, 2, 1)[1][2] == pytest.approx(C.CHEST_HEIGHT - t, abs=1e-6)
+    # the sides from the floor to the top, from the opening to the back (below and above the drawer)
+    assert C.DRAWER_BOTTOM_Z > 0.003 and C.DRAWER_BOTTOM_Z + C.DRAWER_FRONT_HEIGHT < C.CHEST_HEIGHT - t - 0.003
+    for y in (C.CHEST_FRONT_Y + 0.003, back - t - 0.003):
+        for z in (0.003, C.CHEST_HEIGHT - t - 0.003):
+            start = (cx, y, z)
+            assert along(scene, start, 0, 1)[1][0] == pytest.approx(cx + C.CHEST_INNER_HALF_X, abs=1e-6), (y, z)
+            assert along(scene, start, 0, -1)[1][0] == pytest.approx(cx - C.CHEST_INNER_HALF_X, abs=1e-6), (y, z)
+    # the back across the whole width and height; the top panel over the whole width
+    for x in (cx - C.CHEST_INNER_HALF_X + 0.003, cx + C.CHEST_INNER_HALF_X - 0.003):
+        for z in (0.003, C.CHEST_HEIGHT - t - 0.003):
+            assert along(scene, (x, behind_drawer[1], z), 1, 1)[1][1] == pytest.approx(back - t, abs=1e-6)
+        assert along(scene, (x, behind_drawer[1], C.CHEST_HEIGHT / 2), 2, 1)[1][2] == pytest.approx(
+            C.CHEST_HEIGHT - t, abs=1e-6)
     for x in (cx - C.CHEST_INNER_HALF_X - t / 2, cx + C.CHEST_INNER_HALF_X + t / 2):  # the top over the sides
         assert down(scene, x, behind_drawer[1])[1][2] == pytest.approx(C.CHEST_HEIGHT, abs=1e-6)
     beside = down(scene, cx + C.CHEST_INNER_HALF_X + t + 1e-3, behind_drawer[1])  # no wider: the floor
