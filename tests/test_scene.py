@@ -200,6 +200,10 @@ def test_the_chest_has_its_sides_back_and_top_panel_around_the_drawer(drawer_sce
             start = (cx, y, z)
             assert along(scene, start, 0, 1)[1][0] == pytest.approx(cx + C.CHEST_INNER_HALF_X, abs=1e-6), (y, z)
             assert along(scene, start, 0, -1)[1][0] == pytest.approx(cx - C.CHEST_INNER_HALF_X, abs=1e-6), (y, z)
+    for y in (C.CHEST_FRONT_Y - 0.003, back + 0.003):  # and no further
+        for x, sign in ((cx + C.CHEST_INNER_HALF_X + t + FAR / 2, -1), (cx - C.CHEST_INNER_HALF_X - t - FAR / 2, 1)):
+            assert along(scene, (x, y, C.CHEST_HEIGHT - t - 0.003), 0, sign) is None, y
+    assert down(scene, cx, back - t / 2)[1][2] == pytest.approx(C.CHEST_HEIGHT, abs=1e-6)  # the back under the top
     # the back across the whole width and height; the top panel over the whole width
     for x in (cx - C.CHEST_INNER_HALF_X + 0.003, cx + C.CHEST_INNER_HALF_X - 0.003):
         for z in (0.003, C.CHEST_HEIGHT - t - 0.003):
