@@ -131,6 +131,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/commands/progress.py": ("tests/test_progress.py",),
     "pipeline/evaluate/plots.py": ("tests/test_eval_plots.py",),
     "pipeline/view/rerun.py": ("tests/test_view.py",),
+    "planner/models/sim_pool.py": ("tests/test_chunked_pool.py", "tests/test_sim_pool.py"),
     "planner/world/scene.py": ("tests/test_scene.py", "tests/test_sync.py", "tests/test_goal_judge.py"),
     "planner/world/world.py": tuple(f"tests/test_world.py::{t}" for t in (  # not the two whole reference plans
         "test_terminated_skills_meet_their_conditions", "test_same_seed_same_world_and_outcome",
