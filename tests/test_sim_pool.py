@@ -50,7 +50,9 @@ def test_pool_and_in_process_predictions_are_identical(box_pool, task_name, skil
     np.testing.assert_array_equal(one, want[:1])
     local.close()
     if pool is not box_pool:
+        workers = list(pool.workers)
         pool.close()
+        assert [w.proc.exitcode for w in workers] == [0, 0]  # told to stop, each closed its model and ended
 
 
 def test_a_worker_killed_mid_batch_is_replaced_and_the_batch_completes(box_pool):
