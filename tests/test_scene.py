@@ -1,6 +1,7 @@
-"""The pybullet scene measured with rays: its box, chest, drawer and rods have the faces that
+"""The pybullet scene measured with rays (and with small probes where rays miss parts of the drawer's
+compound shape that collisions find): its box, chest, drawer and rods have the faces that
 planner.constants gives them, the sizes every judge (planner.deviation.supports, the goal tests) and
-the analytical models take for the real fixtures."""
+the analytical models take for the real fixtures; the Panda is the URDF's."""
 
 from __future__ import annotations
 
