@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from cli_helpers import assert_one_line, run_cli
+from pool_jobs import finish_or_interrupt
 from test_door import make_run
 from test_door_eval import eval_args
 from test_results import fake_eval
@@ -131,15 +132,9 @@ def test_a_pool_hands_over_jobs_that_finish_after_an_interrupt():
     specs = [("fast", 0.0), ("slow", 1.5), ("interrupt", 0.2)]
     got = []
     with pytest.raises(KeyboardInterrupt):
-        for i, name in run_jobs(_job(), specs, workers=2):
+        for i, name in run_jobs(finish_or_interrupt, specs, workers=2):
             got.append(name)
     assert sorted(got) == ["fast", "slow"]
-
-
-def _job():
-    from pool_jobs import finish_or_interrupt
-
-    return finish_or_interrupt
 
 
 DRIVER = """
@@ -205,6 +200,6 @@ def test_a_ctrl_c_inside_the_recording_still_hands_over_the_running_jobs():
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        hand_over(run_jobs(_job(), [("fast", 0.0), ("slow", 1.5), ("later", 0.0), ("last", 0.0)], workers=2),
-                  record)
+        specs = [("fast", 0.0), ("slow", 1.5), ("later", 0.0), ("last", 0.0)]
+        hand_over(run_jobs(finish_or_interrupt, specs, workers=2), record)
     assert got[0] == "fast" and "slow" in got and len(got) == len(set(got))  # none lost, none twice

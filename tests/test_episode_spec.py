@@ -9,7 +9,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from test_view import make_episode, make_frames
+from test_view import make_episode
+from world_helpers import START, StandInWorld
 
 from pipeline.collect.episode import EpisodeSpec, adopted_entry
 from planner.digest import sha256_file
@@ -106,40 +107,18 @@ def test_a_failed_episode_is_adopted_as_failed(tmp_path):
     assert (entry["goal_reached"], entry["stop_reason"], entry["plan_found"]) == (False, "timeout", True)
 
 
-class FakeWorld:
-    """The world's part in an episode: a start, its frames and a profile; no physics."""
-
-    def __init__(self, record: bool) -> None:
-        assert record is True  # collection keeps the frames
-        self.start_frames = make_frames(TASK)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        pass
-
-    def reset(self, task, seed):
-        return State.from_parts([0.4, 0.0, 0.25, 0.0], [0.5, 0.12, 0.0115, 0.3], [0.3, 0.15, 0.0115, -0.2], 0.07)
-
-    def true_state(self):
-        return self.reset(None, None)
-
-    def profile_dict(self) -> dict:
-        return {"name": "stand-in"}
-
-
 def fake_collection(monkeypatch, planned: list) -> None:
     """collect_episode with the world and the planner replaced: the search finds no plan in 0.123456 s;
     the clock reads 10.0 s at the start and 12.3456 s at the end."""
     from pipeline.collect import episode
 
     def plan(world, task, start, method, pool, pre, settings, seed):
+        assert world.record and world.resets == [(task.name, seed)] and start is START  # collection keeps frames
         planned.append((method, pre, settings, seed))
         stats = SearchStats(expansions={"anchor": 4}, model_evals={}, planning_time_s=0.123456)
         return PlanOutcome(SearchResult(method, False, "timeout", [], None, stats), None)
 
-    monkeypatch.setattr(episode, "PybulletWorld", FakeWorld)
+    monkeypatch.setattr(episode, "PybulletWorld", StandInWorld)
     monkeypatch.setattr(episode, "plan_and_execute", plan)
     monkeypatch.setattr(episode, "package_version", lambda: "9.9.9")
     monkeypatch.setattr(episode, "time", SimpleNamespace(perf_counter=iter([10.0, 12.3456]).__next__))
@@ -201,7 +180,7 @@ def test_every_model_predicts_from_the_same_observed_start_and_is_measured_again
     from pipeline.collect import episode
     from planner.tasks import Task
 
-    before = FakeWorld(True).reset(None, None)
+    before = START
     moved = before.vec.copy()
     moved[0:3] = [0.5, 0.12, 0.0265]
     after = State(moved)

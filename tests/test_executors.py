@@ -8,16 +8,11 @@ import os
 import socket
 
 import pytest
+from pool_jobs import finish_or_interrupt  # top-level in a light module: spawned workers import it
 
 from pipeline import executors
 from pipeline.executors import check_executor, check_sim_workers, run_jobs
 from planner.errors import UserError
-
-
-def _job():
-    from pool_jobs import finish_or_interrupt  # top-level in a light module: spawned workers import it
-
-    return finish_or_interrupt
 
 
 def test_no_specs_start_nothing(monkeypatch):
@@ -25,8 +20,8 @@ def test_no_specs_start_nothing(monkeypatch):
         raise AssertionError("Ray started for no jobs")
 
     monkeypatch.setattr(executors, "_run_ray", no_ray)
-    assert list(run_jobs(_job(), [], workers=2)) == []
-    assert list(run_jobs(_job(), [], executor="ray")) == []
+    assert list(run_jobs(finish_or_interrupt, [], workers=2)) == []
+    assert list(run_jobs(finish_or_interrupt, [], executor="ray")) == []
 
 
 def test_one_worker_runs_the_jobs_here_in_order():
@@ -42,7 +37,7 @@ def test_one_worker_runs_the_jobs_here_in_order():
 
 def test_a_pool_hands_over_every_result_with_its_index():
     specs = [("a", 0.3), ("b", 0.0), ("c", 0.1), ("d", 0.0)]
-    got = list(run_jobs(_job(), specs, workers=2))
+    got = list(run_jobs(finish_or_interrupt, specs, workers=2))
     assert sorted(got) == [(0, "a"), (1, "b"), (2, "c"), (3, "d")]
 
 
@@ -50,7 +45,7 @@ def test_a_failed_job_still_hands_over_the_jobs_that_finished():
     # "interrupt" fails while "slow" runs: the failure reaches the caller after "slow" is handed over
     got = []
     with pytest.raises(KeyboardInterrupt):
-        for i, name in run_jobs(_job(), [("slow", 1.0), ("interrupt", 0.1)], workers=2):
+        for i, name in run_jobs(finish_or_interrupt, [("slow", 1.0), ("interrupt", 0.1)], workers=2):
             got.append((i, name))
     assert got == [(0, "slow")]
 

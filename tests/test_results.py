@@ -3,7 +3,6 @@ time ratios, report.md's content, and the trials file (cut lines, duplicates, re
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import shutil
@@ -17,6 +16,7 @@ from pipeline.evaluate.report import report_markdown
 from pipeline.evaluate.results import summarise, time_ratio, wilson_interval
 from pipeline.runs.trials import TRIALS
 from pipeline.seeds import job_seed
+from planner.digest import sha256_file
 from planner.mde import MDESet
 
 Z95 = 1.959964
@@ -300,8 +300,7 @@ def test_the_mde_digest_follows_what_the_planner_loads_and_nothing_else(tmp_path
     tensors = load_file(str(pair / "weights.safetensors"))
     tensors["2.bias"] = tensors["2.bias"] + 1e-3  # the output's bias moved by a millimetre
     save_file(tensors, str(pair / "weights.safetensors"))
-    edit(weights={**meta["weights"], "sha256": {
-        "weights.safetensors": hashlib.sha256((pair / "weights.safetensors").read_bytes()).hexdigest()}})
+    edit(weights={**meta["weights"], "sha256": {"weights.safetensors": sha256_file(pair / "weights.safetensors")}})
     assert digest() != before
 
 

@@ -8,6 +8,7 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
+from world_helpers import StandInWorld
 
 from pipeline.evaluate.trial import judge_steps
 from planner.planning import ExecutedStep
@@ -90,35 +91,20 @@ def test_a_prediction_just_inside_the_tolerance_is_right():
     assert judged["models"][APP] == {"wrong": False, "deviation": 0.02995, "contact_mismatches": 0}
 
 
-class FakeWorld:
-    def __init__(self, record: bool) -> None:
-        assert record is False  # a trial keeps no frames
-        self.resets: list = []
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        pass
-
-    def reset(self, task, seed):
-        self.resets.append((task.name, seed))
-        return START
-
-
 def fake_trial_parts(monkeypatch, calls: list) -> None:
     """run_trial's world, planner, MDEs and clock replaced: the planner expands two states and finds
     no plan, the clock reads 10.0 s at the start and 12.5 s at the end."""
     from pipeline.evaluate import trial
 
     def plan(world, task, start, method, pool, pre, settings, seed, on_expand):
+        assert world.record is False  # a trial keeps no frames
         calls.append(("plan", task.name, method, pre, seed, world.resets))
         on_expand("simulator", np.array([0.1234567, 2.0]))
         on_expand("analytical-pick-place", np.array([-0.0000049, 1e-6]))
         outcome = SimpleNamespace(execution=None, to_dict=lambda: {"plan_found": False, "goal_reached": False})
         return outcome
 
-    monkeypatch.setattr(trial, "PybulletWorld", FakeWorld)
+    monkeypatch.setattr(trial, "PybulletWorld", StandInWorld)
     monkeypatch.setattr(trial, "plan_and_execute", plan)
     monkeypatch.setattr(trial, "load_mdes", lambda d, task: calls.append(("mdes", d, task)) or "MDESET")
     monkeypatch.setattr(trial, "time", SimpleNamespace(perf_counter=iter([10.0, 12.5]).__next__))
