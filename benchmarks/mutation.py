@@ -145,6 +145,8 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
                               "tests/test_door_faults.py::test_a_pool_hands_over_jobs_that_finish_after_an_interrupt",
                               "tests/test_door_faults.py::test_a_ctrl_c_inside_the_recording_still_hands_over_the_running_jobs"),
     "pipeline/evaluate/trial.py": ("tests/test_trial.py",),
+    "planner/world/controller.py": ("tests/test_controller.py", "tests/test_sync.py"),
+    "planner/reference_plan.py": ("tests/test_reference_plan.py",),
     "pipeline/collect/episode.py": ("tests/test_episode_spec.py",),
 }
 
