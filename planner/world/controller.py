@@ -16,7 +16,6 @@ from planner.world.bullet import p
 from planner import constants as C
 from planner.records import Frame
 from planner.skills import terminated
-from planner.state import wrap_angle
 from planner.world.profile import PhysicsProfile
 from planner.world.scene import (
     ARM_FORCE, ARM_JOINTS, ARM_LOWER, ARM_MAX_VELOCITY, ARM_REST, ARM_UPPER, EE_LINK, FINGER_FORCE,
@@ -158,7 +157,9 @@ class Controller:
             nonlocal cur, cur_yaw
             to = np.asarray(to, dtype=float)
             dist = float(np.linalg.norm(to - cur))
-            turn = abs(wrap_angle(yaw - cur_yaw))
+            # the turn execute() makes: yaws are interpolated unwrapped, the way the wrist turns (its
+            # range ends short of a half turn either side), so a turn of more than pi is not timed short
+            turn = abs(yaw - cur_yaw)
             if dist < 1e-3 and turn < 1e-3:
                 return  # already there
             dur = max(MIN_SEGMENT, dist / speed, turn / TURN_SPEED)
