@@ -106,6 +106,23 @@ def test_a_turn_of_more_than_half_a_turn_is_timed_and_made_the_way_the_wrist_tur
     assert np.min(np.abs(yaws)) < 0.01
 
 
+def test_a_turn_in_place_is_a_segment_of_its_own():
+    ctl = Posed((0.40, 0.00, 0.25), 0.0, 0.065)
+    expect(segments(ctl, "pick", (0.40, 0.00, 0.03, 0.5))[1:3], [
+        (0.5 / TURN_SPEED, (0.40, 0.00, 0.25), 0.5, C.GRIPPER_OPEN_WIDTH),
+        (0.22 / VERTICAL_SPEED, (0.40, 0.00, 0.03), 0.5, C.GRIPPER_OPEN_WIDTH),
+    ])
+
+
+@pytest.mark.parametrize("skill, params", [
+    ("lift-and-drop", (0.60, -0.10, 0.12, 0.0)), ("open-drawer", (0.60, -0.10, 0.06, 0.0, -0.25))])
+def test_a_hand_above_the_free_band_travels_at_its_own_height(skill, params):
+    ctl = Posed((0.40, 0.00, 0.30), 0.0, 0.02)
+    travel = segments(ctl, skill, params)[0]
+    assert travel[1] == pytest.approx((0.60, -0.10, 0.30)) and travel[0] == pytest.approx(
+        math.hypot(0.2, 0.1) / TRAVEL_SPEED)
+
+
 def test_lift_and_drop_carries_closed_descends_opens_and_waits_for_the_drop():
     ctl = Posed((0.50, 0.10, 0.05), 0.3, 0.02)
     expect(segments(ctl, "lift-and-drop", (0.60, -0.10, 0.12, 0.3)), [
@@ -219,9 +236,12 @@ PICK = (0.55, 0.20, 0.03, 0.8)
 PICK_TICKS = [5, 100, 73, 30]  # a brief hold, a 1 s turning travel, 22 cm down at 0.3 m/s, the close
 
 
+T0 = 5.0  # the scene's clock when the skill starts: it has run before
+
+
 def run_pick(motors, settle, **kw):
     ctl = Arriving(settle)
-    ctl.planned = sum(PICK_TICKS)
+    ctl.planned, ctl.t = sum(PICK_TICKS), T0
     return ctl, ctl.execute("pick", PICK, **kw)
 
 
@@ -266,7 +286,7 @@ def test_a_skill_that_never_terminates_is_given_up_after_the_settling_margin(mot
 
 
 def frame_times(res) -> list[int]:
-    return [round(f.t / CONTROL_PERIOD) for f in res.frames]  # in ticks
+    return [round((f.t - T0) / CONTROL_PERIOD) for f in res.frames]  # in ticks since the start
 
 
 @pytest.mark.parametrize("settle", [0, 3, 7])

@@ -20,8 +20,8 @@ from planner.tasks import Task
 from planner.world.world import StepInfo
 
 BOX, DRAWER = Task("rod-in-box"), Task("rod-in-drawer")
-# START's hand at 5 cm over the rod's centre line, 3 cm from its centre along it, closed on it
-HELD = State.from_parts([0.5, 0.12, 0.05, 0.3], [0.53, 0.12, 0.05, 0.3 + math.pi / 2], [0.3, 0.15, 0.0115, -0.2],
+# a rod in START's hand, its centre 3 cm along x and 2 cm along y from the hand, the hand closed on it
+HELD = State.from_parts([0.5, 0.12, 0.05, 0.3], [0.53, 0.14, 0.05, 0.3 + math.pi / 2], [0.3, 0.15, 0.0115, -0.2],
                         C.ROD_WIDTH)
 
 
@@ -55,11 +55,17 @@ def test_pick_prefers_the_grasp_nearest_the_target_rods_centre():
 
 
 def test_a_drop_is_scored_by_where_the_held_rod_lands_and_how_far_it_lies_from_the_goals_long_side():
-    # a quarter turn of the hand swings the rod's centre, 3 cm along x from the hand, to 3 cm along y
+    # a quarter turn of the hand swings the rod's centre from (3, 2) cm off the hand to (-2, 3) cm
     a = np.array([0.6, 0.0, 0.12, 0.3 + math.pi / 2])
-    landing = np.array([0.6, 0.03])
+    landing = np.array([0.58, 0.03])
     misalignment = abs(0.3 - math.pi / 2)  # the rod turns to 0.3 + pi: 0.3 rad past lying along y, folded
     want = 0.05 * misalignment + float(np.linalg.norm(landing - np.array(C.BOX_CENTER)))
+    assert _preference(BOX, "lift-and-drop", HELD, a) == pytest.approx(want)
+    # half a radian: the offset turned by 0.5 rad, the rod 0.8 rad off the long side
+    a = np.array([0.6, 0.0, 0.12, 0.3 + 0.5])
+    c, s = math.cos(0.5), math.sin(0.5)
+    landing = np.array([0.6 + 0.03 * c - 0.02 * s, 0.03 * s + 0.02 * c])
+    want = 0.05 * 0.8 + float(np.linalg.norm(landing - np.array(C.BOX_CENTER)))
     assert _preference(BOX, "lift-and-drop", HELD, a) == pytest.approx(want)
 
 
