@@ -24,8 +24,11 @@ ARM_LOWER = (-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671)
 ARM_UPPER = (2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671)
 # Rest pose of the null-space IK: an upright elbow, hand pointing down.
 ARM_REST = (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, math.pi / 4)
+# Each arm motor's force cap, N m: above the URDF's effort limits (87 and 12). The arm tracks its IK
+# targets stiffly, as the original's attractor control (stiffness 1000) drives the hand, rather than
+# as a torque-limited Panda; the world's profile lowers it by up to 20 % (joint_force_scale).
 ARM_FORCE = 200.0
-ARM_MAX_VELOCITY = 2.0
+ARM_MAX_VELOCITY = 2.0  # rad/s, under the URDF's 2.175 and 2.61
 FINGER_FORCE = 70.0  # N, the Panda gripper's continuous force; with less a rod held near its end slips on fast turns
 JOINT_NAMES = (
     "panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4",
