@@ -12,13 +12,13 @@ The network (one hidden layer of three ReLUs) on the features of `planner.featur
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
 import numpy as np
 
 from planner.constants import DMAX, SCHEMA_VERSION, TASK_MODELS, TASK_SKILLS
+from planner.digest import sha256_file
 from planner.features import feature_names
 
 Y_MEAN = 0.0225
@@ -39,7 +39,7 @@ def write_hand_mde(root: Path, skill: str, model: str, tasks: list[str], y_mean:
     d = root / f"{skill}__{model}"
     d.mkdir(parents=True)
     save_file(tensors, str(d / "weights.safetensors"))
-    sha = hashlib.sha256((d / "weights.safetensors").read_bytes()).hexdigest()
+    sha = sha256_file(d / "weights.safetensors")
     x_mean, x_std = [0.0] * n, [1.0] * n
     x_mean[0], x_std[0], x_mean[2], x_std[2] = 0.125, 0.5, 0.25, 0.125
     meta = {"schema_version": SCHEMA_VERSION, "kind": "mde", "skill": skill, "model": model, "tasks": tasks,

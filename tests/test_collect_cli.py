@@ -3,7 +3,6 @@ no traceback, and a run that already exists is left exactly as it was."""
 
 from __future__ import annotations
 
-import hashlib
 import os
 import signal
 import subprocess
@@ -12,6 +11,8 @@ from pathlib import Path
 
 import pytest
 from conftest import write_recipe
+
+from planner.digest import sha256_file
 
 PIPE = str(Path(sys.executable).with_name("pipe"))
 TASK = "rod-in-box"
@@ -42,7 +43,7 @@ def snapshot(root: Path) -> dict[str, tuple[int, int, str]]:
     out = {}
     for p in sorted(root.rglob("*")):
         st = p.stat()
-        digest = hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
+        digest = sha256_file(p) if p.is_file() else "dir"
         out[p.relative_to(root).as_posix()] = (st.st_size if p.is_file() else 0, st.st_mtime_ns, digest)
     return out
 

@@ -3,7 +3,6 @@ shapes and values, scalers, directory names, tasks and dmax."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import re
 from pathlib import Path
@@ -13,6 +12,7 @@ import pytest
 from mde_helpers import FLOOR, write_hand_mde
 
 from planner.constants import SCHEMA_VERSION
+from planner.digest import sha256_file
 from planner.mde import MDE, MDELoadError, MDESet, read_meta, task_mdes_dir
 
 
@@ -26,7 +26,7 @@ def write_tensors(d: Path, tensors: dict[str, np.ndarray]) -> None:
     from safetensors.numpy import save_file
 
     save_file(tensors, str(d / "weights.safetensors"))
-    sha = hashlib.sha256((d / "weights.safetensors").read_bytes()).hexdigest()
+    sha = sha256_file(d / "weights.safetensors")
     edit_meta(d, lambda m: m["weights"]["sha256"].update({"weights.safetensors": sha}))
 
 
