@@ -172,7 +172,9 @@ class Motors:
 class Solving(Posed):
     """Records the pose IK is asked for and answers joint j with j / 10."""
 
-    asked: list = []
+    def __init__(self, *args) -> None:
+        super().__init__(*args)
+        self.asked: list = []
 
     def solve_ik(self, pos, yaw):
         self.asked.append((list(pos), yaw))
@@ -189,9 +191,9 @@ def motors(monkeypatch):
 def test_a_command_asks_ik_for_the_biased_pose_and_drives_every_joint_with_the_scaled_force(motors):
     profile = replace(BOX, ee_bias=(0.001, -0.002, 0.003), yaw_bias=0.01, joint_force_scale=0.9)
     ctl = Solving((0, 0, 0), 0.0, 0.0, profile)
-    ctl.asked = []
     ctl.command(np.array([0.5, 0.1, 0.2]), 0.3, 0.05)
-    assert ctl.asked[0][0] == pytest.approx([0.501, 0.098, 0.203]) and ctl.asked[0][1] == pytest.approx(0.31)
+    [(target, yaw)] = ctl.asked
+    assert target == pytest.approx([0.501, 0.098, 0.203]) and yaw == pytest.approx(0.31)
     arm = [(j, kw) for j, kw in motors.calls if j < 7]
     assert [j for j, _ in arm] == list(range(7))
     for j, kw in arm:
