@@ -149,6 +149,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "planner/reference_plan.py": ("tests/test_reference_plan.py",),
     "planner/models/simulator.py": ("tests/test_simulator.py",),
     "planner/models/sim_actors.py": ("tests/test_sim_actors.py",),
+    "pipeline/cli.py": ("tests/test_cli_main.py",),
     "pipeline/collect/episode.py": ("tests/test_episode_spec.py",),
 }
 
