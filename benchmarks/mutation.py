@@ -151,6 +151,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "planner/models/sim_actors.py": ("tests/test_sim_actors.py",),
     "pipeline/cli.py": ("tests/test_cli_main.py",),
     "planner/models/sim_pools.py": ("tests/test_sim_pools.py",),
+    "pipeline/train/plots.py": ("tests/test_train_plots.py",),
     "pipeline/collect/episode.py": ("tests/test_episode_spec.py",),
 }
 
