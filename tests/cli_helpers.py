@@ -21,15 +21,21 @@ def assert_user_error(res: subprocess.CompletedProcess, *words: str) -> None:
         assert w in lines[0], (w, lines[0])
 
 
-def run_cli(monkeypatch, capsys, *args: str) -> tuple[int, str]:
-    """pipeline.cli.main (the console script's entry) in this process: exit code and stdout+stderr."""
+def run_cli_streams(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
+    """pipeline.cli.main (the console script's entry) in this process: exit code, stdout and stderr."""
     from pipeline.cli import main
 
     monkeypatch.setattr(sys, "argv", ["pipe", *args])
     with pytest.raises(SystemExit) as exc:
         main()
     out = capsys.readouterr()
-    return int(exc.value.code or 0), out.out + out.err
+    return int(exc.value.code or 0), out.out, out.err
+
+
+def run_cli(monkeypatch, capsys, *args: str) -> tuple[int, str]:
+    """As run_cli_streams, with stdout and stderr as one text."""
+    code, out, err = run_cli_streams(monkeypatch, capsys, *args)
+    return code, out + err
 
 
 def assert_one_line(code: int, text: str, want: int, *words: str) -> str:

@@ -5,9 +5,9 @@ errors are in tests/test_cli_errors.py and tests/test_door_faults.py."""
 from __future__ import annotations
 
 import os
-import sys
 
 import pytest
+from cli_helpers import run_cli_streams
 
 from pipeline import cli
 from planner.errors import UserError
@@ -24,11 +24,7 @@ def ends(monkeypatch, capsys, outcome, *argv: str) -> tuple[int, str, str]:
         return outcome
 
     monkeypatch.setattr(cli, "app", app)
-    monkeypatch.setattr(sys, "argv", ["pipe", *argv])
-    with pytest.raises(SystemExit) as exc:
-        cli.main()
-    out = capsys.readouterr()
-    return exc.value.code, out.out, out.err
+    return run_cli_streams(monkeypatch, capsys, *argv)
 
 
 def test_a_user_error_is_its_line_and_exit_2(monkeypatch, capsys):

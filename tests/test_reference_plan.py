@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from world_helpers import START
+from world_helpers import START, StandInWorld
 
 from planner import constants as C
 from planner import reference_plan as reference_module
@@ -25,18 +25,14 @@ HELD = State.from_parts([0.5, 0.12, 0.05, 0.3], [0.53, 0.14, 0.05, 0.3 + math.pi
                         C.ROD_WIDTH)
 
 
-class ScriptedWorld:
+class ScriptedWorld(StandInWorld):
     """Answers each executed skill with the next of `after` (the observed and true state alike) and
     keeps what it was asked."""
 
     def __init__(self, after: list[State], goal: bool = True, start: State = START) -> None:
-        self.after, self.goal, self.start = list(after), goal, start
-        self.resets: list[tuple[str, int]] = []
+        super().__init__(record=False, start=start)
+        self.after, self.goal = list(after), goal
         self.executed: list[tuple[str, np.ndarray]] = []
-
-    def reset(self, task, seed):
-        self.resets.append((task.name, seed))
-        return self.start
 
     def execute(self, skill, params):
         self.executed.append((skill, params))

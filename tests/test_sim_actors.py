@@ -97,19 +97,24 @@ def batch(n: int) -> tuple[np.ndarray, np.ndarray]:
     return states, params
 
 
+def in_process(states: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, list[bool]]:
+    """The Picks' predictions and terminations of the simulator model in this process."""
+    local = SimulatorModel(TASK)
+    try:
+        return local.predict_batch("pick", states, params), local.last_terminated
+    finally:
+        local.close()
+
+
 def test_actors_ask_for_no_cpu_are_not_restarted_by_ray_and_answer_as_the_model_in_process(ray):
     pool = RaySimulatorPool(TASK, 2)
     assert ray.declared == [{"num_cpus": 0, "max_restarts": 0}]  # one actor class for every actor
     assert len(ray.started) == 2 and all(isinstance(h.actor, SimulatorActor) for h in ray.started)
     assert all(h.actor.model.task == TASK for h in ray.started)
     states, params = batch(3)
-    local = SimulatorModel(TASK)
-    try:
-        np.testing.assert_array_equal(pool.predict_batch("pick", states, params),
-                                      local.predict_batch("pick", states, params))
-        assert pool.last_terminated == local.last_terminated
-    finally:
-        local.close()
+    want, terminated = in_process(states, params)
+    np.testing.assert_array_equal(pool.predict_batch("pick", states, params), want)
+    assert pool.last_terminated == terminated
     assert set(ray.timeouts) == {CHUNK_TIMEOUT_S}  # readiness and every answer
     pool.close()
     assert ray.killed == ray.started
@@ -154,11 +159,7 @@ def test_a_lost_actor_is_killed_and_replaced_and_its_chunk_sent_again(ray):
     got = pool.predict_batch("pick", states, params)
     assert pool.workers[0] is not first[0] and pool.workers[1] is first[1]
     assert ray.killed == [first[0]] and len(ray.started) == 3
-    local = SimulatorModel(TASK)
-    try:
-        np.testing.assert_array_equal(got, local.predict_batch("pick", states, params))
-    finally:
-        local.close()
+    np.testing.assert_array_equal(got, in_process(states, params)[0])
     pool.close()
 
 

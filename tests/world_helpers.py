@@ -11,11 +11,11 @@ START = State.from_parts([0.4, 0.0, 0.25, 0.0], [0.5, 0.12, 0.0115, 0.3], [0.3, 
 
 
 class StandInWorld:
-    """Starts every episode at START, records make_frames' frames when asked to, and keeps whether it
-    records and the resets it was asked for (a stand-in planner looks at both)."""
+    """Starts every episode at `start` (START unless told), records make_frames' frames when asked
+    to, and keeps whether it records and the resets it was asked for (a stand-in planner looks at both)."""
 
-    def __init__(self, record: bool) -> None:
-        self.record = record
+    def __init__(self, record: bool, start: State = START) -> None:
+        self.record, self.start = record, start
         self.start_frames = make_frames("rod-in-box") if record else []
         self.resets: list[tuple[str, int]] = []
 
@@ -27,10 +27,10 @@ class StandInWorld:
 
     def reset(self, task, seed: int) -> State:
         self.resets.append((task.name, seed))
-        return START
+        return self.start
 
     def true_state(self) -> State:
-        return START
+        return self.start
 
     def profile_dict(self) -> dict:
         return {"name": "stand-in"}
