@@ -27,9 +27,10 @@ def test_the_curve_shows_both_losses_per_epoch_and_the_best_epoch(tmp_path, draw
     path = tmp_path / "plots" / "pick__simulator.png"
     path.parent.mkdir()
     plot_learning_curve([1.0, 0.5, 0.25, 0.3], [2.0, 1.0, 0.8], 3, path, title="pick__simulator")
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and list(tmp_path.glob("plots/*")) == [path]
-    assert int.from_bytes(path.read_bytes()[16:20], "big") == 600  # 6 x 4 inches at 100 dpi
-    assert int.from_bytes(path.read_bytes()[20:24], "big") == 400
+    png = path.read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and list(tmp_path.glob("plots/*")) == [path]
+    assert int.from_bytes(png[16:20], "big") == 600  # 6 x 4 inches at 100 dpi
+    assert int.from_bytes(png[20:24], "big") == 400
     [fig] = drawn
     [ax] = fig.axes
     assert ax.get_subplotspec().get_geometry() == (1, 1, 0, 0)  # one plot over the whole figure
