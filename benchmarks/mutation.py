@@ -152,6 +152,8 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/cli.py": ("tests/test_cli_main.py",),
     "planner/models/sim_pools.py": ("tests/test_sim_pools.py",),
     "pipeline/train/plots.py": ("tests/test_train_plots.py",),
+    "pipeline/commands/train.py": ("tests/test_train_per_task.py", "tests/test_door.py", "tests/test_reproduce_stages.py",
+                                   "tests/test_cli_errors.py::test_train_patience_0_means_0_and_negative_epochs_are_refused"),
     "pipeline/collect/episode.py": ("tests/test_episode_spec.py",),
 }
 

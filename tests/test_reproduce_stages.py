@@ -8,11 +8,13 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from cli_helpers import run_cli
 from test_door import make_all_pairs
 
 from pipeline import reproduce as rp
 from pipeline.augment.source import EpisodeTransitions
 from pipeline.recipe import parse_recipe
+from planner.errors import UserError
 
 BOX, DRAWER = "rod-in-box", "rod-in-drawer"
 
@@ -104,3 +106,45 @@ def test_the_layout_names_each_stages_directory(tmp_path, name, path):
     lay = rp.ReproduceLayout(tmp_path)
     assert getattr(lay, name) == tmp_path / path
     assert lay.run(DRAWER) == tmp_path / "runs" / DRAWER
+
+
+class _Recorded(UserError):
+    """Raised by a stand-in stage once it has recorded its seed: the command ends there, in one line."""
+
+
+def _record_seed(seeds: list, seed_of=lambda args, kwargs: args[0].seed):
+    """A stand-in stage that records the seed it is given (by default its request's) and stops."""
+    def stage(*args, **kwargs):
+        seeds.append(seed_of(args, kwargs))
+        raise _Recorded("recorded")
+    return stage
+
+
+@pytest.mark.parametrize("stage", ["collect", "augment", "train", "eval"])
+def test_a_stage_run_by_hand_on_a_recipe_takes_its_seed_as_reproduce_does(stage, tmp_path, monkeypatch, capsys):
+    from pipeline.augment import runs, tables
+    from pipeline.collect import runner as collect_runner
+    from pipeline.evaluate import runner as eval_runner
+    from pipeline.runs import kinds
+    from pipeline.train import trainer
+
+    seeds: list[int] = []
+    monkeypatch.setattr(collect_runner, "collect", _record_seed(seeds))
+    monkeypatch.setattr(eval_runner, "evaluate", _record_seed(seeds))
+    monkeypatch.setattr(kinds, "require_run_dir", lambda run: None)
+    monkeypatch.setattr(runs, "load_runs", lambda dirs, progress: [])
+    monkeypatch.setattr(tables, "build_tables", _record_seed(seeds, lambda args, kwargs: args[2].seed))
+    monkeypatch.setattr(tables, "read_dataset", lambda data: {})
+    monkeypatch.setattr(trainer, "resolve_pairs", lambda pairs, dataset, data: [])
+    monkeypatch.setattr(trainer, "training_units", lambda dataset, names, per_task: [])
+    monkeypatch.setattr(trainer, "train_all", _record_seed(seeds, lambda args, kwargs: kwargs["seed"]))
+    make_all_pairs(tmp_path / "mdes")
+    recipe = tmp_path / "tiny.toml"
+    recipe.write_text("seed = 5\n")
+    args = {"collect": ["collect", "--task", BOX, "--episodes", "1"], "augment": ["augment", str(tmp_path / "run")],
+            "train": ["train", str(tmp_path / "data")],
+            "eval": ["eval", "--task", BOX, "--mdes", str(tmp_path / "mdes"), "--trials", "1"]}[stage]
+    for n, extra in enumerate([["--recipe", str(recipe)], ["--recipe", str(recipe), "--seed", "7"], []]):
+        code, text = run_cli(monkeypatch, capsys, *args, "--out", str(tmp_path / f"out{n}"), "--quiet", *extra)
+        assert (code, text.strip().splitlines()[-1]) == (2, "error: recorded"), text
+    assert seeds == [5, 7, 0]  # the recipe's (what `pipe reproduce` gives the stage), --seed's, the default

@@ -192,4 +192,40 @@ def test_the_summary_of_an_mde_made_elsewhere_shows_dashes_for_what_its_meta_lea
     print_metrics({"pairs": {"pick__simulator": {"dmax": {"rod-in-box": 0.006}, "warnings": []}}}, "MDEs")
     out = capsys.readouterr().out
     assert "None" not in out
-    assert "-/-/-" in out and "- (-)" in out and "box 0.006" in out
+    row = next(line for line in out.splitlines() if "pick__simulator" in line)
+    assert [cell.strip() for cell in row.split("│")[1:-1]] == [
+        "pick__simulator", "-/-/-", "- (-)", "-", "-", "-", "-", "0.006"]  # dmax box: the one task it has
+
+
+def test_a_narrow_terminal_folds_the_figures_but_never_a_pairs_name_nor_a_warning(capsys, monkeypatch):
+    from pipeline.commands.train import print_metrics
+
+    monkeypatch.setenv("COLUMNS", "60")
+    name = "rod-in-drawer/lift-and-drop__analytical-pick-place"
+    warning = "rod-in-drawer: dmax 0.006 accepts none of the 40 validation rows; collect more episodes"
+    row = {"n_train": 500, "n_val": 40, "n_test": 60, "epochs_run": 300, "best_epoch": 280, "test_mae_cm": 1.25,
+           "frac_under_2cm": 0.9, "precision": 0.95, "recall": 0.5, "dmax": {"rod-in-drawer": 0.006}}
+    print_metrics({"pairs": {name: {**row, "warnings": [warning]}, "rod-in-box/pick__simulator": {**row, "warnings": []}}},
+                  "MDEs")
+    lines = capsys.readouterr().out.splitlines()
+    rows = [line for line in lines if line.startswith("│")]
+    assert any(name in row for row in rows) and any("rod-in-box/pick__simulator" in row for row in rows)
+    assert f"warning: {name}: {warning}" in lines
+
+
+def test_each_task_has_its_dmax_column_and_a_row_fits_120_columns(capsys, monkeypatch):
+    from pipeline.commands.train import print_metrics
+
+    monkeypatch.setenv("COLUMNS", "120")
+    row = {"n_train": 1092, "n_val": 8, "n_test": 10, "epochs_run": 300, "best_epoch": 280, "test_mae_cm": 1.25,
+           "frac_under_2cm": 0.125, "precision": 0.95, "recall": 0.5, "warnings": []}
+    print_metrics({"pairs": {"lift-and-drop__analytical-pick-place": {**row, "dmax": {"rod-in-box": 0.08, "rod-in-drawer": 0.05}},
+                             "open-drawer__simulator": {**row, "dmax": {"rod-in-drawer": 0.06}}}}, "MDEs")
+    lines = capsys.readouterr().out.splitlines()
+    header = [" ".join(" ".join(cell).split()) for cell in zip(*(line.split("┃")[1:-1] for line in lines
+                                                                   if line.startswith("┃")))]
+    assert header[-2:] == ["dmax box", "dmax drawer"]
+    cells = {r[0]: r[1:] for r in ([c.strip() for c in line.split("│")[1:-1]] for line in lines if line.startswith("│"))}
+    assert cells == {"lift-and-drop__analytical-pick-place": ["1092/8/10", "300 (280)", "1.25", "0.125", "0.95", "0.5",
+                                                              "0.080", "0.050"],
+                     "open-drawer__simulator": ["1092/8/10", "300 (280)", "1.25", "0.125", "0.95", "0.5", "-", "0.060"]}

@@ -19,10 +19,10 @@ def augment_cmd(
     runs: list[Path] = typer.Argument(..., help="Run directories written by `pipe collect` (or `pipe import-bag`)."),
     out: Path = options.out_dir(..., help="Dataset directory: tables/<skill>__<model>.parquet and dataset.json.",
                                 kind="dataset"),
-    recipe: Optional[str] = options.recipe(None, "the number of noisy copies."),
+    recipe: Optional[str] = options.recipe(None, "the number of noisy copies, the deviation and the seed."),
     n_noise: Optional[int] = options.count(None, "--n-noise", minimum=0, help="Noisy copies of every training row "
                                           "(overrides the recipe; default 20)."),
-    seed: int = options.seed(0, help="Seed of the episode split and of the noise."),
+    seed: Optional[int] = options.stage_seed("Seed of the episode split and of the noise."),
     deviation: Optional[str] = typer.Option(None, "--deviation", help="Deviation measure of the labels: "
                                             "'contact' (paper + a penalty per rod on the wrong support) or "
                                             "'paper' (overrides the recipe; default contact)."),
@@ -37,8 +37,9 @@ def augment_cmd(
     from pipeline.recipe import load_recipe
     from pipeline.runs.kinds import require_run_dir
 
-    base = load_recipe(recipe).augment if recipe else AugmentConfig()
-    config = options.overrides(base, seed=seed, n_noise=n_noise, deviation=deviation)
+    rec = load_recipe(recipe) if recipe else None
+    base = rec.augment if rec else AugmentConfig()
+    config = options.overrides(base, seed=options.seed_of(seed, rec), n_noise=n_noise, deviation=deviation)
     for run in runs:
         require_run_dir(run)
     with progress_bars(quiet) as progress:

@@ -21,13 +21,13 @@ def collect_cmd(
     episodes: int = options.count(..., "--episodes", help="Number of episodes the run should hold; a rerun "
                                  "collects only the missing or broken ones."),
     out: Path = options.out_dir(..., help="Run directory (created): episodes/*.mcap, manifest.jsonl, run.json.", kind="run"),
-    seed: int = options.seed(0, help="Base seed; episode seeds come from (seed, task, index)."),
+    seed: Optional[int] = options.stage_seed("Base seed; episode seeds come from (seed, task, index)."),
     workers: int = options.count(1, "--workers", help="Episodes run at once (local process pool)."),
     executor: str = typer.Option("local", "--executor", help="local (serial or process pool) or ray."),
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster with --executor ray: "
                                               "HOST:PORT, or auto (the cluster this machine belongs to); "
                                               "default $RAY_ADDRESS, else a local Ray starts."),
-    recipe: Optional[str] = options.recipe(None, "planning modes and planner limits."),
+    recipe: Optional[str] = options.recipe(None, "planning modes, planner limits and the base seed."),
     mdes: Optional[Path] = typer.Option(None, "--mdes", help="MDEs from `pipe train`: the planner with them "
                                         "(method ours) joins the rotation of planning modes."),
     sim_workers: Optional[int] = options.sim_workers(None, options.MANY_PLANS_SIM_WORKERS),
@@ -40,7 +40,7 @@ def collect_cmd(
     from pipeline.recipe import CollectConfig, load_recipe
 
     rec = load_recipe(recipe) if recipe else None
-    req = CollectRequest(run_dir=out, task=task, episodes=episodes, seed=seed, workers=workers, executor=executor,
+    req = CollectRequest(run_dir=out, task=task, episodes=episodes, seed=options.seed_of(seed, rec), workers=workers, executor=executor,
                          ray_address=ray_address, config=rec.collect if rec else CollectConfig(),
                          recipe_name=rec.name if rec else "default", mdes_dir=mdes,
                          sim_workers=sim_workers or (rec.collect.sim_workers if rec else 1))

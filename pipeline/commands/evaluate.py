@@ -25,11 +25,11 @@ def eval_cmd(
                                 kind="evaluation"),
     methods: Optional[list[str]] = typer.Option(None, "--methods", help=f"Methods to run (repeat the option); "
                                                 f"default all: {', '.join(METHODS)}."),
-    seed: int = options.seed(0, help="Base seed of the held-out trial seeds."),
+    seed: Optional[int] = options.stage_seed("Base seed of the held-out trial seeds."),
     workers: int = options.count(1, "--workers", help="Trials run at once (local process pool)."),
     executor: str = typer.Option("local", "--executor", help="local or ray."),
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster (HOST:PORT, or auto: the cluster this machine belongs to; default: $RAY_ADDRESS; with --executor ray)."),
-    recipe: Optional[str] = options.recipe(None, "planner limits."),
+    recipe: Optional[str] = options.recipe(None, "planner limits and the base seed."),
     timeout: Optional[float] = typer.Option(None, "--timeout", help="Planning time limit per trial in seconds "
                                             "(overrides the recipe; default 300)."),
     max_expansions: Optional[int] = options.count(None, "--max-expansions", help="Expansion limit per plan."),
@@ -43,11 +43,12 @@ def eval_cmd(
     from pipeline.recipe import load_recipe
     from planner.domain import PlannerSettings
 
-    rec = load_recipe(recipe).eval if recipe else None
+    whole = load_recipe(recipe) if recipe else None
+    rec = whole.eval if whole else None
     base = rec.planner if rec else PlannerSettings()
     planner = options.overrides(base, options.TIMEOUT_FLAG, timeout_s=timeout, max_expansions=max_expansions)
     req = EvalRequest(task=task, mdes_dir=mdes, trials=trials, out=out,
-                      methods=tuple(methods) if methods else METHODS, seed=seed, workers=workers,
+                      methods=tuple(methods) if methods else METHODS, seed=options.seed_of(seed, whole), workers=workers,
                       executor=executor, ray_address=ray_address, planner=planner,
                       sim_workers=sim_workers or (rec.sim_workers if rec else 1))
     with progress_bars(quiet) as progress:

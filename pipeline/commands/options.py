@@ -2,7 +2,8 @@
 any work starts (click's range check or the callback below raises a usage error, which
 `pipeline.cli.main` prints as one line).
 
-- `seed`: an integer >= 0 (seeds feed numpy's SeedSequence, which takes no negative entropy).
+- `seed`: an integer >= 0 (seeds feed numpy's SeedSequence, which takes no negative entropy);
+  `stage_seed`, a stage's, defaults to its recipe's seed (`seed_of`).
 - `count`: an integer >= 1 by default (episodes, trials, workers, epochs) or >= 0 (patience, noise).
 - `overrides`: a config with the options that were given; the defaults live in the config classes.
 - `recipe`: a built-in recipe's name or a TOML file; its help lists the built-in ones.
@@ -29,6 +30,19 @@ T = TypeVar("T")
 
 def seed(default: Any, help: str) -> Any:
     return typer.Option(default, "--seed", min=0, help=help)
+
+
+def stage_seed(help: str) -> Any:
+    """--seed of a stage that also reads --recipe: not given, it is the recipe's (see `seed_of`)."""
+    return seed(None, f"{help} Default: the --recipe's seed (the one `pipe reproduce` gives this stage), else 0.")
+
+
+def seed_of(given: int | None, recipe: Any) -> int:
+    """A stage's seed: --seed when given, else the recipe's base seed, which `pipe reproduce` gives every
+    stage (so a stage run by hand on a recipe makes what reproduce makes), else 0."""
+    if given is not None:
+        return given
+    return recipe.seed if recipe is not None else 0
 
 
 def count(default: Any, name: str, help: str, minimum: int = 1) -> Any:

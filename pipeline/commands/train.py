@@ -12,6 +12,7 @@ from rich.table import Table
 from pipeline.commands import options
 from pipeline.commands.app import app
 from pipeline.commands.progress import progress_bars
+from planner.constants import TASKS
 
 
 @app.command("train", short_help="Train the MDEs from the tables.")
@@ -21,8 +22,8 @@ def train_cmd(
                                 "plots/ (with --per-task, the same under <task>/).", kind="MDE"),
     pairs: Optional[list[str]] = typer.Option(None, "--pairs", help="Only these pairs, e.g. pick__simulator "
                                               "(repeat the option); default all."),
-    seed: int = options.seed(0, help="Training seed (weights are identical for a seed)."),
-    recipe: Optional[str] = options.recipe(None, "epochs, patience, dmax rule."),
+    seed: Optional[int] = options.stage_seed("Training seed (weights are identical for a seed)."),
+    recipe: Optional[str] = options.recipe(None, "epochs, patience, dmax rule and the seed."),
     max_epochs: Optional[int] = options.count(None, "--max-epochs", help="Epoch limit (overrides the recipe)."),
     patience: Optional[int] = options.count(None, "--patience", minimum=0, help="Epochs without validation "
                                             "improvement before stopping; 0 stops at the first (overrides the "
@@ -57,8 +58,9 @@ def train_cmd(
     from pipeline.recipe import load_recipe
     from pipeline.train.trainer import TrainConfig, resolve_pairs, train_all, training_units
 
-    base = load_recipe(recipe).train if recipe else TrainConfig()
-    config = options.overrides(base, seed=seed, max_epochs=max_epochs, patience=patience, dmax=dmax,
+    rec = load_recipe(recipe) if recipe else None
+    base = rec.train if rec else TrainConfig()
+    config = options.overrides(base, seed=options.seed_of(seed, rec), max_epochs=max_epochs, patience=patience, dmax=dmax,
                                dmax_precision=dmax_precision, early_stopping=early_stopping, per_task=per_task)
     dataset = read_dataset(data)
     names = resolve_pairs(pairs, dataset, data)
@@ -68,7 +70,7 @@ def train_cmd(
         def done(pair: str, m: dict) -> None:
             progress.advance(progress_text(pair, m))
 
-        metrics = train_all(data, out, pairs=pairs, seed=seed, config=config, progress=done)
+        metrics = train_all(data, out, pairs=pairs, seed=config.seed, config=config, progress=done)
     print_metrics(metrics, f"MDEs: {out}")
 
 
@@ -91,19 +93,24 @@ def print_metrics(metrics: dict, title: str) -> None:
     rows = summary_rows(metrics)
     if not rows:
         return
+    # one dmax column per task (TASKS' order), so a row is one line at 120 columns
+    tasks = [t for t in TASKS if any(t in (r.get("dmax") or {}) for r in rows)]
     table = Table(title=title)
-    # a narrow terminal (or a log: 80 columns) wraps the figures, never cuts a pair's name
-    table.add_column("pair", no_wrap=True, min_width=max(len(r["pair"]) for r in rows))
-    for col in ("rows tr/val/test", "epochs (best)", "test MAE cm", "under >2cm", "precision", "recall", "dmax"):
+    # a narrow terminal wraps the figures, never a pair's name
+    table.add_column("pair", min_width=max(len(r["pair"]) for r in rows))
+    for col in ("rows\ntr/val/test", "epochs\n(best)", "MAE\ncm", "under\n>2 cm", "preci-\nsion", "recall",
+                *(f"dmax\n{t.split('-')[-1]}" for t in tasks)):
         table.add_column(col, overflow="fold")
     for r in rows:
-        dmax = ", ".join(f"{t.split('-')[-1]} {v:.3f}" for t, v in (r.get("dmax") or {}).items())
+        dmax = r.get("dmax") or {}
         table.add_row(r["pair"], "/".join(_fmt(r[k]) for k in ("n_train", "n_val", "n_test")),
                       f"{_fmt(r['epochs_run'])} ({_fmt(r['best_epoch'])})",
-                      _fmt(r["test_mae_cm"]), _fmt(r["frac_under_2cm"]), _fmt(r["precision"]), _fmt(r["recall"]), dmax)
+                      _fmt(r["test_mae_cm"]), _fmt(r["frac_under_2cm"]), _fmt(r["precision"]), _fmt(r["recall"]),
+                      *(f"{dmax[t]:.3f}" if t in dmax else "-" for t in tasks))
     Console().print(table)
-    Console().print("precision/recall: of the precondition MDE < dmax against the true deviation < the task's "
-                    "tolerance (Table 5), on test")
+    Console().print("on the test rows: the MDE's mean absolute error; under >2 cm, the fraction it underestimates "
+                    "by more than 2 cm; precision/recall of the precondition MDE < dmax against the true deviation < the "
+                    "task's tolerance (Table 5)")
     for name, m in sorted(metrics.get("pairs", {}).items()):
         for warning in m.get("warnings") or []:
             Console().print(f"warning: {name}: {warning}", soft_wrap=True)
