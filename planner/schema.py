@@ -17,6 +17,7 @@ from typing import Annotated, Any
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, Strict, ValidationError
 from pydantic.dataclasses import dataclass as pydantic_dataclass
+from pydantic_core import ArgsKwargs
 
 from planner.constants import EXPLORE_RULES, MODELS, SCHEMA_VERSION, SKILLS, TASKS
 from planner.errors import UserError
@@ -143,7 +144,8 @@ def first_error(err: ValidationError) -> tuple[tuple, str]:
     if first.get("type") in ("extra_forbidden", "unexpected_keyword_argument"):  # a model's, a dataclass's
         msg = "unknown key (misspelt, or not read by this version)"
     got = first.get("input")
-    shown = "" if isinstance(got, dict) else f" (got {_short(got)})"
+    # a whole entry (a model's fields, a dataclass's arguments) is named by the message, not shown
+    shown = "" if isinstance(got, (dict, ArgsKwargs)) else f" (got {_short(got)})"
     more = f" and {err.error_count() - 1} more" if err.error_count() > 1 else ""
     return tuple(first.get("loc", ())), f"{msg}{shown}{more}"
 

@@ -705,6 +705,19 @@ def test_skill_spans_pair_events_by_hand_on_a_recording_that_starts_late():
     done = SimpleNamespace(skill="pick", params=pick, t_start=10.0, t_end=10.25)
     assert spans([(2.0, done)], msgtype="mde_msgs/msg/Transition") == [
         ("pick", pick, pytest.approx(1.75), pytest.approx(2.0))]
+    # stamped to the nanosecond, the duration not: a skill from the origin, or from the end of the one
+    # before, starts there, not a fraction of a nanosecond before it
+    def transitions(*times: tuple[str, list, float, float]):
+        return spans([(t1, SimpleNamespace(skill=k, params=p, t_start=t0, t_end=t1)) for k, p, t0, t1 in times],
+                     msgtype="mde_msgs/msg/Transition")
+
+    at_origin = transitions(("pick", pick, 0.0, 0.1234567891))  # stamped at 123456789 ns
+    assert at_origin[0][2:] == (0.0, 123456789 * 1e-9)
+    end = 0.1234567896  # stamped at 123456790 ns, the next skill's start 0.4 ns before that
+    back_to_back = transitions(("pick", pick, 0.0, end), ("lift-and-drop", drop, end, 0.5))
+    assert back_to_back[1][2] == back_to_back[0][3] == 123456790 * 1e-9
+    with pytest.raises(BagError, match=r"lift-and-drop starts at t=0.123 s before pick ends"):  # a real overlap
+        transitions(("pick", pick, 0.0, end), ("lift-and-drop", drop, end - 2e-9, 0.5))
 
 
 def test_frames_start_when_every_topic_has_spoken_and_keep_only_grid_points_with_news():

@@ -50,14 +50,22 @@ def _from_json_events(data: BagData, events: list[RawEvent]) -> list[SkillSpan]:
     return spans
 
 
+CLOCK_TICK_S = 1e-9  # a log time counts whole nanoseconds
+
+
 def _from_transitions(data: BagData, events: list[RawEvent]) -> list[SkillSpan]:
     """This project's /mde/transition messages: stamped at the skill's end, with its duration."""
-    spans = []
+    spans: list[SkillSpan] = []
     for ev in sorted(events, key=lambda e: e.t_ns):
         msg = ev.payload
         t1 = (ev.t_ns - data.start_ns) * 1e-9
-        duration = float(msg.t_end) - float(msg.t_start)
-        spans.append(_span(data.path, data.skills_label, msg.skill, msg.params, t1 - duration, t1))
+        t0 = t1 - (float(msg.t_end) - float(msg.t_start))
+        # the end's stamp is rounded to the nanosecond, the duration is not: a skill that started at the
+        # recording's origin, or as the one before it ended, lands up to a tick before that instant
+        floor = spans[-1].t_end if spans else 0.0
+        if floor - CLOCK_TICK_S < t0 < floor:
+            t0 = floor
+        spans.append(_span(data.path, data.skills_label, msg.skill, msg.params, t0, t1))
     return spans
 
 
