@@ -66,6 +66,37 @@ def test_another_stages_directory_is_refused_only_when_the_stage_says_what_it_wr
     assert check_out_dir(run) == run  # a command that writes no stage's files
 
 
+def test_a_reproduction_is_refused_a_stages_directory_and_a_folder_of_runs(tmp_path):
+    out = tmp_path / "out"
+    for stage, marker in [("runs/rod-in-box", "run.json"), ("data", "dataset.json"), ("mdes", "metrics.json"),
+                          ("eval", "trials.jsonl")]:
+        (out / stage).mkdir(parents=True)
+        (out / stage / marker).write_text("")
+    assert check_out_dir(out, "reproduction") == out  # its own output: a resume
+    assert refusal(out / "data", "reproduction") == (f"{out / 'data'} is a dataset directory (dataset.json), not a "
+                                                     "reproduction's output; choose another --out")
+    assert refusal(out / "eval", "reproduction").startswith(f"{out / 'eval'} is an evaluation directory (trials.jsonl)")
+    assert refusal(out / "runs", "reproduction") == (f"{out / 'runs'} holds run directories (rod-in-box/), not a "
+                                                     "reproduction's output, which keeps its runs in runs/<task>/; "
+                                                     "choose another --out")
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "notes.txt").write_text("x")
+    assert check_out_dir(tmp_path / "notes", "reproduction") == tmp_path / "notes"  # a folder of the user's own
+
+
+@pytest.mark.parametrize("command", ["reproduce", "learning-curve"])
+def test_reproduce_and_the_learning_curve_refuse_a_stages_directory_before_writing(tmp_path, monkeypatch, capsys,
+                                                                                   command):
+    from cli_helpers import assert_one_line, run_cli
+
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "dataset.json").write_text("{}")
+    code, text = run_cli(monkeypatch, capsys, command, "--recipe", "small", "--out", str(data), "--quiet")
+    assert_one_line(code, text, 2, "--out", "is a dataset directory (dataset.json)")
+    assert sorted(p.name for p in data.iterdir()) == ["dataset.json"]
+
+
 def test_a_directory_that_cannot_be_written_is_refused(tmp_path, monkeypatch):
     asked = []
 

@@ -94,12 +94,11 @@ def check_out_dir(value: Path | None, kind: str | None = None) -> Path | None:
     if path.exists() and not path.is_dir():
         raise typer.BadParameter(f"{path} is a file, not a directory; choose another --out")
     if kind is not None and path.is_dir():
-        from pipeline.runs.kinds import NAMES, other_kind
+        from pipeline.runs.kinds import out_refusal
 
-        found = other_kind(path, kind)
-        if found is not None:
-            raise typer.BadParameter(f"{path} is {NAMES[found[0]]} directory ({found[1]}), not {NAMES[kind]} "
-                                     f"one; choose another --out")
+        refusal = out_refusal(path, kind)
+        if refusal is not None:
+            raise typer.BadParameter(refusal)
     existing = path
     while not existing.exists():
         if existing.parent == existing:
@@ -113,7 +112,8 @@ def check_out_dir(value: Path | None, kind: str | None = None) -> Path | None:
 
 
 def out_dir(default: Any, help: str, kind: str | None = None) -> Any:
-    """--out: a writable directory; with `kind` (run, dataset, MDE, evaluation), not another stage's."""
+    """--out: a writable directory; with `kind` (run, dataset, MDE, evaluation, reproduction), not another
+    stage's."""
     return typer.Option(default, "--out", callback=lambda value: check_out_dir(value, kind), help=help)
 
 

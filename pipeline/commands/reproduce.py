@@ -20,7 +20,7 @@ def reproduce_cmd(
     recipe: str = options.recipe("small", "every stage's settings (small: CI-sized; paper: 26 + 17 "
                                                   "trajectories, 100 trials per method)."),
     out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/<recipe name>): "
-                                       "runs/<task>/, data/, mdes/, eval/."),
+                                       "runs/<task>/, data/, mdes/, eval/.", kind="reproduction"),
     workers: int = options.count(1, "--workers", help="Episodes and trials run at once (local process pool)."),
     rounds: Optional[int] = options.count(None, "--rounds", help="Collect the recipe's episodes in this many "
                                           "rounds, each planned by ours with the MDEs of the round before "
@@ -46,7 +46,7 @@ def reproduce_cmd(
     if sim_workers:  # the option overrides both stages' recipe keys
         rec = replace(rec, collect=replace(rec.collect, sim_workers=sim_workers),
                       eval=replace(rec.eval, sim_workers=sim_workers))
-    out = out or options.check_out_dir(Path("out") / rec.name)
+    out = out or options.check_out_dir(Path("out") / rec.name, "reproduction")
     console = Console()
     plan = options.overrides(rec.rounds, rounds=rounds, one_shot=one_shot)
     if one_shot and plan.rounds == 1:  # nothing to compare one-shot collection with

@@ -40,6 +40,25 @@ def other_kind(path: Path, kind: str) -> tuple[str, str] | None:
     return None
 
 
+# what `pipe reproduce` and `pipe learning-curve` write: the stages' directories under it, none at its top
+REPRODUCTION = "reproduction"
+
+
+def out_refusal(path: Path, kind: str) -> str | None:
+    """Why the existing directory `path` cannot be `kind`'s --out, or None: it is another stage's
+    directory, or, for a reproduction, holds runs at its top (a reproduction keeps them in runs/<task>)."""
+    found = other_kind(path, kind)
+    wanted = "a reproduction's output" if kind == REPRODUCTION else f"{NAMES[kind]} one"
+    if found is not None:
+        return f"{path} is {NAMES[found[0]]} directory ({found[1]}), not {wanted}; choose another --out"
+    if kind == REPRODUCTION:
+        run = next((child for child in sorted(path.iterdir()) if is_kind(child, "run")), None)
+        if run is not None:
+            return (f"{path} holds run directories ({run.name}/), not {wanted}, which keeps its runs in "
+                    f"runs/<task>/; choose another --out")
+    return None
+
+
 def pointer(path: Path, kind: str) -> str:
     """The end of a refusal of `path` given as `kind`'s directory: where under it `kind`'s directories
     are (a reproduction's output; the first four), else which other stage's directory it is, else ""."""
