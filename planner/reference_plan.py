@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import constants as C
-from planner.skills import SkillError, drop_misalignment, generate, holding, in_workspace, precondition
+from planner.skills import SkillError, check_reach, drop_misalignment, generate, holding, precondition
 from planner.state import State
 from planner.tasks import Task
 from planner.world.world import StepInfo, World
@@ -73,13 +73,10 @@ def run_single_skill(world: World, task: Task, seed: int, skill: str, params: tu
     """One skill with user-given parameters (as many as the skill takes) from the seed's start state;
     the skill's precondition (including the workspace) is checked first, so a bad request fails
     before anything moves."""
-    a, values = np.asarray(params, dtype=np.float64), list(params)
     obs = world.reset(task, seed)
     if skill not in task.skills:
         raise SkillError(f"{skill} is not a skill of {task.name}; choose one of {', '.join(task.skills)}")
-    if not in_workspace(a[0], a[1], a[2]) or (skill == "open-drawer" and not in_workspace(a[0], a[4], a[2])):
-        raise SkillError(f"{skill} parameters {values} lie outside the workspace "
-                         f"(x {C.WORKSPACE_X}, y {C.WORKSPACE_Y}, z {C.WORKSPACE_Z} m)")
+    a = check_reach(skill, params)
     if not precondition(task, skill, obs, a):
         raise SkillError(f"{skill} cannot start from the start state of seed {seed}: its precondition fails")
     nxt, info = world.execute(skill, a)

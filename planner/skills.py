@@ -29,6 +29,27 @@ def check_params(skill: str, params) -> np.ndarray:
     return a
 
 
+def in_reach(skill: str, a: np.ndarray) -> bool:
+    """Whether the arm can command checked parameters `a`: the pose (for OpenDrawer the pull's end too)
+    in the workspace and the hand yaw within the wrist's range. The generators make no others."""
+    if abs(a[3]) > C.HAND_YAW_LIMIT or not in_workspace(a[0], a[1], a[2]):
+        return False
+    return skill != "open-drawer" or in_workspace(a[0], a[4], a[2])
+
+
+def check_reach(skill: str, params) -> np.ndarray:
+    """Parameters given from outside the planner (`pipe world run --skill`, an imported recording's
+    skills) as check_params, and in reach (in_reach); a SkillError naming what is not."""
+    a = check_params(skill, params)
+    if abs(a[3]) > C.HAND_YAW_LIMIT:
+        raise SkillError(f"{skill} hand yaw {a[3]:g} rad lies beyond the wrist's range (|yaw| <= "
+                         f"{C.HAND_YAW_LIMIT} rad); give the yaw a half or whole turn nearer 0")
+    if not in_reach(skill, a):
+        raise SkillError(f"{skill} parameters {[float(v) for v in a]} lie outside the workspace "
+                         f"(x {C.WORKSPACE_X}, y {C.WORKSPACE_Y}, z {C.WORKSPACE_Z} m)")
+    return a
+
+
 def in_workspace(x: float, y: float, z: float | None = None) -> bool:
     ok = C.WORKSPACE_X[0] <= x <= C.WORKSPACE_X[1] and C.WORKSPACE_Y[0] <= y <= C.WORKSPACE_Y[1]
     if z is not None:
@@ -69,7 +90,7 @@ def precondition(task: Task, skill: str, state: State, params) -> bool:
     a = check_params(skill, params)
     if skill not in task.skills:
         return False
-    if not in_workspace(a[0], a[1], a[2]):
+    if not in_reach(skill, a):
         return False
     if skill == "pick":
         if rods_near_gripper(state):
@@ -90,9 +111,7 @@ def precondition(task: Task, skill: str, state: State, params) -> bool:
     if skill == "lift-and-drop":
         return holding(state) is not None
     # open-drawer
-    if not task.has_drawer or rods_near_gripper(state) or drawer_open(state):
-        return False
-    return in_workspace(a[0], a[4], a[2])
+    return task.has_drawer and not rods_near_gripper(state) and not drawer_open(state)
 
 
 def nearest_rod(state: State, x: float, y: float) -> int:

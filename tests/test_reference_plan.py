@@ -153,6 +153,9 @@ def test_a_single_skill_runs_once_from_the_seeds_start_with_its_parameters_as_gi
     (BOX, "pick", (0.5, 0.30, 0.01, 0.3), "outside the workspace"),
     (BOX, "pick", (0.5, 0.12, 0.40, 0.3), "outside the workspace"),
     (DRAWER, "open-drawer", (0.4, -0.1, 0.06, 1.5, -0.40), "outside the workspace"),  # pulled beyond it
+    (BOX, "pick", (0.5, 0.12, 0.01, 1e9), r"pick hand yaw 1e\+09 rad lies beyond the wrist's range \(\|yaw\| <= 2.0 "
+     r"rad\); give the yaw a half or whole turn nearer 0"),  # a turn the controller would take minutes over
+    (BOX, "lift-and-drop", (0.5, 0.12, 0.1, -2.01), "beyond the wrist's range"),
     (BOX, "lift-and-drop", (0.5, 0.12, 0.1, 0.3),
      "lift-and-drop cannot start from the start state of seed 4: its precondition fails"),
 ])

@@ -8,7 +8,7 @@ from conftest import make_state
 
 from planner import constants as C
 from planner.geometry import rod_rect
-from planner.skills import (SkillError, check_params, drawer_open, drop_misalignment, generate, holding, in_workspace,
+from planner.skills import (SkillError, check_params, check_reach, drawer_open, drop_misalignment, generate, holding, in_workspace,
                             nearest_rod, precondition, reachable_hand_yaw, rods_near_gripper, terminated)
 from planner.state import State, fold_half_turn
 from planner.tasks import Task
@@ -64,6 +64,19 @@ def test_targets_outside_workspace_are_rejected(drawer_task, skill, params):
     s = make_state(ee=(0.5, 0.12, 0.0115, math.pi / 2), width=C.ROD_WIDTH, drawer=DRAWER_CLOSED) \
         if skill == "lift-and-drop" else make_state(drawer=DRAWER_CLOSED)
     assert not precondition(drawer_task, skill, s, params)
+
+
+@pytest.mark.parametrize("skill, params", [
+    ("pick", [0.5, 0.12, 0.0115, C.HAND_YAW_LIMIT]), ("lift-and-drop", [0.43, -0.127, 0.18, -C.HAND_YAW_LIMIT]),
+    ("open-drawer", [0.41, 0.13, 0.055, C.HAND_YAW_LIMIT, 0.0])])
+def test_a_hand_yaw_beyond_the_wrists_range_is_out_of_reach(drawer_task, skill, params):
+    s = make_state(ee=(0.5, 0.12, 0.0115, math.pi / 2), width=C.ROD_WIDTH, drawer=DRAWER_CLOSED) \
+        if skill == "lift-and-drop" else make_state(drawer=DRAWER_CLOSED)
+    assert precondition(drawer_task, skill, s, params)  # the range's ends are in it
+    beyond = [*params[:3], params[3] * 1.001, *params[4:]]
+    assert not precondition(drawer_task, skill, s, beyond)
+    with pytest.raises(SkillError, match=f"{skill} hand yaw .* rad lies beyond the wrist's range"):
+        check_reach(skill, beyond)
 
 
 def _grasp_offsets(cands, rod):

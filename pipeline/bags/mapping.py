@@ -19,7 +19,7 @@ from pipeline.runs.format import TF_MIN_RATE_HZ
 from planner.constants import TASK_SKILLS
 from planner.errors import UserError
 from planner.schema import Number, Real, Str, TaskName, config, one_of, validate
-from planner.skills import check_params
+from planner.skills import check_reach
 from planner.world.world import RECORD_HZ
 
 POSE_KEYS = ("ee", "rod0", "rod1", "drawer")
@@ -67,7 +67,9 @@ class SkillSpan:
 
     @model_validator(mode="after")
     def _skill_and_times(self):
-        check_params(self.skill, self.params)  # SkillError (a UserError, a ValueError) names skill and count
+        # SkillError (a UserError, a ValueError) names the skill and its count, workspace or yaw: every
+        # model predicts each skill, and none can command one out of the arm's reach
+        check_reach(self.skill, self.params)
         if self.t_start < 0 or self.t_end <= self.t_start:
             raise ValueError(f"{self.skill}: needs 0 <= t_start < t_end, got t_start={self.t_start}, "
                              f"t_end={self.t_end}")
