@@ -638,3 +638,30 @@ def test_doctor_repair_that_finds_nothing_to_salvage_leaves_the_run_as_it_was(ru
         "`pipe collect` with the same settings to re-collect it")
     assert (run / EP[1]).read_bytes() == cut and (run / MANIFEST).read_bytes() == manifest
     assert not (run / "broken").exists()  # the folder it made for the salvage is gone again
+
+
+@pytest.mark.parametrize("command", ["inspect", "import-bag"])
+def test_a_fifo_or_a_device_is_refused_before_it_is_read(tmp_path, command):
+    from cli_helpers import assert_user_error, pipe
+
+    fifo = tmp_path / "episode.mcap"
+    os.mkfifo(fifo)
+    mapping = tmp_path / "map.toml"
+    mapping.write_text('task = "rod-in-box"\n[topics]\nee = "/a"\nrod0 = "/b"\nrod1 = "/c"\ngripper = "/w"\n'
+                       '[skills]\ntopic = "/s"\n')
+    extra = ["--mapping", mapping, "--out", tmp_path / "run"] if command == "import-bag" else []
+    # reading one would block (a FIFO) or never end (/dev/zero): the timeout fails the test instead
+    assert_user_error(pipe(command, fifo, *extra, timeout=60), str(fifo), "is a FIFO (named pipe)")
+    zero = Path("/dev/zero")
+    assert_user_error(pipe(command, zero, *extra, timeout=60), str(zero),
+                      "is a character device" if command == "import-bag" else "is neither a run directory nor")
+    assert not (tmp_path / "run").exists()
+
+
+def test_an_episode_file_shorter_than_any_mcap_file_is_called_truncated(tmp_path, monkeypatch, capsys):
+    from pipeline.runs.reader import MIN_MCAP_BYTES
+
+    cut = tmp_path / "episode_000000.mcap"
+    cut.write_bytes(b"\x89MCAP0\r\n" + b"\x01" * (MIN_MCAP_BYTES - 9))
+    code, text = run_cli(monkeypatch, capsys, "inspect", str(cut))
+    one_line_exit_2(code, text, str(cut), f"{MIN_MCAP_BYTES - 1} bytes, shorter than any MCAP file: truncated")

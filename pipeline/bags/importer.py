@@ -22,6 +22,7 @@ from pipeline.bags.mapping import Mapping, load_mapping
 from pipeline.bags.reader import read_bag
 from pipeline.bags.spans import skill_spans
 from pipeline.bags.states import frames, state_at
+from pipeline.readable import special_kind
 from pipeline.reporting import SILENT, Reporter
 from pipeline.collect.episode import package_version, predict_all
 from pipeline.runs.manifest import EPISODES, RunError, read_manifest, write_manifest
@@ -60,6 +61,9 @@ class ImportRequest:
         for bag in self.bags:
             if not bag.exists():
                 raise UserError(f"bag {bag} not found")
+            kind = special_kind(bag)  # reading one (its digest first) would block or never end
+            if kind is not None:
+                raise UserError(f"bag {bag} is {kind}; give a ROS 1 bag, a rosbag2 folder or an MCAP file")
         out = self.out
         if out.exists() and not out.is_dir():
             raise RunError(f"{out} is a file, not a run directory; choose another --out")

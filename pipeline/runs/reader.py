@@ -19,6 +19,7 @@ from mcap.records import Channel, Schema
 from mcap.stream_reader import CRCValidationError
 from mcap.well_known import MessageEncoding, SchemaEncoding
 
+from pipeline.readable import special_kind
 from pipeline.runs import typestore as tsm
 from pipeline.runs.codec import frame_from_msgs, plan_from_msg, transition_from_msg
 from pipeline.runs.format import (
@@ -65,9 +66,21 @@ def file_errors(path: Path, action: str) -> Iterator[None]:
         raise EpisodeFileError(f"{path}: cannot {action}: {describe_error(exc)}; {error_advice(exc)}") from exc
 
 
+# the smallest MCAP file: magic, a header with empty profile and library, a footer, magic
+MIN_MCAP_BYTES = 8 + (1 + 8 + 4 + 4) + (1 + 8 + 8 + 8 + 4) + 8
+
+
 def check_nonempty(path: Path) -> None:
+    """An episode file is a regular file of at least MIN_MCAP_BYTES (a shorter one is cut, and mcap's
+    own error on it is a seek's)."""
+    kind = special_kind(path)
+    if kind is not None:
+        raise EpisodeFileError(f"{path}: is {kind}, not an MCAP file; give the episode file itself")
     if path.is_file() and path.stat().st_size == 0:
         raise EpisodeFileError(f"{path}: empty file (0 bytes); delete it and re-record the episode")
+    if path.is_file() and path.stat().st_size < MIN_MCAP_BYTES:
+        raise EpisodeFileError(f"{path}: {path.stat().st_size} bytes, shorter than any MCAP file: truncated; "
+                               "collect the episode again")
 
 
 def seeking_reader(f: IO[bytes], validate_crcs: bool = False) -> SeekingReader:
