@@ -14,7 +14,7 @@ import torch
 
 from pipeline.augment.source import EpisodeTransitions
 from pipeline.augment.config import AugmentConfig
-from pipeline.augment.tables import build_tables, load_table
+from pipeline.augment.tables import build_tables, load_table, read_dataset
 from pipeline.train.io import CheckpointError, load_mlp, load_weights, save_weights
 from pipeline.train.loss import asymmetric_loss
 from pipeline.train.model import make_mlp
@@ -390,27 +390,101 @@ def test_metrics_of_earlier_pairs_are_merged(two_pairs, tmp_path):
     on_disk = json.loads((out / "metrics.json").read_text())
     assert list(second["pairs"]) == list(PAIRS) and on_disk["pairs"] == second["pairs"]
     assert second["pairs"][PAIRS[0]] == first["pairs"][PAIRS[0]]  # kept as it was
-    # retraining a pair replaces its entry (one entry per pair)
-    third = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=2, config=QUICK, plots=False)
-    assert list(third["pairs"]) == list(PAIRS)
-    assert third["pairs"][PAIRS[0]]["seed"] == pair_seed(2, PAIRS[0])
+    # retraining a pair (its weights damaged) replaces its entry (one entry per pair)
+    kept = weight_bytes(out, PAIRS[0])
+    (out / PAIRS[0] / "weights.safetensors").write_bytes(b"damaged")
+    third = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=1, config=QUICK, plots=False)
+    assert list(third["pairs"]) == list(PAIRS) and weight_bytes(out, PAIRS[0]) == kept
+    assert third["pairs"][PAIRS[0]]["seed"] == pair_seed(1, PAIRS[0])
     assert third["pairs"][PAIRS[1]] == second["pairs"][PAIRS[1]]
     # an entry whose MDE dir is gone is dropped
     shutil.rmtree(out / PAIRS[1])
-    fourth = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=2, config=QUICK, plots=False)
+    fourth = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=1, config=QUICK, plots=False)
     assert list(fourth["pairs"]) == [PAIRS[0]]
     # the entries come from each MDE's own meta.json: a damaged metrics.json loses none of them
-    train_all(two_pairs, out, pairs=[PAIRS[1]], seed=2, config=QUICK, plots=False)
+    train_all(two_pairs, out, pairs=[PAIRS[1]], seed=1, config=QUICK, plots=False)
     (out / "metrics.json").write_text("{ not json")
-    again = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=2, config=QUICK, plots=False)
+    again = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=1, config=QUICK, plots=False)
     assert list(again["pairs"]) == list(PAIRS)
-    # an MDE of another dataset, of another schema version or without its metrics is not merged
-    for key, value in (("dataset_hash", "0" * 64), ("schema_version", SCHEMA_VERSION + 1), ("metrics", None)):
+    # an MDE of another schema version or without its metrics is not merged (one of another dataset
+    # is refused: test_mdes_of_another_dataset_are_refused_before_anything_is_written)
+    for key, value in (("schema_version", SCHEMA_VERSION + 1), ("metrics", None)):
         path = out / PAIRS[1] / "meta.json"
         path.write_text(json.dumps({**json.loads(path.read_text()), key: value}))
-        again = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=2, config=QUICK, plots=False)
+        again = train_all(two_pairs, out, pairs=[PAIRS[0]], seed=1, config=QUICK, plots=False)
         assert list(again["pairs"]) == [PAIRS[0]], key
-        train_all(two_pairs, out, pairs=[PAIRS[1]], seed=2, config=QUICK, plots=False)  # trained again
+        train_all(two_pairs, out, pairs=[PAIRS[1]], seed=1, config=QUICK, plots=False)  # trained again
+
+
+@pytest.fixture(scope="module")
+def other_data(tmp_path_factory):
+    """two_pairs' episodes augmented with another seed: another dataset of the same pairs."""
+    root = tmp_path_factory.mktemp("other")
+    build_tables([two_model_episode(i) for i in range(12)], root / "DATA", AugmentConfig(seed=1, n_noise=1))
+    return root / "DATA"
+
+
+def files_of(out) -> dict:
+    return {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("per_task", [False, True])
+def test_mdes_of_another_dataset_are_refused_before_anything_is_written(two_pairs, other_data, tmp_path, per_task):
+    assert read_dataset(other_data)["content_hash"] != read_dataset(two_pairs)["content_hash"]
+    out = tmp_path / "MDES"
+    config = dataclasses.replace(QUICK, per_task=per_task)
+    train_all(two_pairs, out, pairs=[PAIRS[0]], seed=1, config=config, plots=False)
+    before = files_of(out)
+    for pairs in ([PAIRS[1]], [PAIRS[0]], None):  # another pair, the same one, every pair
+        with pytest.raises(TrainError, match="another dataset") as e:
+            train_all(other_data, out, pairs=pairs, seed=1, config=config, plots=False)
+        msg = str(e.value)
+        assert str(out) in msg and str(other_data) in msg and "new --out" in msg and "\n" not in msg
+        assert files_of(out) == before  # nothing mixed, nothing replaced
+    # the dataset they came from trains the other pair beside them, keeping the finished one
+    both = train_all(two_pairs, out, seed=1, config=config, plots=False)
+    after = files_of(out)
+    assert len(both["pairs"]) == 2 and all(after[p] == b for p, b in before.items() if p.suffix == ".safetensors")
+
+
+def test_mdes_of_other_settings_are_refused_so_metrics_json_describes_every_pair(two_pairs, tmp_path):
+    out = tmp_path / "MDES"
+    train_all(two_pairs, out, pairs=[PAIRS[0]], seed=1, config=QUICK, plots=False)
+    before = files_of(out)
+    for seed, config, said in ((1, dataclasses.replace(QUICK, max_epochs=2), "max_epochs 4, not 2"),
+                               (2, QUICK, "base_seed 1, not 2"),
+                               (1, dataclasses.replace(QUICK, dmax="paper"), "dmax tested, not paper")):
+        for pairs in ([PAIRS[1]], None):  # another pair beside it, or every pair in its place
+            with pytest.raises(TrainError, match="other settings") as e:
+                train_all(two_pairs, out, pairs=pairs, seed=seed, config=config, plots=False)
+            msg = str(e.value)
+            assert str(out) in msg and f"{PAIRS[0]}: {said}" in msg and "new --out" in msg and "\n" not in msg
+            assert files_of(out) == before
+    # the same settings train the other pair beside: metrics.json's settings are every pair's
+    both = train_all(two_pairs, out, seed=1, config=QUICK, plots=False)
+    assert list(both["pairs"]) == list(PAIRS)
+    for p in PAIRS:
+        hp = json.loads((out / p / "meta.json").read_text())["hyperparameters"]
+        assert {k: hp[k] for k in both["hyperparameters"]} == both["hyperparameters"]
+        assert (hp["base_seed"], hp["seed"]) == (both["seed"], both["pairs"][p]["seed"])
+
+
+def test_the_command_refuses_another_datasets_mde_directory_in_one_line(two_pairs, other_data, tmp_path,
+                                                                         monkeypatch, capsys):
+    from cli_helpers import assert_one_line, run_cli
+
+    out = tmp_path / "MDES"
+    code, text = run_cli(monkeypatch, capsys, "train", str(two_pairs), "--out", str(out), "--pairs", PAIRS[0],
+                         "--max-epochs", "2", "--quiet")
+    assert code == 0, text
+    before = files_of(out)
+    code, text = run_cli(monkeypatch, capsys, "train", str(other_data), "--out", str(out), "--pairs", PAIRS[1],
+                         "--max-epochs", "2", "--quiet")
+    assert_one_line(code, text, 2, str(out), "another dataset", "new --out")
+    code, text = run_cli(monkeypatch, capsys, "train", str(two_pairs), "--out", str(out), "--pairs", PAIRS[1],
+                         "--max-epochs", "3", "--quiet")
+    assert_one_line(code, text, 2, str(out), "other settings", "max_epochs 2, not 3", "new --out")
+    assert files_of(out) == before
 
 
 def test_no_validation_rows_trains_to_max_epochs_with_a_warning():
@@ -479,11 +553,11 @@ def test_an_interrupted_training_resumes_where_it_stopped_with_the_same_bytes(tw
     assert all(weight_bytes(out, n) == weight_bytes(tmp_path / "fresh", n) for n in PAIRS)
     assert {n: again["pairs"][n]["seed"] for n in PAIRS} == {n: fresh["pairs"][n]["seed"] for n in PAIRS}
     trained.clear()
-    train_all(two_pairs, out, seed=4, config=QUICK, plots=False)  # other settings: both train again
-    assert len(trained) == 2
+    with pytest.raises(TrainError, match="other settings"):  # finished MDEs are never replaced by others
+        train_all(two_pairs, out, seed=4, config=QUICK, plots=False)
+    assert trained == []
     (out / PAIRS[0] / "weights.safetensors").write_bytes(b"damaged")
-    trained.clear()
-    train_all(two_pairs, out, seed=4, config=QUICK, plots=False)  # a damaged MDE is trained again
+    train_all(two_pairs, out, seed=3, config=QUICK, plots=False)  # a damaged MDE is trained again
     assert trained == ["pickanalytical-pick-place"]
 
 

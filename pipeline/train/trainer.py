@@ -275,6 +275,12 @@ def hyperparameters(config: TrainConfig, base_seed: int) -> dict:
             "standardised": ["features", "target"], "base_seed": base_seed}
 
 
+def shared_settings(hyperparameters: dict) -> dict:
+    """An MDE's hyperparameters less its own seed (drawn from base_seed and its name): what all the MDEs
+    of one directory share."""
+    return {k: v for k, v in hyperparameters.items() if k != "seed"}
+
+
 def pair_entry(meta: dict) -> dict:
     """A pair's entry in metrics.json, from the meta.json `pipe train` wrote for it."""
     return {**meta["metrics"], "seed": (meta.get("hyperparameters") or {}).get("seed"), "tasks": meta["tasks"]}
@@ -339,6 +345,31 @@ def _check_layout(out: Path, per_task: bool) -> None:
                          f"another --out, or train with per_task")
 
 
+def _check_same_training(out: Path, data_dir: Path, dataset: dict, config: TrainConfig, seed: int) -> None:
+    """One MDE directory holds one dataset's MDEs trained with one set of settings, so that metrics.json
+    (one dataset hash and one set of hyperparameters for all its pairs) and eval's report (which reads
+    one MDE's settings) stay true: a run that would mix its MDEs with others, or replace finished ones,
+    is refused before it writes. What a meta.json leaves unrecorded is not judged, nor is an MDE whose
+    meta.json does not load (it is trained again when asked, and never listed in metrics.json)."""
+    want = shared_settings(hyperparameters(config, seed))
+    sets = [out / t for t in per_task_sets(out)] if config.per_task else [out]
+    for mde_dir in sorted(m.parent for s in sets for m in s.glob(f"*/{META_FILE}")):
+        try:
+            meta = read_meta(mde_dir)
+        except MDELoadError:
+            continue
+        name = mde_dir.relative_to(out)
+        made_from = meta.get("dataset_hash")
+        if made_from not in (None, dataset["content_hash"]):
+            raise TrainError(f"{out} holds MDEs trained on another dataset than {data_dir} ({name}: dataset "
+                             f"{made_from[:12]}); train into a new --out, or on the dataset they came from")
+        have = meta.get("hyperparameters")
+        if have is not None and shared_settings(have) != want:
+            key = next(k for k in (*want, *have) if have.get(k) != want.get(k))
+            raise TrainError(f"{out} holds MDEs trained with other settings ({name}: {key} {have.get(key)}, not "
+                             f"{want.get(key)}); train into a new --out, or with the settings they were trained with")
+
+
 def train_all(
     data_dir: str | os.PathLike,
     out_dir: str | os.PathLike,
@@ -354,7 +385,9 @@ def train_all(
     Pooled (the default) writes `<skill>__<model>/` per pair; with `config.per_task`, each task's rows
     train their own MDEs in `<task>/<skill>__<model>/`, with a metrics.json per task, and the top
     metrics.json names them `<task>/<skill>__<model>`. `progress(name, metrics)` is called after each
-    MDE (for a CLI's live output). Metrics of pairs trained earlier on the same dataset are kept.
+    MDE (for a CLI's live output). An MDE directory holds one dataset's MDEs trained with one set of
+    settings: MDEs there of another dataset or other settings are refused (TrainError); those trained
+    earlier on the same dataset with the same settings are kept, with their metrics.
     """
     with sole_writer(Path(out_dir)):  # one run writes an MDE directory at a time
         return _train_all(Path(data_dir), Path(out_dir), pairs, seed, config, plots, progress)
@@ -369,6 +402,7 @@ def _train_all(data_dir: Path, out: Path, pairs: Iterable[str | tuple[str, str]]
         raise TrainError(str(e)) from None
     names = resolve_pairs(pairs, dataset, data_dir)
     _check_layout(out, config.per_task)
+    _check_same_training(out, data_dir, dataset, config, seed)
     t_all = time.perf_counter()
     tables: dict[str, pd.DataFrame] = {}
     results: dict[Path, dict[str, dict]] = {}
@@ -419,7 +453,8 @@ def _write_metrics(out: Path, config: TrainConfig, dataset: dict, seed: int, res
     sets = [out / t for t in per_task_sets(out)] if config.per_task else [out]  # every trained set's dir exists
     merged: dict[str, dict] = {}
     for set_dir in sets:
-        pairs_here = _previous_pairs(set_dir, dataset["content_hash"], keep_out=set(results.get(set_dir, {})))
+        pairs_here = _previous_pairs(set_dir, dataset["content_hash"], shared_settings(hyperparameters(config, seed)),
+                                     keep_out=set(results.get(set_dir, {})))
         pairs_here.update(results.get(set_dir, {}))
         if config.per_task:
             write_json({**common, "task": set_dir.name, "pairs": dict(sorted(pairs_here.items()))},
@@ -432,9 +467,10 @@ def _write_metrics(out: Path, config: TrainConfig, dataset: dict, seed: int, res
     return metrics
 
 
-def _previous_pairs(out: Path, dataset_hash: str, keep_out: set[str]) -> dict[str, dict]:
-    """The metrics of MDEs an earlier call trained in `out` on the same dataset, from their meta.json
-    (its declared schema); a damaged one is left out, as it is trained again when asked for."""
+def _previous_pairs(out: Path, dataset_hash: str, settings: dict, keep_out: set[str]) -> dict[str, dict]:
+    """The metrics of MDEs an earlier call trained in `out` on the same dataset with the same settings,
+    from their meta.json (its declared schema); a damaged one is left out, as it is trained again when
+    asked for."""
     pairs = {}
     for path in sorted(out.glob(f"*/{META_FILE}")):
         if path.parent.name in keep_out:
@@ -443,7 +479,8 @@ def _previous_pairs(out: Path, dataset_hash: str, keep_out: set[str]) -> dict[st
             meta = read_meta(path.parent)
         except MDELoadError:
             continue
-        if meta.get("dataset_hash") == dataset_hash and meta.get("metrics") is not None:
+        if (meta.get("dataset_hash") == dataset_hash and meta.get("metrics") is not None
+                and shared_settings(meta.get("hyperparameters") or {}) == settings):
             pairs[path.parent.name] = pair_entry(meta)
     return pairs
 
