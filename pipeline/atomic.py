@@ -13,6 +13,14 @@ from typing import IO
 TMP_SUFFIX = ".tmp"
 
 
+def nearest_existing(path: Path) -> Path:
+    """`path` or its nearest existing parent: where a new file or folder at `path` would be made."""
+    existing = Path(path)
+    while not existing.exists() and existing.parent != existing:
+        existing = existing.parent
+    return existing
+
+
 def fsync_dir(directory: Path) -> None:
     """Make a rename in `directory` durable; not every platform can open a directory."""
     try:

@@ -322,6 +322,8 @@ def test_save_and_mdes_are_checked_before_anything_is_read(tmp_path):
             ({"save": tmp_path / "x.png"}, f"--save {tmp_path / 'x.png'}: the recording file must end in .rrd"),
             ({"save": tmp_path / "dir.rrd"}, f"--save {tmp_path / 'dir.rrd'} is a directory; give a file name ending "
                                              "in .rrd"),
+            ({"save": tmp_path / "f" / "sub" / "v.rrd"}, f"--save {tmp_path / 'f' / 'sub' / 'v.rrd'} lies under "
+                                                         f"{tmp_path / 'f'}, which is a file; choose another path"),
             ({"mdes": tmp_path / "f"}, f"--mdes {tmp_path / 'f'} is not a directory; give the directory written by "
                                        "`pipe train`"),
             ({"mdes": tmp_path / "none"}, "is not a directory")):

@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 import typer
 from pydantic import ValidationError
 
+from pipeline.atomic import nearest_existing
 from planner.errors import UserError
 from planner.schema import option_refusal
 
@@ -99,11 +100,7 @@ def check_out_dir(value: Path | None, kind: str | None = None) -> Path | None:
         refusal = out_refusal(path, kind)
         if refusal is not None:
             raise typer.BadParameter(refusal)
-    existing = path
-    while not existing.exists():
-        if existing.parent == existing:
-            break
-        existing = existing.parent
+    existing = nearest_existing(path)
     if not existing.is_dir():
         raise typer.BadParameter(f"{path} lies under {existing}, which is a file; choose another --out")
     if not os.access(existing, os.W_OK | os.X_OK):

@@ -46,6 +46,9 @@ class ViewRequest:
                 raise UserError(f"--save {save}: the recording file must end in .rrd")
             if save.is_dir():
                 raise UserError(f"--save {save} is a directory; give a file name ending in .rrd")
+            parent = atomic.nearest_existing(save.parent)
+            if not parent.is_dir():
+                raise UserError(f"--save {save} lies under {parent}, which is a file; choose another path")
         if self.mdes is not None and not self.mdes.is_dir():
             raise UserError(f"--mdes {self.mdes} is not a directory; give the directory written by `pipe train`")
 
