@@ -81,6 +81,20 @@ def test_strict_records_take_no_text_for_a_number_or_a_flag(schema, record, fiel
         schema.model_validate({**record, field: text})
 
 
+def test_a_runs_planning_modes_and_planner_settings_are_checked_as_collect_takes_them():
+    run = {"schema_version": SCHEMA_VERSION, "task": "rod-in-box", "seed": 0, "methods": ["simulator-only", "ours"],
+           "planner": {"timeout_s": float("inf"), "max_expansions": 100, "params_per_skill": 5, "drop_yaw_spread": 0.1},
+           "mdes": None}
+    assert RunInfo.model_validate(run).planner.timeout_s == float("inf")
+    assert RunInfo.model_validate({k: v for k, v in run.items() if k not in ("methods", "planner")}).planner is None
+    for field, bad, where in [("planner", {**run["planner"], "timeout_s": -1}, ("planner", "timeout_s")),
+                              ("planner", {**run["planner"], "guess": 1}, ("planner", "guess")),
+                              ("methods", ["simulator-only", "oracle"], ("methods", 1))]:
+        with pytest.raises(ValidationError) as e:
+            RunInfo.model_validate({**run, field: bad})
+        assert e.value.errors()[0]["loc"] == where
+
+
 def test_a_manifest_line_is_not_salvaged_unless_it_says_so_and_names_only_its_own_file():
     assert ManifestLine.model_validate(LINE).salvaged is False
     for bad in ("episodes/a\\b.mcap", "episodes/a\x00.mcap", "/episodes/a.mcap", "episodes/../a.mcap",

@@ -19,6 +19,7 @@ from typing import Annotated
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from planner.constants import DEVIATIONS, METHODS, MODELS, TASK_MODELS, TASK_SKILLS
+from planner.domain import PlannerSettings
 from planner.pairs import pair_name
 from planner.search import ANCHOR
 from planner.state import STATE_DIM
@@ -124,6 +125,9 @@ class RunInfo(BaseModel):
     schema_version: ThisVersion
     task: TaskName
     seed: int | None = Field(default=None, ge=0)
+    # collect's: the planning modes in rotation and the planner's settings (an import has neither)
+    methods: list[MethodField] | None = None
+    planner: PlannerSettings | None = None
 
 
 class _Strict(BaseModel):
