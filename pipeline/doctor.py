@@ -26,7 +26,7 @@ from pipeline.runs.format import EpisodeFileError
 from pipeline.runs.reader import read_episode, read_episode_metadata
 from pipeline.runs.salvage import salvage_episode
 from planner.digest import sha256_file
-from pipeline.runs.manifest import EPISODES, MANIFEST, parse_manifest, read_manifest
+from pipeline.runs.manifest import EPISODES, MANIFEST, disagreements, parse_manifest, read_manifest
 from pipeline.runs.kinds import require_run_dir
 from pipeline.runs.run_dir import (
     BROKEN, RUN_INFO, RunVersionError, free_name, read_run_info, unlisted_files,
@@ -35,8 +35,6 @@ from pipeline.sole_writer import sole_writer
 from planner.errors import UserError
 
 REPAIRABLE = ("truncated", "no-summary")  # check_episode codes that salvage_episode can fix
-# Manifest keys the episode's own metadata also records: they must agree.
-AGREEING_KEYS = ("episode", "task", "seed", "planner", "plan_found", "goal_reached", "n_transitions")
 ORIG_SUFFIX = ".orig"
 SALVAGE_SUFFIX = ".salvaged"
 
@@ -111,8 +109,7 @@ def _agreement(entry: dict, run_info_task: str | None, path: Path) -> list[Findi
         md = read_episode_metadata(path)
     except EpisodeFileError:
         return []  # check_episode has already said why
-    keys = [k for k in AGREEING_KEYS if not (k == "n_transitions" and entry.get("salvaged"))]
-    diffs = [f"{k}: manifest {entry.get(k)!r}, file {md.get(k)!r}" for k in keys if k in md and md[k] != entry.get(k)]
+    diffs = disagreements(entry, md)
     out = [_error("manifest-mismatch", rel, "; ".join(diffs))] if diffs else []
     if run_info_task is not None and entry["task"] != run_info_task:
         out.append(_error("manifest-mismatch", rel, f"task {entry['task']!r}, the run is {run_info_task!r}"))

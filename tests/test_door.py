@@ -295,6 +295,26 @@ def test_augment_refuses_a_symlinked_episode(run, tmp_path):
     _refused_by_augment(run, "symbolic link")
 
 
+@pytest.mark.parametrize("key, value", [("n_transitions", 5), ("planner", "simulator-only"), ("seed", 7),
+                                        ("goal_reached", True)])
+def test_augment_refuses_a_manifest_line_its_file_disagrees_with(run, key, value):
+    lines = lines_of(run)
+    lines[1][key] = value
+    write_lines(run, lines)
+    _refused_by_augment(run, str(run / "episodes" / "episode_000001.mcap"), "disagrees with its line in",
+                        f"({key}: manifest {value!r}, file")
+
+
+def test_augment_refuses_an_episode_holding_fewer_transitions_than_its_metadata(run, monkeypatch):
+    from dataclasses import replace
+
+    from pipeline.augment import runs
+
+    real = runs.read_episode
+    monkeypatch.setattr(runs, "read_episode", lambda path: replace(real(path), transitions=real(path).transitions[:1]))
+    _refused_by_augment(run, "episode_000000.mcap holds 1 transitions, its metadata and manifest line 2")
+
+
 def test_augment_reads_a_good_run(run):
     eps = load_runs([run])
     assert [e.episode for e in eps] == [f"run/episode_{i:06d}" for i in range(3)]

@@ -12,10 +12,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pipeline.augment.source import DatasetError, EpisodeTransitions
-from pipeline.runs.reader import read_episode
+from pipeline.runs.reader import read_episode, read_episode_metadata
 from planner.digest import sha256_file
 from pipeline.reporting import SILENT, Reporter
-from pipeline.runs.manifest import MANIFEST, RunError, episode_path, parse_manifest
+from pipeline.runs.manifest import MANIFEST, RunError, disagreements, episode_path, parse_manifest
 from pipeline.runs.run_dir import files_on_disk, read_run_info
 from planner.errors import UserError
 
@@ -61,6 +61,9 @@ def verified_entries(run: Path, contents: dict[str, str]) -> list[dict]:
             raise DatasetError(f"{path} has the same content as {contents[sha]}: an episode may be used once; "
                                f"{FIX}")
         contents[sha] = str(path)
+        diffs = disagreements(e, read_episode_metadata(path))  # its summary only: no message is read yet
+        if diffs:
+            raise DatasetError(f"{path} disagrees with its line in {run / MANIFEST} ({diffs[0]}); {FIX}")
     listed = {e["file"] for e in manifest.entries}
     for path in files_on_disk(run):  # every episode of the run is read or refused, none left out unseen
         if path.relative_to(run).as_posix() not in listed:
@@ -97,6 +100,9 @@ def load_runs(run_dirs: Sequence[Path], progress: Reporter = SILENT) -> list[Epi
     for run, entries in checked:
         for e in entries:
             ep = read_episode(run / e["file"])
+            if not e.get("salvaged") and len(ep.transitions) != e["n_transitions"]:
+                raise DatasetError(f"{ep.path} holds {len(ep.transitions)} transitions, its metadata and "
+                                   f"manifest line {e['n_transitions']}; {FIX}")
             # the task its line (checked against run.json above) gives: the one declared source of it
             out.append(EpisodeTransitions(episode_id(run, e), e["task"], ep.transitions))
             progress.advance()

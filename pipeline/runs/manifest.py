@@ -74,6 +74,18 @@ def require_valid_lines(run_dir: Path) -> Manifest:
     return m
 
 
+# Keys of a manifest line that the episode's own metadata also records: they must agree.
+AGREEING_KEYS = ("episode", "task", "seed", "planner", "plan_found", "goal_reached", "n_transitions")
+
+
+def disagreements(entry: dict, metadata: dict) -> list[str]:
+    """Where a manifest line and its episode file's metadata differ, "key: manifest X, file Y" each; a
+    salvaged file holds fewer transitions than it was collected with, as its line says."""
+    keys = [k for k in AGREEING_KEYS if not (k == "n_transitions" and entry.get("salvaged"))]
+    return [f"{k}: manifest {entry.get(k)!r}, file {metadata.get(k)!r}" for k in keys
+            if k in metadata and metadata[k] != entry.get(k)]
+
+
 def episode_path(run_dir: Path, entry: dict) -> Path:
     """The episode file of a valid entry; a symbolic link (which could lead out of the run) is refused."""
     path = Path(run_dir) / entry["file"]
