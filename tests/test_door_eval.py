@@ -10,10 +10,11 @@ import shutil
 import pytest
 from cli_helpers import run_cli
 from test_door import one_line_exit_2
-from test_results import fake_eval
+from test_results import fake_eval, trial
 
 from pipeline.evaluate import runner
 from pipeline.runs.trials import TRIALS
+from pipeline.seeds import job_seed
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 from planner.mde import MDESet
@@ -135,3 +136,88 @@ def test_retrained_identical_mdes_resume(tmp_path, monkeypatch):
     ran.clear()
     runner.evaluate(req)
     assert ran == []
+
+
+# --- the finished trials a resume keeps: this evaluation's held-out trials, recorded in eval.json --
+
+
+def _files(out) -> dict:
+    return {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.is_file()}
+
+
+def _edit_line(path, n: int, **changes) -> None:
+    """Line n (from 1) of trials.jsonl with `changes`; a value None drops the key."""
+    lines = path.read_text().splitlines()
+    t = json.loads(lines[n - 1])
+    t.update(changes)
+    lines[n - 1] = json.dumps({k: v for k, v in t.items() if v is not None})
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_trials_without_their_eval_json_are_refused_and_nothing_is_touched(tmp_path, monkeypatch, capsys):
+    """Which MDEs and settings made them is unknown: a resume would record its own as theirs."""
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    runner.evaluate(req)
+    (req.out / runner.EVAL_INFO).unlink()
+    with (req.out / TRIALS).open("a") as f:
+        f.write('{"task": "rod-in-box", "meth')  # a line cut by a crash: dropped only by a resume that runs
+    before = _files(req.out)
+    ran.clear()
+    code, text = run_cli(monkeypatch, capsys, *eval_args(req, "--timeout", "7"))
+    one_line_exit_2(code, text, str(req.out / TRIALS), "without the eval.json", "restore", "move")
+    assert ran == [] and _files(req.out) == before
+
+
+@pytest.mark.parametrize(("changes", "words"), [
+    ({"seed": 12345}, ("trial 0", "seed 12345", "held-out")),  # another start than trial 0's
+    ({"trial": 999}, ("trial 999", "held-out")),  # trial 0's start, named another trial
+    ({"trial": 1}, ("trial 1", "held-out")),
+    ({"trial": None}, ("no trial index",)),  # cannot be told which held-out start it is
+])
+def test_a_trial_line_that_is_not_its_trial_s_held_out_start_is_refused(tmp_path, monkeypatch, capsys,
+                                                                        changes, words):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    runner.evaluate(req)
+    _edit_line(req.out / TRIALS, 1, **changes)
+    before = _files(req.out)
+    ran.clear()
+    code, text = run_cli(monkeypatch, capsys, *eval_args(req))
+    one_line_exit_2(code, text, f"{req.out / TRIALS} line 1", *words)
+    assert ran == [] and _files(req.out) == before
+    code, text = run_cli(monkeypatch, capsys, "compare", str(req.out), str(req.out))  # every reader refuses it
+    one_line_exit_2(code, text, f"{TRIALS} line 1", *words)
+
+
+def test_a_trial_of_a_task_eval_json_does_not_record_is_refused(tmp_path, monkeypatch, capsys):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    runner.evaluate(req)
+    drawer = trial("rod-in-drawer", "ours", job_seed(req.seed, "eval", "rod-in-drawer", 0), True, 1.0)
+    with (req.out / TRIALS).open("a") as f:
+        f.write(json.dumps(dict(drawer, trial=0)) + "\n")
+    before = _files(req.out)
+    ran.clear()
+    code, text = run_cli(monkeypatch, capsys, *eval_args(req))
+    one_line_exit_2(code, text, f"{TRIALS} line 7", "rod-in-drawer", "eval.json")
+    assert ran == [] and _files(req.out) == before
+
+
+def test_a_resume_keeps_the_held_out_trials_of_other_methods_tasks_and_trial_counts(tmp_path, monkeypatch):
+    """eval.json records per task the MDEs, settings and base seed, not the methods or the trial count:
+    finished trials of methods or trials not asked for now are this evaluation's too and stay, and
+    results.json counts every trial of the directory."""
+    req, ran, seeds = fake_eval(tmp_path, monkeypatch)
+    runner.evaluate(req)
+    info = json.loads((req.out / runner.EVAL_INFO).read_text())
+    info["tasks"]["rod-in-drawer"] = info["tasks"][req.task]  # another task evaluated into the same directory
+    (req.out / runner.EVAL_INFO).write_text(json.dumps(info))
+    drawer = trial("rod-in-drawer", "ours", job_seed(req.seed, "eval", "rod-in-drawer", 5), True, 1.0)
+    with (req.out / TRIALS).open("a") as f:
+        f.write(json.dumps(dict(drawer, trial=5)) + "\n")
+    ran.clear()
+    res = runner.evaluate(dataclasses.replace(req, trials=2, methods=("ours",)))  # fewer trials, one method
+    assert ran == []
+    assert res[req.task]["ours"]["trials"] == res[req.task]["simulator-only"]["trials"] == 3
+    assert res["rod-in-drawer"]["ours"]["trials"] == 1
+    res = runner.evaluate(dataclasses.replace(req, trials=4))  # more trials: only the new ones run
+    assert ran == [("ours", 3), ("simulator-only", 3)]
+    assert res[req.task]["ours"]["seeds"] == sorted(seeds + [job_seed(req.seed, "eval", req.task, 3)])

@@ -265,7 +265,8 @@ def fake_eval(tmp_path, monkeypatch) -> tuple[runner.EvalRequest, list, list[int
 
     def fake_trial(spec):
         ran.append((spec.method, spec.trial))
-        return trial(spec.task, spec.method, spec.seed, spec.trial % 2 == 0, 1.0 + spec.trial)
+        # a line as run_trial writes it: its trial index beside its held-out seed
+        return dict(trial(spec.task, spec.method, spec.seed, spec.trial % 2 == 0, 1.0 + spec.trial), trial=spec.trial)
 
     monkeypatch.setattr(runner, "run_trial", fake_trial)
     req = runner.EvalRequest("rod-in-box", mdes, 3, tmp_path / "EVAL", methods=("ours", "simulator-only"), seed=4)
@@ -348,8 +349,9 @@ def test_job_seeds_stay_those_the_published_results_were_made_with():
 def test_evaluate_resumes_only_the_missing_trials(tmp_path, monkeypatch):
     req, ran, seeds = fake_eval(tmp_path, monkeypatch)
     out = req.out
-    # a first run killed after three trials
+    # a first run killed after three trials (it recorded its identity before the first)
     out.mkdir()
+    runner.check_identity(out, req, set())
     (out / TRIALS).write_text("".join(json.dumps(runner.run_trial(s)) + "\n" for s in req.specs()[:3]))
     ran.clear()
 
@@ -398,6 +400,7 @@ def test_evaluate_after_a_cut_line_keeps_every_new_trial(tmp_path, monkeypatch):
     out = req.out
     lines = [json.dumps(runner.run_trial(s)) for s in req.specs()[:3]]
     out.mkdir()
+    runner.check_identity(out, req, set())  # as the first run did before its first trial
     (out / TRIALS).write_text(lines[0] + "\n" + lines[1] + "\n" + lines[2][:25])  # killed mid-write
     ran.clear()
     res = runner.evaluate(req)

@@ -16,8 +16,7 @@ from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import Executor, check_executor, check_sim_workers, hand_over, run_jobs, sim_backend
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.schemas import EVAL_INFO, RESULTS_FILE, TrialCount
-from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, read_eval_info, read_trials
-from pipeline.seeds import job_seed
+from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, held_out_seed, read_eval_info, read_trials
 from pipeline.sole_writer import sole_writer
 from planner.constants import METHODS, SCHEMA_VERSION
 from planner.errors import UserError
@@ -59,7 +58,7 @@ class EvalRequest:
         object.__setattr__(self, "mde_set", MDESet.load(self.mdes_dir, self.task))
 
     def specs(self) -> list[TrialSpec]:
-        return [TrialSpec(self.task, m, i, job_seed(self.seed, "eval", self.task, i), self.planner,
+        return [TrialSpec(self.task, m, i, held_out_seed(self.seed, self.task, i), self.planner,
                           str(Path(self.mdes_dir).resolve()), sim_workers=self.sim_workers,
                           sim_backend=sim_backend(self.executor))
                 for i in range(self.trials) for m in self.methods]
@@ -72,9 +71,9 @@ def evaluate(req: EvalRequest, *, progress: Reporter = SILENT) -> dict:
 
 def _evaluate(req: EvalRequest, progress: Reporter) -> dict:
     out = req.out
-    trials = read_trials(out)  # checks every whole line before the cut one (if any) is dropped
+    trials = read_trials(out)  # checks every whole line, and against eval.json, before anything is written
+    check_identity(out, req, {t["task"] for t in trials})
     drop_cut_line(out)
-    check_identity(out, req, any(t["task"] == req.task for t in trials))
     settings = mde_settings(req.mde_set)
     done = {(t["task"], t["method"], t["seed"]) for t in trials}
     todo = [s for s in req.specs() if s.key not in done]
@@ -107,15 +106,19 @@ def identity(req: EvalRequest) -> dict:
     return {"seed": req.seed, "planner": asdict(req.planner), "mdes_digest": mdes_digest(req.mde_set)}
 
 
-def check_identity(out: Path, req: EvalRequest, has_trials: bool) -> None:
-    """Refuse to resume a task's trials made with other MDEs or settings; record the identity (in
-    eval.json, before the first trial) when the task has no trials yet or none was recorded."""
+def check_identity(out: Path, req: EvalRequest, tasks_with_trials: set[str]) -> None:
+    """Refuse to resume a task's trials made with other MDEs or settings, or trials whose MDEs and
+    settings are unknown (read_trials has refused those of a task eval.json does not record); record
+    the identity (in eval.json, before the first trial) when the task has no trials yet."""
     path = out / EVAL_INFO
-    info = read_eval_info(out, f"choose another --out, or delete {path} and {out / TRIALS} to start afresh") or {
-        "schema_version": SCHEMA_VERSION, "tasks": {}}
+    found = read_eval_info(out, f"choose another --out, or delete {path} and {out / TRIALS} to start afresh")
+    if found is None and tasks_with_trials:  # recording this run's identity would claim them as its own
+        raise UserError(f"{out / TRIALS} holds trials without the {EVAL_INFO} that says which MDEs and settings "
+                        f"made them; restore {path}, or move {out / TRIALS} aside to start afresh")
+    info = found or {"schema_version": SCHEMA_VERSION, "tasks": {}}
     want = identity(req)
     have = info["tasks"].get(req.task)
-    if has_trials and have is not None and have != want:
+    if req.task in tasks_with_trials and have != want:
         what = next(k for k in want if have.get(k) != want[k])
         made = {"mdes_digest": "other MDEs", "planner": "other planner settings", "seed": "another --seed"}[what]
         raise UserError(f"{out} holds {req.task} trials made with {made} than this run's; choose another --out "
