@@ -27,12 +27,16 @@ def check_executor(executor: str, ray_address: str | None = None) -> None:
         raise UserError(f"--ray-address {ray_address} needs --executor ray; without it the jobs run on this machine")
 
 
-def check_sim_workers(executor: str, workers: int, sim_workers: int) -> None:
-    """Local simulator workers are processes: with `workers` jobs at once, each job's pool adds
-    `sim_workers` busy processes, and more of them than cores only queue for the same cores. On Ray
-    they are actors, and the cluster's CPUs bound the jobs in flight instead (`_run_ray`)."""
+def check_sim_workers(executor: str, workers: int | None, sim_workers: int) -> None:
+    """Local simulator workers are processes: with `workers` jobs at once (None: one plan, a command
+    without --workers), each job's pool adds `sim_workers` busy processes, and more of them than cores
+    only queue for the same cores. On Ray they are actors, and the cluster's CPUs bound the jobs in
+    flight instead (`_run_ray`)."""
     cores = os.cpu_count() or 1
-    if sim_workers > 1 and executor == "local" and workers * sim_workers > cores:
+    if sim_workers > 1 and executor == "local" and (workers or 1) * sim_workers > cores:
+        if workers is None:  # one plan (pipe plan): no --workers to trade against
+            raise UserError(f"--sim-workers {sim_workers}: more busy processes than the {cores} cores; keep it "
+                            f"at most {cores}")
         raise UserError(f"--workers {workers} x --sim-workers {sim_workers} = {workers * sim_workers} busy "
                         f"processes on {cores} cores; keep their product at most {cores} "
                         f"(e.g. --workers 1 --sim-workers {cores})")

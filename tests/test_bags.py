@@ -405,6 +405,31 @@ def test_recordings_imported_together_are_numbered_in_order_and_the_models_close
     assert len(closed) == 1  # the import's own simulator pool, once its predictions are made
 
 
+def test_a_mapping_that_is_a_directory_or_missing_is_named_as_such(tmp_path):
+    from pipeline.bags.mapping import load_mapping
+
+    with pytest.raises(MappingError, match=f"mapping file {tmp_path} is a directory; give the mapping's TOML file"):
+        load_mapping(tmp_path)
+    with pytest.raises(MappingError, match="mapping file .*none.toml not found"):
+        load_mapping(tmp_path / "none.toml")
+
+
+def test_append_into_a_collected_run_is_refused_naming_what_the_run_is(box_bag, tmp_path):
+    from pipeline.bags.importer import ImportRequest, import_bags
+    from pipeline.runs.run_dir import RUN_INFO
+    from planner.constants import SCHEMA_VERSION
+
+    out = tmp_path / "RUN"
+    out.mkdir()
+    (out / RUN_INFO).write_text(json.dumps({"schema_version": SCHEMA_VERSION, "task": "rod-in-box", "seed": 0,
+                                            "methods": ["simulator-only"], "mdes": None}))
+    with pytest.raises(UserError) as e:
+        import_bags(ImportRequest((box_bag,), write_text(tmp_path / "m.toml", BOX_MAPPING), out, append=True))
+    assert str(e.value) == (f"{out} is a run `pipe collect` made; --append adds recordings only to a run of "
+                            "`pipe import-bag`: choose another --out")
+    assert sorted(p.name for p in out.iterdir()) == [RUN_INFO]
+
+
 def test_append_into_a_folder_that_is_no_run_yet_starts_at_episode_0(box_bag, tmp_path):
     from pipeline.bags.importer import ImportRequest, import_bags
 

@@ -207,7 +207,7 @@ def test_a_plan_request_declares_the_method_and_the_simulator_workers(monkeypatc
         PlanRequest(TASK, 3, "psychic", PlannerSettings())
     with pytest.raises(UserError, match=r"^--seed: Input should be greater than or equal to 0 \(got -1\)$"):
         PlanRequest(TASK, -1, "ours", PlannerSettings())
-    with pytest.raises(UserError, match=r"--sim-workers 3 = 3 busy processes on 2 cores"):
+    with pytest.raises(UserError, match=r"^--sim-workers 3: more busy processes than the 2 cores; keep it at most 2$"):
         PlanRequest(TASK, 3, "ours", PlannerSettings(), sim_workers=3)
 
 

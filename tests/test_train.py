@@ -244,7 +244,7 @@ def test_missing_pair_and_empty_table(trained, tmp_path):
     root, _, _ = trained
     with pytest.raises(TrainError, match="open-drawer__simulator"):
         train_all(root / "DATA", tmp_path, pairs=[("open-drawer", "simulator")])
-    with pytest.raises(TrainError, match="not a <skill>__<model>"):
+    with pytest.raises(TrainError, match=r"'nonsense' is not a <skill>__<model> pair; .*DATA has pick__analytical-pick-place"):
         train_all(root / "DATA", tmp_path, pairs=["nonsense"])
     with pytest.raises(TrainError, match="empty"):
         train_pair(pd.DataFrame(columns=table_columns("pick")), "pick", "simulator", TrainConfig())

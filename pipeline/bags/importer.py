@@ -26,7 +26,7 @@ from pipeline.readable import special_kind
 from pipeline.reporting import SILENT, Reporter
 from pipeline.collect.episode import package_version, predict_all
 from pipeline.runs.manifest import EPISODES, RunError, read_manifest, write_manifest
-from pipeline.runs.run_dir import RunDir, episode_file, verify_run, write_identity
+from pipeline.runs.run_dir import RUN_INFO, RunDir, episode_file, read_run_info, verify_run, write_identity
 from pipeline.runs.writer import write_episode
 from pipeline.sole_writer import sole_writer
 from planner.digest import sha256_tree
@@ -205,6 +205,9 @@ def _import_bags(req: ImportRequest, models: ModelSource | None, progress: Repor
     appending = req.append and out.is_dir() and any(out.iterdir())
     first, run, new = 0, RunDir(out), False
     if appending:
+        if (out / RUN_INFO).exists() and read_run_info(out, "choose another --out").get("source") != SOURCE:
+            raise RunError(f"{out} is a run `pipe collect` made; --append adds recordings only to a run of "
+                           f"`pipe import-bag`: choose another --out")
         new = run.check(identity)  # fail before the slow part
         first = _next_index(out)
     digests = _refuse_repeats(out if appending else None, req.bags)

@@ -213,6 +213,8 @@ def mapping_from_dict(d: dict[str, Any], source: str = "mapping") -> Mapping:
 
 def load_mapping(path: Path) -> Mapping:
     path = Path(path)
+    if path.is_dir():
+        raise MappingError(f"mapping file {path} is a directory; give the mapping's TOML file")
     if not path.is_file():
         raise MappingError(f"mapping file {path} not found")
     try:

@@ -40,7 +40,7 @@ class PlanRequest:
     sim_workers: AtLeastOne = 1
 
     def __post_init__(self) -> None:
-        check_sim_workers("local", 1, self.sim_workers)
+        check_sim_workers("local", None, self.sim_workers)
 
 
 @app.command("plan", short_help="Plan with one method, execute the plan, report statistics.")

@@ -259,7 +259,8 @@ def resolve_pairs(requested: Iterable[str | tuple[str, str]] | None, dataset: di
         try:
             split_pair_name(name)
         except ValueError:
-            raise TrainError(f"{name!r} is not a <skill>__<model> pair") from None
+            raise TrainError(f"{name!r} is not a <skill>__<model> pair; {data_dir} has "
+                             f"{', '.join(available) or 'none'}") from None
         if name not in dataset["pairs"]:
             raise TrainError(
                 f"pair {name} has no table in {data_dir} (available: {', '.join(available) or 'none'}); "
