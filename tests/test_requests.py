@@ -52,6 +52,15 @@ def test_a_collect_request_refuses_a_bad_argument_in_one_line_naming_it(given, l
     assert str(e.value) == line and type(e.value) is UserError
 
 
+@pytest.mark.parametrize("method", ["ours", "one-queue"])
+def test_a_rotation_with_a_method_of_learned_preconditions_needs_mdes(method):
+    with pytest.raises(UserError) as e:
+        _collect(rotation=("simulator-only", method))
+    assert str(e.value) == (f"the planning modes in rotation include {method}, which plans with learned MDEs; give "
+                            f"--mdes, or leave {method} out of the recipe's collect.methods")
+    assert _collect(rotation=("simulator-only", method), mdes_dir=MDES).methods == ("simulator-only", method)
+
+
 def test_a_replaced_request_is_checked_again():
     req = _collect()
     with pytest.raises(UserError, match=r"^--episodes: Input should be greater than or equal to 1 \(got 0\)$"):
@@ -108,8 +117,11 @@ def test_the_other_requests_declare_their_arguments(tmp_path):
         ViewRequest(tmp_path, spawn=1)
 
 
+MDES = Path(__file__).parent  # any existing directory: these requests are planned, never collected
+
+
 def _plan(rotation: tuple[str, ...], n: int = 12, **given) -> list[tuple[int, str, float]]:
-    req = _collect(rotation=rotation, episodes=n, explore_band=0.5, round=1, **given)
+    req = _collect(rotation=rotation, episodes=n, explore_band=0.5, round=1, mdes_dir=MDES, **given)
     return [(s.index, s.method, s.explore_band) for s in map(req.spec, req.indices)]
 
 

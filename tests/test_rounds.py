@@ -100,7 +100,7 @@ def test_later_rounds_may_keep_baselines_beside_ours_and_ours_explores_every_oth
     def plan(rotation, first):
         req = CollectRequest(run_dir=Path("/nonexistent/run"), task="rod-in-box", episodes=8, seed=1,
                              config=rec.collect, recipe_name="r", round=1, explore_band=0.5,
-                             first_index=first, rotation=rotation)
+                             first_index=first, rotation=rotation, mdes_dir=Path(__file__).parent)  # never read
         return [(s.method, s.explore_band) for s in map(req.spec, req.indices)]
 
     # ours alone: the odd-numbered episodes explore, as before there was a choice
