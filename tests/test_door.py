@@ -417,18 +417,21 @@ def test_every_reader_of_a_run_refuses_another_schema_version(run, command, monk
 
 
 @pytest.mark.parametrize("damage, words", [
-    ("changed file", ["episode_000001.mcap differs from its line", "pipe doctor"]),
+    ("changed file", ["episode_000001.mcap", "sha256", "pipe doctor"]),
     ("bad line", ["manifest.jsonl line 2", "not valid JSON"]),
+    ("lost line", ["episode_000001.mcap is on disk but not in", "manifest.jsonl", "pipe collect"]),
 ])
-@pytest.mark.parametrize("command", ["view", "export-bag"])
-def test_view_and_export_refuse_a_damaged_run(run, command, damage, words, monkeypatch, capsys, tmp_path):
+@pytest.mark.parametrize("command", ["view", "export-bag", "augment"])
+def test_view_export_and_augment_refuse_a_damaged_run(run, command, damage, words, monkeypatch, capsys, tmp_path):
     if damage == "changed file":
         with open(run / "episodes" / "episode_000001.mcap", "ab") as f:
             f.write(b"\0")
+    elif damage == "lost line":  # read as listed, the run would lose that episode unsaid
+        write_lines(run, [line for line in lines_of(run) if line["episode"] != 1])
     else:
         text = (run / MANIFEST).read_text().splitlines()
         (run / MANIFEST).write_text("\n".join([text[0], "{not json", *text[2:]]) + "\n")
-    out = tmp_path / ("v.rrd" if command == "view" else "bag")
+    out = tmp_path / {"view": "v.rrd", "export-bag": "bag", "augment": "data"}[command]
     code, text = run_cli(monkeypatch, capsys, command, str(run), "--save" if command == "view" else "--out", str(out))
     one_line_exit_2(code, text, *words)
     assert not out.exists()

@@ -16,7 +16,7 @@ from pipeline.runs.reader import read_episode, read_episode_metadata
 from planner.digest import sha256_file
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.manifest import MANIFEST, RunError, disagreements, episode_path, parse_manifest
-from pipeline.runs.run_dir import files_on_disk, read_run_info
+from pipeline.runs.run_dir import check_all_listed, read_run_info
 from planner.errors import UserError
 
 FIX = "run `pipe doctor RUN` to see every problem, then rerun `pipe collect` with the same settings"
@@ -64,12 +64,10 @@ def verified_entries(run: Path, contents: dict[str, str]) -> list[dict]:
         diffs = disagreements(e, read_episode_metadata(path))  # its summary only: no message is read yet
         if diffs:
             raise DatasetError(f"{path} disagrees with its line in {run / MANIFEST} ({diffs[0]}); {FIX}")
-    listed = {e["file"] for e in manifest.entries}
-    for path in files_on_disk(run):  # every episode of the run is read or refused, none left out unseen
-        if path.relative_to(run).as_posix() not in listed:
-            raise DatasetError(f"{path} is on disk but not in {run / MANIFEST} (an interrupted collection?); "
-                               f"rerun `pipe collect` with the same settings to record it, or move the file out "
-                               f"of the run")
+    try:  # every episode of the run is read or refused, none left out unseen
+        check_all_listed(run, manifest.entries)
+    except RunError as err:
+        raise DatasetError(str(err)) from None
     return sorted(manifest.entries, key=lambda e: e["episode"])
 
 

@@ -40,6 +40,16 @@ def unlisted_files(run_dir: Path, entries: list[dict]) -> list[Path]:
     return [p for p in files_on_disk(run_dir) if p.relative_to(run_dir).as_posix() not in listed]
 
 
+def check_all_listed(run_dir: Path, entries: list[dict]) -> None:
+    """Refuse a run with an episode file its manifest does not list: a reader of its listed episodes
+    would leave that one out unsaid."""
+    unlisted = unlisted_files(run_dir, entries)
+    if unlisted:
+        raise RunError(f"{unlisted[0]} is on disk but not in {Path(run_dir) / MANIFEST} (an interrupted "
+                       f"collection?); rerun `pipe collect` with the same settings to record it, or move the file "
+                       f"out of the run")
+
+
 def check_run_info_if_present(run_dir: Path) -> None:
     """A run.json, when the run has one, checked against its schema (this tool's version among it);
     readers that also take a bare folder of episode files (inspect, view, export-bag) call it."""
@@ -50,8 +60,9 @@ def check_run_info_if_present(run_dir: Path) -> None:
 def listed_episodes(run_dir: Path) -> list[tuple[int, Path, str | None]]:
     """(episode number, file, its sha256) of a run, in order: from its manifest (the first line of a
     number counts; the sha256 checked against the file), or every episodes/*.mcap when it has none (no
-    sha256 known). A run whose run.json or manifest is damaged, or whose listed file is missing or
-    differs from its line's sha256, is refused (`pipe doctor` says more)."""
+    sha256 known). A run whose run.json or manifest is damaged, whose listed file is missing or differs
+    from its line's sha256, or that holds a file its manifest does not list, is refused (`pipe doctor`
+    says more)."""
     run_dir = Path(run_dir)
     check_run_info_if_present(run_dir)
     manifest = parse_manifest(run_dir)
@@ -59,6 +70,7 @@ def listed_episodes(run_dir: Path) -> list[tuple[int, Path, str | None]]:
         raise RunError(manifest.problems[0].message)
     if not manifest.entries:
         return [(i, path, None) for i, path in enumerate(files_on_disk(run_dir))]
+    check_all_listed(run_dir, manifest.entries)
     seen: dict[int, tuple[Path, str]] = {}
     for e in sorted(manifest.entries, key=lambda e: int(e["episode"])):
         seen.setdefault(int(e["episode"]), (run_dir / e["file"], e["sha256"]))
