@@ -81,6 +81,15 @@ def test_strict_records_take_no_text_for_a_number_or_a_flag(schema, record, fiel
         schema.model_validate({**record, field: text})
 
 
+def test_an_episode_of_another_state_layout_is_refused():
+    from planner.state import layout
+
+    assert EpisodeMetadata.model_validate({**META, "state_layout": layout()}).state_layout == layout()
+    reordered = {**layout(), "fields": list(reversed(layout()["fields"]))}
+    with pytest.raises(ValidationError, match="not the state layout this version reads"):
+        EpisodeMetadata.model_validate({**META, "state_layout": reordered})
+
+
 def test_a_runs_planning_modes_and_planner_settings_are_checked_as_collect_takes_them():
     run = {"schema_version": SCHEMA_VERSION, "task": "rod-in-box", "seed": 0, "methods": ["simulator-only", "ours"],
            "planner": {"timeout_s": float("inf"), "max_expansions": 100, "params_per_skill": 5, "drop_yaw_spread": 0.1},

@@ -22,7 +22,7 @@ from planner.constants import DEVIATIONS, METHODS, MODELS, TASK_MODELS, TASK_SKI
 from planner.domain import PlannerSettings
 from planner.pairs import pair_name
 from planner.search import ANCHOR
-from planner.state import STATE_DIM
+from planner.state import STATE_DIM, layout
 from planner.schema import (  # noqa: F401  (SchemaError, schema_error, validate: used by the readers)
     Count, Finite, Int, ModelName, NonNegative, SchemaError, Sha256, SkillName, TaskName, ThisVersion, one_of,
     schema_error, validate,
@@ -99,6 +99,15 @@ class EpisodeMetadata(BaseModel):
     planner: str | None = Field(default=None, min_length=1)
     plan_found: bool | None = None
     goal_reached: bool | None = None
+    # the order of the state vector's fields: another one would be read into the wrong fields
+    state_layout: dict | None = None
+
+    @field_validator("state_layout")
+    @classmethod
+    def _this_layout(cls, v: dict | None) -> dict | None:
+        if v is not None and v != layout():
+            raise ValueError(f"not the state layout this version reads (fields {', '.join(layout()['fields'])})")
+        return v
 
 
 class SearchTotals(BaseModel):
