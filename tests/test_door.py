@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_helpers import assert_one_line, run_cli
+from cli_helpers import assert_one_line, run_cli, run_cli_streams
 from test_view import make_episode, make_mdes
 
 from pipeline.augment.runs import load_runs
@@ -447,6 +447,11 @@ def test_inspect_says_where_a_runs_manifest_and_files_disagree(run, monkeypatch,
     assert report["episodes"] == 3 and len(report["manifest_problems"]) == 2
     assert "line 3: not valid JSON" in report["manifest_problems"][0]
     assert report["manifest_problems"][1] == "1 episode file(s) not in manifest.jsonl"
+    monkeypatch.setenv("COLUMNS", "60")  # a narrow terminal: each problem is still one line, for grep
+    code, out, err = run_cli_streams(monkeypatch, capsys, "inspect", str(run))
+    assert code == 1 and [line.startswith(str(run / "manifest.jsonl")) or line.startswith("1 episode file")
+                          for line in err.splitlines()] == [True, True]
+    assert all(line.endswith(f"`pipe doctor {run}` says more") for line in err.splitlines())
 
 
 def test_doctor_points_from_the_output_of_rounds_to_its_first_four_runs(run, monkeypatch, capsys, tmp_path):

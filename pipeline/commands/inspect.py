@@ -50,7 +50,7 @@ def _print(report) -> None:
     summary.add_row("goal reached", f"{report.goal_reached}/{n} ({rate})")
     console.print(summary)
     for problem in report.manifest_problems:
-        Console(stderr=True).print(f"[yellow]{problem}; `pipe doctor {report.path}` says more[/yellow]")
+        Console(stderr=True).print(f"[yellow]{problem}; `pipe doctor {report.path}` says more[/yellow]", soft_wrap=True)
     if report.deviations:
         dev = Table(title="deviation of each model's prediction from the observed next state (m)",
                     caption="paper: the paper's measure (mean, max); contact: + 0.1 m per rod on the wrong support; "
