@@ -64,6 +64,8 @@ def test_targets_outside_workspace_are_rejected(drawer_task, skill, params):
     s = make_state(ee=(0.5, 0.12, 0.0115, math.pi / 2), width=C.ROD_WIDTH, drawer=DRAWER_CLOSED) \
         if skill == "lift-and-drop" else make_state(drawer=DRAWER_CLOSED)
     assert not precondition(drawer_task, skill, s, params)
+    with pytest.raises(SkillError, match=rf"^{skill} parameters .* lie outside the workspace \(x \(0.2, 0.7\)"):
+        check_reach(skill, params)
 
 
 @pytest.mark.parametrize("skill, params", [
@@ -73,6 +75,7 @@ def test_a_hand_yaw_beyond_the_wrists_range_is_out_of_reach(drawer_task, skill, 
     s = make_state(ee=(0.5, 0.12, 0.0115, math.pi / 2), width=C.ROD_WIDTH, drawer=DRAWER_CLOSED) \
         if skill == "lift-and-drop" else make_state(drawer=DRAWER_CLOSED)
     assert precondition(drawer_task, skill, s, params)  # the range's ends are in it
+    assert check_reach(skill, params).tolist() == params
     beyond = [*params[:3], params[3] * 1.001, *params[4:]]
     assert not precondition(drawer_task, skill, s, beyond)
     with pytest.raises(SkillError, match=f"{skill} hand yaw .* rad lies beyond the wrist's range"):
