@@ -197,6 +197,21 @@ def test_a_table_that_breaks_its_schema_is_refused_even_with_its_hash_recorded(d
     assert "\n" not in str(e.value) and "table schema" in str(e.value) and word in str(e.value)
 
 
+def test_a_row_in_another_split_than_its_episodes_is_refused_even_with_its_hash_recorded(data):
+    ds = read_dataset(data)
+    name = sorted(ds["pairs"])[0]
+    df = load_table(data, name)
+    test_row = df.index[df["split"] == "test"][0]
+    episode = df.loc[test_row, "source_episode"]
+    df = df.assign(split=df["split"].where(df.index != test_row, "train"))  # a test row trained on: a leak
+    df.to_parquet(data / ds["pairs"][name]["file"])
+    edit_dataset(data, lambda d: d["pairs"][name].update(sha256=frame_hash(df)), rehash=True)
+    with pytest.raises(DatasetError) as e:
+        load_table(data, name)
+    assert str(e.value).endswith(f"has a train row of episode {episode}, which dataset.json puts in test; rebuild "
+                                 "with `pipe augment`")
+
+
 def test_train_cli_refuses_a_damaged_dataset_json(data, tmp_path, monkeypatch, capsys):
     edit_dataset(data, lambda ds: _first_pair(ds).update(file="/etc/passwd"))
     code, text = run_cli(monkeypatch, capsys, "train", str(data), "--out", str(tmp_path / "M"), "--quiet")

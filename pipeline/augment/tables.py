@@ -219,4 +219,11 @@ def load_table(data_dir: str | os.PathLike, name: str, dataset: dict | None = No
     if sorted(set(df["task"])) != entry["tasks"]:  # per-task training picks its rows by these
         raise DatasetError(f"{path} holds rows of {sorted(set(df['task']))}, {DATASET_FILE} says {entry['tasks']}; "
                            f"rebuild with `pipe augment`")
+    split_of = {e: name for name, episodes in dataset["splits"].items() for e in episodes}
+    moved = df["split"].to_numpy() != df["source_episode"].map(split_of).to_numpy()
+    if moved.any():  # a row in another split than its episode's would leak between train and test
+        row = df[moved].iloc[0]
+        raise DatasetError(f"{path} has a {row['split']} row of episode {row['source_episode']}, which "
+                           f"{DATASET_FILE} puts in {split_of.get(row['source_episode'], 'no split')}; "
+                           f"rebuild with `pipe augment`")
     return df
