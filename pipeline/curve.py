@@ -22,6 +22,7 @@ from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
 from pipeline.reproduce import ReproduceLayout, augment_stage, collect_stage, eval_stage, recipe_tasks, train_stage
 from pipeline.sole_writer import sole_writer
+from planner.errors import UserError
 from planner.methods import UniqueMethods
 from planner.schema import AtLeastOne, NumberText, comma_separated, request
 
@@ -69,12 +70,25 @@ class CurveRequest:
     methods: Annotated[UniqueMethods, BeforeValidator(comma_separated)] = ("ours",)
     workers: AtLeastOne = 1
 
+    def __post_init__(self) -> None:
+        given: dict[tuple[int, ...], float] = {}  # episodes per task -> the share that gives them
+        for f in self.fractions:
+            pt = curve_point(self.recipe, f)
+            key = tuple(pt.episodes.values())
+            if key in given:
+                same = "is given twice" if given[key] == f else f"and {given[key]:g} both give {pt.name}"
+                raise UserError(f"--fractions: {f:g} {same} (episodes per task, at least 2): the same point would "
+                                f"be trained and evaluated twice; give shares further apart")
+            given[key] = f
+
+
+def curve_point(recipe: Recipe, fraction: float) -> CurvePoint:
+    """The first episodes of each run that `fraction` of the recipe's takes: at least 2 per task."""
+    return CurvePoint(fraction, {t: max(2, round(fraction * recipe.collect.episodes[t])) for t in recipe_tasks(recipe)})
+
 
 def curve_points(recipe: Recipe, fractions: tuple[float, ...]) -> list[CurvePoint]:
-    out = []
-    for f in sorted(set(fractions)):
-        out.append(CurvePoint(f, {t: max(2, round(f * recipe.collect.episodes[t])) for t in recipe_tasks(recipe)}))
-    return out
+    return [curve_point(recipe, f) for f in sorted(set(fractions))]
 
 
 def learning_curve(req: CurveRequest, *, progress: Reporter = SILENT, say=lambda msg: None) -> dict:

@@ -202,6 +202,11 @@ def test_a_learning_curve_request_reads_its_comma_separated_options(tmp_path):
     assert refused("1,1.01").startswith("--fractions: Input should be less than or equal to 1 (got '1.01')")
     assert refused("half") == "--fractions: 'half' is not a number (got 'half')"
     assert refused("nan") == "--fractions: Input should be a finite number (got nan)"
+    # 12 episodes: 0.5 and 0.52 both take 6, any share up to 0.21 takes the 2 every point needs
+    assert refused("0.5,0.52") == ("--fractions: 0.52 and 0.5 both give size_6 (episodes per task, at least 2): the "
+                                   "same point would be trained and evaluated twice; give shares further apart")
+    assert refused("0.1,0.2,1").startswith("--fractions: 0.2 and 0.1 both give size_2 ")
+    assert refused("0.5,1,0.5").startswith("--fractions: 0.5 is given twice (episodes per task")
     assert refused(",") == "--fractions: no shares given, e.g. 0.5,1 (got ',')"
     assert refused(methods="ours,ours") == "--methods: 'ours' is given more than once (got ['ours', 'ours'])"
     assert refused(methods="oracle").startswith("--methods: unknown method 'oracle'")
