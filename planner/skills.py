@@ -29,10 +29,15 @@ def check_params(skill: str, params) -> np.ndarray:
     return a
 
 
+def within_wrist(yaw: float) -> bool:
+    """Whether the wrist reaches hand yaw `yaw` (HAND_YAW_LIMIT either way)."""
+    return abs(yaw) <= C.HAND_YAW_LIMIT
+
+
 def in_reach(skill: str, a: np.ndarray) -> bool:
     """Whether the arm can command checked parameters `a`: the pose (for OpenDrawer the pull's end too)
     in the workspace and the hand yaw within the wrist's range. The generators make no others."""
-    if abs(a[3]) > C.HAND_YAW_LIMIT or not in_workspace(a[0], a[1], a[2]):
+    if not within_wrist(a[3]) or not in_workspace(a[0], a[1], a[2]):
         return False
     return skill != "open-drawer" or in_workspace(a[0], a[4], a[2])
 
@@ -41,7 +46,7 @@ def check_reach(skill: str, params) -> np.ndarray:
     """Parameters given from outside the planner (`pipe world run --skill`, an imported recording's
     skills) as check_params, and in reach (in_reach); a SkillError naming what is not."""
     a = check_params(skill, params)
-    if abs(a[3]) > C.HAND_YAW_LIMIT:
+    if not within_wrist(a[3]):
         raise SkillError(f"{skill} hand yaw {a[3]:g} rad lies beyond the wrist's range (|yaw| <= "
                          f"{C.HAND_YAW_LIMIT} rad); give the yaw a half or whole turn nearer 0")
     if not in_reach(skill, a):
@@ -146,7 +151,7 @@ def reachable_hand_yaw(yaw: float, current: float) -> float | None:
     """Of the hand yaws equivalent to `yaw` under a half turn, the one nearest the current yaw within
     the wrist's range (None if there is none)."""
     options = [yaw + k * math.pi for k in range(-3, 4)]
-    reachable = [h for h in options if abs(h) <= C.HAND_YAW_LIMIT]
+    reachable = [h for h in options if within_wrist(h)]
     return min(reachable, key=lambda h: abs(h - current)) if reachable else None
 
 
@@ -156,7 +161,7 @@ def _pick_candidates(task: Task, state: State, rng) -> list[np.ndarray]:
     x, y, z, yaw = state.rod(task.target_rod)
     axis = np.array([-math.sin(yaw), math.cos(yaw)])  # the rod's long axis
     across = float(fold_half_turn(yaw + math.pi / 2))
-    yaws = [across] + [h for h in (across + math.pi, across - math.pi) if abs(h) <= C.HAND_YAW_LIMIT][:1]
+    yaws = [across] + [h for h in (across + math.pi, across - math.pi) if within_wrist(h)][:1]
     zg = max(float(z), C.ROD_HEIGHT / 2)
     cands = [np.array([x + o * axis[0], y + o * axis[1], zg, h]) for o in C.GRASP_OFFSETS for h in yaws]
     order = rng.permutation(len(cands))

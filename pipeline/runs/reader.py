@@ -76,10 +76,11 @@ def check_nonempty(path: Path) -> None:
     kind = special_kind(path)
     if kind is not None:
         raise EpisodeFileError(f"{path}: is {kind}, not an MCAP file; give the episode file itself")
-    if path.is_file() and path.stat().st_size == 0:
+    size = path.stat().st_size if path.is_file() else None  # a missing file or a folder: the reader says so
+    if size == 0:
         raise EpisodeFileError(f"{path}: empty file (0 bytes); delete it and re-record the episode")
-    if path.is_file() and path.stat().st_size < MIN_MCAP_BYTES:
-        raise EpisodeFileError(f"{path}: {path.stat().st_size} bytes, shorter than any MCAP file: truncated; "
+    if size is not None and size < MIN_MCAP_BYTES:
+        raise EpisodeFileError(f"{path}: {size} bytes, shorter than any MCAP file: truncated; "
                                "collect the episode again")
 
 

@@ -346,6 +346,11 @@ def _check_layout(out: Path, per_task: bool) -> None:
                          f"another --out, or train with per_task")
 
 
+def _mde_sets(out: Path, per_task: bool) -> list[Path]:
+    """The directories that hold `<skill>__<model>/` MDEs: OUT, or each OUT/<task> with per_task."""
+    return [out / t for t in per_task_sets(out)] if per_task else [out]
+
+
 def _check_same_training(out: Path, data_dir: Path, dataset: dict, config: TrainConfig, seed: int) -> None:
     """One MDE directory holds one dataset's MDEs trained with one set of settings, so that metrics.json
     (one dataset hash and one set of hyperparameters for all its pairs) and eval's report (which reads
@@ -353,8 +358,7 @@ def _check_same_training(out: Path, data_dir: Path, dataset: dict, config: Train
     is refused before it writes. What a meta.json leaves unrecorded is not judged, nor is an MDE whose
     meta.json does not load (it is trained again when asked, and never listed in metrics.json)."""
     want = shared_settings(hyperparameters(config, seed))
-    sets = [out / t for t in per_task_sets(out)] if config.per_task else [out]
-    for mde_dir in sorted(m.parent for s in sets for m in s.glob(f"*/{META_FILE}")):
+    for mde_dir in sorted(m.parent for s in _mde_sets(out, config.per_task) for m in s.glob(f"*/{META_FILE}")):
         try:
             meta = read_meta(mde_dir)
         except MDELoadError:
@@ -451,7 +455,7 @@ def _write_metrics(out: Path, config: TrainConfig, dataset: dict, seed: int, res
     on the same dataset whose MDE dir still exists."""
     common = {"schema_version": SCHEMA_VERSION, "dataset_hash": dataset["content_hash"], "seed": seed,
               "hyperparameters": {k: v for k, v in asdict(config).items() if k != "seed"}}
-    sets = [out / t for t in per_task_sets(out)] if config.per_task else [out]  # every trained set's dir exists
+    sets = _mde_sets(out, config.per_task)  # every trained set's dir exists
     merged: dict[str, dict] = {}
     for set_dir in sets:
         pairs_here = _previous_pairs(set_dir, dataset["content_hash"], shared_settings(hyperparameters(config, seed)),
