@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from conftest import write_recipe
 
-from planner.digest import sha256_file
+from run_helpers import snapshot
 
 PIPE = str(Path(sys.executable).with_name("pipe"))
 TASK = "rod-in-box"
@@ -36,16 +36,6 @@ def pipe(*args: str | Path, timeout: float = 60) -> subprocess.CompletedProcess:
         proc.communicate()
         pytest.fail(f"`pipe {' '.join(map(str, args))}` did not finish within {timeout} s")
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
-
-
-def snapshot(root: Path) -> dict[str, tuple[int, int, str]]:
-    """Every file and directory under root with size, mtime and content hash."""
-    out = {}
-    for p in sorted(root.rglob("*")):
-        st = p.stat()
-        digest = sha256_file(p) if p.is_file() else "dir"
-        out[p.relative_to(root).as_posix()] = (st.st_size if p.is_file() else 0, st.st_mtime_ns, digest)
-    return out
 
 
 @pytest.fixture(scope="module")

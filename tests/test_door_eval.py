@@ -9,12 +9,12 @@ import shutil
 
 import pytest
 from cli_helpers import run_cli
+from run_helpers import snapshot
 from test_door import one_line_exit_2
 from test_results import fake_eval, trial
 
 from pipeline.evaluate import runner
-from pipeline.runs.trials import TRIALS
-from pipeline.seeds import job_seed
+from pipeline.runs.trials import TRIALS, held_out_seed
 from planner.constants import SCHEMA_VERSION
 from planner.errors import UserError
 from planner.mde import MDESet
@@ -141,10 +141,6 @@ def test_retrained_identical_mdes_resume(tmp_path, monkeypatch):
 # --- the finished trials a resume keeps: this evaluation's held-out trials, recorded in eval.json --
 
 
-def _files(out) -> dict:
-    return {p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.is_file()}
-
-
 def _edit_line(path, n: int, **changes) -> None:
     """Line n (from 1) of trials.jsonl with `changes`; a value None drops the key."""
     lines = path.read_text().splitlines()
@@ -161,11 +157,11 @@ def test_trials_without_their_eval_json_are_refused_and_nothing_is_touched(tmp_p
     (req.out / runner.EVAL_INFO).unlink()
     with (req.out / TRIALS).open("a") as f:
         f.write('{"task": "rod-in-box", "meth')  # a line cut by a crash: dropped only by a resume that runs
-    before = _files(req.out)
+    before = snapshot(req.out)
     ran.clear()
     code, text = run_cli(monkeypatch, capsys, *eval_args(req, "--timeout", "7"))
     one_line_exit_2(code, text, str(req.out / TRIALS), "without the eval.json", "restore", "move")
-    assert ran == [] and _files(req.out) == before
+    assert ran == [] and snapshot(req.out) == before
 
 
 @pytest.mark.parametrize(("changes", "words"), [
@@ -179,11 +175,11 @@ def test_a_trial_line_that_is_not_its_trial_s_held_out_start_is_refused(tmp_path
     req, ran, _ = fake_eval(tmp_path, monkeypatch)
     runner.evaluate(req)
     _edit_line(req.out / TRIALS, 1, **changes)
-    before = _files(req.out)
+    before = snapshot(req.out)
     ran.clear()
     code, text = run_cli(monkeypatch, capsys, *eval_args(req))
     one_line_exit_2(code, text, f"{req.out / TRIALS} line 1", *words)
-    assert ran == [] and _files(req.out) == before
+    assert ran == [] and snapshot(req.out) == before
     code, text = run_cli(monkeypatch, capsys, "compare", str(req.out), str(req.out))  # every reader refuses it
     one_line_exit_2(code, text, f"{TRIALS} line 1", *words)
 
@@ -191,14 +187,14 @@ def test_a_trial_line_that_is_not_its_trial_s_held_out_start_is_refused(tmp_path
 def test_a_trial_of_a_task_eval_json_does_not_record_is_refused(tmp_path, monkeypatch, capsys):
     req, ran, _ = fake_eval(tmp_path, monkeypatch)
     runner.evaluate(req)
-    drawer = trial("rod-in-drawer", "ours", job_seed(req.seed, "eval", "rod-in-drawer", 0), True, 1.0)
+    drawer = trial("rod-in-drawer", "ours", held_out_seed(req.seed, "rod-in-drawer", 0), True, 1.0)
     with (req.out / TRIALS).open("a") as f:
         f.write(json.dumps(dict(drawer, trial=0)) + "\n")
-    before = _files(req.out)
+    before = snapshot(req.out)
     ran.clear()
     code, text = run_cli(monkeypatch, capsys, *eval_args(req))
     one_line_exit_2(code, text, f"{TRIALS} line 7", "rod-in-drawer", "eval.json")
-    assert ran == [] and _files(req.out) == before
+    assert ran == [] and snapshot(req.out) == before
 
 
 def test_a_resume_keeps_the_held_out_trials_of_other_methods_tasks_and_trial_counts(tmp_path, monkeypatch):
@@ -210,7 +206,7 @@ def test_a_resume_keeps_the_held_out_trials_of_other_methods_tasks_and_trial_cou
     info = json.loads((req.out / runner.EVAL_INFO).read_text())
     info["tasks"]["rod-in-drawer"] = info["tasks"][req.task]  # another task evaluated into the same directory
     (req.out / runner.EVAL_INFO).write_text(json.dumps(info))
-    drawer = trial("rod-in-drawer", "ours", job_seed(req.seed, "eval", "rod-in-drawer", 5), True, 1.0)
+    drawer = trial("rod-in-drawer", "ours", held_out_seed(req.seed, "rod-in-drawer", 5), True, 1.0)
     with (req.out / TRIALS).open("a") as f:
         f.write(json.dumps(dict(drawer, trial=5)) + "\n")
     ran.clear()
@@ -220,4 +216,4 @@ def test_a_resume_keeps_the_held_out_trials_of_other_methods_tasks_and_trial_cou
     assert res["rod-in-drawer"]["ours"]["trials"] == 1
     res = runner.evaluate(dataclasses.replace(req, trials=4))  # more trials: only the new ones run
     assert ran == [("ours", 3), ("simulator-only", 3)]
-    assert res[req.task]["ours"]["seeds"] == sorted(seeds + [job_seed(req.seed, "eval", req.task, 3)])
+    assert res[req.task]["ours"]["seeds"] == sorted(seeds + [held_out_seed(req.seed, req.task, 3)])

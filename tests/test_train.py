@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
+from run_helpers import snapshot
 
 from pipeline.augment.source import EpisodeTransitions
 from pipeline.augment.config import AugmentConfig
@@ -424,33 +425,29 @@ def other_data(tmp_path_factory):
     return root / "DATA"
 
 
-def files_of(out) -> dict:
-    return {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
-
-
 @pytest.mark.parametrize("per_task", [False, True])
 def test_mdes_of_another_dataset_are_refused_before_anything_is_written(two_pairs, other_data, tmp_path, per_task):
     assert read_dataset(other_data)["content_hash"] != read_dataset(two_pairs)["content_hash"]
     out = tmp_path / "MDES"
     config = dataclasses.replace(QUICK, per_task=per_task)
     train_all(two_pairs, out, pairs=[PAIRS[0]], seed=1, config=config, plots=False)
-    before = files_of(out)
+    before = snapshot(out)
     for pairs in ([PAIRS[1]], [PAIRS[0]], None):  # another pair, the same one, every pair
         with pytest.raises(TrainError, match="another dataset") as e:
             train_all(other_data, out, pairs=pairs, seed=1, config=config, plots=False)
         msg = str(e.value)
         assert str(out) in msg and str(other_data) in msg and "new --out" in msg and "\n" not in msg
-        assert files_of(out) == before  # nothing mixed, nothing replaced
+        assert snapshot(out) == before  # nothing mixed, nothing replaced
     # the dataset they came from trains the other pair beside them, keeping the finished one
     both = train_all(two_pairs, out, seed=1, config=config, plots=False)
-    after = files_of(out)
-    assert len(both["pairs"]) == 2 and all(after[p] == b for p, b in before.items() if p.suffix == ".safetensors")
+    after = snapshot(out)
+    assert len(both["pairs"]) == 2 and all(after[p] == b for p, b in before.items() if p.endswith(".safetensors"))
 
 
 def test_mdes_of_other_settings_are_refused_so_metrics_json_describes_every_pair(two_pairs, tmp_path):
     out = tmp_path / "MDES"
     train_all(two_pairs, out, pairs=[PAIRS[0]], seed=1, config=QUICK, plots=False)
-    before = files_of(out)
+    before = snapshot(out)
     for seed, config, said in ((1, dataclasses.replace(QUICK, max_epochs=2), "max_epochs 4, not 2"),
                                (2, QUICK, "base_seed 1, not 2"),
                                (1, dataclasses.replace(QUICK, dmax="paper"), "dmax tested, not paper")):
@@ -459,7 +456,7 @@ def test_mdes_of_other_settings_are_refused_so_metrics_json_describes_every_pair
                 train_all(two_pairs, out, pairs=pairs, seed=seed, config=config, plots=False)
             msg = str(e.value)
             assert str(out) in msg and f"{PAIRS[0]}: {said}" in msg and "new --out" in msg and "\n" not in msg
-            assert files_of(out) == before
+            assert snapshot(out) == before
     # the same settings train the other pair beside: metrics.json's settings are every pair's
     both = train_all(two_pairs, out, seed=1, config=QUICK, plots=False)
     assert list(both["pairs"]) == list(PAIRS)
@@ -477,14 +474,14 @@ def test_the_command_refuses_another_datasets_mde_directory_in_one_line(two_pair
     code, text = run_cli(monkeypatch, capsys, "train", str(two_pairs), "--out", str(out), "--pairs", PAIRS[0],
                          "--max-epochs", "2", "--quiet")
     assert code == 0, text
-    before = files_of(out)
+    before = snapshot(out)
     code, text = run_cli(monkeypatch, capsys, "train", str(other_data), "--out", str(out), "--pairs", PAIRS[1],
                          "--max-epochs", "2", "--quiet")
     assert_one_line(code, text, 2, str(out), "another dataset", "new --out")
     code, text = run_cli(monkeypatch, capsys, "train", str(two_pairs), "--out", str(out), "--pairs", PAIRS[1],
                          "--max-epochs", "3", "--quiet")
     assert_one_line(code, text, 2, str(out), "other settings", "max_epochs 2, not 3", "new --out")
-    assert files_of(out) == before
+    assert snapshot(out) == before
 
 
 def test_no_validation_rows_trains_to_max_epochs_with_a_warning():
