@@ -17,14 +17,14 @@ from typing import Annotated, ClassVar, Protocol
 import numpy as np
 from pydantic import Field
 
-from pipeline import atomic
+from pipeline import atomic, package_version
 from pipeline.bags.mapping import Mapping, load_mapping
 from pipeline.bags.reader import read_bag
 from pipeline.bags.spans import skill_spans
 from pipeline.bags.states import frames, state_at
 from pipeline.readable import special_kind
 from pipeline.reporting import SILENT, Reporter
-from pipeline.collect.episode import package_version, predict_all
+from pipeline.collect.episode import predict_all
 from pipeline.runs.manifest import EPISODES, RunError, read_manifest, write_manifest
 from pipeline.runs.run_dir import RUN_INFO, RunDir, episode_file, read_run_info, verify_run, write_identity
 from pipeline.runs.writer import write_episode

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass
-from importlib import metadata as importlib_metadata
 from pathlib import Path
 
 from pydantic import ValidationError
 
+from pipeline import package_version
 from pipeline.runs.format import EpisodeFileError
 from pipeline.runs.reader import read_episode
 from pipeline.runs.run_dir import episode_file
@@ -25,13 +25,6 @@ from planner.world.world import PybulletWorld
 
 _MDES: dict[tuple[str, str], object] = {}
 ROUND_KEYS = ("round", "mdes", "explore_band", "explore", "committee")  # EpisodeSpec.extra's keys
-
-
-def package_version() -> str:
-    try:
-        return importlib_metadata.version("mde-pipeline")
-    except importlib_metadata.PackageNotFoundError:
-        return "unknown"
 
 
 def model_pool(task: str, sim_workers: int = 1, sim_backend: str = "process") -> ModelPool:

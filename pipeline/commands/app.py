@@ -14,3 +14,20 @@ app = typer.Typer(
 )
 world_app = typer.Typer(help="Run the pybullet world (the stand-in for the real robot).", no_args_is_help=True)
 app.add_typer(world_app, name="world")
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from pipeline import package_version
+        from planner.constants import SCHEMA_VERSION
+
+        typer.echo(f"mde-pipeline {package_version()} (episode schema version {SCHEMA_VERSION})")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+                                 help="Print the installed version and the episode schema version it writes, and exit."),
+) -> None:
+    pass
