@@ -75,9 +75,22 @@ def staged_dir(out: Path, what: str) -> Iterator[Path]:
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir()
     try:
-        yield staging
+        with naming(out):
+            yield staging
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def naming(path: Path) -> Iterator[None]:
+    """A failed write (a full disk, ...) names the file it was writing: an OSError raised by a write
+    to an open file carries no file name, and the user's message would name nothing."""
+    try:
+        yield
+    except OSError as e:
+        if e.filename is None:
+            e.filename = str(path)
+        raise
 
 
 @contextlib.contextmanager
@@ -87,7 +100,7 @@ def atomic_output(path: Path) -> Iterator[IO[bytes]]:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + TMP_SUFFIX)
     try:
-        with open(tmp, "wb") as f:
+        with naming(path), open(tmp, "wb") as f:
             yield f
             f.flush()
             os.fsync(f.fileno())
@@ -110,13 +123,20 @@ def write_json(path: Path, obj) -> None:
 def append_line(path: Path, line: str) -> None:
     """Append one line and make it durable before returning (manifests are append-only logs).
 
-    A last line cut by a crash (no final newline) is ended first, so the new line stays whole."""
-    with open(path, "a+b") as f:
-        f.seek(0, os.SEEK_END)
-        cut = False
-        if f.tell() > 0:
-            f.seek(-1, os.SEEK_END)
-            cut = f.read(1) != b"\n"
-        f.write(("\n" if cut else "").encode() + line.rstrip("\n").encode("utf-8") + b"\n")
-        f.flush()
-        os.fsync(f.fileno())
+    A last line cut by a crash (no final newline) is ended first, so the new line stays whole. A write
+    that fails (a full disk) takes back what it wrote: the log ends as it was, without a cut line."""
+    with naming(path):
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o644)
+        try:
+            size = os.fstat(fd).st_size
+            cut = size > 0 and os.pread(fd, 1, size - 1) != b"\n"
+            data = memoryview(("\n" if cut else "").encode() + line.rstrip("\n").encode("utf-8") + b"\n")
+            try:
+                while data:  # os.write may write part of it
+                    data = data[os.write(fd, data):]
+                os.fsync(fd)
+            except OSError:
+                os.ftruncate(fd, size)
+                raise
+        finally:
+            os.close(fd)

@@ -1,8 +1,10 @@
 """Crash-safe writing by hand: a file appears whole or not at all, a log line cut by a crash is ended
-before the next one, and the staging folders of processes that no longer run are cleared."""
+before the next one, a full disk leaves no cut line and its error names the file, and the staging
+folders of processes that no longer run are cleared."""
 
 from __future__ import annotations
 
+import errno
 import os
 import subprocess
 import sys
@@ -46,6 +48,48 @@ def test_append_line_ends_a_line_cut_by_a_crash_before_it_appends(tmp_path):
     empty.write_bytes(b"")
     atomic.append_line(empty, "só")
     assert empty.read_bytes() == "só\n".encode()
+
+
+def _full_after(monkeypatch, room: int) -> None:
+    """os.write as on a disk with `room` bytes left: it writes what fits, then fails."""
+    real = os.write
+    left = [room]
+
+    def write(fd, data):
+        if left[0] == 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        n = real(fd, bytes(data[:left[0]]))
+        left[0] -= n
+        return n
+
+    monkeypatch.setattr(atomic.os, "write", write)
+
+
+@pytest.mark.parametrize("room", [0, 1, 5])
+def test_a_full_disk_leaves_the_log_as_it_was_and_its_error_names_the_log(tmp_path, monkeypatch, room):
+    log = tmp_path / "trials.jsonl"
+    atomic.append_line(log, "one")
+    _full_after(monkeypatch, room)
+    with pytest.raises(OSError) as exc:
+        atomic.append_line(log, '{"a long line": "that does not fit"}')
+    assert exc.value.errno == errno.ENOSPC and exc.value.filename == str(log)
+    assert log.read_bytes() == b"one\n"
+
+
+def test_a_write_to_an_open_file_that_fails_names_the_file_and_one_that_names_its_own_keeps_it(tmp_path):
+    path = tmp_path / "weights.safetensors"
+    with pytest.raises(OSError) as exc:
+        with atomic.atomic_output(path):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # as f.write on a full disk
+    assert exc.value.filename == str(path) and list(tmp_path.iterdir()) == []
+    with pytest.raises(OSError) as exc:
+        with atomic.atomic_output(path):
+            raise FileNotFoundError(errno.ENOENT, "No such file", "other.json")
+    assert exc.value.filename == "other.json"
+    with pytest.raises(OSError) as exc:
+        with atomic.staged_dir(tmp_path / "export", "exporting"):  # a library writing into the staging
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    assert exc.value.filename == str(tmp_path / "export")
 
 
 def test_a_staging_folder_is_private_and_those_of_processes_that_no_longer_run_are_cleared(tmp_path):
