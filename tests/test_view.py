@@ -353,10 +353,27 @@ def test_a_recording_that_cannot_be_streamed_is_one_line_and_leaves_no_file(tmp_
     def gone(self, *args, **kwargs):
         raise RuntimeError("the viewer went away\nconnection reset")
 
+    monkeypatch.setattr(rr.RecordingStream, "spawn", lambda self, **kwargs: None)
     monkeypatch.setattr(rr.RecordingStream, "flush", gone)
     run = make_run(tmp_path / "RUN", n=1)
     out = tmp_path / "v.rrd"
-    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--save", str(out), "--quiet")
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--spawn", "--save", str(out), "--quiet")
     assert code == 2 and text.strip() == ("error: could not stream to the rerun viewer (the viewer went away); use "
                                           "--save FILE.rrd instead")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["RUN"]  # neither the recording nor its temporary
+
+
+def test_a_recording_that_cannot_be_written_names_its_file_and_leaves_none(tmp_path, monkeypatch, capsys):
+    import rerun as rr
+
+    def full(self, *args, **kwargs):  # what rerun raises when its file sink failed (a full disk)
+        raise RuntimeError("File-writer thread shut down prematurely")
+
+    monkeypatch.setattr(rr.RecordingStream, "flush", full)
+    run = make_run(tmp_path / "RUN", n=1)
+    out = tmp_path / "v.rrd"
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--save", str(out), "--quiet")
+    assert code == 1 and text.strip() == (f"error: could not write the recording (File-writer thread shut down "
+                                          f"prematurely): {out}; nothing half-written is left: files finished "
+                                          "before are kept whole; rerun the same command")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["RUN"]

@@ -7,6 +7,7 @@ through a run leaves no half recording behind. Episodes of a run are laid end to
 
 from __future__ import annotations
 
+import errno
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -140,9 +141,12 @@ def build_recording(req: ViewRequest, *, progress: Reporter = SILENT) -> ViewSum
         summary.trials, summary.trees = len(src.trials), search.trees
         try:
             rec.flush()
-        except RuntimeError as e:  # the spawned viewer never came up (no display) or went away
+        except RuntimeError as e:
             first = (str(e).strip().splitlines() or [""])[0]
-            raise UserError(f"could not stream to the rerun viewer ({first}); use --save FILE.rrd instead") from None
+            if req.spawn:  # the spawned viewer never came up (no display) or went away
+                raise UserError(f"could not stream to the rerun viewer ({first}); use --save FILE.rrd instead") from None
+            # only the file sink is left: rerun's own log (above) says why, e.g. a full disk
+            raise OSError(errno.EIO, f"could not write the recording ({first})", str(out)) from None
     except BaseException:
         rec.disconnect()
         if tmp is not None:
