@@ -377,3 +377,27 @@ def test_a_recording_that_cannot_be_written_names_its_file_and_leaves_none(tmp_p
                                           f"prematurely): {out}; nothing half-written is left: files finished "
                                           "before are kept whole; rerun the same command")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["RUN"]
+
+
+@pytest.mark.parametrize("save", [False, True])
+def test_a_recording_whose_folder_is_not_writable_is_refused_before_anything_is_read(tmp_path, monkeypatch,
+                                                                                     capsys, save):
+    from pipeline.view import rerun
+
+    shared = tmp_path / "share"  # a read-only share holding the run (root may write anywhere else)
+    run = make_run(shared / "RUN", n=1)
+    monkeypatch.setattr(rerun.os, "access", lambda path, mode: Path(path) != shared)
+    from planner.errors import UserError
+
+    def reading(*args, **kwargs):
+        raise UserError("reading the episodes")
+
+    monkeypatch.setattr(rerun, "_log_episodes", reading)
+    args = ["--save", str(shared / "v.rrd")] if save else []
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), *args, "--quiet")
+    where = f"--save {shared / 'v.rrd'}" if save else f"the recording next to {run} ({shared / 'RUN.rrd'})"
+    assert (code, text.strip()) == (2, f"error: {where}: {shared} is not writable; give --save FILE.rrd in a "
+                                       "writable folder")
+    assert sorted(p.name for p in shared.iterdir()) == ["RUN"]
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--save", str(tmp_path / "v.rrd"), "--quiet")
+    assert (code, text.strip()) == (2, "error: reading the episodes")  # a writable folder: it goes on

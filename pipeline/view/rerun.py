@@ -83,9 +83,16 @@ def _blueprint(src: ViewSource) -> rrb.Blueprint:
 
 
 def _output(req: ViewRequest, src: ViewSource) -> Path | None:
-    if req.save is not None:
-        return Path(req.save)
-    return None if req.spawn else src.default_output()
+    """Where the recording goes, refused before any episode is read when its folder is not writable
+    (a run on a read-only share: the default file next to it cannot be made)."""
+    if req.save is None and req.spawn:
+        return None
+    out = Path(req.save) if req.save is not None else src.default_output()
+    folder = atomic.nearest_existing(out.parent)
+    if not os.access(folder, os.W_OK | os.X_OK):
+        where = f"--save {out}" if req.save is not None else f"the recording next to {req.path} ({out})"
+        raise UserError(f"{where}: {folder} is not writable; give --save FILE.rrd in a writable folder")
+    return out
 
 
 def _open_stream(src: ViewSource, out: Path | None, spawn: bool) -> rr.RecordingStream:
