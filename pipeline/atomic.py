@@ -21,6 +21,11 @@ def nearest_existing(path: Path) -> Path:
     return existing
 
 
+def writable(folder: Path) -> bool:
+    """Whether this process may make files in `folder` (False on a read-only mount, even for root)."""
+    return os.access(folder, os.W_OK | os.X_OK)
+
+
 def fsync_dir(directory: Path) -> None:
     """Make a rename in `directory` durable; not every platform can open a directory."""
     try:

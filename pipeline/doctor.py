@@ -233,6 +233,9 @@ def repair(run_dir: Path | str) -> DoctorReport:
     """Salvage every listed file with a truncated/no-summary error, then diagnose again."""
     run_dir = Path(run_dir)
     require_run_dir(run_dir)
+    if not atomic.writable(run_dir):  # a run on a read-only share
+        raise UserError(f"{run_dir} is not writable: --repair moves each damaged file to its broken/ and rewrites "
+                        "its manifest; copy the run to a writable folder and repair the copy, or run without --repair")
     with sole_writer(run_dir):  # not while a collection or an import writes the run
         return _repair(run_dir)
 
@@ -248,10 +251,15 @@ def _repair(run_dir: Path) -> DoctorReport:
             continue
         try:
             rep, new_entry = _salvage_one(run_dir, entry)
-        except (EpisodeFileError, OSError) as e:
+        except EpisodeFileError as e:
             why = " ".join(str(e).split()).split(": ", 1)[-1]  # drop the scratch file's path
             failures.append(_error("repair-failed", rel, f"nothing usable to salvage ({why}); rerun `pipe collect` "
                                    "with the same settings to re-collect it"))
+            continue
+        except OSError as e:  # the disk, not the file: it stays as it was, and so does the manifest
+            where = f": {e.filename}" if e.filename else ""
+            failures.append(_error("repair-failed", rel, f"the disk refused it ({e.strerror or e}{where}); free the "
+                                   "disk or fix the folder, and repair again"))
             continue
         repairs.append(rep)
         updates[rel] = new_entry

@@ -668,6 +668,41 @@ def test_doctor_repair_that_finds_nothing_to_salvage_leaves_the_run_as_it_was(ru
     assert not (run / "broken").exists()  # the folder it made for the salvage is gone again
 
 
+def test_doctor_repair_on_a_full_disk_says_so_and_leaves_the_run_as_it_was(run, monkeypatch):
+    import errno
+
+    from pipeline import doctor
+
+    cut = _truncate(run / EP[1], 0.6)
+    manifest = (run / MANIFEST).read_bytes()
+
+    def full(path, out):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(out))
+
+    monkeypatch.setattr(doctor, "salvage_episode", full)
+    report = doctor.repair(run)
+    assert [(f.code, f.file) for f in report.repair_failures] == [("repair-failed", EP[1])] and not report.repairs
+    assert report.repair_failures[0].message == (
+        f"the disk refused it (No space left on device: {run / 'broken' / 'episode_000001.mcap.salvaged'}); free the "
+        "disk or fix the folder, and repair again")
+    assert (run / EP[1]).read_bytes() == cut and (run / MANIFEST).read_bytes() == manifest
+    assert not (run / "broken").exists()
+
+
+def test_doctor_repair_of_a_run_it_cannot_write_is_refused_and_doctor_still_reads_it(run, monkeypatch):
+    from pipeline import doctor
+    from planner.errors import UserError
+
+    _truncate(run / EP[1], 0.6)
+    monkeypatch.setattr(os, "access", lambda path, mode: Path(path) != run)  # a read-only share
+    with pytest.raises(UserError) as e:
+        doctor.repair(run)
+    assert str(e.value) == (f"{run} is not writable: --repair moves each damaged file to its broken/ and rewrites "
+                            "its manifest; copy the run to a writable folder and repair the copy, or run without "
+                            "--repair")
+    assert [f.code for f in doctor.diagnose(run).errors] == ["truncated"]
+
+
 @pytest.mark.parametrize("command", ["inspect", "import-bag"])
 def test_a_fifo_or_a_device_is_refused_before_it_is_read(tmp_path, command):
     from cli_helpers import assert_user_error, pipe

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections import defaultdict
 from pathlib import Path
 
@@ -386,7 +387,7 @@ def test_a_recording_whose_folder_is_not_writable_is_refused_before_anything_is_
 
     shared = tmp_path / "share"  # a read-only share holding the run (root may write anywhere else)
     run = make_run(shared / "RUN", n=1)
-    monkeypatch.setattr(rerun.os, "access", lambda path, mode: Path(path) != shared)
+    monkeypatch.setattr(os, "access", lambda path, mode: Path(path) != shared)
     from planner.errors import UserError
 
     def reading(*args, **kwargs):

@@ -22,7 +22,7 @@ from typing import Any, TypeVar
 import typer
 from pydantic import ValidationError
 
-from pipeline.atomic import nearest_existing
+from pipeline.atomic import nearest_existing, writable
 from planner.errors import UserError
 from planner.schema import option_refusal
 
@@ -103,7 +103,7 @@ def check_out_dir(value: Path | None, kind: str | None = None) -> Path | None:
     existing = nearest_existing(path)
     if not existing.is_dir():
         raise typer.BadParameter(f"{path} lies under {existing}, which is a file; choose another --out")
-    if not os.access(existing, os.W_OK | os.X_OK):
+    if not writable(existing):
         raise typer.BadParameter(f"{existing} is not writable; choose another --out or fix its permissions")
     return value
 

@@ -89,7 +89,7 @@ def _output(req: ViewRequest, src: ViewSource) -> Path | None:
         return None
     out = Path(req.save) if req.save is not None else src.default_output()
     folder = atomic.nearest_existing(out.parent)
-    if not os.access(folder, os.W_OK | os.X_OK):
+    if not atomic.writable(folder):
         where = f"--save {out}" if req.save is not None else f"the recording next to {req.path} ({out})"
         raise UserError(f"{where}: {folder} is not writable; give --save FILE.rrd in a writable folder")
     return out
