@@ -80,8 +80,11 @@ def staged_dir(out: Path, what: str) -> Iterator[Path]:
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir()
     try:
-        with naming(out):
-            yield staging
+        yield staging
+    except OSError as e:  # a full disk: name the folder the user asked for, not the hidden staging one
+        if e.filename is None or str(e.filename).startswith(str(staging)):
+            e.filename = str(out)
+        raise
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 

@@ -86,10 +86,11 @@ def test_a_write_to_an_open_file_that_fails_names_the_file_and_one_that_names_it
         with atomic.atomic_output(path):
             raise FileNotFoundError(errno.ENOENT, "No such file", "other.json")
     assert exc.value.filename == "other.json"
-    with pytest.raises(OSError) as exc:
-        with atomic.staged_dir(tmp_path / "export", "exporting"):  # a library writing into the staging
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-    assert exc.value.filename == str(tmp_path / "export")
+    for named in (False, True):  # a library writing into the staging, with or without the file's name
+        with pytest.raises(OSError) as exc:
+            with atomic.staged_dir(tmp_path / "export", "exporting") as staging:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), *[str(staging / "a.mcap")] * named)
+        assert exc.value.filename == str(tmp_path / "export")
 
 
 def test_a_staging_folder_is_private_and_those_of_processes_that_no_longer_run_are_cleared(tmp_path):
