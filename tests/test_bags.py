@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -575,6 +576,26 @@ def test_missing_topic_is_a_user_error(box_bag, tmp_path, monkeypatch, capsys):
     assert code == 2
     assert "/mocap/rod9" in out and "not in the bag" in out and "Traceback" not in out
     assert "(its topics: /franka/ee_pose, /gripper/width, /mocap/rod0, /mocap/rod1, /skill_events)" in out
+    assert_nothing_written(tmp_path / "RUN")
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "rosbag2-mcap"])
+@pytest.mark.parametrize("share", [0.02, 0.5, 0.99])
+def test_a_recording_cut_short_names_the_tool_that_rebuilds_it(tmp_path, monkeypatch, capsys, fmt, share):
+    keys, skills = box_keyframes()
+    if fmt == "ros1":
+        bag = write_ros1(tmp_path / "robot.bag", box_messages(keys, skills, Msgs(get_typestore(Stores.ROS1_NOETIC), True)))
+        data, tool = bag, "(rosbag reindex FILE.bag)"
+    else:
+        bag = write_ros2(tmp_path / "robot", box_messages(keys, skills, Msgs(get_typestore(Stores.ROS2_HUMBLE), False)),
+                         storage=StoragePlugin.MCAP)
+        data, tool = next(bag.glob("*.mcap")), "(mcap recover FILE.mcap -o FIXED.mcap, or ros2 bag reindex for a rosbag2 folder)"
+    os.truncate(data, int(data.stat().st_size * share))  # the recorder stopped before it closed the file
+    code, out = import_cli(monkeypatch, capsys, bag, write_text(tmp_path / "m.toml", BOX_MAPPING), tmp_path / "RUN")
+    assert code == 2 and out.count("\n") == 1 and "Traceback" not in out
+    assert out.startswith(f"error: {bag}: the recording is cut short or its index is damaged, as when a recorder is "
+                          "stopped before it closes the file (")
+    assert out.endswith(f"); rebuild it {tool} and import the result\n")
     assert_nothing_written(tmp_path / "RUN")
 
 

@@ -74,6 +74,24 @@ def _one_line(e: BaseException) -> str:
     return " ".join(f"{type(e).__name__}: {e}".split())
 
 
+# What rosbags says of a recording that was never closed (the recorder killed, the robot's power cut),
+# and the tool that rebuilds its index so that it can be read.
+CUT_SHORT = (
+    (("Bag index looks damaged", "Header could not be read"), "rosbag reindex FILE.bag"),
+    (("File end magic is invalid", "Truncated record"), "mcap recover FILE.mcap -o FIXED.mcap, or ros2 bag reindex "
+                                                        "for a rosbag2 folder"),
+)
+
+
+def _unreadable(path: Path, e: BaseException) -> str:
+    why = _one_line(e)
+    for signs, tool in CUT_SHORT:
+        if any(sign in why for sign in signs):
+            return (f"{path}: the recording is cut short or its index is damaged, as when a recorder is stopped "
+                    f"before it closes the file ({why}); rebuild it ({tool}) and import the result")
+    return f"{path}: cannot read it as a ROS 1 bag, rosbag2 folder or ROS 2 MCAP ({why})"
+
+
 @dataclass
 class _Wanted:
     """What the mapping needs from one topic."""
@@ -177,7 +195,7 @@ def read_bag(path: Path, mapping: Mapping) -> BagData:
         reader = AnyReader([path], default_typestore=tsm.typestore())
         reader.open()
     except Exception as e:  # rosbags raises its own error per format, plus OSError/KeyError
-        raise BagError(f"{path}: cannot read it as a ROS 1 bag, rosbag2 folder or ROS 2 MCAP ({_one_line(e)})") from None
+        raise BagError(_unreadable(path, e)) from None
     try:
         wanted = _check_topics(path, reader, mapping)
         start_ns = int(reader.start_time)
