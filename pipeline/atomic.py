@@ -132,7 +132,7 @@ def append_line(path: Path, line: str) -> None:
     """Append one line and make it durable before returning (manifests are append-only logs).
 
     A last line cut by a crash (no final newline) is ended first, so the new line stays whole. A write
-    that fails (a full disk) takes back what it wrote: the log ends as it was, without a cut line."""
+    that fails (a full disk) or is interrupted takes back what it wrote: the log ends as it was."""
     with naming(path):
         fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o644)
         try:
@@ -143,7 +143,7 @@ def append_line(path: Path, line: str) -> None:
                 while data:  # os.write may write part of it
                     data = data[os.write(fd, data):]
                 os.fsync(fd)
-            except OSError:
+            except BaseException:  # a full disk, or a Ctrl-C between two partial writes
                 os.ftruncate(fd, size)
                 raise
         finally:
