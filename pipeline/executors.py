@@ -63,32 +63,51 @@ def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1
         # spawn: workers start clean (no inherited pybullet clients or torch threads). A terminal's
         # Ctrl-C reaches the whole process group: the workers ignore it and finish the job they hold,
         # which is then handed over below, so no finished output is left unrecorded
-        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                    initializer=_ignore_interrupts) as pool:
-            futures = {pool.submit(fn, spec): i for i, spec in enumerate(specs)}
+        context = mp.get_context("spawn")
+        stop = context.Event()
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_start_worker,
+                                    initargs=(stop,)) as pool:
+            futures = {pool.submit(_unless_stopped, fn, spec): i for i, spec in enumerate(specs)}
             handed: set[cf.Future] = set()
             try:
                 for fut in cf.as_completed(futures):
                     handed.add(fut)
                     yield futures[fut], fut.result()
             except GeneratorExit:  # the caller stopped listening: nothing more can be handed over
+                stop.set()
                 for f in futures:
                     f.cancel()
                 raise
             except BaseException:
-                # Ctrl-C or a failed job: no job starts any more, and every job that finishes
-                # (or had finished unseen) is still handed over, so its output gets recorded
+                # Ctrl-C or a failed job: no job starts any more (not even those the pool had already
+                # queued for its workers, which cancel() cannot take back), and every job that
+                # finishes (or had finished unseen) is still handed over, so its output gets recorded
+                stop.set()
                 for f in futures:
                     f.cancel()
                 cf.wait(futures)
                 for f in futures:
-                    if f not in handed and not f.cancelled() and f.exception() is None:
+                    if (f not in handed and not f.cancelled() and f.exception() is None
+                            and not isinstance(f.result(), NotStarted)):
                         yield futures[f], f.result()
                 raise
 
 
-def _ignore_interrupts() -> None:
+class NotStarted:
+    """The result of a job a worker took after the run was stopped: it did not run."""
+
+
+_STOP = None  # a worker's copy of the pool's stop event
+
+
+def _start_worker(stop) -> None:
+    global _STOP
+    _STOP = stop
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _unless_stopped(fn: Callable[[Any], Any], spec: Any) -> Any:
+    return NotStarted() if _STOP is not None and _STOP.is_set() else fn(spec)
 
 
 def hand_over(jobs: Iterator[tuple[int, Any]], handle: Callable[[int, Any], None]) -> None:

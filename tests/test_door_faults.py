@@ -163,16 +163,18 @@ def test_a_real_ctrl_c_with_two_workers_records_every_finished_episode(tmp_path,
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tests.parent), str(tests)]))
     args = [sys.executable, "-c", DRIVER, "collect", "--task", TASK, "--episodes", "40", "--workers", "2",
             "--out", str(run), "--quiet"]
-    # the signal comes once 3 episodes are listed; the rest take 3 s each, so it finds workers busy.
+    # the signal comes once the 4 quick episodes are listed; the rest take 3 s each, so it finds both
+    # workers busy with one, and the pool's queue holding more for them, which must not start.
     # The command starts with SIGINT at its default, as a shell starts it: a process that ignores
     # SIGINT passes that on to its children, and a pytest worker may have come to ignore it
     p = subprocess.Popen(args, env=dict(env, FAKE_EPISODE_TAIL_S="3"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, start_new_session=True,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not ((run / MANIFEST).is_file() and len(listed(run)) >= 3):
+    while time.monotonic() < deadline and not ((run / MANIFEST).is_file() and len(listed(run)) >= 4):
         time.sleep(0.05)
     assert p.poll() is None, p.communicate()
+    before = len(listed(run))
     if to == "group":
         os.killpg(p.pid, signal.SIGINT)
     else:
@@ -182,7 +184,8 @@ def test_a_real_ctrl_c_with_two_workers_records_every_finished_episode(tmp_path,
     assert_one_line(p.returncode, err.strip(), 130, "interrupted", "manifest.jsonl", "rerun the same `pipe collect`")
     on_disk = {f.relative_to(run).as_posix() for f in files_on_disk(run)}
     recorded = {json.loads(x)["file"] for x in (run / MANIFEST).read_text().splitlines()}
-    assert on_disk == recorded and 3 <= len(recorded) < 40  # every finished episode recorded, none unlisted
+    assert on_disk == recorded  # every finished episode recorded, none unlisted
+    assert before <= len(recorded) <= before + 2  # the two running then; none started after the signal
     again = subprocess.run(args, env=env, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     assert sorted(listed(run)) == list(range(40))
