@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+from concurrent.futures import BrokenExecutor
 
 from pipeline.commands.app import app
 from planner.errors import UserError
@@ -42,7 +43,8 @@ def _stop(line: str, code: int) -> None:
 
 def main() -> None:
     """Console entry point: user errors become one line on stderr and exit code 2; a failed write
-    (a full disk, ...) one line and exit 1; Ctrl-C one line and exit 130. Each says what was kept."""
+    (a full disk, ...) or a worker process that died, one line and exit 1; Ctrl-C one line and exit
+    130. Each says what was kept."""
     if not sys.stdout.isatty():  # a log or a pipe: rich's 80 columns would cut the tables' names
         os.environ.setdefault("COLUMNS", str(LOG_COLUMNS))
     try:
@@ -55,6 +57,9 @@ def main() -> None:
         _stop(f"{e.strerror or e}{where}; nothing half-written is left: {_kept()}", 1)
     except KeyboardInterrupt:
         rc = INTERRUPTED
+    except BrokenExecutor:  # a local worker process died: a signal, the out-of-memory killer, a crash
+        _stop(f"a worker process ended abruptly (killed, out of memory, or crashed); nothing half-written is left: "
+              f"{_kept()}", 1)
     except Exception as e:  # click's usage errors (vendored inside typer) carry format_message/exit_code
         if hasattr(e, "format_message") and hasattr(e, "exit_code"):
             _stop(e.format_message(), 2)

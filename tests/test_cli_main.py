@@ -39,6 +39,15 @@ def test_a_failed_write_is_one_line_exit_1_naming_the_file_and_what_the_command_
                "finished trial is kept in trials.jsonl; rerun the same `pipe eval` to run the rest\n")
 
 
+def test_a_worker_that_died_is_one_line_exit_1_saying_what_was_kept(monkeypatch, capsys):
+    from concurrent.futures.process import BrokenProcessPool
+
+    died = BrokenProcessPool("A process in the process pool was terminated abruptly while the future was running")
+    assert ends(monkeypatch, capsys, died, "collect", "--task", "rod-in-box") == (
+        1, "", "error: a worker process ended abruptly (killed, out of memory, or crashed); nothing half-written is "
+               f"left: {cli.KEPT['collect']}\n")
+
+
 @pytest.mark.parametrize("argv, kept", [
     (("--quiet", "collect", "--out", "r"), cli.KEPT["collect"]),  # the command is the first word, not an option
     (("train", "data"), cli.KEPT["train"]), (("augment",), cli.KEPT["augment"]),
