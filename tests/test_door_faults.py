@@ -185,7 +185,9 @@ def test_a_real_ctrl_c_with_two_workers_records_every_finished_episode(tmp_path,
     on_disk = {f.relative_to(run).as_posix() for f in files_on_disk(run)}
     recorded = {json.loads(x)["file"] for x in (run / MANIFEST).read_text().splitlines()}
     assert on_disk == recorded  # every finished episode recorded, none unlisted
-    assert before <= len(recorded) <= before + 2  # the two running then; none started after the signal
+    # the two running then (and one that finished between the count and the signal, which the next
+    # one replaced); none started after the signal (the pool's queue for the workers held three more)
+    assert before <= len(recorded) <= before + 3
     again = subprocess.run(args, env=env, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     assert sorted(listed(run)) == list(range(40))
