@@ -13,6 +13,17 @@ def finish_or_interrupt(spec: tuple[str, float]) -> str:
     return name
 
 
+def mark_then_finish(spec: tuple[str, float, str]) -> str:
+    """Leave a file named after the job in the folder as it starts (so a test knows it runs), sleep,
+    then return the name."""
+    from pathlib import Path
+
+    name, delay, folder = spec
+    (Path(folder) / name).touch()
+    time.sleep(delay)
+    return name
+
+
 def slow_fake_episode(spec):
     """collect's episode job without the world: a real episode file after a short wait, and its
     manifest entry (for a real Ctrl-C arriving while two workers are busy). Episodes after the fourth
