@@ -36,29 +36,32 @@ NOT_COMPARED = {".md", ".png", ".log"}  # reports: they quote wall times
 
 def _measured(key: str) -> bool:
     """Keys that hold wall-clock measurements, or digests of files that hold them."""
-    return (key in TIMING_KEYS or key.startswith("planning_time_s") or key.startswith("time_in")
+    return (key in TIMING_KEYS or key.endswith("_time_s") or key.startswith(("planning_time_s", "time_in"))
             or key == "sha256")
 
 
-def _values(value, root: str):
+def _values(value):
     if isinstance(value, dict):
-        return {k: _values(v, root) for k, v in value.items() if not _measured(k)}
+        return {k: _values(v) for k, v in value.items() if not _measured(k)}
     if isinstance(value, list):
-        return [_values(v, root) for v in value]
-    if isinstance(value, str):
-        return value.replace(root, "<OUT>")
+        return [_values(v) for v in value]
     return value
 
 
-def content(path: Path, root: Path):
-    """What must agree between two reproductions in `path` (under output folder `root`)."""
+def _rooted(text: str, roots: tuple[Path, ...]) -> str:
+    for root in sorted(roots, key=lambda r: -len(str(r))):  # the output folders' own paths, which episodes and reports record
+        text = text.replace(str(root), "<OUT>")
+    return text
+
+
+def content(path: Path, roots: tuple[Path, ...]):
+    """What must agree between two reproductions in `path`, with output folders `roots`."""
     if path.suffix == ".mcap":
-        return dumps(episode_content(path)).replace(str(root), "<OUT>")
+        return _rooted(dumps(episode_content(path)), roots)
     if path.suffix == ".json":
-        return _values(json.loads(path.read_text()), str(root))
+        return _rooted(dumps(_values(json.loads(path.read_text()))), roots)
     if path.suffix == ".jsonl":  # manifests and trials: lines in completion order
-        lines = [dumps(_values(json.loads(line), str(root))) for line in path.read_text().splitlines() if line]
-        return sorted(lines)
+        return sorted(_rooted(dumps(_values(json.loads(line))), roots) for line in path.read_text().splitlines() if line)
     return sha256_file(path)
 
 
@@ -67,7 +70,7 @@ def differences(a: Path, b: Path) -> tuple[int, list[str]]:
     files_a = {p.relative_to(a) for p in a.rglob("*") if p.is_file() and p.suffix not in NOT_COMPARED}
     files_b = {p.relative_to(b) for p in b.rglob("*") if p.is_file() and p.suffix not in NOT_COMPARED}
     found = [f"only in one: {r}" for r in sorted(files_a ^ files_b)]
-    found += [str(r) for r in sorted(files_a & files_b) if content(a / r, a) != content(b / r, b)]
+    found += [str(r) for r in sorted(files_a & files_b) if content(a / r, (a, b)) != content(b / r, (a, b))]
     return len(files_a & files_b), found
 
 
@@ -88,6 +91,7 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=Path("out/resume-benchmark"),
                     help="folder for the reference and the stopped runs (reused: the reference is kept)")
     args = ap.parse_args()
+    sys.stdout.reconfigure(line_buffering=True)  # each stop's line as it is measured, also into a log
     try:
         stops = [seconds(s) for s in args.stops.split(",")]
     except argparse.ArgumentTypeError as e:
