@@ -8,6 +8,7 @@ import errno
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -136,3 +137,18 @@ def test_fsync_tree_reaches_every_file_of_a_nested_tree(tmp_path, monkeypatch):
     monkeypatch.setattr(atomic, "fsync_file", lambda p: (synced.append(p), real(p)))
     atomic.fsync_tree(tmp_path)
     assert sorted(synced) == [tmp_path / "a", tmp_path / "d/b", tmp_path / "d/e/c"]
+
+
+def test_the_nearest_existing_folder_is_where_a_new_path_would_be_made(tmp_path):
+    (tmp_path / "a").mkdir()
+    assert atomic.nearest_existing(tmp_path / "a" / "new" / "deeper" / "x.rrd") == tmp_path / "a"
+    assert atomic.nearest_existing(tmp_path / "a") == tmp_path / "a"  # an existing path is its own
+    root = Path(tmp_path.anchor)
+    assert atomic.nearest_existing(root) == root
+
+
+def test_a_new_log_gets_the_usual_file_mode(tmp_path):
+    umask = os.umask(0)
+    os.umask(umask)
+    atomic.append_line(tmp_path / "manifest.jsonl", "one")
+    assert (tmp_path / "manifest.jsonl").stat().st_mode & 0o777 == 0o644 & ~umask
