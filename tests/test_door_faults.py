@@ -193,9 +193,10 @@ def test_a_real_ctrl_c_with_two_workers_records_every_finished_episode(tmp_path,
     assert sorted(listed(run)) == list(range(40))
 
 
-def test_after_a_ctrl_c_no_job_starts_not_even_those_queued_for_the_workers(tmp_path):
-    # the interrupt lands while both workers run a slow job; the pool has already queued the next
-    # jobs for its workers (where cancel() cannot reach them): they must not start
+def _ctrl_c_while_running(folder: Path, jobs: list[tuple[str, float]], running: tuple[str, ...]) -> list[str]:
+    """Run `jobs` (name, seconds) on 2 workers, each leaving a file named after it in `folder` as it
+    starts; a Ctrl-C lands while the first result is recorded, once the `running` jobs have started.
+    The names handed over."""
     import time
 
     from pool_jobs import mark_then_finish
@@ -208,40 +209,28 @@ def test_after_a_ctrl_c_no_job_starts_not_even_those_queued_for_the_workers(tmp_
         got.append(name)
         if len(got) == 1:
             deadline = time.monotonic() + 60
-            while not all((tmp_path / n).exists() for n in ("slow", "slower")) and time.monotonic() < deadline:
+            while not all((folder / n).exists() for n in running) and time.monotonic() < deadline:
                 time.sleep(0.01)
             raise KeyboardInterrupt
 
-    specs = [(name, delay, str(tmp_path)) for name, delay in
-             [("fast", 0.0), ("slow", 1.0), ("slower", 1.0), ("queued", 0.0), ("queued too", 0.0), ("last", 0.0)]]
     with pytest.raises(KeyboardInterrupt):
-        hand_over(run_jobs(mark_then_finish, specs, workers=2), record)
+        hand_over(run_jobs(mark_then_finish, [(name, delay, str(folder)) for name, delay in jobs], workers=2), record)
+    return got
+
+
+def test_after_a_ctrl_c_no_job_starts_not_even_those_queued_for_the_workers(tmp_path):
+    # the interrupt lands while both workers run a slow job; the pool has already queued the next
+    # jobs for its workers (where cancel() cannot reach them): they must not start
+    got = _ctrl_c_while_running(tmp_path, [("fast", 0.0), ("slow", 1.0), ("slower", 1.0), ("queued", 0.0),
+                                           ("queued too", 0.0), ("last", 0.0)], running=("slow", "slower"))
     assert sorted(got) == sorted(p.name for p in tmp_path.iterdir()) == ["fast", "slow", "slower"]
 
 
 def test_a_ctrl_c_inside_the_recording_still_hands_over_the_running_jobs(tmp_path):
     # the interrupt lands while the first result is being recorded, not while the pool waits, and
     # once "slow" runs in the other worker
-    import time
-
-    from pool_jobs import mark_then_finish
-
-    from pipeline.executors import hand_over
-
-    got = []
-
-    def record(i, name):
-        got.append(name)
-        if len(got) == 1:
-            deadline = time.monotonic() + 60
-            while not (tmp_path / "slow").exists() and time.monotonic() < deadline:
-                time.sleep(0.01)
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        specs = [(name, delay, str(tmp_path)) for name, delay in
-                 [("fast", 0.0), ("slow", 1.5), ("later", 0.0), ("last", 0.0), ("more", 0.0), ("most", 0.0)]]
-        hand_over(run_jobs(mark_then_finish, specs, workers=2), record)
+    got = _ctrl_c_while_running(tmp_path, [("fast", 0.0), ("slow", 1.5), ("later", 0.0), ("last", 0.0),
+                                           ("more", 0.0), ("most", 0.0)], running=("slow",))
     started = sorted(p.name for p in tmp_path.iterdir())
     # none lost, none twice, and none that had not started by the interrupt started after it
     assert got[0] == "fast" and "slow" in got and sorted(got) == started
