@@ -67,6 +67,35 @@ def test_a_worker_killed_mid_batch_is_replaced_and_the_batch_completes(box_pool)
     assert box_pool.workers[1].proc.pid != victim and box_pool.workers[1].proc.is_alive()
 
 
+def test_a_ctrl_c_to_a_worker_leaves_it_predicting(box_pool):
+    # a terminal's Ctrl-C reaches every worker: the process owning the pool decides what stops
+    task = Task("rod-in-box")
+    states, params = batch(task, 5, "pick", 5)
+    states, params = np.tile(states, (4, 1)), np.tile(params, (4, 1))
+    want = SimulatorModel(task).predict_batch("pick", states, params)
+    worker = box_pool.workers[1].proc.pid
+    threading.Timer(0.1, lambda: os.kill(worker, signal.SIGINT)).start()  # while it predicts
+    np.testing.assert_array_equal(box_pool.predict_batch("pick", states, params), want)
+    assert box_pool.workers[1].proc.pid == worker and box_pool.workers[1].proc.is_alive()  # not replaced
+
+
+def test_a_worker_whose_owner_is_gone_ends_quietly():
+    import multiprocessing as mp
+
+    from planner.models.sim_pool import _serve
+
+    ours, theirs = mp.Pipe()
+    owner = threading.Thread(target=lambda: (ours.recv(), ours.close()))  # reads "ready", then is gone
+    owner.start()
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        _serve(theirs, "rod-in-box")  # returns instead of raising EOFError
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)
+    owner.join()
+
+
 def test_model_pools_share_one_warm_simulator_pool_per_process():
     task = Task("rod-in-drawer")
     with ModelPool(task, sim_workers=2) as a:

@@ -12,6 +12,7 @@ themselves run on Ray.
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 from multiprocessing.connection import Connection
 
 import numpy as np
@@ -34,17 +35,22 @@ def predict_chunk(model, skill: str, states: np.ndarray, params: np.ndarray) -> 
 
 
 def _serve(conn: Connection, task_name: str) -> None:
-    """A worker: one warm SimulatorModel, predicting the chunks it is sent until told to stop."""
+    """A worker: one warm SimulatorModel, predicting the chunks it is sent until told to stop. A
+    terminal's Ctrl-C reaches it too; the process that owns the pool decides what stops (it stops the
+    worker, or ends and takes its daemonic workers with it), so the worker ignores the signal, and a
+    pipe closed from the other end (that process killed) ends it quietly."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     from planner.models.simulator import SimulatorModel
 
     model = SimulatorModel(Task(task_name))
-    conn.send("ready")
-    while True:
-        msg = conn.recv()
-        if msg is None:
-            break
-        conn.send(predict_chunk(model, *msg))
-    model.close()
+    try:
+        conn.send("ready")
+        while (msg := conn.recv()) is not None:
+            conn.send(predict_chunk(model, *msg))
+    except (EOFError, OSError):
+        pass
+    finally:
+        model.close()
 
 
 class WorkerLost(Exception):
