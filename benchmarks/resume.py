@@ -96,6 +96,8 @@ def main() -> None:
         stops = [seconds(s) for s in args.stops.split(",")]
     except argparse.ArgumentTypeError as e:
         ap.error(f"--stops: {e}")
+    if args.work.exists() and not args.work.is_dir():
+        ap.error(f"--work {args.work} is a file; give a folder")
     args.work.mkdir(parents=True, exist_ok=True)
     reference = args.work / "reference"
     started = time.perf_counter()

@@ -80,23 +80,21 @@ def staged_dir(out: Path, what: str) -> Iterator[Path]:
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir()
     try:
-        yield staging
-    except OSError as e:  # a full disk: name the folder the user asked for, not the hidden staging one
-        if e.filename is None or str(e.filename).startswith(str(staging)):
-            e.filename = str(out)
-        raise
+        with naming(out, instead_of=staging):  # the folder the user asked for, not the hidden one
+            yield staging
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 
 
 @contextlib.contextmanager
-def naming(path: Path) -> Iterator[None]:
+def naming(path: Path, instead_of: Path | None = None) -> Iterator[None]:
     """A failed write (a full disk, ...) names the file it was writing: an OSError raised by a write
-    to an open file carries no file name, and the user's message would name nothing."""
+    to an open file carries no file name, and the user's message would name nothing. One naming a
+    file under `instead_of` (a private staging folder) names `path` instead."""
     try:
         yield
     except OSError as e:
-        if e.filename is None:
+        if e.filename is None or (instead_of is not None and Path(e.filename).is_relative_to(instead_of)):
             e.filename = str(path)
         raise
 

@@ -87,9 +87,11 @@ def run_jobs(fn: Callable[[Any], Any], specs: Sequence[Any], *, workers: int = 1
                     f.cancel()
                 cf.wait(futures)
                 for f in futures:
-                    if (f not in handed and not f.cancelled() and f.exception() is None
-                            and not isinstance(f.result(), NotStarted)):
-                        yield futures[f], f.result()
+                    if f in handed or f.cancelled() or f.exception() is not None:
+                        continue
+                    result = f.result()
+                    if not isinstance(result, NotStarted):
+                        yield futures[f], result
                 raise
 
 
