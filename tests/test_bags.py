@@ -599,6 +599,50 @@ def test_a_recording_cut_short_names_the_tool_that_rebuilds_it(tmp_path, monkeyp
     assert_nothing_written(tmp_path / "RUN")
 
 
+def _ros2_box_bag(folder: Path, storage=StoragePlugin.SQLITE3) -> Path:
+    keys, skills = box_keyframes()
+    return write_ros2(folder, box_messages(keys, skills, Msgs(get_typestore(Stores.ROS2_HUMBLE), False)), storage=storage)
+
+
+@pytest.mark.parametrize("damage", ["cut in half", "a page overwritten", "emptied"])
+def test_a_damaged_rosbag2_database_is_named_with_how_to_recover_it(tmp_path, monkeypatch, capsys, damage):
+    bag = _ros2_box_bag(tmp_path / "robot")
+    db = next(bag.glob("*.db3"))
+    if damage == "cut in half":
+        os.truncate(db, db.stat().st_size // 2)
+    elif damage == "a page overwritten":
+        data = bytearray(db.read_bytes())
+        data[4096:8192] = b"\xff" * 4096
+        db.write_bytes(bytes(data))
+    else:
+        os.truncate(db, 0)
+    code, out = import_cli(monkeypatch, capsys, bag, write_text(tmp_path / "m.toml", BOX_MAPPING), tmp_path / "RUN")
+    assert code == 2 and out.count("\n") == 1 and "Traceback" not in out
+    assert out.startswith(f"error: {bag}: the rosbag2 database is damaged or empty (AnyReaderError: Cannot open database")
+    assert out.endswith("; recover what it holds (sqlite3's .recover into a new folder, then ros2 bag reindex on that "
+                        "folder) and import the result\n")
+    assert_nothing_written(tmp_path / "RUN")
+
+
+@pytest.mark.parametrize("storage", [StoragePlugin.SQLITE3, StoragePlugin.MCAP], ids=["sqlite3", "mcap"])
+def test_a_rosbag2_folder_its_recorder_never_closed_names_ros2_bag_reindex(tmp_path, monkeypatch, capsys, storage):
+    bag = _ros2_box_bag(tmp_path / "robot", storage)
+    (bag / "metadata.yaml").unlink()  # rosbag2 writes it when the recording closes
+    name = next(p.name for p in bag.iterdir())
+    code, out = import_cli(monkeypatch, capsys, bag, write_text(tmp_path / "m.toml", BOX_MAPPING), tmp_path / "RUN")
+    assert code == 2 and "Traceback" not in out
+    assert out == (f"error: {bag}: a rosbag2 folder without metadata.yaml ({name}), as a recorder stopped before it "
+                   f"closes the bag leaves it; rebuild it (ros2 bag reindex {bag}; a cut .mcap first needs mcap "
+                   "recover) and import the result\n")
+    for p in bag.iterdir():
+        p.unlink()  # a folder of nothing a recorder writes
+    (bag / "notes.txt").write_text("x")
+    code, out = import_cli(monkeypatch, capsys, bag, tmp_path / "m.toml", tmp_path / "RUN")
+    assert (code, out) == (2, f"error: {bag}: not a recording (a folder without metadata.yaml or .db3/.mcap files); "
+                              "give a rosbag2 folder\n")
+    assert_nothing_written(tmp_path / "RUN")
+
+
 def test_topic_of_the_wrong_type_is_a_user_error(box_bag, tmp_path, monkeypatch, capsys):
     mapping = write_text(tmp_path / "m.toml", BOX_MAPPING.replace('rod1 = "/mocap/rod1"', 'rod1 = "/gripper/width"'))
     code, out = import_cli(monkeypatch, capsys, box_bag, mapping, tmp_path / "RUN")

@@ -81,6 +81,10 @@ CUT_SHORT = (
     (("File end magic is invalid", "Truncated record"), "mcap recover FILE.mcap -o FIXED.mcap, or ros2 bag reindex "
                                                         "for a rosbag2 folder"),
 )
+# sqlite's words for a rosbag2 database with damaged pages (a recorder killed mid-write with the
+# default in-memory journal, a disk error) or none of its tables (killed before its first write).
+DAMAGED_DATABASE = (("database disk image is malformed", "file is not a database", "database missing tables"),
+                    "sqlite3's .recover into a new folder, then ros2 bag reindex on that folder")
 
 
 def _unreadable(path: Path, e: BaseException) -> str:
@@ -89,7 +93,24 @@ def _unreadable(path: Path, e: BaseException) -> str:
         if any(sign in why for sign in signs):
             return (f"{path}: the recording is cut short or its index is damaged, as when a recorder is stopped "
                     f"before it closes the file ({why}); rebuild it ({tool}) and import the result")
+    signs, tool = DAMAGED_DATABASE
+    if any(sign in why for sign in signs):
+        return (f"{path}: the rosbag2 database is damaged or empty ({why}); recover what it holds ({tool}) "
+                f"and import the result")
     return f"{path}: cannot read it as a ROS 1 bag, rosbag2 folder or ROS 2 MCAP ({why})"
+
+
+def _folder_without_metadata(path: Path) -> str | None:
+    """rosbag2 writes metadata.yaml when the recording closes: a folder of storage files without it is a
+    recording whose recorder was stopped; a folder without either is no recording."""
+    if not path.is_dir() or (path / "metadata.yaml").is_file():
+        return None
+    files = sorted(p.name for p in path.iterdir() if p.suffix in (".db3", ".mcap"))
+    if not files:
+        return f"{path}: not a recording (a folder without metadata.yaml or .db3/.mcap files); give a rosbag2 folder"
+    return (f"{path}: a rosbag2 folder without metadata.yaml ({', '.join(files)}), as a recorder stopped before "
+            f"it closes the bag leaves it; rebuild it (ros2 bag reindex {path}; a cut .mcap first needs mcap "
+            "recover) and import the result")
 
 
 @dataclass
@@ -191,6 +212,8 @@ def read_bag(path: Path, mapping: Mapping) -> BagData:
     path = Path(path)
     if not path.exists():
         raise BagError(f"bag {path} not found")
+    if (why := _folder_without_metadata(path)) is not None:
+        raise BagError(why)
     try:
         reader = AnyReader([path], default_typestore=tsm.typestore())
         reader.open()
