@@ -151,6 +151,12 @@ def test_plan_with_mdes_reports_a_plan_as_json(small_out, monkeypatch, capsys):
     assert isinstance(out["goal_reached"], bool)
 
 
+def test_a_plan_of_ours_without_mdes_says_every_precondition_is_true(monkeypatch, capsys):
+    code, text = run_cli(monkeypatch, capsys, "plan", "--task", TASK, "--seed", "3", "--max-expansions", "50")
+    assert code == 0, text
+    assert f"plan: {TASK}, seed 3, ours (no --mdes: every precondition true)" in text
+
+
 def test_world_run_executes_the_reference_plan(monkeypatch, capsys):
     code, text = run_cli(monkeypatch, capsys, "world", "run", "--task", TASK, "--seed", "0", "--json")
     assert code == 0, text

@@ -226,6 +226,11 @@ def test_a_plan_request_declares_the_method_and_the_simulator_workers(monkeypatc
         PlanRequest(TASK, -1, "ours", PlannerSettings())
     with pytest.raises(UserError, match=r"^--sim-workers 3: more busy processes than the 2 cores; keep it at most 2$"):
         PlanRequest(TASK, 3, "ours", PlannerSettings(), sim_workers=3)
+    assert PlanRequest(TASK, 3, "one-queue", PlannerSettings(), Path("M")).mdes == Path("M")
+    for method in ("simulator-only", "analytical-only", "random-model"):  # MDEs it would ignore
+        with pytest.raises(UserError, match=rf"^--mdes M: {method} plans without learned preconditions; give --mdes "
+                                            r"with ours or one-queue$"):
+            PlanRequest(TASK, 3, method, PlannerSettings(), Path("M"))
 
 
 def test_a_world_run_request_reads_a_skills_parameters_from_its_option():

@@ -15,7 +15,8 @@ from pipeline.commands.app import app
 from pipeline.executors import check_sim_workers
 from planner.constants import METHODS, TASKS
 from planner.domain import PlannerSettings
-from planner.methods import MethodName
+from planner.errors import UserError
+from planner.methods import MethodName, method_spec
 from planner.schema import AtLeastOne, Seed, TaskName, request
 
 
@@ -41,6 +42,9 @@ class PlanRequest:
 
     def __post_init__(self) -> None:
         check_sim_workers("local", None, self.sim_workers)
+        if self.mdes is not None and not method_spec(self.method).use_preconditions:  # they would be ignored
+            raise UserError(f"--mdes {self.mdes}: {self.method} plans without learned preconditions; give --mdes "
+                            f"with {' or '.join(m for m in METHODS if method_spec(m).use_preconditions)}")
 
 
 @app.command("plan", short_help="Plan with one method, execute the plan, report statistics.")
@@ -82,7 +86,8 @@ def plan_cmd(
         print(json.dumps(out))
         return
     console = Console()
-    tbl = Table(title=f"plan: {task}, seed {seed}, {method}")
+    unlearned = " (no --mdes: every precondition true)" if pre is None and method_spec(method).use_preconditions else ""
+    tbl = Table(title=f"plan: {task}, seed {seed}, {method}{unlearned}")
     for col in ("#", "skill", "params", "model", "terminated"):
         tbl.add_column(col)
     for i, s in enumerate(result.steps):
