@@ -624,6 +624,15 @@ def test_a_damaged_rosbag2_database_is_named_with_how_to_recover_it(tmp_path, mo
     assert_nothing_written(tmp_path / "RUN")
 
 
+def test_a_rosbag2_folder_missing_its_database_is_unreadable_not_damaged(tmp_path, monkeypatch, capsys):
+    bag = _ros2_box_bag(tmp_path / "robot")
+    db = next(bag.glob("*.db3"))
+    db.unlink()  # metadata.yaml names a file that is not there
+    code, out = import_cli(monkeypatch, capsys, bag, write_text(tmp_path / "m.toml", BOX_MAPPING), tmp_path / "RUN")
+    assert (code, out) == (2, f"error: {bag}: cannot read it as a ROS 1 bag, rosbag2 folder or ROS 2 MCAP "
+                              f"(AnyReaderError: Some database files are missing: ['{db}'])\n")
+
+
 @pytest.mark.parametrize("storage", [StoragePlugin.SQLITE3, StoragePlugin.MCAP], ids=["sqlite3", "mcap"])
 def test_a_rosbag2_folder_its_recorder_never_closed_names_ros2_bag_reindex(tmp_path, monkeypatch, capsys, storage):
     bag = _ros2_box_bag(tmp_path / "robot", storage)
