@@ -160,7 +160,7 @@ def refusal(err: ValidationError, whole: str | None = None) -> str:
     """The first refusal in words: "field 'a.b': what was wrong (got ...)". A refusal of the whole
     entry is named `whole` when given, else it is what was wrong alone."""
     loc, what = first_error(err)
-    name = ".".join(map(str, loc)) or whole
+    name = ".".join(str(part) for part in loc if part != "[key]") or whole  # pydantic's mark of a refused dict key
     return f"field {name!r}: {what}" if name else what
 
 

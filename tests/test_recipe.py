@@ -83,6 +83,8 @@ def test_the_cli_refuses_a_recipe_that_extends_itself_before_any_work(tmp_path):
     ('[collect]\nplanner = { timeout_s = "30" }', ["field 'collect.planner.timeout_s': Input should be a valid number (got '30')"]),
     ("[collect]\nepisodes = { rod-in-box = 100000000000000000000000000000 }",
      ["field 'collect.episodes.rod-in-box': Input should be less than or equal to 10000000"]),
+    ('[collect]\nepisodes = { rod-in-bax = 1 }', ["field 'collect.episodes.rod-in-bax': unknown task; expected one of "
+                                                 "rod-in-box, rod-in-drawer (got 'rod-in-bax'); fix the recipe"]),
     ("[eval]\ntrials = 10000001", ["field 'eval.trials': Input should be less than or equal to 10000000 (got 10000001)"]),
 ])
 def test_a_mistyped_recipe_key_or_value_names_the_key_and_what_is_allowed(tmp_path, text, words):
