@@ -355,6 +355,43 @@ def test_rebuild_removes_tables_of_pairs_no_longer_present(tmp_path):
     assert sorted(p.stem for p in (tmp_path / "tables").glob("*.parquet")) == sorted(ds["pairs"])
 
 
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(f.relative_to(folder)): f.read_bytes() for f in sorted(folder.rglob("*")) if f.is_file()}
+
+
+@pytest.mark.parametrize("episodes, config, words", [
+    (make_episodes(6), AugmentConfig(seed=1, n_noise=2), "built with seed=0, not 1; "),
+    (make_episodes(6), AugmentConfig(seed=0, n_noise=3), "built with n_noise=2, not 3; "),
+    (make_episodes(6), AugmentConfig(seed=0, n_noise=2, deviation="paper"), "built with deviation='contact', not 'paper'; "),
+    (make_episodes(4), AugmentConfig(seed=0, n_noise=2), "of other episodes (6 there, 4 here: 2 of its episodes not "
+                                                         "among these); "),
+    (make_episodes(8), AugmentConfig(seed=0, n_noise=2), "of other episodes (6 there, 8 here: 2 new); "),
+    (make_episodes(4) + make_episodes(7)[5:], AugmentConfig(seed=0, n_noise=2),
+     "of other episodes (6 there, 6 here: 1 of its episodes not among these, 1 new); "),
+])
+def test_a_dataset_directory_holds_one_dataset(tmp_path, episodes, config, words):
+    """A build from other episodes or with other settings is refused before anything is written (MDEs may
+    have been trained on the tables there); the same build again rewrites them identically."""
+    first = build_tables(make_episodes(6), tmp_path, AugmentConfig(seed=0, n_noise=2))
+    before = _files(tmp_path)
+    with pytest.raises(DatasetError) as e:
+        build_tables(episodes, tmp_path, config)
+    assert str(e.value) == (f"{tmp_path} holds a dataset {words}choose another --out, or delete "
+                            f"{tmp_path / 'dataset.json'} to build afresh")
+    assert _files(tmp_path) == before
+    assert build_tables(make_episodes(6), tmp_path, AugmentConfig(seed=0, n_noise=2)) == first
+    assert _files(tmp_path) == before
+    (tmp_path / "dataset.json").unlink()  # as the message says: then the other build is made
+    assert build_tables(episodes, tmp_path, config)["parameters"]["n_noise"] == config.n_noise
+
+
+def test_a_dataset_json_that_does_not_read_is_replaced_by_the_build(tmp_path):
+    build_tables(make_episodes(6), tmp_path, AugmentConfig(seed=0, n_noise=2))
+    (tmp_path / "dataset.json").write_text("{ cut")
+    ds = build_tables(make_episodes(4), tmp_path, AugmentConfig(seed=1, n_noise=1))
+    assert json.loads((tmp_path / "dataset.json").read_text()) == ds and len(ds["episode_tasks"]) == 4
+
+
 @pytest.mark.parametrize("edit, words", [
     (lambda d: d["splits"]["test"].append(d["splits"]["train"][0]), "both the train and the test split"),
     (lambda d: d["parameters"].update(deviation="bogus"), "deviation"),

@@ -8,7 +8,8 @@ import math
 
 import numpy as np
 import pytest
-from cli_helpers import run_cli
+from cli_helpers import assert_one_line, run_cli
+from run_helpers import snapshot
 
 from pipeline.augment.tables import load_table, read_dataset
 from pipeline.train.loss import asymmetric_loss_np
@@ -129,6 +130,12 @@ def test_augment_rebuilds_the_same_dataset(small_out, tmp_path, monkeypatch, cap
     assert code == 0, text
     # the same episodes, recipe and seed: the same dataset, table for table (augmentation is seeded)
     assert read_dataset(tmp_path / "D")["content_hash"] == read_dataset(small_out / "data")["content_hash"]
+    # into the reproduction's own data: one task's runs, or the defaults instead of the recipe, are refused
+    before = snapshot(small_out / "data")
+    for args in ([runs[0], "--recipe", "small"], runs):
+        code, text = run_cli(monkeypatch, capsys, "augment", *args, "--out", str(small_out / "data"), "--quiet")
+        assert_one_line(code, text, 2, f"{small_out / 'data'} holds a dataset ", "choose another --out, or delete")
+    assert snapshot(small_out / "data") == before
 
 
 def test_train_writes_an_mde_that_loads(small_out, tmp_path, monkeypatch, capsys):

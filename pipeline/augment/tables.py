@@ -124,6 +124,15 @@ def _build_tables(sources: Iterable[EpisodeTransitions], out: Path, config: Augm
     episodes = {e: tasks[e] for e in sorted(with_rows)}
     split = split_episodes(episodes, seed) if pinned is None else extend_split(pinned, episodes, seed)
     split_of = split.of()
+    params = {
+        **config.as_dict(),
+        "test_fraction": TEST_FRACTION,
+        "val_fraction": VAL_FRACTION,
+        "split_by": "episode, stratified by task",
+        "augmented_splits": ["train"],
+    }
+    episode_tasks = {e: tasks[e] for e in sorted(tasks)}
+    _refuse_another_dataset(out, params, episode_tasks)
 
     pairs: dict[str, dict] = {}
     for (skill, model), r in rows.items():
@@ -141,19 +150,12 @@ def _build_tables(sources: Iterable[EpisodeTransitions], out: Path, config: Augm
             **_counts(df),
             "sha256": frame_hash(df),
         }
-    params = {
-        **config.as_dict(),
-        "test_fraction": TEST_FRACTION,
-        "val_fraction": VAL_FRACTION,
-        "split_by": "episode, stratified by task",
-        "augmented_splits": ["train"],
-    }
     dataset = {
         "schema_version": SCHEMA_VERSION,
         "state_layout": layout(),
         "parameters": params,
         "splits": split.as_dict(),
-        "episode_tasks": {e: tasks[e] for e in sorted(tasks)},
+        "episode_tasks": episode_tasks,
         "empty_episodes": empty,
         "pairs": pairs,
     }
@@ -161,6 +163,30 @@ def _build_tables(sources: Iterable[EpisodeTransitions], out: Path, config: Augm
     write_json(dataset, out / DATASET_FILE)  # after the tables: it is what readers trust
     _remove_stale_tables(out / TABLES_DIR, keep=set(pairs))
     return dataset
+
+
+def _refuse_another_dataset(out: Path, params: dict, episode_tasks: dict[str, str]) -> None:
+    """One directory holds one dataset, as one MDE directory holds one training: a build from other
+    episodes or with other settings would replace the tables MDEs may have been trained on. The same
+    build again (a resume) rewrites them identically; a dataset.json that does not read is replaced."""
+    if not (out / DATASET_FILE).is_file():
+        return
+    try:
+        old = read_dataset(out)
+    except DatasetError:
+        return
+    params = json.loads(json.dumps(params))  # as the file holds them: lists, not tuples
+    afresh = f"choose another --out, or delete {out / DATASET_FILE} to build afresh"
+    for key in sorted(set(params) | set(old["parameters"])):
+        if params.get(key) != old["parameters"].get(key):
+            raise DatasetError(f"{out} holds a dataset built with {key}={old['parameters'].get(key)!r}, not "
+                               f"{params.get(key)!r}; {afresh}")
+    if old["episode_tasks"] != episode_tasks:
+        gone = len(set(old["episode_tasks"]) - set(episode_tasks))
+        new = len(set(episode_tasks) - set(old["episode_tasks"]))
+        what = ", ".join(w for n, w in ((gone, f"{gone} of its episodes not among these"), (new, f"{new} new")) if n)
+        raise DatasetError(f"{out} holds a dataset of other episodes ({len(old['episode_tasks'])} there, "
+                           f"{len(episode_tasks)} here: {what or 'of other tasks'}); {afresh}")
 
 
 def _remove_stale_tables(tables: Path, keep: set[str]) -> None:
