@@ -281,6 +281,11 @@ def test_eval_dir_search_tree(tmp_path, monkeypatch, capsys):
     assert rrd.scalars("/plots/eval/rod-in-box/simulator-only/planning_time_s") == [9.0]
     assert rrd.scalars("/plots/eval/rod-in-box/ours/model_evals/analytical-pick-place") == [9.0]
     assert rrd.scalars("/plots/eval/rod-in-box/simulator-only/model_evals/simulator") == [42.0]
+    mdes = make_mdes(tmp_path / "MDES")  # plotted for episodes alone: with trials they would be ignored
+    code, text = run_cli(monkeypatch, capsys, "view", str(ev), "--save", str(tmp_path / "m.rrd"), "--mdes", str(mdes))
+    assert (code, text) == (2, f"error: --mdes {mdes}: {ev} holds trials, no episodes, and the MDE plots are of "
+                               "episodes' deviations; give --mdes with a run directory or an episode .mcap\n")
+    assert not (tmp_path / "m.rrd").exists()
 
 
 @pytest.mark.parametrize("case", ["missing", "not-mcap", "corrupt", "empty-dir", "missing-file-in-run"])

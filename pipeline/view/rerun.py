@@ -136,6 +136,9 @@ def _log_episodes(rec: rr.RecordingStream, src: ViewSource, req: ViewRequest, su
 
 def build_recording(req: ViewRequest, *, progress: Reporter = SILENT) -> ViewSummary:
     src = resolve(req.path)
+    if req.mdes is not None and not src.episodes:  # they would be ignored: trials hold no episodes to plot
+        raise UserError(f"--mdes {req.mdes}: {req.path} holds trials, no episodes, and the MDE plots are of episodes' "
+                        "deviations; give --mdes with a run directory or an episode .mcap")
     out = _output(req, src)
     summary = ViewSummary(saved=out, spawned=req.spawn)
     rec = _open_stream(src, out, req.spawn)
