@@ -20,7 +20,9 @@ from pipeline.augment.source import EpisodeTransitions
 from pipeline.evaluate.plots import save_figure
 from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
-from pipeline.reproduce import ReproduceLayout, augment_stage, collect_stage, eval_stage, recipe_tasks, train_stage
+from pipeline.reproduce import (
+    ReproduceLayout, augment_stage, claim_output, collect_stage, eval_stage, recipe_tasks, train_stage,
+)
 from pipeline.sole_writer import sole_writer
 from planner.errors import UserError
 from planner.methods import UniqueMethods
@@ -93,6 +95,7 @@ def curve_points(recipe: Recipe, fractions: tuple[float, ...]) -> list[CurvePoin
 
 def learning_curve(req: CurveRequest, *, progress: Reporter = SILENT, say=lambda msg: None) -> dict:
     with sole_writer(req.out):  # one learning curve per output directory; each stage holds its own too
+        claim_output(req.out, req.recipe)
         return _learning_curve(req.recipe, req.out, curve_points(req.recipe, req.fractions), req.methods,
                                req.workers, progress, say)
 

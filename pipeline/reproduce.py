@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from pipeline import atomic
 
 from pipeline.augment.runs import load_runs
 from pipeline.augment.source import EpisodeTransitions
@@ -14,9 +17,12 @@ from pipeline.collect.runner import CollectRequest, CollectSummary, collect
 from pipeline.evaluate.runner import EvalRequest, evaluate
 from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
+from pipeline.runs.schemas import RECIPE_FILE, RecipeRecord, validate
 from pipeline.sole_writer import sole_writer
 from pipeline.train.trainer import train_all
-from planner.constants import TASKS
+from planner.constants import SCHEMA_VERSION, TASKS
+from planner.errors import UserError
+from planner.schema import read_json_file
 
 
 @dataclass
@@ -95,9 +101,49 @@ def recipe_tasks(recipe: Recipe) -> list[str]:
     return [t for t in TASKS if t in recipe.collect.episodes]
 
 
+def output_identity(recipe: Recipe, rounds: int) -> dict:
+    """What decides the files of a reproduction made with `recipe` in `rounds` rounds: every setting but
+    the recipe's name, the simulator worker counts (their predictions are the in-process model's bit for
+    bit) and whether the one-shot comparison is also made (it has folders of its own)."""
+    d = recipe.to_dict()
+    d.pop("name")
+    for stage in ("collect", "eval"):
+        d[stage].pop("sim_workers")
+    d["rounds"].pop("one_shot")
+    d["rounds"]["rounds"] = rounds
+    return json.loads(json.dumps(d))  # as the file holds it: lists, not tuples
+
+
+def _flat(d: dict, at: str = "") -> dict[str, object]:
+    out: dict[str, object] = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{at}{k}.") if isinstance(v, dict) else {f"{at}{k}": v})
+    return out
+
+
+def claim_output(out: Path, recipe: Recipe, rounds: int = 1) -> None:
+    """OUT/recipe.json records what the output is made with; a rerun with other settings is refused
+    before any stage runs, naming the first setting that differs (else each stage would keep what it
+    finds: episodes beyond the budget, trials of other methods)."""
+    path, want = out / RECIPE_FILE, output_identity(recipe, rounds)
+    if not path.is_file():
+        atomic.write_json(path, {"schema_version": SCHEMA_VERSION, "recipe": want})
+        return
+    fix = f"delete {path} if the output should take the new settings"
+    have = read_json_file(path, UserError, fix)
+    validate(RecipeRecord, have, path, fix)
+    old, new = _flat(have["recipe"]), _flat(want)
+    for key in sorted(set(old) | set(new)):
+        if old.get(key) != new.get(key):
+            made = f"{key} = {old[key]!r}" if key in old else f"no {key}"
+            raise UserError(f"{out} was made with {made}, not {new.get(key)!r}; rerun with the same recipe and "
+                            f"options to resume, or choose another --out")
+
+
 def reproduce(recipe: Recipe, out: Path, *, workers: int = 1, progress: Reporter = SILENT,
               say=lambda msg: None) -> ReproduceResult:
     with sole_writer(Path(out)):  # one reproduction per output directory; each stage holds its own too
+        claim_output(Path(out), recipe)
         return _reproduce(recipe, Path(out), workers, progress, say)
 
 

@@ -35,7 +35,9 @@ from pipeline.curve import episode_index, plot_curve, point_rows
 from pipeline.evaluate.compare import compare_trials, trusted_and_wrong_text
 from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
-from pipeline.reproduce import ReproduceLayout, augment_stage, eval_stage, recipe_tasks, train_stage
+from pipeline.reproduce import (
+    ReproduceLayout, augment_stage, claim_output, eval_stage, recipe_tasks, train_stage,
+)
 from pipeline.round_labels import labels_table, round_labels
 from pipeline.runs.schemas import RoundInfo, validate
 from pipeline.runs.trials import read_trials
@@ -158,6 +160,7 @@ def reproduce_rounds(recipe: Recipe, out: Path, rounds: int, *, one_shot: bool =
                      progress: Reporter = SILENT, say=lambda msg: None) -> dict:
     plan = RoundsPlan(recipe, Path(out), rounds)
     with sole_writer(plan.out):  # one reproduction per output directory; each stage holds its own too
+        claim_output(plan.out, recipe, rounds)
         return _reproduce_rounds(plan, one_shot, workers, progress, say)
 
 

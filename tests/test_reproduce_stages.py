@@ -148,3 +148,45 @@ def test_a_stage_run_by_hand_on_a_recipe_takes_its_seed_as_reproduce_does(stage,
         code, text = run_cli(monkeypatch, capsys, *args, "--out", str(tmp_path / f"out{n}"), "--quiet", *extra)
         assert (code, text.strip().splitlines()[-1]) == (2, "error: recorded"), text
     assert seeds == [5, 7, 0]  # the recipe's (what `pipe reproduce` gives the stage), --seed's, the default
+
+
+def test_an_output_holds_one_recipe_and_a_rerun_with_other_settings_is_refused_before_any_stage(tmp_path, monkeypatch):
+    stages = _Stages(monkeypatch)
+    recipe = _recipe({BOX: 2})
+    rp.reproduce(recipe, tmp_path)
+    record = (tmp_path / "recipe.json").read_text()
+    assert '"trials": 6' in record and "sim_workers" not in record and '"name"' not in record
+    n = len(stages.calls)
+    # what does not change the files: the name, the simulator workers, the one-shot comparison
+    same = parse_recipe({"name": "renamed", "seed": 5, "collect": {"episodes": {BOX: 2}, "sim_workers": 2},
+                         "augment": {"n_noise": 2, "deviation": "paper"}, "train": {"max_epochs": 3, "dmax": "paper"},
+                         "eval": {"trials": 6, "methods": ["ours", "simulator-only"], "sim_workers": 2,
+                                  "planner": {"max_expansions": 77}}, "rounds": {"one_shot": True}}, "renamed.toml")
+    rp.claim_output(tmp_path, same)
+    assert (tmp_path / "recipe.json").read_text() == record
+    for changed, words in (
+            ({"eval": {"trials": 3}}, "eval.trials = 6, not 3"),
+            ({"collect": {"episodes": {BOX: 2, DRAWER: 1}}}, "no collect.episodes.rod-in-drawer, not 1"),
+            ({"eval": {"methods": ["ours"]}}, "eval.methods = ['ours', 'simulator-only'], not ['ours']"),
+            ({"seed": 6}, "seed = 5, not 6")):
+        other = parse_recipe(rp_merged(changed), "tiny.toml")
+        with pytest.raises(UserError) as e:
+            rp.reproduce(other, tmp_path)
+        assert str(e.value) == (f"{tmp_path} was made with {words}; rerun with the same recipe and options to resume, "
+                                "or choose another --out")
+    with pytest.raises(UserError, match=r"was made with rounds.rounds = 1, not 2; "):
+        rp.claim_output(tmp_path, recipe, rounds=2)
+    assert len(stages.calls) == n and (tmp_path / "recipe.json").read_text() == record  # no stage ran again
+    (tmp_path / "recipe.json").write_text('{"schema_version": 1, "recipe": [')
+    with pytest.raises(UserError, match=r"recipe.json is not valid JSON .*; delete .*recipe.json if the output should "
+                                        r"take the new settings$"):
+        rp.reproduce(recipe, tmp_path)
+
+
+def rp_merged(changed: dict) -> dict:
+    from pipeline.recipe import merged
+
+    base = {"name": "tiny", "seed": 5, "collect": {"episodes": {BOX: 2}, "sim_workers": 1},
+            "augment": {"n_noise": 2, "deviation": "paper"}, "train": {"max_epochs": 3, "dmax": "paper"},
+            "eval": {"trials": 6, "methods": ["ours", "simulator-only"], "planner": {"max_expansions": 77}}}
+    return merged(base, changed)

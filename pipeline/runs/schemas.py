@@ -14,7 +14,7 @@ wall_time_s, ...); every key a reader reads is declared here, strictly typed and
 from __future__ import annotations
 
 import posixpath
-from typing import Annotated
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
@@ -308,6 +308,17 @@ class RoundRow(CurveRow):
 
     collection: one_of(("rounds",), "collection")
     round: Count
+
+
+RECIPE_FILE = "recipe.json"  # what a reproduction or learning curve was made with, written before its first stage
+
+
+class RecipeRecord(_Strict):
+    """OUT/recipe.json of `pipe reproduce` and `pipe learning-curve` (pipeline/reproduce.py::claim_output):
+    the settings that decide what the output holds, so that a rerun with others cannot mix into it."""
+
+    schema_version: ThisVersion
+    recipe: dict[str, Any]
 
 
 class RoundInfo(_Strict):
