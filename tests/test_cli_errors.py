@@ -58,6 +58,9 @@ def test_train_patience_0_means_0_and_negative_epochs_are_refused(tiny_mdes, tmp
     # patience 0: training stops at the first epoch that does not improve on the best
     assert pair["epochs_run"] == pair["best_epoch"] + 1 or pair["epochs_run"] == 50
     assert_user_error(pipe("train", data, "--out", tmp_path / "n", "--max-epochs", "-1"), "--max-epochs")
+    # a precision target the paper's dmax (Table 5) would ignore
+    assert_user_error(pipe("train", data, "--out", tmp_path / "n", "--dmax", "paper", "--dmax-precision", "0.5"),
+                      "--dmax-precision", "Table 5", "--dmax data, capped or tested")
     assert not (tmp_path / "n").exists()
 
 

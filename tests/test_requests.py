@@ -227,6 +227,10 @@ def test_a_plan_request_declares_the_method_and_the_simulator_workers(monkeypatc
     with pytest.raises(UserError, match=r"^--sim-workers 3: more busy processes than the 2 cores; keep it at most 2$"):
         PlanRequest(TASK, 3, "ours", PlannerSettings(), sim_workers=3)
     assert PlanRequest(TASK, 3, "one-queue", PlannerSettings(), Path("M")).mdes == Path("M")
+    assert PlanRequest(TASK, 3, "random-model", PlannerSettings(), sim_workers=2).sim_workers == 2
+    with pytest.raises(UserError, match=r"^--sim-workers 2: analytical-only plans without the simulator; leave "
+                                        r"--sim-workers out$"):
+        PlanRequest(TASK, 3, "analytical-only", PlannerSettings(), sim_workers=2)
     for method in ("simulator-only", "analytical-only", "random-model"):  # MDEs it would ignore
         with pytest.raises(UserError, match=rf"^--mdes M: {method} plans without learned preconditions; give --mdes "
                                             r"with ours or one-queue$"):

@@ -42,6 +42,9 @@ class PlanRequest:
 
     def __post_init__(self) -> None:
         check_sim_workers("local", None, self.sim_workers)
+        if self.sim_workers > 1 and method_spec(self.method).models == "fastest":  # it would be ignored
+            raise UserError(f"--sim-workers {self.sim_workers}: {self.method} plans without the simulator; leave "
+                            "--sim-workers out")
         if self.mdes is not None and not method_spec(self.method).use_preconditions:  # they would be ignored
             raise UserError(f"--mdes {self.mdes}: {self.method} plans without learned preconditions; give --mdes "
                             f"with {' or '.join(m for m in METHODS if method_spec(m).use_preconditions)}")

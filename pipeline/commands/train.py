@@ -62,6 +62,9 @@ def train_cmd(
     base = rec.train if rec else TrainConfig()
     config = options.overrides(base, seed=options.seed_of(seed, rec), max_epochs=max_epochs, patience=patience, dmax=dmax,
                                dmax_precision=dmax_precision, early_stopping=early_stopping, per_task=per_task)
+    if dmax_precision is not None and config.dmax == "paper":  # it would be ignored: Table 5 has no target
+        raise typer.BadParameter("the 'paper' dmax is appendix Table 5's, chosen for no precision target; give "
+                                 "--dmax-precision with --dmax data, capped or tested", param_hint="--dmax-precision")
     dataset = read_dataset(data)
     names = resolve_pairs(pairs, dataset, data)
     with progress_bars(quiet) as progress:
