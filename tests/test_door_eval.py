@@ -214,6 +214,8 @@ def test_a_resume_keeps_the_held_out_trials_of_other_methods_tasks_and_trial_cou
     assert ran == []
     assert res[req.task]["ours"]["trials"] == res[req.task]["simulator-only"]["trials"] == 3
     assert res["rod-in-drawer"]["ours"]["trials"] == 1
+    assert "; trials per method and task: 1 to 3 (the directory keeps every trial run into it, more for some " \
+           "methods or tasks); " in (req.out / "report.md").read_text()  # the counts of the tables, not --trials 2
     res = runner.evaluate(dataclasses.replace(req, trials=4))  # more trials: only the new ones run
     assert ran == [("ours", 3), ("simulator-only", 3)]
     assert res[req.task]["ours"]["seeds"] == sorted(seeds + [held_out_seed(req.seed, req.task, 3)])

@@ -132,10 +132,15 @@ def test_time_ratio():
 
 def test_report_markdown_rows():
     res = summarise(trials())
-    md = report_markdown(res, {"mdes": "runs/mdes", "trials": 5, "seed": 7})
+    md = report_markdown(res, {"mdes": "runs/mdes", "seed": 7})
     lines = md.splitlines()
     assert lines[0] == "# Evaluation report"
-    assert "MDEs: `runs/mdes`; trials per method and task: 5; base seed 7." in md
+    # the counts the tables hold: 5 trials of ours, 2 of simulator-only, 1 of one-queue
+    assert ("MDEs: `runs/mdes`; trials per method and task: 1 to 5 (the directory keeps every trial run into it, "
+            "more for some methods or tasks); base seed 7.") in md
+    even = summarise([trial(task, m, s, True, 1.0) for task in ("rod-in-box", "rod-in-drawer")
+                      for m in ("ours", "one-queue") for s in (1, 2, 3)])
+    assert "; trials per method and task: 3; base seed 7." in report_markdown(even, {"mdes": "m", "seed": 7})
     assert lines.index("## rod-in-box") < lines.index("## rod-in-drawer")
     # ours: 4 of 5 plans, 3 successes [0.23, 0.88], median 3 s, p90 7.6 s, 3 / 4 of simulator-only;
     # evals per trial 8/5 and 3/5; the paper: 10/10 found, 9/10 succeeded, Wilson [0.596, 0.982]
@@ -163,7 +168,7 @@ def test_report_markdown_names_each_dmax_rule():
     res = summarise([trial("rod-in-box", "ours", 1, True, 1.0)])
 
     def header(dmax: str, precision: float | None = 0.95) -> str:
-        meta = {"mdes": "m", "trials": 1, "seed": 0, "deviation": "contact", "dmax": dmax, "dmax_precision": precision}
+        meta = {"mdes": "m", "seed": 0, "deviation": "contact", "dmax": dmax, "dmax_precision": precision}
         return report_markdown(res, meta).splitlines()[2]
 
     assert header("paper", None).startswith("MDEs: `m` (labels: the `contact` deviation; dmax appendix Table 5); ")
@@ -230,7 +235,7 @@ def test_write_outputs_skips_a_cut_last_line(tmp_path):
     ts = trials()
     text = "".join(json.dumps(t) + "\n" for t in ts) + '{"task": "rod-in-box", "meth'
     (tmp_path / TRIALS).write_text(text)
-    res = runner.write_outputs(tmp_path, {"mdes": "m", "trials": 5, "seed": 0})
+    res = runner.write_outputs(tmp_path, {"mdes": "m", "seed": 0})
     ours = res["rod-in-box"]["ours"]
     assert ours["trials"] == 5 and ours["successes"] == 3
     assert ours["planning_time_s"]["median"] == 3.0  # times 1, 2, 3, 4, 10

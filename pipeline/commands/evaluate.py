@@ -54,6 +54,10 @@ def eval_cmd(
     with progress_bars(quiet) as progress:
         results = evaluate(req, progress=progress)
     print_results(results, out)
+    beyond = sorted(m for m, r in results.get(req.task, {}).items() if m not in req.methods or r["trials"] > req.trials)
+    if beyond:  # trials an earlier run recorded here: kept, and counted by the tables
+        Console().print(f"[yellow]{out} also holds earlier {req.task} trials ({', '.join(beyond)}: other methods or "
+                        f"more than --trials {req.trials}); the tables count every trial there[/yellow]")
 
 
 def print_results(results: dict, out: Path) -> None:

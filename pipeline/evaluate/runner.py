@@ -88,7 +88,7 @@ def _evaluate(req: EvalRequest, progress: Reporter) -> dict:
 
     hand_over(run_jobs(run_trial, todo, workers=req.workers, executor=req.executor,
                        ray_address=req.ray_address, sim_workers=req.sim_workers), record)
-    return write_outputs(out, {"mdes": str(req.mdes_dir), "trials": req.trials, "seed": req.seed, **settings})
+    return write_outputs(out, {"mdes": str(req.mdes_dir), "seed": req.seed, **settings})
 
 
 def mdes_digest(mdes: MDESet) -> str:
