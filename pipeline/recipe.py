@@ -210,9 +210,10 @@ MAX_EXTENDS = 16  # far above any real chain of recipes; a longer one is a mista
 
 def _recipe_path(spec: str | Path, folder: Path, where: str) -> Path:
     """The file a recipe spec names: a path (relative to `folder`), else a built-in recipe's name."""
-    path = folder / spec
-    if not path.suffix and not path.exists():
-        path = DATASETS_DIR / f"{spec}.toml"
+    path, builtin = folder / spec, DATASETS_DIR / f"{spec}.toml"
+    # a built-in name stays the built-in when a folder of that name is here (`cd out; pipe reproduce`)
+    if not path.suffix and not path.is_file() and (builtin.is_file() or not path.exists()):
+        path = builtin
     if path.is_dir():
         raise RecipeError(f"{where}{spec!r} is a folder: give a TOML file or one of: {', '.join(builtin_recipes())}")
     if not path.is_file():

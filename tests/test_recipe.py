@@ -1,6 +1,7 @@
 """Recipes that extend others: what is inherited, what replaces, and the errors of a broken chain."""
 
 import dataclasses
+from pathlib import Path
 
 import pytest
 
@@ -129,3 +130,14 @@ def test_an_extends_chain_may_be_as_long_as_max_extends_and_no_longer(tmp_path):
         p.unlink()
     with pytest.raises(RecipeError, match=f"more than {MAX_EXTENDS} recipes in its extends chain"):
         load_recipe(chain(MAX_EXTENDS + 1))
+
+
+def test_a_built_in_name_is_the_built_in_beside_a_folder_of_that_name_and_a_file_of_it_is_the_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "small").mkdir()  # e.g. `cd out` after a reproduction of the small recipe
+    assert load_recipe("small") == load_recipe(str(Path(__file__).parents[1] / "datasets" / "small.toml"))
+    (tmp_path / "mine").mkdir()
+    with pytest.raises(RecipeError, match=r"^recipe 'mine' is a folder: give a TOML file or one of: "):
+        load_recipe("mine")
+    (tmp_path / "paper").write_text('extends = "small"\nname = "paper"\n[eval]\ntrials = 1\n')  # a file of that name
+    assert load_recipe("paper").eval.trials == 1
