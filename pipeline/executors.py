@@ -21,10 +21,14 @@ EXECUTORS = ("local", "ray")
 Executor = one_of(EXECUTORS, "executor")  # the declared field of the requests that run jobs
 
 
-def check_executor(executor: str, ray_address: str | None = None) -> None:
-    """The rule between two declared fields: a Ray address only with the Ray executor."""
-    if ray_address is not None and executor != "ray":  # it would be ignored: the jobs would run here
+def check_executor(executor: str, ray_address: str | None = None, workers: int = 1) -> None:
+    """The rules between declared fields: a Ray address only with the Ray executor, a local pool's size
+    only without it (each would be ignored)."""
+    if ray_address is not None and executor != "ray":  # the jobs would run here
         raise UserError(f"--ray-address {ray_address} needs --executor ray; without it the jobs run on this machine")
+    if workers > 1 and executor == "ray":  # the cluster's CPUs bound the jobs in flight (_run_ray)
+        raise UserError(f"--workers {workers} sizes the local process pool; with --executor ray the cluster's CPUs "
+                        "decide how many jobs run at once: leave --workers out")
 
 
 def check_sim_workers(executor: str, workers: int | None, sim_workers: int) -> None:

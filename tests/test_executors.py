@@ -71,6 +71,14 @@ def test_a_ray_address_needs_the_ray_executor():
         check_executor("local", "10.0.0.2:6379")
 
 
+def test_a_local_pool_size_is_refused_with_the_ray_executor():
+    check_executor("local", workers=2)
+    check_executor("ray", workers=1)
+    with pytest.raises(UserError, match=r"^--workers 2 sizes the local process pool; with --executor ray the "
+                                        r"cluster's CPUs decide how many jobs run at once: leave --workers out$"):
+        check_executor("ray", "127.0.0.1:6379", workers=2)
+
+
 def test_simulator_workers_may_fill_the_cores_but_not_more(monkeypatch):
     monkeypatch.setattr(os, "cpu_count", lambda: 4)
     check_sim_workers("local", 2, 2)  # 4 busy processes on 4 cores

@@ -54,7 +54,7 @@ class CollectRequest:
 
     def __post_init__(self) -> None:
         # what the declared fields cannot say alone: their combinations and the file system
-        check_executor(self.executor, self.ray_address)
+        check_executor(self.executor, self.ray_address, self.workers)
         check_sim_workers(self.executor, self.workers, self.sim_workers)
         check_run_dir(self.run_dir)
         if self.mdes_dir is not None and not self.mdes_dir.is_dir():

@@ -51,7 +51,7 @@ class EvalRequest:
 
     def __post_init__(self) -> None:
         # what the declared fields cannot say alone: their combinations and the file system
-        check_executor(self.executor, self.ray_address)
+        check_executor(self.executor, self.ray_address, self.workers)
         check_sim_workers(self.executor, self.workers, self.sim_workers)
         if self.out.exists() and not self.out.is_dir():
             raise UserError(f"{self.out} is a file, not an evaluation directory; choose another --out")
