@@ -9,7 +9,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pipeline import atomic
-
 from pipeline.augment.runs import load_runs
 from pipeline.augment.source import EpisodeTransitions
 from pipeline.augment.tables import build_tables
@@ -136,8 +135,9 @@ def claim_output(out: Path, recipe: Recipe, rounds: int = 1) -> None:
     for key in sorted(set(old) | set(new)):
         if old.get(key) != new.get(key):
             made = f"{key} = {old[key]!r}" if key in old else f"no {key}"
-            raise UserError(f"{out} was made with {made}, not {new.get(key)!r}; rerun with the same recipe and "
-                            f"options to resume, or choose another --out")
+            now = repr(new[key]) if key in new else "none"
+            raise UserError(f"{out} was made with {made}, not {now}; rerun with the same recipe and options to "
+                            f"resume, or choose another --out")
 
 
 def reproduce(recipe: Recipe, out: Path, *, workers: int = 1, progress: Reporter = SILENT,
