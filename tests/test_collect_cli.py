@@ -104,3 +104,15 @@ def test_unreachable_ray_address_is_one_line_exit_2(run: Path, recipe: Path) -> 
     args = collect_args(run, recipe, extra=("--executor", "ray", "--ray-address", "127.0.0.1:9"))
     assert_one_line_error(pipe(*args, timeout=RAY_TIMEOUT_S), "ray")
     assert snapshot(run.parent) == before
+
+
+def test_a_run_holding_more_episodes_than_asked_says_so(run: Path, recipe: Path, tmp_path: Path) -> None:
+    import shutil
+
+    grown = Path(shutil.copytree(run, tmp_path / "run"))
+    assert pipe(*collect_args(grown, recipe, episodes="2")).returncode == 0
+    before = snapshot(grown)
+    r = pipe(*collect_args(grown, recipe, episodes="1"))
+    assert r.returncode == 0, r.stderr
+    assert f"{grown} holds 2 episodes, more than --episodes 1; the table counts them all" in " ".join(r.stdout.split())
+    assert snapshot(grown) == before  # a run only grows: nothing collected, nothing removed

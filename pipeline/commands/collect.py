@@ -47,6 +47,9 @@ def collect_cmd(
     with progress_bars(quiet) as progress:
         summary = collect(req, progress=progress)
     print_summary(summary)
+    if len(summary.entries) > req.episodes:  # a run only grows: its episodes beyond the budget stay
+        Console().print(f"[yellow]{out} holds {len(summary.entries)} episodes, more than --episodes {req.episodes}; "
+                        "the table counts them all, and so does `pipe augment` of the run[/yellow]")
 
 
 def print_summary(summary) -> None:
