@@ -19,7 +19,8 @@ def learning_curve_cmd(
     recipe: str = options.recipe("large", "its collection is the largest point (large: three "
                                                   "times the paper's episodes)."),
     out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/curve-<recipe>): "
-                                       "runs/, size_*/ (data, mdes, eval), curve.json, curve.png.", kind="reproduction"),
+                                       "runs/, size_*/ (data, mdes, eval), curve.json, curve.png, and recipe.json (the "
+                                       "settings a rerun must match).", kind="reproduction"),
     fractions: str = typer.Option("0.167,0.333,0.667,1", "--fractions", help="Comma-separated shares (each in (0, 1]) of the "
                                   "recipe's episodes per task, one point each (the first episodes of each run)."),
     methods: str = typer.Option("ours", "--methods", help="Comma-separated planning methods to evaluate at "

@@ -20,7 +20,8 @@ def reproduce_cmd(
     recipe: str = options.recipe("small", "every stage's settings (small: CI-sized; paper: 26 + 17 "
                                                   "trajectories, 100 trials per method)."),
     out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/<recipe name>): "
-                                       "runs/<task>/, data/, mdes/, eval/.", kind="reproduction"),
+                                       "runs/<task>/, data/, mdes/, eval/, and recipe.json (the settings a rerun "
+                                       "must match).", kind="reproduction"),
     workers: int = options.count(1, "--workers", help="Episodes and trials run at once (local process pool)."),
     rounds: Optional[int] = options.count(None, "--rounds", help="Collect the recipe's episodes in this many "
                                           "rounds, each planned by ours with the MDEs of the round before "
