@@ -74,9 +74,8 @@ class CurveRequest:
 
     def __post_init__(self) -> None:
         given: dict[tuple[int, ...], float] = {}  # episodes per task -> the share that gives them
-        for f in self.fractions:
-            pt = curve_point(self.recipe, f)
-            key = tuple(pt.episodes.values())
+        for pt in curve_points(self.recipe, self.fractions):
+            key, f = tuple(pt.episodes.values()), pt.fraction
             if key in given:
                 same = "is given twice" if given[key] == f else f"and {given[key]:g} both give {pt.name}"
                 raise UserError(f"--fractions: {f:g} {same} (episodes per task, at least 2): the same point would "
@@ -90,7 +89,8 @@ def curve_point(recipe: Recipe, fraction: float) -> CurvePoint:
 
 
 def curve_points(recipe: Recipe, fractions: tuple[float, ...]) -> list[CurvePoint]:
-    return [curve_point(recipe, f) for f in sorted(set(fractions))]
+    """The points of `fractions` from the smallest up; CurveRequest has refused shares that give the same point."""
+    return [curve_point(recipe, f) for f in sorted(fractions)]
 
 
 def learning_curve(req: CurveRequest, *, progress: Reporter = SILENT, say=lambda msg: None) -> dict:

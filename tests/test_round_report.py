@@ -98,7 +98,7 @@ def test_a_finished_round_is_read_only_as_the_round_and_budget_expected_of_it(tm
 # --- the learning curve's points ------------------------------------------------------------------
 
 def test_curve_points_are_sorted_shares_of_every_task_with_two_episodes_at_least():
-    points = curve.curve_points(_recipe({BOX: 12, DRAWER: 5}), (1.0, 0.1, 0.5, 0.1))
+    points = curve.curve_points(_recipe({BOX: 12, DRAWER: 5}), (1.0, 0.1, 0.5))
     assert [p.fraction for p in points] == [0.1, 0.5, 1.0]
     # round(1.2) = 1 and round(0.5) = 0 are raised to 2; round(2.5) = 2 (to even)
     assert [p.episodes for p in points] == [{BOX: 2, DRAWER: 2}, {BOX: 6, DRAWER: 2}, {BOX: 12, DRAWER: 5}]
