@@ -15,7 +15,7 @@ from mde_helpers import write_hand_mde
 from rerun.chunk import RrdReader
 
 from pipeline.runs.writer import write_episode
-from planner.constants import BOX_CENTER, DMAX, TASK_MODELS
+from planner.constants import BOX_CENTER, DMAX, ROD_WIDTH, TASK_MODELS
 from planner.records import Frame, ModelPrediction, PlanRecord, PlanStep, Transition
 from pipeline.runs.reader import read_episode
 from pipeline.view.geometry import ANCHOR_COLOR, MODEL_COLORS, box_parts_world, drawer_parts_local
@@ -259,7 +259,7 @@ def test_eval_dir_search_tree(tmp_path, monkeypatch, capsys):
     out = tmp_path / "e.rrd"
     code, text = run_cli(monkeypatch, capsys, "view", str(ev), "--save", str(out), "--quiet")
     assert code == 0, text
-    assert "2 trial(s), 1 search tree(s)" in text
+    assert "2 trial(s), 1 search tree(s) of 8 expanded states" in text
     rrd = Rrd(out)
     pts = rrd.static["/search/rod-in-box/ours/seed_3/queue_anchor/target_rod"]
     assert "Points3D:positions" in pts and "Points3D:colors" in pts
@@ -274,6 +274,8 @@ def test_eval_dir_search_tree(tmp_path, monkeypatch, capsys):
         r, g, b = ANCHOR_COLOR if queue == "anchor" else MODEL_COLORS[queue]
         rgba = (r << 24) | (g << 16) | (b << 8) | 255  # rerun packs a colour into one integer
         assert set(rrd.static_values[f"{base}/target_rod"]["Points3D:colors"][0]) == {rgba}
+        for part in ("target_rod", "ee"):  # a node is a dot, well inside a rod's width, so a tree stays legible
+            assert 0 < max(rrd.static_values[f"{base}/{part}"]["Points3D:radii"][0]) < ROD_WIDTH / 2
     _, centre = box_parts_world()
     np.testing.assert_allclose(rrd.static_values["/search/rod-in-box/fixtures"]["Boxes3D:centers"][0],
                                np.asarray(centre) + [*BOX_CENTER, 0.0], atol=1e-6)  # the box where the world has it
@@ -407,3 +409,18 @@ def test_a_recording_whose_folder_is_not_writable_is_refused_before_anything_is_
     assert sorted(p.name for p in shared.iterdir()) == ["RUN"]
     code, text = run_cli(monkeypatch, capsys, "view", str(run), "--save", str(tmp_path / "v.rrd"), "--quiet")
     assert (code, text.strip()) == (2, "error: reading the episodes")  # a writable folder: it goes on
+
+
+def test_spawn_and_save_both_stream_the_recording_and_write_its_file(tmp_path, monkeypatch, capsys):
+    import rerun as rr
+
+    viewer = tmp_path / "viewer.rrd"  # what the spawned viewer would receive, caught in a file
+    monkeypatch.setattr(rr.RecordingStream, "spawn", lambda self, **kwargs: None)
+    monkeypatch.setattr(rr, "GrpcSink", lambda: rr.FileSink(str(viewer)))
+    run = make_run(tmp_path / "RUN", n=1)
+    out = tmp_path / "new" / "folder" / "v.rrd"  # folders made as needed
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--spawn", "--save", str(out), "--quiet")
+    assert code == 0, text
+    assert f"saved the recording to {out}" in text and "streamed to the rerun viewer" in text
+    assert sorted(p.name for p in out.parent.iterdir()) == ["v.rrd"]  # no temporary left beside it
+    assert Rrd(out).rows == Rrd(viewer).rows and Rrd(out).rows["/plots/deviation/simulator"] == 2

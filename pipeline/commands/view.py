@@ -33,7 +33,7 @@ def view_cmd(
     with progress_bars(quiet) as progress:
         summary = build_recording(req, progress=progress)
     typer.echo(f"{summary.episodes} episode(s), {summary.transitions} transitions, {summary.trials} trial(s)"
-               + (f", {summary.trees} search tree(s)" if summary.trees else ""))
+               + (f", {summary.trees} search tree(s) of {summary.tree_nodes} expanded states" if summary.trees else ""))
     if summary.saved is not None:
         typer.echo(f"saved the recording to {summary.saved}; open it with: rerun {summary.saved}")
     if summary.spawned:

@@ -62,6 +62,7 @@ class ViewSummary:
     transitions: int = 0
     trials: int = 0
     trees: int = 0
+    tree_nodes: int = 0
     time_steps: int = 0
 
 
@@ -148,7 +149,7 @@ def build_recording(req: ViewRequest, *, progress: Reporter = SILENT) -> ViewSum
         search = SearchLogger(rec)
         for k, trial in enumerate(src.trials):
             search.log_trial(k, trial)
-        summary.trials, summary.trees = len(src.trials), search.trees
+        summary.trials, summary.trees, summary.tree_nodes = len(src.trials), search.trees, search.nodes
         try:
             rec.flush()
         except RuntimeError as e:
