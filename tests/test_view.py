@@ -129,6 +129,11 @@ def test_run_recording_holds_scene_ghosts_and_deviation(tmp_path, monkeypatch, c
     # the scene: links with meshes, rods with boxes, the box
     assert "Asset3D:blob" in rrd.static["/world/panda/panda_link3/mesh"]
     assert "Boxes3D:half_sizes" in rrd.static["/world/rod0/box"]
+    # the URDF turns the right finger's mesh half a turn about z, the left one's not at all
+    np.testing.assert_allclose(rrd.static_values["/world/panda/panda_rightfinger/mesh"]["Transform3D:quaternion"],
+                               [[yaw_q(math.pi)]], atol=1e-7)
+    assert "Transform3D:quaternion" not in rrd.static["/world/panda/panda_leftfinger/mesh"]
+    assert "TransformAxes3D:axis_length" in rrd.static["/world/ee/axes"]  # the hand frame, as axes
     assert rrd.rows["/world/fixtures/box/walls"] == 1
     np.testing.assert_allclose(rrd.columns["/world/fixtures/box"]["Transform3D:translation"], [[[*BOX_CENTER, 0.0]]],
                                atol=1e-6)  # the box frame: its centre, on the floor, unturned
@@ -424,3 +429,47 @@ def test_spawn_and_save_both_stream_the_recording_and_write_its_file(tmp_path, m
     assert f"saved the recording to {out}" in text and "streamed to the rerun viewer" in text
     assert sorted(p.name for p in out.parent.iterdir()) == ["v.rrd"]  # no temporary left beside it
     assert Rrd(out).rows == Rrd(viewer).rows and Rrd(out).rows["/plots/deviation/simulator"] == 2
+
+
+def test_a_run_of_both_tasks_clears_the_box_for_the_chest_and_names_every_series(tmp_path, monkeypatch, capsys):
+    run = tmp_path / "RUN"
+    (run / "episodes").mkdir(parents=True)  # episodes alone, taken in file order: the box's, then the chest's
+    make_episode(run / "episodes/episode_000000.mcap", "rod-in-box", seed=0)
+    make_episode(run / "episodes/episode_000001.mcap", "rod-in-drawer", seed=1)
+    code, text = run_cli(monkeypatch, capsys, "view", str(run), "--save", str(tmp_path / "v.rrd"), "--quiet")
+    assert code == 0, text
+    rrd = Rrd(tmp_path / "v.rrd")
+    second = (N_FRAMES - 1) * DT + 1.0
+    for entity in ("/world/fixtures", "/world/drawer"):  # the box goes (and any drawer) when the chest comes
+        cleared = [t for t, c in zip(rrd.times[entity], rrd.columns[entity].get("Clear:is_recursive", []))
+                   if c == [True]]
+        assert cleared == [pytest.approx(second)], entity
+    assert rrd.times["/world/fixtures/chest/walls"] == [pytest.approx(second)]
+    for task in ("rod-in-box", "rod-in-drawer"):
+        for m in TASK_MODELS[task]:  # each model's series named once, in its colour
+            assert rrd.static_values[f"/plots/deviation/{m}"]["SeriesLines:names"] == [[m]]
+    logs = [line for rows in rrd.columns["/log"]["TextLog:text"] for line in rows]
+    assert logs[0] == "episode_000000: rod-in-box, seed 0, planner ours, plan found True, goal reached False, 2 skills"
+    assert logs[1] == ("0: pick [0.500 0.120 0.011 0.300] terminated=True; deviation simulator 0.010 m, "
+                       "analytical-pick-place 0.020 m")  # each model's deviation, as plotted
+    assert logs[3].startswith("episode_000001: rod-in-drawer, seed 1, ")
+
+
+@pytest.mark.parametrize("last", ["frame", "skill"])
+def test_an_episode_ends_at_its_last_frame_or_its_last_skills_end_whichever_is_later(tmp_path, last):
+    """The next episode of a run is laid after both: an imported episode's /tf may stop before its last skill ends."""
+    import rerun as rr
+
+    from pipeline.view.episode import EpisodeLogger
+
+    path = tmp_path / "e.mcap"
+    make_episode(path)
+    ep = read_episode(path)
+    frames = make_frames()  # the last at (N_FRAMES - 1) DT, where the last skill ends too
+    if last == "frame":
+        ep.transitions[:] = ep.transitions[:1]  # the last skill ends at 15 DT
+    else:
+        frames = frames[:30]  # the last frame at 29 DT
+    rec = rr.RecordingStream("test-view")
+    rec.save(str(tmp_path / "v.rrd"))
+    assert EpisodeLogger(rec).log_episode("e", ep, frames, 2.0) == pytest.approx(2.0 + (N_FRAMES - 1) * DT)

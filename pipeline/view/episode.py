@@ -58,7 +58,6 @@ class EpisodeLogger:
     static_done: set[str] = field(default_factory=set)
     series_done: set[str] = field(default_factory=set)
     last_task: str | None = None
-    time_steps: int = 0
 
     # ------------------------------------------------------------------ static data
     def _static(self, entity: str, archetype: Any, *more: Any) -> None:
@@ -131,7 +130,6 @@ class EpisodeLogger:
                 columns=rr.Transform3D.columns(translation=np.array([s[1] for s in samples]),
                                                quaternion=np.array([s[2] for s in samples])),
             )
-        self.time_steps += len({f.t for f in frames})
 
     def _state_boxes(self, entity: str, state: np.ndarray, task: str, color, fill: str) -> None:
         """Rods, drawer and hand of a state vector, as boxes and a point."""
@@ -197,5 +195,5 @@ class EpisodeLogger:
         self._frames(frames, t0)
         for tr in ep.transitions:
             self._transition(tr, task, t0)
-        ends = [f.t for f in frames[-1:]] + [t.t_end for t in ep.transitions[-1:]]
-        return t0 + max(ends, default=0.0)
+        # the later of the last /tf frame and the last skill's end: an imported episode may stop its /tf early
+        return t0 + max([f.t for f in frames] + [t.t_end for t in ep.transitions], default=0.0)

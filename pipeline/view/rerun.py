@@ -63,7 +63,6 @@ class ViewSummary:
     trials: int = 0
     trees: int = 0
     tree_nodes: int = 0
-    time_steps: int = 0
 
 
 def _blueprint(src: ViewSource) -> rrb.Blueprint:
@@ -132,7 +131,6 @@ def _log_episodes(rec: rr.RecordingStream, src: ViewSource, req: ViewRequest, su
         summary.episodes += 1
         summary.transitions += len(ep.transitions)
         progress.advance(ref.label)
-    summary.time_steps = logger.time_steps
 
 
 def build_recording(req: ViewRequest, *, progress: Reporter = SILENT) -> ViewSummary:
