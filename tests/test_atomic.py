@@ -152,3 +152,33 @@ def test_a_new_log_gets_the_usual_file_mode(tmp_path):
     os.umask(umask)
     atomic.append_line(tmp_path / "manifest.jsonl", "one")
     assert (tmp_path / "manifest.jsonl").stat().st_mode & 0o777 == 0o644 & ~umask
+
+
+def test_a_temporary_that_cannot_be_made_is_the_error_reported_and_the_old_file_is_kept(tmp_path, monkeypatch):
+    path = tmp_path / "run.json"
+    path.write_text("old")
+
+    def no_room(file, mode="r", *args, **kwargs):  # the temporary's open, on a full disk
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(file))
+
+    monkeypatch.setattr(atomic, "open", no_room, raising=False)  # the module's name for the builtin
+    with pytest.raises(OSError) as exc:  # not a FileNotFoundError from taking back a temporary that never was
+        atomic.write_json(path, {"a": 1})
+    assert exc.value.errno == errno.ENOSPC
+    assert path.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["run.json"]
+
+
+def test_a_staging_folder_of_another_users_process_is_left_alone(tmp_path, monkeypatch):
+    other = 999_999_999  # no such process here; os.kill says it is another user's
+
+    def kill(pid, sig):
+        if pid == other:
+            raise PermissionError(errno.EPERM, "Operation not permitted")
+        raise ProcessLookupError(errno.ESRCH, "No such process")
+
+    theirs = tmp_path / f".export.exporting-{other}"
+    theirs.mkdir()
+    monkeypatch.setattr(os, "kill", kill)
+    with atomic.staged_dir(tmp_path / "export", "exporting"):
+        assert theirs.is_dir()
+    assert theirs.is_dir()

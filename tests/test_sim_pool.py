@@ -175,6 +175,9 @@ def test_sim_workers_bounds_follow_the_executor(monkeypatch):
     with pytest.raises(UserError, match="--workers 2 x --sim-workers 2 = 4 busy processes on 2 cores"):
         check_sim_workers("local", 2, 2)
     check_sim_workers("ray", 2, 4)  # the cluster's CPUs bound the jobs in flight instead
+    check_sim_workers("local", None, 2)  # one plan (pipe plan) may take every core
+    with pytest.raises(UserError, match=r"^--sim-workers 3: more busy processes than the 2 cores; keep it at most 2$"):
+        check_sim_workers("local", None, 3)
     from pipeline.collect.runner import CollectRequest
     with pytest.raises(UserError, match=r"^--sim-workers: Input should be greater than or equal to 1 \(got 0\)$"):
         CollectRequest(run_dir=Path("/nonexistent/run"), task="rod-in-box", episodes=1, executor="ray", sim_workers=0)
