@@ -301,12 +301,13 @@ def test_save_load_roundtrip_and_shape_check(trained, tmp_path):
     # by the training-side loader and by the planner's, even with a matching sha256
     root, _, _ = trained
     src = root / "MDES" / "pick__analytical-pick-place"
-    for i, wrong in enumerate((make_mlp(7, hidden=8), make_mlp(6), make_mlp(7, layers=3))):
+    extra = {**make_mlp(7).state_dict(), "head.bias": torch.zeros(1)}  # every tensor it needs, and one more
+    for i, wrong in enumerate((make_mlp(7, hidden=8).state_dict(), make_mlp(6).state_dict(),
+                               make_mlp(7, layers=3).state_dict(), extra)):
         pdir = tmp_path / f"case{i}" / "pick__analytical-pick-place"
         pdir.mkdir(parents=True)
         meta = json.loads((src / "meta.json").read_text())
-        meta["weights"]["sha256"]["weights.safetensors"] = save_weights(pdir / "weights.safetensors",
-                                                                        wrong.state_dict())
+        meta["weights"]["sha256"]["weights.safetensors"] = save_weights(pdir / "weights.safetensors", wrong)
         (pdir / "meta.json").write_text(json.dumps(meta))
         with pytest.raises(CheckpointError, match="does not fit the architecture"):
             load_mlp(pdir)
