@@ -577,6 +577,25 @@ def test_salvage_complete_file_keeps_everything(tmp_path: Path, good_file: Path,
     assert messages(out) == messages(good_file)
 
 
+def test_salvage_of_a_flipped_byte_keeps_the_chunks_before_it_and_none_after(tmp_path: Path, good_file: Path) -> None:
+    data = bytearray(good_file.read_bytes())
+    data[len(data) // 3] ^= 0xFF  # inside a compressed chunk, as in test_flipped_byte_is_detected
+    src = tmp_path / "flipped.mcap"
+    src.write_bytes(bytes(data))
+    out = tmp_path / "salvaged.mcap"
+    n = salvage_episode(src, out)
+    assert 0 < n < 2 * N_FRAMES + 3  # the damaged chunk and all after it left behind
+    assert not [i for i in check_episode(out) if i.severity == "error"]
+    with open(out, "rb") as f:
+        (note,) = [m.metadata for m in make_reader(f).iter_metadata() if m.name == episode_format.SALVAGE_METADATA_NAME]
+    assert (note["source"], note["messages"]) == ("flipped.mcap", str(n))
+    assert note["stopped_by"] != "end of data"  # the damage is named
+    with open(good_file, "rb") as f:
+        good = {(c.topic, m.log_time): m.data for _s, c, m in make_reader(f).iter_messages()}
+    with open(out, "rb") as f:  # what it kept is what was recorded, byte for byte
+        assert all(good[(c.topic, m.log_time)] == m.data for _s, c, m in make_reader(f).iter_messages())
+
+
 def test_salvage_garbage_raises(tmp_path: Path) -> None:
     src = tmp_path / "junk.mcap"
     src.write_bytes(b"not an mcap file at all")
