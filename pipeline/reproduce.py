@@ -17,6 +17,7 @@ from pipeline.evaluate.runner import EvalRequest, evaluate
 from pipeline.recipe import Recipe
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.schemas import RECIPE_FILE, RecipeRecord, validate
+from pipeline.runs.settings import first_difference, flat
 from pipeline.sole_writer import sole_writer
 from pipeline.train.trainer import train_all
 from planner.constants import SCHEMA_VERSION, TASKS
@@ -113,13 +114,6 @@ def output_identity(recipe: Recipe, rounds: int) -> dict:
     return json.loads(json.dumps(d))  # as the file holds it: lists, not tuples
 
 
-def _flat(d: dict, at: str = "") -> dict[str, object]:
-    out: dict[str, object] = {}
-    for k, v in d.items():
-        out.update(_flat(v, f"{at}{k}.") if isinstance(v, dict) else {f"{at}{k}": v})
-    return out
-
-
 def claim_output(out: Path, recipe: Recipe, rounds: int = 1) -> None:
     """OUT/recipe.json records what the output is made with; a rerun with other settings is refused
     before any stage runs, naming the first setting that differs (else each stage would keep what it
@@ -131,13 +125,12 @@ def claim_output(out: Path, recipe: Recipe, rounds: int = 1) -> None:
     fix = f"delete {path} if the output should take the new settings"
     have = read_json_file(path, UserError, fix)
     validate(RecipeRecord, have, path, fix)
-    old, new = _flat(have["recipe"]), _flat(want)
-    for key in sorted(set(old) | set(new)):
-        if old.get(key) != new.get(key):
-            made = f"{key} = {old[key]!r}" if key in old else f"no {key}"
-            now = repr(new[key]) if key in new else "none"
-            raise UserError(f"{out} was made with {made}, not {now}; rerun with the same recipe and options to "
-                            f"resume, or choose another --out")
+    old, new = flat(have["recipe"]), flat(want)
+    if (key := first_difference(old, new)) is not None:
+        made = f"{key} = {old[key]!r}" if key in old else f"no {key}"
+        now = repr(new[key]) if key in new else "none"
+        raise UserError(f"{out} was made with {made}, not {now}; rerun with the same recipe and options to "
+                        f"resume, or choose another --out")
 
 
 def reproduce(recipe: Recipe, out: Path, *, workers: int = 1, progress: Reporter = SILENT,

@@ -25,6 +25,7 @@ from pipeline.augment.source import (
 from pipeline.augment.splits import SPLITS, extend_split, split_episodes
 from pipeline.runs.kinds import pointer
 from pipeline.runs.schemas import DATASET_FILE, TABLES_DIR, Dataset, table_file, validate
+from pipeline.runs.settings import first_difference
 from pipeline.runs.table_schema import AUGMENTATIONS, MAX_ABS_VALUE, table_columns, table_problem
 from pipeline.sole_writer import sole_writer
 from planner.constants import SCHEMA_VERSION, TEST_FRACTION, VAL_FRACTION
@@ -177,10 +178,9 @@ def _refuse_another_dataset(out: Path, params: dict, episode_tasks: dict[str, st
         return
     params = json.loads(json.dumps(params))  # as the file holds them: lists, not tuples
     afresh = f"choose another --out, or delete {out / DATASET_FILE} to build afresh"
-    for key in sorted(set(params) | set(old["parameters"])):
-        if params.get(key) != old["parameters"].get(key):
-            raise DatasetError(f"{out} holds a dataset built with {key}={old['parameters'].get(key)!r}, not "
-                               f"{params.get(key)!r}; {afresh}")
+    if (key := first_difference(old["parameters"], params)) is not None:  # its parameters are flat
+        raise DatasetError(f"{out} holds a dataset built with {key}={old['parameters'].get(key)!r}, not "
+                           f"{params.get(key)!r}; {afresh}")
     if old["episode_tasks"] != episode_tasks:
         gone = len(set(old["episode_tasks"]) - set(episode_tasks))
         new = len(set(episode_tasks) - set(old["episode_tasks"]))

@@ -24,6 +24,7 @@ import torch
 
 from pipeline.augment.tables import DatasetError, load_table, read_dataset, write_json
 from pipeline.runs.schemas import METRICS_FILE
+from pipeline.runs.settings import first_difference
 from pipeline.sole_writer import sole_writer
 from pipeline.train.config import TrainConfig, TrainError
 from pipeline.train.dmax import dmax_per_task, trusted_nowhere
@@ -369,8 +370,7 @@ def _check_same_training(out: Path, data_dir: Path, dataset: dict, config: Train
             raise TrainError(f"{out} holds MDEs trained on another dataset than {data_dir} ({name}: dataset "
                              f"{made_from[:12]}); train into a new --out, or on the dataset they came from")
         have = meta.get("hyperparameters")
-        if have is not None and shared_settings(have) != want:
-            key = next(k for k in (*want, *have) if have.get(k) != want.get(k))
+        if have is not None and (key := first_difference(shared_settings(have), want)) is not None:
             raise TrainError(f"{out} holds MDEs trained with other settings ({name}: {key} {have.get(key)}, not "
                              f"{want.get(key)}); train into a new --out, or with the settings they were trained with")
 
