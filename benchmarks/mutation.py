@@ -95,6 +95,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/runs/salvage.py": ("tests/test_episode_io.py", "tests/test_door.py"),
     "pipeline/runs/reader.py": ("tests/test_episode_io.py", "tests/test_door.py"),
     "pipeline/runs/writer.py": ("tests/test_episode_io.py",),
+    "pipeline/runs/settings.py": ("tests/test_settings.py",),
     "pipeline/bags/spans.py": ("tests/test_bags.py",),
     "pipeline/bags/series.py": ("tests/test_bags.py",),
     "pipeline/bags/states.py": ("tests/test_bags.py",),

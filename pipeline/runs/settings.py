@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+_ABSENT = object()  # a setting one side lacks: unlike any value, None among them
+
 
 def flat(settings: dict, at: str = "") -> dict[str, object]:
     """Nested settings under dotted names: {"collect": {"episodes": 4}} -> {"collect.episodes": 4}."""
@@ -14,4 +16,4 @@ def flat(settings: dict, at: str = "") -> dict[str, object]:
 def first_difference(have: dict, want: dict) -> str | None:
     """The first setting, in sorted order of names, whose value in `have` (recorded) is not the one in
     `want` (asked for); a setting in one of them only differs. None when they agree. Both flat (`flat`)."""
-    return next((k for k in sorted(set(have) | set(want)) if have.get(k) != want.get(k)), None)
+    return next((k for k in sorted(set(have) | set(want)) if have.get(k, _ABSENT) != want.get(k, _ABSENT)), None)
