@@ -62,6 +62,11 @@ def method_spec(name: str) -> MethodSpec:
         raise MethodError(f"unknown method {name!r}; choose one of {', '.join(METHODS)}") from None
 
 
+def needing_mdes(names: Sequence[str]) -> list[str]:
+    """The methods among `names` that plan with learned preconditions, and so need MDEs."""
+    return [n for n in names if method_spec(n).use_preconditions]
+
+
 def check_methods(names: Sequence[str], where: str | None = "methods", unique: bool = False) -> tuple[str, ...]:
     """A non-empty list of known method names, as a tuple; `where` names the option or recipe key (None:
     the caller's error names it). `unique` for the methods an evaluation compares (a rotation may

@@ -219,3 +219,59 @@ def test_a_resume_keeps_the_held_out_trials_of_other_methods_tasks_and_trial_cou
     res = runner.evaluate(dataclasses.replace(req, trials=4))  # more trials: only the new ones run
     assert ran == [("ours", 3), ("simulator-only", 3)]
     assert res[req.task]["ours"]["seeds"] == sorted(seeds + [held_out_seed(req.seed, req.task, 3)])
+
+
+# --------------------------------------------------------------------------- the baselines without MDEs
+
+
+def _baselines_alone(req):
+    return dataclasses.replace(req, mdes_dir=None, methods=("simulator-only", "analytical-only"))
+
+
+def test_the_baselines_alone_are_evaluated_without_mdes(tmp_path, monkeypatch):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    specs = []
+    fake = runner.run_trial
+    monkeypatch.setattr(runner, "run_trial", lambda s: specs.append(s) or fake(s))
+    req = _baselines_alone(req)
+    assert req.mde_set is None
+    results = runner.evaluate(req)
+    assert sorted(ran) == sorted((m, i) for m in req.methods for i in range(3))
+    assert {s.mdes_dir for s in specs} == {None}
+    assert set(results[req.task]) == set(req.methods)
+    info = json.loads((req.out / runner.EVAL_INFO).read_text())
+    assert info["tasks"][req.task]["mdes_digest"] is None
+    assert "MDEs: none (the baselines alone)" in (req.out / "report.md").read_text()
+    ran.clear()
+    runner.evaluate(req)  # resumed as it was made: nothing left to run
+    assert ran == []
+
+
+def test_eval_without_mdes_names_the_methods_that_need_them_and_the_baselines(tmp_path, monkeypatch, capsys):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    base = ["eval", "--task", req.task, "--trials", "2", "--out", str(req.out), "--quiet"]
+    code, text = run_cli(monkeypatch, capsys, *base)  # every method by default, ours among them
+    one_line_exit_2(code, text, "--mdes", "ours and one-queue", "simulator-only, analytical-only, random-model")
+    code, text = run_cli(monkeypatch, capsys, *base, "--methods", "simulator-only", "--methods", "one-queue")
+    one_line_exit_2(code, text, "--mdes", "one-queue plan with learned preconditions")
+    assert ran == [] and not req.out.exists()
+    code, text = run_cli(monkeypatch, capsys, *base, "--methods", "random-model")
+    assert code == 0, text
+    assert sorted(ran) == [("random-model", 0), ("random-model", 1)]
+
+
+def test_trials_made_with_mdes_and_without_them_are_not_resumed_by_the_other(tmp_path, monkeypatch):
+    req, ran, _ = fake_eval(tmp_path, monkeypatch)
+    alone = _baselines_alone(req)
+    runner.evaluate(alone)
+    before = (req.out / TRIALS).read_bytes()
+    with pytest.raises(UserError, match=r"trials made without MDEs \(the baselines alone\), where this run "
+                                         r"gives --mdes; choose another --out") as e:
+        runner.evaluate(dataclasses.replace(alone, mdes_dir=req.mdes_dir))  # the same baselines, now with MDEs
+    assert "\n" not in str(e.value)
+    assert (req.out / TRIALS).read_bytes() == before
+
+    with_mdes = dataclasses.replace(req, out=tmp_path / "EVAL2")
+    runner.evaluate(with_mdes)
+    with pytest.raises(UserError, match="trials made with MDEs, where this run gives no --mdes"):
+        runner.evaluate(dataclasses.replace(alone, out=with_mdes.out))

@@ -97,7 +97,8 @@ def test_an_eval_request_checks_its_arguments_before_its_mde_set(tmp_path):
     assert refused(trials=0) == "--trials: Input should be greater than or equal to 1 (got 0)"
     assert refused(methods=("ours", "ours")) == "--methods: 'ours' is given more than once (got ('ours', 'ours'))"
     assert refused(methods=()).startswith("--methods: no methods given")
-    assert refused(mdes_dir=None) == "--mdes: Input is not a valid path for <class 'pathlib.Path'> (got None)"
+    assert refused(mdes_dir=3) == "--mdes: Input is not a valid path for <class 'pathlib.Path'> (got 3)"
+    assert refused(mdes_dir=None).startswith("--mdes: ours and one-queue plan with learned preconditions")
     with pytest.raises(MDELoadError, match="MDE directory .*none not found"):  # the fields pass: then the set
         EvalRequest(task=TASK, mdes_dir=tmp_path / "none", trials=2, out=tmp_path / "e")
 

@@ -143,3 +143,14 @@ def test_a_baseline_loads_no_mdes_and_a_trial_may_keep_no_tree(monkeypatch):
     fake_trial_parts(monkeypatch, calls)
     _run_trial(replace(spec, method="one-queue", record_tree=True), pool=None)  # one queue, learned preconditions
     assert calls[0] == ("mdes", "MDES", "rod-in-box")
+
+
+def test_a_baseline_trial_runs_in_the_world_without_mdes():
+    """analytical-only plans without learned preconditions: its trial needs no MDE directory."""
+    from pipeline.evaluate.trial import TrialSpec, run_trial
+    from planner.domain import PlannerSettings
+
+    line = run_trial(TrialSpec("rod-in-box", "analytical-only", 0, 7, PlannerSettings(timeout_s=30.0), None))
+    assert line["method"] == "analytical-only" and line["plan_found"]
+    assert line["executed"] and all(s["model"] == APP for s in line["executed"])
+    assert {m for s in line["executed"] for m in s["models"]} == {SIM, APP}  # every model judged all the same

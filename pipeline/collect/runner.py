@@ -19,7 +19,7 @@ from pipeline.seeds import job_seed
 from pipeline.sole_writer import sole_writer
 from planner.constants import DISAGREEMENT
 from planner.errors import UserError
-from planner.methods import LEARNED, Methods, method_spec
+from planner.methods import LEARNED, Methods, needing_mdes
 from planner.schema import AtLeastOne, ExploreRule, Int, Number, Seed, Str, TaskName, request
 
 
@@ -65,7 +65,7 @@ class CollectRequest:
         for d in self.committee:
             if not d.is_dir():
                 raise UserError(f"committee MDE directory {d} does not exist; give directories written by `pipe train`")
-        learned = [m for m in self.methods if method_spec(m).use_preconditions]
+        learned = needing_mdes(self.methods)
         if learned and self.mdes_dir is None:  # without MDEs it would plan as another method under its name
             raise UserError(f"the planning modes in rotation include {learned[0]}, which plans with learned MDEs; "
                             f"give --mdes, or leave {learned[0]} out of the recipe's collect.methods")

@@ -13,12 +13,14 @@ from pipeline.commands import options
 from pipeline.commands.app import app
 from pipeline.commands.progress import progress_bars
 from planner.constants import METHODS, TASKS
+from planner.methods import needing_mdes
 
 
 @app.command("eval", short_help="Evaluate the planner with MDEs against the baselines.")
 def eval_cmd(
     task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
-    mdes: Path = typer.Option(..., "--mdes", help="MDE directory written by `pipe train` (for ours and one-queue)."),
+    mdes: Optional[Path] = typer.Option(None, "--mdes", help="MDE directory written by `pipe train`: needed by "
+                                        f"{' and '.join(needing_mdes(METHODS))}; the baselines alone run without it."),
     trials: int = options.count(..., "--trials", help="Held-out start states; every method plans from each."),
     out: Path = options.out_dir(..., help="Evaluation directory: trials.jsonl, results.json, report.md, plots/, "
                                 "and eval.json (the MDEs and settings a resumed evaluation must match).",

@@ -16,7 +16,7 @@ from pipeline.executors import check_sim_workers
 from planner.constants import METHODS, TASKS
 from planner.domain import PlannerSettings
 from planner.errors import UserError
-from planner.methods import MethodName, method_spec
+from planner.methods import MethodName, method_spec, needing_mdes
 from planner.schema import AtLeastOne, Seed, TaskName, request
 
 
@@ -47,7 +47,7 @@ class PlanRequest:
                             "--sim-workers out")
         if self.mdes is not None and not method_spec(self.method).use_preconditions:  # they would be ignored
             raise UserError(f"--mdes {self.mdes}: {self.method} plans without learned preconditions; give --mdes "
-                            f"with {' or '.join(m for m in METHODS if method_spec(m).use_preconditions)}")
+                            f"with {' or '.join(needing_mdes(METHODS))}")
 
 
 @app.command("plan", short_help="Plan with one method, execute the plan, report statistics.")

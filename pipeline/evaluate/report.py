@@ -38,7 +38,8 @@ def report_markdown(results: dict, meta: dict) -> str:
     counts = sorted({r["trials"] for per in results.values() for r in per.values()}) or [0]
     trials = str(counts[0]) if len(counts) == 1 else (f"{counts[0]} to {counts[-1]} (the directory keeps every "
                                                       "trial run into it, more for some methods or tasks)")
-    lines.append(f"MDEs: `{meta.get('mdes')}`{trained}; trials per method and task: {trials}; base seed "
+    mdes = "none (the baselines alone)" if meta.get("mdes") is None else f"`{meta['mdes']}`{trained}"
+    lines.append(f"MDEs: {mdes}; trials per method and task: {trials}; base seed "
                  f"{meta.get('seed')}. Every method plans from the same held-out starts (seeds), and success "
                  f"is judged on the world's true poses after executing the plan (the target rod lying flat "
                  f"inside the box or the open drawer).")

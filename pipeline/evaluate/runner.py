@@ -22,7 +22,7 @@ from planner.constants import METHODS, SCHEMA_VERSION
 from planner.errors import UserError
 from planner.mde import WEIGHTS_FILE, MDESet
 from planner.mde_meta import RECORD_FIELDS, MDEMeta
-from planner.methods import UniqueMethods
+from planner.methods import UniqueMethods, needing_mdes
 from planner.planning import PlannerSettings
 from planner.schema import AtLeastOne, Seed, Str, TaskName, request
 
@@ -33,7 +33,7 @@ class EvalRequest:
     line naming the option."""
 
     task: TaskName
-    mdes_dir: Path
+    mdes_dir: Path | None  # needed by the methods that plan with learned preconditions only
     trials: TrialCount
     out: Path
     methods: UniqueMethods = METHODS
@@ -44,8 +44,9 @@ class EvalRequest:
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     sim_workers: AtLeastOne = 1  # processes for each plan's simulator predictions: the same trials, faster
     # the task's MDE set, checked once here (wrong task or schema: fail before any trial runs); what
-    # eval.json and report.md record of it. Each trial worker loads its own.
-    mde_set: MDESet = field(init=False, repr=False, compare=False)
+    # eval.json and report.md record of it (None: the baselines alone, without MDEs). Each trial worker
+    # loads its own.
+    mde_set: MDESet | None = field(init=False, repr=False, compare=False)
 
     OPTIONS: ClassVar[dict[str, str]] = {"mdes_dir": "--mdes"}
 
@@ -55,11 +56,16 @@ class EvalRequest:
         check_sim_workers(self.executor, self.workers, self.sim_workers)
         if self.out.exists() and not self.out.is_dir():
             raise UserError(f"{self.out} is a file, not an evaluation directory; choose another --out")
-        object.__setattr__(self, "mde_set", MDESet.load(self.mdes_dir, self.task))
+        if self.mdes_dir is None and (learned := needing_mdes(self.methods)):
+            alone = [m for m in METHODS if m not in needing_mdes(METHODS)]
+            raise UserError(f"--mdes: {' and '.join(learned)} plan with learned preconditions; give --mdes DIR "
+                            f"(written by `pipe train`), or --methods of the baselines alone ({', '.join(alone)})")
+        object.__setattr__(self, "mde_set", None if self.mdes_dir is None else MDESet.load(self.mdes_dir, self.task))
 
     def specs(self) -> list[TrialSpec]:
         return [TrialSpec(self.task, m, i, held_out_seed(self.seed, self.task, i), self.planner,
-                          str(Path(self.mdes_dir).resolve()), sim_workers=self.sim_workers,
+                          None if self.mdes_dir is None else str(Path(self.mdes_dir).resolve()),
+                          sim_workers=self.sim_workers,
                           sim_backend=sim_backend(self.executor))
                 for i in range(self.trials) for m in self.methods]
 
@@ -88,7 +94,8 @@ def _evaluate(req: EvalRequest, progress: Reporter) -> dict:
 
     hand_over(run_jobs(run_trial, todo, workers=req.workers, executor=req.executor,
                        ray_address=req.ray_address, sim_workers=req.sim_workers), record)
-    return write_outputs(out, {"mdes": str(req.mdes_dir), "seed": req.seed, **settings})
+    return write_outputs(out, {"mdes": None if req.mdes_dir is None else str(req.mdes_dir), "seed": req.seed,
+                               **settings})
 
 
 def mdes_digest(mdes: MDESet) -> str:
@@ -103,7 +110,8 @@ def mdes_digest(mdes: MDESet) -> str:
 
 
 def identity(req: EvalRequest) -> dict:
-    return {"seed": req.seed, "planner": asdict(req.planner), "mdes_digest": mdes_digest(req.mde_set)}
+    return {"seed": req.seed, "planner": asdict(req.planner),
+            "mdes_digest": None if req.mde_set is None else mdes_digest(req.mde_set)}
 
 
 def check_identity(out: Path, req: EvalRequest, tasks_with_trials: set[str]) -> None:
@@ -120,17 +128,25 @@ def check_identity(out: Path, req: EvalRequest, tasks_with_trials: set[str]) -> 
     have = info["tasks"].get(req.task)
     if req.task in tasks_with_trials and have != want:
         what = next(k for k in want if have.get(k) != want[k])
-        made = {"mdes_digest": "other MDEs", "planner": "other planner settings", "seed": "another --seed"}[what]
-        raise UserError(f"{out} holds {req.task} trials made with {made} than this run's; choose another --out "
+        made = {"mdes_digest": _other_mdes(have[what], want[what]), "planner": "with other planner settings "
+                "than this run's", "seed": "with another --seed than this run's"}[what]
+        raise UserError(f"{out} holds {req.task} trials made {made}; choose another --out "
                         f"(or delete {out / TRIALS} to start afresh)")
     if have != want:
         atomic.write_json(path, {**info, "tasks": {**info["tasks"], req.task: want}})
 
 
-def mde_settings(mdes: MDESet) -> dict:
+def _other_mdes(have: str | None, want: str | None) -> str:
+    """How the MDEs of recorded trials differ from a run's: other ones, or MDEs on one side only."""
+    if have is None:
+        return "without MDEs (the baselines alone), where this run gives --mdes"
+    return "with MDEs, where this run gives no --mdes" if want is None else "with other MDEs than this run's"
+
+
+def mde_settings(mdes: MDESet | None) -> dict:
     """The deviation measure and dmax rule a task's MDEs were trained with, and each pair's test
-    metrics, for report.md: from their meta.json (planner/mde_meta.py)."""
-    trained = [m for m in mdes.metas.values() if m.get("hyperparameters") is not None]  # by `pipe train`
+    metrics, for report.md: from their meta.json (planner/mde_meta.py); none without MDEs."""
+    trained = [] if mdes is None else [m for m in mdes.metas.values() if m.get("hyperparameters") is not None]
     if not trained:
         return {}
     hp = trained[0]["hyperparameters"]

@@ -276,7 +276,7 @@ class EvalTask(_Strict):
 
     seed: int = Field(ge=0)
     planner: dict
-    mdes_digest: Sha256
+    mdes_digest: Sha256 | None  # None: the baselines alone, evaluated without MDEs
 
 
 class EvalInfo(_Strict):
