@@ -150,6 +150,33 @@ def test_a_stage_run_by_hand_on_a_recipe_takes_its_seed_as_reproduce_does(stage,
     assert seeds == [5, 7, 0]  # the recipe's (what `pipe reproduce` gives the stage), --seed's, the default
 
 
+@pytest.mark.parametrize("stage", ["collect", "eval"])
+def test_a_stage_run_by_hand_on_a_recipe_takes_its_budget_as_reproduce_does(stage, tmp_path, monkeypatch, capsys):
+    from pipeline.collect import runner as collect_runner
+    from pipeline.evaluate import runner as eval_runner
+
+    budgets: list[int] = []
+    monkeypatch.setattr(collect_runner, "collect", _record_seed(budgets, lambda args, kwargs: args[0].episodes))
+    monkeypatch.setattr(eval_runner, "evaluate", _record_seed(budgets, lambda args, kwargs: args[0].trials))
+    recipe = tmp_path / "tiny.toml"
+    recipe.write_text("[collect.episodes]\nrod-in-box = 3\n[eval]\ntrials = 4\n")
+    args, option, key = {"collect": (["collect", "--task", BOX], "--episodes", "collect.episodes for rod-in-box"),
+                         "eval": (["eval", "--task", BOX, "--methods", "analytical-only"], "--trials",
+                                  "eval.trials")}[stage]
+    for n, extra in enumerate([["--recipe", str(recipe)], ["--recipe", str(recipe), option, "2"]]):
+        code, text = run_cli(monkeypatch, capsys, *args, "--out", str(tmp_path / f"out{n}"), "--quiet", *extra)
+        assert (code, text.strip().splitlines()[-1]) == (2, "error: recorded"), text
+    assert budgets == [{"collect": 3, "eval": 4}[stage], 2]  # the recipe's (what `pipe reproduce` gives), the option's
+    code, text = run_cli(monkeypatch, capsys, *args, "--out", str(tmp_path / "out9"), "--quiet")
+    assert (code, text.strip()) == (2, f"error: {option}: give it, or a --recipe whose {key} sets it"), text
+    if stage == "collect":  # a recipe that collects for the other task only
+        recipe.write_text("name = 'drawer-only'\n[collect.episodes]\nrod-in-drawer = 3\n")
+        code, text = run_cli(monkeypatch, capsys, *args, "--out", str(tmp_path / "out9"), "--quiet", "--recipe",
+                             str(recipe))
+        assert text.strip().endswith("whose collect.episodes for rod-in-box sets it (recipe drawer-only does not)")
+    assert budgets == [{"collect": 3, "eval": 4}[stage], 2] and not (tmp_path / "out9").exists()
+
+
 def test_an_output_holds_one_recipe_and_a_rerun_with_other_settings_is_refused_before_any_stage(tmp_path, monkeypatch):
     stages = _Stages(monkeypatch)
     recipe = _recipe({BOX: 2})

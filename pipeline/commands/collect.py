@@ -18,8 +18,9 @@ from planner.constants import TASKS
 @app.command("collect", short_help="Collect planner-driven episodes into ROS 2 MCAP files.")
 def collect_cmd(
     task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
-    episodes: int = options.count(..., "--episodes", help="Number of episodes the run should hold; a rerun "
-                                 "collects only the missing or broken ones."),
+    episodes: Optional[int] = options.count(None, "--episodes", help="Number of episodes the run should hold; "
+                                           "a rerun collects only the missing or broken ones. Default: the "
+                                           "--recipe's collect.episodes for the task."),
     out: Path = options.out_dir(..., help="Run directory (created): episodes/*.mcap, manifest.jsonl, run.json.", kind="run"),
     seed: Optional[int] = options.stage_seed("Base seed; episode seeds come from (seed, task, index)."),
     workers: int = options.count(1, "--workers", help="Episodes run at once (local process pool)."),
@@ -27,7 +28,7 @@ def collect_cmd(
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster with --executor ray: "
                                               "HOST:PORT, or auto (the cluster this machine belongs to); "
                                               "default $RAY_ADDRESS, else a local Ray starts."),
-    recipe: Optional[str] = options.recipe(None, "planning modes, planner limits and the base seed."),
+    recipe: Optional[str] = options.recipe(None, "planning modes, planner limits, the episode budget and the base seed."),
     mdes: Optional[Path] = typer.Option(None, "--mdes", help="MDEs from `pipe train`: the planner with them "
                                         "(method ours) joins the rotation of planning modes."),
     sim_workers: Optional[int] = options.sim_workers(None, options.MANY_PLANS_SIM_WORKERS),
@@ -40,6 +41,8 @@ def collect_cmd(
     from pipeline.recipe import CollectConfig, load_recipe
 
     rec = load_recipe(recipe) if recipe else None
+    episodes = options.recipe_count(episodes, rec, "--episodes", f"collect.episodes for {task}",
+                                    lambda r: r.collect.episodes.get(task))
     req = CollectRequest(run_dir=out, task=task, episodes=episodes, seed=options.seed_of(seed, rec), workers=workers, executor=executor,
                          ray_address=ray_address, config=rec.collect if rec else CollectConfig(),
                          recipe_name=rec.name if rec else "default", mdes_dir=mdes,

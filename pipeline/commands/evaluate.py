@@ -21,7 +21,8 @@ def eval_cmd(
     task: str = typer.Option(..., "--task", help=f"Task: {', '.join(TASKS)}."),
     mdes: Optional[Path] = typer.Option(None, "--mdes", help="MDE directory written by `pipe train`: needed by "
                                         f"{' and '.join(needing_mdes(METHODS))}; the baselines alone run without it."),
-    trials: int = options.count(..., "--trials", help="Held-out start states; every method plans from each."),
+    trials: Optional[int] = options.count(None, "--trials", help="Held-out start states; every method plans "
+                                          "from each. Default: the --recipe's eval.trials."),
     out: Path = options.out_dir(..., help="Evaluation directory: trials.jsonl, results.json, report.md, plots/, "
                                 "and eval.json (the MDEs and settings a resumed evaluation must match).",
                                 kind="evaluation"),
@@ -31,7 +32,7 @@ def eval_cmd(
     workers: int = options.count(1, "--workers", help="Trials run at once (local process pool)."),
     executor: str = typer.Option("local", "--executor", help="local or ray."),
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster (HOST:PORT, or auto: the cluster this machine belongs to; default: $RAY_ADDRESS; with --executor ray)."),
-    recipe: Optional[str] = options.recipe(None, "planner limits and the base seed."),
+    recipe: Optional[str] = options.recipe(None, "planner limits, the number of trials and the base seed."),
     timeout: Optional[float] = typer.Option(None, "--timeout", help="Planning time limit per trial in seconds "
                                             "(overrides the recipe; default 300)."),
     max_expansions: Optional[int] = options.count(None, "--max-expansions", help="Expansion limit per plan."),
@@ -49,6 +50,7 @@ def eval_cmd(
     rec = whole.eval if whole else None
     base = rec.planner if rec else PlannerSettings()
     planner = options.overrides(base, options.TIMEOUT_FLAG, timeout_s=timeout, max_expansions=max_expansions)
+    trials = options.recipe_count(trials, whole, "--trials", "eval.trials", lambda r: r.eval.trials)
     req = EvalRequest(task=task, mdes_dir=mdes, trials=trials, out=out,
                       methods=tuple(methods) if methods else METHODS, seed=options.seed_of(seed, whole), workers=workers,
                       executor=executor, ray_address=ray_address, planner=planner,

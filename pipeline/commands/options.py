@@ -4,7 +4,8 @@ any work starts (click's range check or the callback below raises a usage error,
 
 - `seed`: an integer >= 0 (seeds feed numpy's SeedSequence, which takes no negative entropy);
   `stage_seed`, a stage's, defaults to its recipe's seed (`seed_of`).
-- `count`: an integer >= 1 by default (episodes, trials, workers, epochs) or >= 0 (patience, noise).
+- `count`: an integer >= 1 by default (episodes, trials, workers, epochs) or >= 0 (patience, noise);
+  `recipe_count`, a stage's budget, defaults to its recipe's.
 - `overrides`: a config with the options that were given; the defaults live in the config classes.
 - `recipe`: a built-in recipe's name or a TOML file; its help lists the built-in ones.
 - `sim_workers`: an integer >= 1, the simulator processes of each plan (planner.models.sim_pool).
@@ -17,7 +18,7 @@ from __future__ import annotations
 import os
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Callable, TypeVar
 
 import typer
 from pydantic import ValidationError
@@ -44,6 +45,17 @@ def seed_of(given: int | None, recipe: Any) -> int:
     if given is not None:
         return given
     return recipe.seed if recipe is not None else 0
+
+
+def recipe_count(given: int | None, recipe: Any, option: str, what: str, value: Callable[[Any], int | None]) -> int:
+    """A stage's budget (episodes, trials): the option when given, else the recipe's (`value` of it, None
+    when the recipe does not set it: `what` says where it would), which `pipe reproduce` gives this stage."""
+    if given is not None:
+        return given
+    if recipe is None or (found := value(recipe)) is None:
+        raise UserError(f"{option}: give it, or a --recipe whose {what} sets it"
+                        + (f" (recipe {recipe.name} does not)" if recipe is not None else ""))
+    return found
 
 
 def count(default: Any, name: str, help: str, minimum: int = 1) -> Any:
