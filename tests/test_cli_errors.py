@@ -198,7 +198,8 @@ def test_a_command_reading_a_run_says_what_the_path_is_instead(command, tmp_path
         a_file: ("neither a run directory nor an .mcap",) if command == "inspect" else  # it reads episode files too
                 ("is a file, not a run directory",),
         repro: ("is not a run directory", f"its runs: {repro / 'runs' / 'rod-in-box'}, {repro / 'runs' / 'rod-in-drawer'}"),
-        evaluation: ("is not a run directory", "it is an evaluation directory (trials.jsonl), not a run"),
+        evaluation: ("is not a run directory", "it is an evaluation directory (trials.jsonl), not a run: "
+                     "`pipe compare` and `pipe view` read it"),
     }
     for path, words in cases.items():
         code, text = run_cli(monkeypatch, capsys, command, str(path), *rest)
@@ -215,11 +216,12 @@ def test_train_compare_and_plan_point_from_a_reproduction_to_its_dataset_evaluat
     run = repro / "runs" / "rod-in-box"
     cases = [
         (["train", str(repro), "--out", str(tmp_path / "M")], f"; its datasets: {repro / 'data'}"),
-        (["train", str(run), "--out", str(tmp_path / "M")], "; it is a run directory (run.json), not a dataset"),
+        (["train", str(run), "--out", str(tmp_path / "M")], "; it is a run directory (run.json), not a dataset: "
+                                                             "`pipe inspect`, `doctor`, `view`, `augment`"),
         (["compare", str(repro), str(repro / "eval")],
          f"; its evaluations: {repro / 'ROUND_1' / 'eval'}, {repro / 'eval'}"),
         (["compare", str(repro / "data"), str(repro / "eval")],
-         "; it is a dataset directory (dataset.json), not an evaluation"),
+         "; it is a dataset directory (dataset.json), not an evaluation: `pipe train` reads it"),
         (["plan", "--task", "rod-in-box", "--seed", "1", "--mdes", str(repro)],
          f"; its MDE directories: {repro / 'ROUND_1' / 'mdes'}, {repro / 'mdes'}"),
     ]

@@ -20,6 +20,10 @@ MARKERS: dict[str, tuple[str, ...]] = {
 }
 NAMES = {"run": "a run", "dataset": "a dataset", "MDE": "an MDE", "evaluation": "an evaluation"}
 PLURALS = {"run": "runs", "dataset": "datasets", "MDE": "MDE directories", "evaluation": "evaluations"}
+# what to do with a directory given to a stage that reads another kind
+READ_BY = {"run": "`pipe inspect`, `doctor`, `view`, `augment` and `export-bag` read it",
+           "dataset": "`pipe train` reads it", "MDE": "give it as --mdes to `pipe eval`, `plan` or `collect`",
+           "evaluation": "`pipe compare` and `pipe view` read it, and its report.md sums it up"}
 # where a reproduction keeps its stages' directories: OUT/runs/<task>, OUT/data, OUT/mdes, OUT/eval, and
 # collection in rounds the same under OUT/ROUND_k/
 _WITHIN = ("*", "*/*", "*/*/*")
@@ -66,7 +70,7 @@ def pointer(path: Path, kind: str) -> str:
     if found:
         return f"; its {PLURALS[kind]}: {', '.join(map(str, found))}"
     other = other_kind(path, kind)
-    return f"; it is {NAMES[other[0]]} directory ({other[1]}), not {NAMES[kind]}" if other else ""
+    return f"; it is {NAMES[other[0]]} directory ({other[1]}), not {NAMES[kind]}: {READ_BY[other[0]]}" if other else ""
 
 
 def require_run_dir(path: Path) -> Path:
