@@ -11,6 +11,7 @@ import itertools
 import multiprocessing as mp
 import os
 import signal
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -119,20 +120,39 @@ def _unless_stopped(fn: Callable[[Any], Any], spec: Any) -> Any:
 def hand_over(jobs: Iterator[tuple[int, Any]], handle: Callable[[int, Any], None]) -> None:
     """Give every result of `run_jobs` to `handle` (which records it). A Ctrl-C usually lands while
     the pool waits, and the pool then stops starting jobs and still hands over those that finish; one
-    that lands inside `handle` instead is passed into the pool, so the same happens."""
+    that lands while `handle` records a result waits until it has recorded it (`_whole`), and is then
+    passed into the pool, so the same happens."""
     try:
         for i, result in jobs:
-            handle(i, result)
+            _whole(handle, i, result)
     except KeyboardInterrupt:
         if getattr(jobs, "gi_frame", None) is not None:  # suspended at a yield: the pool has not seen it
             try:
                 i, result = jobs.throw(KeyboardInterrupt())
-                handle(i, result)
+                _whole(handle, i, result)
                 for i, result in jobs:
-                    handle(i, result)
-            except KeyboardInterrupt:
-                pass
+                    _whole(handle, i, result)
+            except KeyboardInterrupt:  # a second Ctrl-C: stop at once (a result's file without its
+                pass                   # record is listed again by the next run, pipeline.runs.run_dir)
         raise
+
+
+def _whole(handle: Callable[[int, Any], None], i: int, result: Any) -> None:
+    """handle(i, result) run to its end: a Ctrl-C that comes meanwhile is raised once it returns. Cut
+    short, a record would be half made: an episode's file written and its manifest line taken back as
+    cut. Only where Python's own Ctrl-C handler is in place (in the main thread, not ignored)."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        handle(i, result)
+        return
+    came: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: came.append(signum))
+    try:
+        handle(i, result)
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if came:
+        raise KeyboardInterrupt
 
 
 def _reachable(address: str) -> None:

@@ -218,6 +218,38 @@ def _ctrl_c_while_running(folder: Path, jobs: list[tuple[str, float]], running: 
     return got
 
 
+def test_a_real_ctrl_c_while_a_result_is_recorded_waits_until_the_record_is_whole(tmp_path):
+    # the signal itself (not a KeyboardInterrupt raised by hand), as a terminal's Ctrl-C delivers it,
+    # in the middle of recording the first result: a record cut there would leave an episode's file
+    # without its manifest line
+    import signal
+    import time
+
+    from pool_jobs import mark_then_finish
+
+    from pipeline.executors import hand_over
+
+    got, whole = [], []
+
+    def record(i, name):
+        got.append(name)
+        if len(got) == 1:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.3)  # the rest of the record
+        whole.append(name)
+
+    jobs = [("fast", 0.0), ("slow", 1.0), ("queued", 0.0), ("queued too", 0.0), ("last", 0.0)]
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # a pytest worker may ignore SIGINT
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            hand_over(run_jobs(mark_then_finish, [(n, d, str(tmp_path)) for n, d in jobs], workers=2), record)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # Python's handler is back
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert got == whole and got[0] == "fast"  # every record made whole, the interrupted one among them
+    assert sorted(got) == sorted(p.name for p in tmp_path.iterdir())  # every job that ran handed over
+
+
 def test_after_a_ctrl_c_no_job_starts_not_even_those_queued_for_the_workers(tmp_path):
     # the interrupt lands while both workers run a slow job; the pool has already queued the next
     # jobs for its workers (where cancel() cannot reach them): they must not start
