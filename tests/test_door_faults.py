@@ -250,6 +250,36 @@ def test_a_real_ctrl_c_while_a_result_is_recorded_waits_until_the_record_is_whol
     assert sorted(got) == sorted(p.name for p in tmp_path.iterdir())  # every job that ran handed over
 
 
+def test_recording_leaves_an_ignored_ctrl_c_ignored_and_runs_outside_the_main_thread():
+    # where SIGINT is ignored (a job started in the background) it stays so; outside the main thread
+    # no handler can be set, and none is needed (signals reach the main thread only)
+    import signal
+    import threading
+
+    from pipeline.executors import hand_over
+
+    got: list = []
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        hand_over(run_jobs(abs, [-1, -2]), lambda i, r: got.append(r))
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    errors: list = []
+    thread = threading.Thread(target=lambda: _catching(errors, hand_over, run_jobs(abs, [-3]),
+                                                       lambda i, r: got.append(r)))
+    thread.start()
+    thread.join()
+    assert errors == [] and got == [1, 2, 3]
+
+
+def _catching(errors: list, fn, *args) -> None:
+    try:
+        fn(*args)
+    except BaseException as e:  # noqa: BLE001 - handed to the test's thread
+        errors.append(e)
+
+
 def test_after_a_ctrl_c_no_job_starts_not_even_those_queued_for_the_workers(tmp_path):
     # the interrupt lands while both workers run a slow job; the pool has already queued the next
     # jobs for its workers (where cancel() cannot reach them): they must not start
