@@ -35,7 +35,10 @@ def test_the_first_difference_is_the_first_differing_name_in_sorted_order():
     assert first_difference(have, {"b": 1, "c": 9, "d": 9}) == "c"  # not "d", though both differ
     assert first_difference(have, {"b": 1, "c": 2}) == "d"  # recorded only
     assert first_difference(have, {"a": 0, **have}) == "a"  # asked for only, and first by name
-    assert first_difference({"x": None}, {}) == "x"  # a recorded None is not a missing setting
+    # a setting a file written before it lacks matches its default None, not another value
+    assert first_difference({"a": 1}, {"a": 1, "x": None}) is None
+    assert first_difference({"a": 1}, {"a": 1, "x": 0}) == "x"
+    assert first_difference({"a": 1, "x": False}, {"a": 1}) == "x"
     assert first_difference({}, {}) is None
 
 
@@ -44,7 +47,8 @@ def test_the_first_difference_is_the_first_differing_name_in_sorted_order():
 def test_the_first_difference_is_symmetric_and_none_only_when_equal(have, want):
     k = first_difference(have, want)
     assert k == first_difference(want, have)
-    assert (k is None) == (have == want)
+    assert (k is None) == ({a: v for a, v in have.items() if v is not None}
+                           == {a: v for a, v in want.items() if v is not None})  # a missing setting is None
     if k is not None:
-        assert (k in have) != (k in want) or have[k] != want[k]
+        assert have.get(k) != want.get(k)
         assert all(have.get(j) == want.get(j) for j in set(have) | set(want) if j < k)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-_ABSENT = object()  # a setting one side lacks: unlike any value, None among them
-
 
 def flat(settings: dict, at: str = "") -> dict[str, object]:
     """Nested settings under dotted names: {"collect": {"episodes": 4}} -> {"collect.episodes": 4}."""
@@ -15,5 +13,7 @@ def flat(settings: dict, at: str = "") -> dict[str, object]:
 
 def first_difference(have: dict, want: dict) -> str | None:
     """The first setting, in sorted order of names, whose value in `have` (recorded) is not the one in
-    `want` (asked for); a setting in one of them only differs. None when they agree. Both flat (`flat`)."""
-    return next((k for k in sorted(set(have) | set(want)) if have.get(k, _ABSENT) != want.get(k, _ABSENT)), None)
+    `want` (asked for); None when they agree. Both flat (`flat`). A setting one of them lacks counts as
+    None there: a setting added later with the default None (the behaviour before it) matches a file
+    written before it, any other value differs."""
+    return next((k for k in sorted(set(have) | set(want)) if have.get(k) != want.get(k)), None)
