@@ -57,7 +57,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/runs/content.py": ("tests/test_door.py", "tests/test_episode_io.py"),
     "pipeline/augment/runs.py": ("tests/test_door.py", "tests/test_fuzz_door.py"),
     "pipeline/runs/manifest.py": ("tests/test_door.py", "tests/test_fuzz_door.py"),
-    "pipeline/runs/kinds.py": ("tests/test_door.py", "tests/test_cli_errors.py"),
+    "pipeline/runs/kinds.py": ("tests/test_door.py", "tests/test_cli_errors.py", "tests/test_out_dir.py"),
     "pipeline/doctor.py": (  # the doctor tests of a real collection (tests/test_collect.py), not the whole file
         "tests/test_door.py", "tests/test_collect.py::test_doctor_run_level_findings",
         "tests/test_collect.py::test_doctor_names_what_is_wrong_with_run_json",
