@@ -16,6 +16,7 @@ from pipeline.evaluate.trial import TrialSpec, run_trial
 from pipeline.executors import Executor, check_executor, check_sim_workers, hand_over, run_jobs, sim_backend
 from pipeline.reporting import SILENT, Reporter
 from pipeline.runs.schemas import EVAL_INFO, RESULTS_FILE, TrialCount
+from pipeline.runs.settings import first_difference
 from pipeline.runs.trials import TRIALS, append_trial, drop_cut_line, held_out_seed, read_eval_info, read_trials
 from pipeline.sole_writer import sole_writer
 from planner.constants import METHODS, SCHEMA_VERSION
@@ -57,7 +58,8 @@ class EvalRequest:
         if self.out.exists() and not self.out.is_dir():
             raise UserError(f"{self.out} is a file, not an evaluation directory; choose another --out")
         if self.mdes_dir is None and (learned := needing_mdes(self.methods)):
-            alone = [m for m in METHODS if m not in needing_mdes(METHODS)]
+            need = needing_mdes(METHODS)
+            alone = [m for m in METHODS if m not in need]
             raise UserError(f"--mdes: {' and '.join(learned)} plan with learned preconditions; give --mdes DIR "
                             f"(written by `pipe train`), or --methods of the baselines alone ({', '.join(alone)})")
         object.__setattr__(self, "mde_set", None if self.mdes_dir is None else MDESet.load(self.mdes_dir, self.task))
@@ -126,10 +128,10 @@ def check_identity(out: Path, req: EvalRequest, tasks_with_trials: set[str]) -> 
     info = found or {"schema_version": SCHEMA_VERSION, "tasks": {}}
     want = identity(req)
     have = info["tasks"].get(req.task)
-    if req.task in tasks_with_trials and have != want:
-        what = next(k for k in want if have.get(k) != want[k])
-        made = {"mdes_digest": _other_mdes(have[what], want[what]), "planner": "with other planner settings "
-                "than this run's", "seed": "with another --seed than this run's"}[what]
+    if req.task in tasks_with_trials and (what := first_difference(have, want)) is not None:
+        made = _other_mdes(have[what], want[what]) if what == "mdes_digest" else {
+            "planner": "with other planner settings than this run's",
+            "seed": "with another --seed than this run's"}[what]
         raise UserError(f"{out} holds {req.task} trials made {made}; choose another --out "
                         f"(or delete {out / TRIALS} to start afresh)")
     if have != want:
