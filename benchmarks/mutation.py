@@ -48,6 +48,7 @@ MODULES: dict[str, tuple[str, ...]] = {  # the quick hand-worked files first: mo
     "pipeline/train/dmax.py": ("tests/test_dmax.py", "tests/test_mde_checks.py"),
     "pipeline/train/loss.py": ("tests/test_loss.py",),
     "pipeline/evaluate/compare.py": ("tests/test_compare.py",),
+    "pipeline/commands/compare.py": ("tests/test_compare.py",),
     "pipeline/augment/augment.py": ("tests/test_augment.py",),
     "pipeline/recipe.py": ("tests/test_recipe.py", "tests/test_config_bounds.py"),
     "pipeline/bags/mapping.py": ("tests/test_bags.py",),

@@ -11,7 +11,8 @@ from fractions import Fraction
 import pytest
 from cli_helpers import assert_one_line, run_cli
 
-from pipeline.evaluate.compare import binomial_two_sided, compare_trials, fisher_two_sided
+from pipeline.evaluate.compare import (binomial_two_sided, compare_trials, fisher_two_sided, pool_comparisons,
+                                      stratified_two_sided)
 from pipeline.runs.trials import TRIALS
 
 BOX = "rod-in-box"
@@ -66,6 +67,46 @@ def test_exact_tests_match_their_definitions_on_every_small_table():
         assert got == pytest.approx(float(_exact_fisher(a, b, c, d)), abs=1e-12), (a, b, c, d)
         assert 0 < got <= 1, (a, b, c, d)  # a sum of every table can round above 1: a p-value cannot
 
+def _exact_stratified(tables: list[tuple[int, int, int, int]]) -> Fraction:
+    """The definition in exact rationals: every combination of tables with these margins, each
+    table's top-left cell hypergeometric and independent; the sums no more likely than the observed."""
+    laws = []
+    for a, b, c, d in tables:
+        row, col, n = a + b, a + c, a + b + c + d
+        laws.append({x: Fraction(math.comb(row, x) * math.comb(n - row, col - x), math.comb(n, col))
+                     for x in range(max(0, col - (c + d)), min(row, col) + 1)})
+    law: dict[int, Fraction] = {}
+    for xs in itertools.product(*(sorted(w) for w in laws)):
+        p = math.prod((w[x] for w, x in zip(laws, xs)), start=Fraction(1))
+        law[sum(xs)] = law.get(sum(xs), Fraction(0)) + p
+    observed = law[sum(t[0] for t in tables)]
+    return min(Fraction(1), sum(p for p in law.values() if p <= observed))
+
+
+def test_the_stratified_test_matches_its_definition_and_is_fisher_for_one_table():
+    cells = range(3)
+    for first in itertools.product(cells, repeat=4):
+        for second in itertools.product(cells, repeat=4):
+            got = stratified_two_sided([first, second])
+            assert got == pytest.approx(float(_exact_stratified([first, second])), abs=1e-12), (first, second)
+            assert 0 < got <= 1
+            assert got == pytest.approx(stratified_two_sided([second, first]), abs=1e-12)  # order of the pairs
+        assert stratified_two_sided([first]) == pytest.approx(float(_exact_fisher(*first)), abs=1e-12)
+        # a stratum in which nothing went wrong adds no evidence either way
+        assert stratified_two_sided([first, (0, 7, 0, 9)]) == pytest.approx(stratified_two_sided([first]), abs=1e-12)
+    three = [(2, 5, 0, 7), (1, 3, 2, 2), (0, 4, 1, 1)]
+    assert stratified_two_sided(three) == pytest.approx(float(_exact_stratified(three)), abs=1e-12)
+
+
+def test_stratifying_keeps_a_difference_between_strata_from_passing_for_one_between_the_sides():
+    # in each stratum A and B have the same rate (1 in 10, then 5 in 10): no difference between them;
+    # pooled, A's 10 steps of the first stratum against B's 90 make A look safer than B
+    tables = [(1, 9, 9, 81), (5, 5, 1, 1)]
+    pooled = fisher_two_sided(6, 14, 10, 82)
+    assert pooled < 0.05
+    assert stratified_two_sided(tables) == pytest.approx(1.0)
+
+
 def step(model: str, wrong: dict[str, bool]) -> dict:
     return {"skill": "pick", "model": model, "terminated": False,
             "models": {m: {"wrong": w, "deviation": 0.1 if w else 0.0, "contact_mismatches": 0} for m, w in wrong.items()}}
@@ -110,6 +151,26 @@ def test_a_clear_difference_gives_small_p_values():
     assert row["trusted_and_wrong"] == [10, 0] and row["executed_steps"] == [10, 10]
     assert row["trusted_and_wrong_p"] == pytest.approx(2 / math.comb(20, 10))
 
+def test_pairs_pool_by_hand():
+    right, wrong = step(PP, {SIM: False, PP: False}), step(PP, {SIM: False, PP: True})
+    # pair 1: A fails trial 1 with a wrong step; pair 2 (the same seeds): B fails trials 1 and 2
+    a1 = [trial(s, s != 10, 1.0, [wrong if s == 10 else right]) for s in (0, 10, 20)]
+    b1 = [trial(s, True, 3.0, [right]) for s in (0, 10, 20)]
+    a2 = [trial(s, True, 2.0, [right]) for s in (0, 10, 20)] + [trial(0, True, 1.0, [], method="simulator-only")]
+    b2 = [trial(s, s == 0, 4.0, [right if s == 0 else wrong]) for s in (0, 10, 20, 30)]  # trial 3: B alone
+    [row] = pool_comparisons([(a1, b1), (a2, b2)])  # simulator-only: B of pair 2 did not run it
+    assert (row["task"], row["method"], row["pairs"], row["trials"]) == (BOX, "ours", 2, 6)
+    assert row["successes"] == [5, 4] and (row["only_a_succeeded"], row["only_b_succeeded"]) == (2, 1)
+    assert row["success_p"] == pytest.approx(binomial_two_sided(2, 3))
+    assert row["executed_steps"] == [6, 6] and row["trusted_and_wrong"] == [1, 2]
+    assert row["trusted_and_wrong_avoidable"] == [1, 2]  # the simulator was right each time
+    assert row["trusted_and_wrong_p"] == pytest.approx(stratified_two_sided([(1, 2, 0, 3), (0, 3, 2, 1)]))
+    assert row["planning_time_s_median"] == [1.5, 3.5]
+    assert pool_comparisons([(a1, b1)]) == [
+        {**{k: v for k, v in compare_trials(a1, b1)[0].items()
+            if k not in ("unshared", "failed_only_in_a", "failed_only_in_b")}, "pairs": 1}]
+
+
 def write_eval(path, trials: list[dict]) -> None:
     path.mkdir(parents=True)
     (path / TRIALS).write_text("".join(json.dumps(t) + "\n" for t in trials))
@@ -143,6 +204,58 @@ def test_pipe_compare_says_what_only_one_side_ran_and_a_directory_compared_with_
     assert json.loads(out)["only_in_a"] == [[BOX, "simulator-only"]] and json.loads(out)["only_in_b"] == []
     code, out = run_cli(monkeypatch, capsys, "compare", str(tmp_path / "A"), str(tmp_path / "A"))
     assert code == 0 and "A and B are the same evaluation directory" in " ".join(out.split())
+
+
+def test_pipe_compare_of_two_pairs_prints_each_and_the_pool(tmp_path, monkeypatch, capsys):
+    right, wrong = step(PP, {SIM: False, PP: False}), step(PP, {SIM: True, PP: True})
+    write_eval(tmp_path / "A1", [trial(s, s != 30, 1.0, [wrong if s == 30 else right]) for s in (10, 20, 30)])
+    write_eval(tmp_path / "B1", [trial(s, True, 0.5, [right]) for s in (10, 20, 30)])
+    write_eval(tmp_path / "A2", [trial(s, True, 1.0, [right]) for s in (10, 20)]
+               + [trial(10, True, 1.0, [right], method="simulator-only")])
+    write_eval(tmp_path / "B2", [trial(s, s != 20, 0.5, [wrong if s == 20 else right]) for s in (10, 20)]
+               + [trial(10, True, 1.0, [right], method="simulator-only")])
+    dirs = [str(tmp_path / d) for d in ("A1", "B1", "A2", "B2")]
+    code, out = run_cli(monkeypatch, capsys, "compare", *dirs, "--json")
+    assert code == 0, out
+    got = json.loads(out)
+    assert [(p["a"], p["b"]) for p in got["pairs"]] == [(dirs[0], dirs[1]), (dirs[2], dirs[3])]
+    assert [r["successes"] for r in got["pairs"][0]["rows"]] == [[2, 3]]
+    ours, sim = got["pooled"]
+    assert (ours["method"], ours["pairs"], ours["trials"], ours["successes"]) == ("ours", 2, 5, [4, 4])
+    assert ours["trusted_and_wrong"] == [1, 1] and (sim["method"], sim["pairs"]) == ("simulator-only", 1)
+    code, out = run_cli(monkeypatch, capsys, "compare", *dirs)
+    text = " ".join(out.split())
+    assert code == 0 and "pair 1 of 2" in text and "pair 2 of 2" in text and "all 2 pairs" in text
+    assert "only A failed trials 3" in text and "only B failed trials 2" in text
+    assert "rod-in-box simulator-only: pooled over the 1 of 2 pairs that both ran it" in text
+    assert "rod-in-box ours: pooled over" not in text  # both pairs ran ours
+    assert text.count("trusted and wrong: Fisher on those steps") == 2  # each pair's caption names Fisher, the pool's the stratified test
+    assert text.count("trusted and wrong: the exact test stratified by pair on those steps") == 1
+    code, out = run_cli(monkeypatch, capsys, "compare", *dirs[:3])
+    assert_one_line(code, out, 2, "in pairs", "got 3")
+
+
+def test_the_table_gives_each_side_its_counts_and_names_its_test():
+    from rich.console import Console
+
+    from pipeline.commands.compare import _table
+
+    right, wrong = step(PP, {SIM: False, PP: False}), step(PP, {SIM: False, PP: True})
+    a = [trial(s, s != 10, 1.0, [wrong if s == 10 else right]) for s in (0, 10, 20, 30)]
+    b = [trial(s, s not in (20, 30), 0.5, [right]) for s in (0, 10, 20, 30)]
+    [row] = compare_trials(a, b)
+    other = {**row, "method": "one-queue"}
+    for pairs, test in ((False, "Fisher"), (True, "the exact test stratified by pair")):
+        console = Console(width=300, record=True)
+        console.print(_table("title", [row, other], pairs=pairs) if pairs else _table("title", [row, other]))
+        raw = console.export_text().splitlines()
+        lines = [" ".join(line.replace("│", " ").split()) for line in raw]
+        # side, successes, trials it alone failed, trusted and wrong (another model right), median plan
+        assert "rod-in-box ours A 3/4 1 1/4 (1) 1.000" in lines and "B 2/4 2 0/4 (0) 0.500" in lines
+        p_line = f"p {row['success_p']:.2g} {row['trusted_and_wrong_p']:.2g}"
+        assert lines[lines.index("B 2/4 2 0/4 (0) 0.500") + 1] == p_line
+        assert raw[lines.index(p_line) + 1].startswith("├")  # a rule between one method's rows and the next's
+        assert f"trusted and wrong: {test} on those steps" in " ".join(lines)
 
 
 def test_pipe_compare_refuses_what_it_cannot_pair(tmp_path, monkeypatch, capsys):
