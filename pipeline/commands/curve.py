@@ -18,13 +18,14 @@ from pipeline.commands.progress import progress_bars
 def learning_curve_cmd(
     recipe: str = options.recipe("large", "its collection is the largest point (large: three "
                                                   "times the paper's episodes)."),
-    out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/curve-<recipe>): "
+    out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/curve-<recipe>, with --seed out/curve-<recipe>-seed<SEED>): "
                                        "runs/, size_*/ (data, mdes, eval), curve.json, curve.png, and recipe.json (the "
                                        "settings a rerun must match).", kind="reproduction"),
     fractions: str = typer.Option("0.167,0.333,0.667,1", "--fractions", help="Comma-separated shares (each in (0, 1]) of the "
                                   "recipe's episodes per task, one point each (the first episodes of each run)."),
     methods: str = typer.Option("ours", "--methods", help="Comma-separated planning methods to evaluate at "
                                 "every point."),
+    seed: Optional[int] = options.recipe_seed(),
     workers: int = options.count(1, "--workers", help="Episodes and trials run at once (local process pool)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bars."),
 ) -> None:
@@ -34,8 +35,8 @@ def learning_curve_cmd(
     from pipeline.curve import CurveRequest, learning_curve
     from pipeline.recipe import load_recipe
 
-    rec = load_recipe(recipe)
-    out = out or options.check_out_dir(Path("out") / f"curve-{rec.name}", "reproduction")
+    rec, suffix = options.reseeded(load_recipe(recipe), seed)
+    out = out or options.check_out_dir(Path("out") / f"curve-{rec.name}{suffix}", "reproduction")
     req = CurveRequest(rec, out, fractions, methods, workers)
     console = Console()
     with progress_bars(quiet) as progress:

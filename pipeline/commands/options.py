@@ -3,7 +3,8 @@ any work starts (click's range check or the callback below raises a usage error,
 `pipeline.cli.main` prints as one line).
 
 - `seed`: an integer >= 0 (seeds feed numpy's SeedSequence, which takes no negative entropy);
-  `stage_seed`, a stage's, defaults to its recipe's seed (`seed_of`).
+  `stage_seed`, a stage's, defaults to its recipe's seed (`seed_of`); `recipe_seed`, a whole loop's,
+  replaces its recipe's (`reseeded`).
 - `count`: an integer >= 1 by default (episodes, trials, workers, epochs) or >= 0 (patience, noise);
   `recipe_count`, a stage's budget, defaults to its recipe's.
 - `overrides`: a config with the options that were given; the defaults live in the config classes.
@@ -45,6 +46,21 @@ def seed_of(given: int | None, recipe: Any) -> int:
     if given is not None:
         return given
     return recipe.seed if recipe is not None else 0
+
+
+def recipe_seed() -> Any:
+    """--seed of a command that runs a whole recipe (reproduce, learning-curve): not given, the recipe's."""
+    return seed(None, "The recipe's base seed in place of its own (it seeds every stage: collection, "
+                      "augmentation, training and the evaluations), so one recipe gives a sweep of collection "
+                      "seeds. Given, the default output directory's name ends in -seed<SEED>.")
+
+
+def reseeded(recipe: Any, given: int | None) -> tuple[Any, str]:
+    """The recipe with --seed as its base seed when given, and the suffix of its default output directory
+    (so a seed sweep does not meet the recipe's own run, which a rerun would refuse as another seed)."""
+    if given is None:
+        return recipe, ""
+    return replace(recipe, seed=given), f"-seed{given}"
 
 
 def recipe_count(given: int | None, recipe: Any, option: str, what: str, value: Callable[[Any], int | None]) -> int:

@@ -19,9 +19,10 @@ from pipeline.commands.progress import progress_bars
 def reproduce_cmd(
     recipe: str = options.recipe("small", "every stage's settings (small: CI-sized; paper: 26 + 17 "
                                                   "trajectories, 100 trials per method)."),
-    out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/<recipe name>): "
+    out: Optional[Path] = options.out_dir(None, help="Output directory (default: out/<recipe name>, with --seed out/<recipe name>-seed<SEED>): "
                                        "runs/<task>/, data/, mdes/, eval/, and recipe.json (the settings a rerun "
                                        "must match).", kind="reproduction"),
+    seed: Optional[int] = options.recipe_seed(),
     workers: int = options.count(1, "--workers", help="Episodes and trials run at once (local process pool)."),
     rounds: Optional[int] = options.count(None, "--rounds", help="Collect the recipe's episodes in this many "
                                           "rounds, each planned by ours with the MDEs of the round before "
@@ -43,11 +44,11 @@ def reproduce_cmd(
     from pipeline.recipe import load_recipe
     from pipeline.reproduce import reproduce
 
-    rec = load_recipe(recipe)
+    rec, suffix = options.reseeded(load_recipe(recipe), seed)
     if sim_workers:  # the option overrides both stages' recipe keys
         rec = replace(rec, collect=replace(rec.collect, sim_workers=sim_workers),
                       eval=replace(rec.eval, sim_workers=sim_workers))
-    out = out or options.check_out_dir(Path("out") / rec.name, "reproduction")
+    out = out or options.check_out_dir(Path("out") / f"{rec.name}{suffix}", "reproduction")
     console = Console()
     plan = options.overrides(rec.rounds, rounds=rounds, one_shot=one_shot)
     if one_shot and plan.rounds == 1:  # nothing to compare one-shot collection with
