@@ -220,22 +220,25 @@ def rp_merged(changed: dict) -> dict:
 
 
 @pytest.mark.parametrize("command, args, module, name", [
-    ("reproduce", [], "pipeline.reproduce.collect", "tiny"),
+    ("reproduce", [], "pipeline.reproduce.reproduce", "tiny"),
     ("reproduce", ["--rounds", "2"], "pipeline.rounds.reproduce_rounds", "tiny"),
     ("learning-curve", ["--fractions", "1"], "pipeline.curve.learning_curve", "curve-tiny")])
-def test_a_whole_loop_takes_seed_in_place_of_its_recipes_and_names_its_default_directory_after_it(
+def test_a_whole_loop_takes_seed_and_trials_in_place_of_its_recipes_and_names_its_default_directory_after_the_seed(
         command, args, module, name, tmp_path, monkeypatch, capsys):
-    seen: list[tuple[int, Path]] = []
-    record = {"pipeline.reproduce.collect": lambda args, kwargs: (args[0].seed, args[0].run_dir.parent.parent),
-              "pipeline.rounds.reproduce_rounds": lambda args, kwargs: (args[0].seed, args[1]),
-              "pipeline.curve.learning_curve": lambda args, kwargs: (args[0].recipe.seed, args[0].out)}[module]
+    seen: list[tuple] = []  # (the recipe a stage was given, its output directory)
+    if command == "learning-curve":  # learning_curve(CurveRequest), the others (recipe, out, ...)
+        record = lambda args, kwargs: (args[0].recipe, args[0].out)  # noqa: E731
+    else:
+        record = lambda args, kwargs: (args[0], args[1])  # noqa: E731
     monkeypatch.setattr(module, _record_seed(seen, record))
     monkeypatch.chdir(tmp_path)
-    Path("tiny.toml").write_text("seed = 5\n[collect.episodes]\nrod-in-box = 2\n")
-    for extra in ([], ["--seed", "9"], ["--seed", "0"]):
+    Path("tiny.toml").write_text("seed = 5\n[collect.episodes]\nrod-in-box = 2\n[eval]\ntrials = 6\n")
+    for extra in ([], ["--seed", "9"], ["--seed", "0", "--trials", "3"], ["--trials", "4"]):
         code, text = run_cli(monkeypatch, capsys, command, "--recipe", "tiny.toml", "--quiet", *args, *extra)
         assert (code, text.strip().splitlines()[-1]) == (2, "error: recorded"), text
-    assert [(s, str(out)) for s, out in seen] == [
-        (5, f"out/{name}"), (9, f"out/{name}-seed9"), (0, f"out/{name}-seed0")]
-    code, text = run_cli(monkeypatch, capsys, command, "--recipe", "tiny.toml", "--seed", "-1", *args)
-    assert code == 2 and "--seed" in text and len(seen) == 3
+    assert [(rec.seed, rec.eval.trials, rec.collect.episodes, str(out)) for rec, out in seen] == [
+        (5, 6, {BOX: 2}, f"out/{name}"), (9, 6, {BOX: 2}, f"out/{name}-seed9"),
+        (0, 3, {BOX: 2}, f"out/{name}-seed0"), (5, 4, {BOX: 2}, f"out/{name}")]
+    for bad in (["--seed", "-1"], ["--trials", "0"]):
+        code, text = run_cli(monkeypatch, capsys, command, "--recipe", "tiny.toml", *bad, *args)
+        assert code == 2 and bad[0] in text and len(seen) == 4

@@ -26,6 +26,7 @@ def learning_curve_cmd(
     methods: str = typer.Option("ours", "--methods", help="Comma-separated planning methods to evaluate at "
                                 "every point."),
     seed: Optional[int] = options.recipe_seed(),
+    trials: Optional[int] = options.recipe_trials(),
     workers: int = options.count(1, "--workers", help="Episodes and trials run at once (local process pool)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bars."),
 ) -> None:
@@ -35,7 +36,7 @@ def learning_curve_cmd(
     from pipeline.curve import CurveRequest, learning_curve
     from pipeline.recipe import load_recipe
 
-    rec, suffix = options.reseeded(load_recipe(recipe), seed)
+    rec, suffix = options.whole_loop_recipe(load_recipe(recipe), seed, trials)
     out = out or options.check_out_dir(Path("out") / f"curve-{rec.name}{suffix}", "reproduction")
     req = CurveRequest(rec, out, fractions, methods, workers)
     console = Console()

@@ -3,8 +3,8 @@ any work starts (click's range check or the callback below raises a usage error,
 `pipeline.cli.main` prints as one line).
 
 - `seed`: an integer >= 0 (seeds feed numpy's SeedSequence, which takes no negative entropy);
-  `stage_seed`, a stage's, defaults to its recipe's seed (`seed_of`); `recipe_seed`, a whole loop's,
-  replaces its recipe's (`reseeded`).
+  `stage_seed`, a stage's, defaults to its recipe's seed (`seed_of`); `recipe_seed` and `recipe_trials`, a
+  whole loop's, replace its recipe's (`whole_loop_recipe`).
 - `count`: an integer >= 1 by default (episodes, trials, workers, epochs) or >= 0 (patience, noise);
   `recipe_count`, a stage's budget, defaults to its recipe's.
 - `overrides`: a config with the options that were given; the defaults live in the config classes.
@@ -55,12 +55,20 @@ def recipe_seed() -> Any:
                       "seeds. Given, the default output directory's name ends in -seed<SEED>.")
 
 
-def reseeded(recipe: Any, given: int | None) -> tuple[Any, str]:
-    """The recipe with --seed as its base seed when given, and the suffix of its default output directory
-    (so a seed sweep does not meet the recipe's own run, which a rerun would refuse as another seed)."""
-    if given is None:
+def recipe_trials() -> Any:
+    """--trials of a command that runs a whole recipe: not given, the recipe's eval.trials."""
+    return count(None, "--trials", help="Held-out trials per method and task of every evaluation the recipe "
+                                        "runs, in place of its eval.trials.")
+
+
+def whole_loop_recipe(recipe: Any, seed: int | None, trials: int | None) -> tuple[Any, str]:
+    """The recipe with the --seed and --trials given, and the suffix of its default output directory: a
+    seed sweep's runs do not meet the recipe's own run, which a rerun would refuse as another seed."""
+    if trials is not None:
+        recipe = replace(recipe, eval=replace(recipe.eval, trials=trials))
+    if seed is None:
         return recipe, ""
-    return replace(recipe, seed=given), f"-seed{given}"
+    return replace(recipe, seed=seed), f"-seed{seed}"
 
 
 def recipe_count(given: int | None, recipe: Any, option: str, what: str, value: Callable[[Any], int | None]) -> int:

@@ -23,6 +23,7 @@ def reproduce_cmd(
                                        "runs/<task>/, data/, mdes/, eval/, and recipe.json (the settings a rerun "
                                        "must match).", kind="reproduction"),
     seed: Optional[int] = options.recipe_seed(),
+    trials: Optional[int] = options.recipe_trials(),
     workers: int = options.count(1, "--workers", help="Episodes and trials run at once (local process pool)."),
     rounds: Optional[int] = options.count(None, "--rounds", help="Collect the recipe's episodes in this many "
                                           "rounds, each planned by ours with the MDEs of the round before "
@@ -44,7 +45,7 @@ def reproduce_cmd(
     from pipeline.recipe import load_recipe
     from pipeline.reproduce import reproduce
 
-    rec, suffix = options.reseeded(load_recipe(recipe), seed)
+    rec, suffix = options.whole_loop_recipe(load_recipe(recipe), seed, trials)
     if sim_workers:  # the option overrides both stages' recipe keys
         rec = replace(rec, collect=replace(rec.collect, sim_workers=sim_workers),
                       eval=replace(rec.eval, sim_workers=sim_workers))
