@@ -26,6 +26,23 @@ def count(minimum: int) -> Callable[[str], int]:
     return integer
 
 
+def seed_list(text: str) -> tuple[int, ...]:
+    """An argparse type: comma-separated seeds (integers >= 0) or ranges A-B (A <= B), none twice."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        first, dash, last = part.strip().partition("-")
+        try:
+            low, high = int(first), int(last if dash else first)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{part!r} is not a seed or a range A-B of seeds") from None
+        if low > high:
+            raise argparse.ArgumentTypeError(f"range {part!r} runs backwards")
+        seeds += range(low, high + 1)
+    if len(set(seeds)) < len(seeds):
+        raise argparse.ArgumentTypeError(f"a seed is given twice in {text!r}")
+    return tuple(seeds)
+
+
 def seconds(text: str) -> float:
     """An argparse type: a finite number of seconds > 0."""
     try:

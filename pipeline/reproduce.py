@@ -20,7 +20,7 @@ from pipeline.runs.schemas import RECIPE_FILE, RecipeRecord, validate
 from pipeline.runs.settings import first_difference, flat
 from pipeline.sole_writer import sole_writer
 from pipeline.train.trainer import train_all
-from planner.constants import SCHEMA_VERSION, TASKS
+from planner.constants import SCHEMA_VERSION, TASK_SKILLS, TASKS
 from planner.errors import UserError
 from planner.schema import read_json_file
 
@@ -77,7 +77,25 @@ def augment_stage(recipe: Recipe, run_dirs: list[Path], data: Path,
     """Tables from the runs' episodes (those `keep` accepts), labelled with the recipe's deviation;
     `pinned` episodes keep their splits."""
     sources = [e for e in load_runs(run_dirs) if keep is None or keep(e)]
-    return build_tables(sources, data, recipe.augment_config(), pinned=pinned)
+    dataset = build_tables(sources, data, recipe.augment_config(), pinned=pinned)
+    require_every_skill(recipe, dataset, sources, data)
+    return dataset
+
+
+def require_every_skill(recipe: Recipe, dataset: dict, sources: list[EpisodeTransitions], data: Path) -> None:
+    """Each of the recipe's tasks has rows of every skill it plans with: MDEs trained without a task's
+    rows of a skill cannot plan that task (its evaluation and the next round's collection would refuse
+    them), so the loop stops before training, naming what its episodes never executed (a small budget
+    whose plans were all not found, say)."""
+    for task in recipe_tasks(recipe):
+        have = {p["skill"] for p in dataset["pairs"].values() if task in p["tasks"]}
+        if missing := [s for s in TASK_SKILLS[task] if s not in have]:
+            n = sum(e.task == task for e in sources)
+            never = missing[0] if len(missing) == 1 else f"{', '.join(missing[:-1])} or {missing[-1]}"
+            raise UserError(f"{data}: the {n} {task} episodes its tables hold executed no {never}"
+                            f" (`pipe inspect` of their runs shows their plans), and MDEs without those rows cannot"
+                            f" plan {task}; collect more {task} episodes per stage (collect.episodes, or fewer "
+                            f"rounds or a larger fraction of them) into another --out")
 
 
 def train_stage(recipe: Recipe, data: Path, mdes: Path) -> dict:

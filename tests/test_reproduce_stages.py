@@ -14,6 +14,7 @@ from test_door import make_all_pairs
 from pipeline import reproduce as rp
 from pipeline.augment.source import EpisodeTransitions
 from pipeline.recipe import parse_recipe
+from planner.constants import TASK_SKILLS
 from planner.errors import UserError
 
 BOX, DRAWER = "rod-in-box", "rod-in-drawer"
@@ -25,6 +26,17 @@ def _recipe(episodes: dict[str, int]):
         "augment": {"n_noise": 2, "deviation": "paper"}, "train": {"max_epochs": 3, "dmax": "paper"},
         "eval": {"trials": 6, "methods": ["ours", "simulator-only"], "planner": {"max_expansions": 77}},
     }, "tiny.toml")
+
+
+def _pairs_of(*tasks: str, without: tuple[str, str] | None = None) -> dict:
+    """A dataset's pairs with rows of every skill of `tasks` (as every model labels each transition, a
+    skill's pairs all hold the same tasks), but `without`'s (task, skill)."""
+    pairs: dict = {}
+    for task in tasks:
+        for skill in TASK_SKILLS[task]:
+            if (task, skill) != without:
+                pairs.setdefault(skill, {"skill": skill, "tasks": []})["tasks"].append(task)
+    return pairs
 
 
 class _Stages:
@@ -42,7 +54,7 @@ class _Stages:
 
     def _build_tables(self, sources, data, config, pinned=None):
         self.calls.append(("augment", [s.episode for s in sources], data, config, pinned))
-        return {"tables": 9}
+        return {"tables": 9, "pairs": _pairs_of(BOX, DRAWER)}
 
     def _train_all(self, data, mdes, seed, config):
         self.calls.append(("train", data, mdes, seed, config))
@@ -69,7 +81,7 @@ def test_reproduce_runs_each_stage_on_the_recipes_settings_in_order(tmp_path, mo
     assert (ev.task, ev.mdes_dir, ev.trials, ev.out, ev.methods, ev.seed, ev.workers) == (
         BOX, tmp_path / "out" / "mdes", 6, tmp_path / "out" / "eval", ("ours", "simulator-only"), 5, 2)
     assert ev.planner.max_expansions == 77 and ev.sim_workers == 1
-    assert res.collected == {BOX: f"summary {BOX}"} and res.dataset == {"tables": 9}
+    assert res.collected == {BOX: f"summary {BOX}"} and res.dataset == {"tables": 9, "pairs": _pairs_of(BOX, DRAWER)}
     assert res.metrics == {"pairs": 4} and res.results == {BOX: "r"}
     assert res.stage_seconds == {"collect": 2.0, "augment": 3.0, "train": 7.0, "eval": 11.0}
     assert said == [f"collect {BOX}: 3 episodes", "augment", "train", f"eval {BOX}: 6 trials x 2 methods"]
@@ -99,6 +111,27 @@ def test_the_eval_stage_takes_other_methods_when_given(tmp_path, monkeypatch):
     make_all_pairs(tmp_path / "mdes")
     rp.eval_stage(_recipe({BOX: 2}), tmp_path / "mdes", tmp_path / "eval", methods=("ours",))
     assert [c[1].methods for c in stages.calls] == [("ours",)]
+
+
+@pytest.mark.parametrize("without", [(DRAWER, "lift-and-drop"), (DRAWER, "open-drawer"), (BOX, "pick")])
+def test_the_augment_stage_stops_the_loop_when_a_task_has_no_rows_of_a_skill_it_plans_with(tmp_path, monkeypatch,
+                                                                                          without):
+    _Stages(monkeypatch)
+    monkeypatch.setattr(rp, "build_tables", lambda *a, **k: {"pairs": _pairs_of(BOX, DRAWER, without=without)})
+    task, skill = without
+    with pytest.raises(UserError, match=f"the 2 {task} episodes its tables hold executed no {skill} .*cannot plan "
+                                        f"{task}; collect more {task} episodes"):
+        rp.augment_stage(_recipe({BOX: 2, DRAWER: 2}), [tmp_path / BOX, tmp_path / DRAWER], tmp_path / "data")
+    other = {BOX: DRAWER, DRAWER: BOX}[task]  # a recipe of the other task alone does not ask for them
+    rp.augment_stage(_recipe({other: 2}), [tmp_path / other], tmp_path / "data")
+
+
+def test_a_task_without_rows_at_all_is_named_with_every_skill_it_plans_with(tmp_path, monkeypatch):
+    _Stages(monkeypatch)
+    monkeypatch.setattr(rp, "build_tables", lambda *a, **k: {"pairs": _pairs_of(BOX)})
+    with pytest.raises(UserError, match=f"the 2 {DRAWER} episodes its tables hold executed no open-drawer, "
+                                        "pick or lift-and-drop "):
+        rp.augment_stage(_recipe({BOX: 2, DRAWER: 2}), [tmp_path / BOX, tmp_path / DRAWER], tmp_path / "data")
 
 
 @pytest.mark.parametrize("name, path", [("runs", "runs"), ("data", "data"), ("mdes", "mdes"), ("eval", "eval")])
