@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from pipeline.atomic import write_bytes
+from pipeline.commands.options import seed_of
 from pipeline.recipe import load_recipe
 from pipeline.rounds import RoundsPlan
 from planner.errors import UserError
@@ -111,8 +112,7 @@ def _sweep(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Sweep:
     except UserError as e:
         ap.error(str(e))
     return Sweep(args.recipe, plan, args.seeds, args.between_trials, args.trials,
-                 recipe.seed if args.training_seed is None else args.training_seed,
-                 recipe.seed if args.eval_seed is None else args.eval_seed, args.workers, work)
+                 seed_of(args.training_seed, recipe), seed_of(args.eval_seed, recipe), args.workers, work)
 
 
 def main() -> None:
