@@ -21,6 +21,7 @@ the MDEs are retrained on every round's episodes, earlier episodes keeping their
     OUT/ROUND_k/committee/seed_<s>/  with a committee: the other members, for round k+1's exploration
     OUT/ROUND_k/round.json     written last: a finished round, skipped on resume
     OUT/ONE_SHOT/              with `one_shot`: the same budgets collected in one shot, for comparison
+                               (ONE_SHOT/size_k/round.json: its budget k finished, skipped on resume)
     OUT/rounds.json, OUT/rounds.png, OUT/report.md (with the labels each round's episodes gave,
                                pipeline.round_labels)
 """
@@ -39,7 +40,7 @@ from pipeline.reproduce import (
     ReproduceLayout, augment_stage, claim_output, eval_stage, recipe_tasks, train_stage,
 )
 from pipeline.round_labels import labels_table, round_labels
-from pipeline.runs.schemas import RoundInfo, validate
+from pipeline.runs.schemas import ONE_SHOT, ROUNDS, RoundInfo, validate
 from pipeline.runs.trials import read_trials
 from pipeline.sole_writer import sole_writer
 from pipeline.train.trainer import METRICS_FILE, train_all
@@ -51,16 +52,23 @@ ROUND_FILE = "round.json"
 ROUNDS_FILE = "rounds.json"
 
 
-def read_round(path: Path, round: int, episodes: dict[str, int]) -> dict:
-    """A finished round's round.json, checked against its schema and against the round and episode
-    budget this run expects of it (one line on damage, or a file of another run's round)."""
+def read_round(path: Path, round: int, episodes: dict[str, int], collection: str = ROUNDS) -> dict:
+    """A finished round's round.json (or one-shot collection's at that round's budget), checked against
+    its schema and against the round, episode budget and collection this run expects of it (one line
+    on damage, or a file of another run's round)."""
     fix = f"delete {path} to run that round again"
     info = read_json_file(path, UserError, fix)
     validate(RoundInfo, info, path, fix)
-    if info["round"] != round or info["episodes"] != episodes:
-        raise UserError(f"{path} holds round {info['round']} on {info['episodes']} episodes, not round {round} on "
-                        f"{episodes}: another recipe's rounds; choose another --out, or {fix}")
+    held = next((r["collection"] for r in info["rows"]), collection)  # the schema allows one collection a file
+    if info["round"] != round or info["episodes"] != episodes or held != collection:
+        raise UserError(f"{path} holds {_round_text(info['round'], info['episodes'], held)}, not "
+                        f"{_round_text(round, episodes, collection)}: another recipe's rounds; choose another "
+                        f"--out, or {fix}")
     return info
+
+
+def _round_text(round: int, episodes: dict[str, int], collection: str) -> str:
+    return f"round {round} on {episodes} episodes" + ("" if collection == ROUNDS else f" of {collection} collection")
 
 
 def round_sizes(total: int, rounds: int) -> list[int]:
@@ -183,7 +191,7 @@ def _reproduce_rounds(plan: RoundsPlan, one_shot: bool, workers: int, progress: 
             say(f"round {k}: train on {plan.budget(k)} episodes, evaluate {LEARNED}")
             dataset, results = _learn_and_eval(plan, lay.root, runs, pinned, None, workers, progress, say)
             finished = {"round": k, "episodes": plan.budget(k), "splits": dataset["splits"],
-                        "rows": point_rows(results, plan.budget(k), collection="rounds", round=k)}
+                        "rows": point_rows(results, plan.budget(k), collection=ROUNDS, round=k)}
             atomic.write_json(done, finished)
         pinned = {e: s for s, eps in finished["splits"].items() for e in eps}
         rows += finished["rows"]
@@ -206,26 +214,38 @@ def _reproduce_rounds(plan: RoundsPlan, one_shot: bool, workers: int, progress: 
 
 def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[dict]:
     """The same budgets collected in one shot: round 0's episodes, then the recipe's rotation for the
-    rest (episodes of the same numbers and seeds); MDEs on each budget's prefix, ours evaluated."""
+    rest (episodes of the same numbers and seeds); MDEs on each budget's prefix, ours evaluated. Each
+    budget's round.json is written last, so a rerun skips the budgets already finished."""
     root = plan.one_shot_root
-    rest = {t: sum(plan.sizes(t)) - plan.sizes(t)[0] for t in plan.tasks}
-    for t in plan.tasks:
-        if rest[t]:
-            say(f"one-shot: collect {t}: {rest[t]} more episodes")
-            collect(CollectRequest(
-                run_dir=root / "runs" / t, task=t, episodes=rest[t], seed=plan.recipe.seed, workers=workers,
-                config=plan.recipe.collect, recipe_name=plan.recipe.name, first_index=plan.sizes(t)[0],
-                sim_workers=plan.recipe.collect.sim_workers,
-            ), progress=progress)
-    runs = [plan.layout(0).run(t) for t in plan.tasks] + [root / "runs" / t for t in plan.tasks if rest[t]]
     first = read_round(plan.layout(0).root / ROUND_FILE, 0, plan.budget(0))
-    rows = [dict(r, collection="one-shot") for r in first["rows"]]
-    for k in range(1, plan.rounds):
+    rows = [dict(r, collection=ONE_SHOT) for r in first["rows"]]
+    done = {k: plan.one_shot_layout(k).root / ROUND_FILE for k in range(1, plan.rounds)}
+    rest = {t: sum(plan.sizes(t)) - plan.sizes(t)[0] for t in plan.tasks}
+    runs = [plan.layout(0).run(t) for t in plan.tasks] + [root / "runs" / t for t in plan.tasks if rest[t]]
+    if all(path.is_file() for path in done.values()):
+        say("one-shot: done earlier")
+    else:
+        for t in plan.tasks:
+            if rest[t]:
+                say(f"one-shot: collect {t}: episodes {plan.sizes(t)[0]} to {sum(plan.sizes(t)) - 1}")
+                collect(CollectRequest(
+                    run_dir=root / "runs" / t, task=t, episodes=rest[t], seed=plan.recipe.seed, workers=workers,
+                    config=plan.recipe.collect, recipe_name=plan.recipe.name, first_index=plan.sizes(t)[0],
+                    sim_workers=plan.recipe.collect.sim_workers,
+                ), progress=progress)
+    for k, path in done.items():
         budget = plan.budget(k)
-        say(f"one-shot: train on {budget} episodes, evaluate {LEARNED}")
-        _, results = _learn_and_eval(plan, plan.one_shot_layout(k).root, runs, None,
-                                     lambda e, b=budget: episode_index(e) < b[e.task], workers, progress, say)
-        rows += point_rows(results, budget, collection="one-shot", round=k)
+        if path.is_file():
+            finished = read_round(path, k, budget, collection=ONE_SHOT)
+        else:
+            say(f"one-shot: train on {budget} episodes, evaluate {LEARNED}")
+            dataset, results = _learn_and_eval(plan, plan.one_shot_layout(k).root, runs, None,
+                                               lambda e, b=budget: episode_index(e) < b[e.task], workers,
+                                               progress, say)
+            finished = {"round": k, "episodes": budget, "splits": dataset["splits"],
+                        "rows": point_rows(results, budget, collection=ONE_SHOT, round=k)}
+            atomic.write_json(path, finished)
+        rows += finished["rows"]
     return rows
 
 
@@ -234,9 +254,9 @@ def _labels(plan: RoundsPlan, one_shot: bool) -> list[dict]:
     its full budget's dataset, counted by the same episode numbers (round 0's are the same episodes)."""
     firsts = {t: [plan.first(t, k) for k in range(plan.rounds + 1)] for t in plan.tasks}
     last = plan.rounds - 1
-    labels = round_labels(plan.layout(last).data, firsts, "rounds")
+    labels = round_labels(plan.layout(last).data, firsts, ROUNDS)
     if one_shot and last > 0:
-        labels += round_labels(plan.one_shot_layout(last).data, firsts, "one-shot")
+        labels += round_labels(plan.one_shot_layout(last).data, firsts, ONE_SHOT)
     return labels
 
 

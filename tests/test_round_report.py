@@ -89,7 +89,7 @@ def test_a_finished_round_is_read_only_as_the_round_and_budget_expected_of_it(tm
     assert rounds.read_round(path, 1, budget) == info
     with pytest.raises(UserError) as e:
         rounds.read_round(path, 2, budget)
-    assert str(e.value) == (f"{path} holds round 1 on {budget} episodes, not round 2 on {budget}: another recipe's "
+    assert str(e.value) == (f"{path} holds round 1 on {budget} episodes, not round 2 on {budget} episodes: another recipe's "
                             f"rounds; choose another --out, or delete {path} to run that round again")
     with pytest.raises(UserError, match="holds round 1 on .* episodes, not round 1 on"):
         rounds.read_round(path, 1, {BOX: 5, DRAWER: 4})

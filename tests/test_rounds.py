@@ -193,6 +193,17 @@ def test_a_killed_run_resumes_in_its_round_and_leaves_earlier_rounds_untouched(t
                                                                          (False, False)]  # then one-shot's
 
 
+def test_a_finished_run_reruns_without_collecting_training_or_rewriting_one_shot(two_rounds, job_workers):
+    recipe, out, summary, _, _ = two_rounds
+    before = {p: p.stat().st_mtime_ns for p in (out / "ONE_SHOT").rglob("*") if p.is_file()}
+    assert out / "ONE_SHOT" / "size_1" / ROUND_FILE in before
+    said: list[str] = []
+    again = reproduce_rounds(recipe, out, 2, one_shot=True, workers=job_workers, say=said.append)
+    assert said == ["round 0: done earlier", "round 1: done earlier", "one-shot: done earlier"]
+    assert {p: p.stat().st_mtime_ns for p in (out / "ONE_SHOT").rglob("*") if p.is_file()} == before
+    assert json.loads(json.dumps(again)) == json.loads(json.dumps(summary))
+
+
 def test_rounds_collect_the_budget_with_ours_and_record_who_planned(two_rounds):
     recipe, out, summary, _, _ = two_rounds
     for task, total in recipe.collect.episodes.items():
@@ -316,7 +327,8 @@ def test_a_damaged_round_file_is_one_line_naming_the_fix(two_rounds, tmp_path):
                    json.dumps({**good, "splits": {**good["splits"], "test": [episode]}}),  # one episode, two splits
                    json.dumps({**good, "rows": [{**row, "round": 1}]}),  # another round's row
                    json.dumps({**good, "rows": [{k: v for k, v in row.items() if k != "collection"}]}),
-                   json.dumps({**good, "rows": [{**row, "planning_time_s_median": None}]})):
+                   json.dumps({**good, "rows": [{**row, "planning_time_s_median": None}]}),
+                   json.dumps({**good, "rows": [row, {**row, "collection": "one-shot"}]})):  # both collections
         bad.write_text(damage)
         with pytest.raises(UserError, match="delete .*round.json to run that round again"):
             rounds_mod.read_round(bad, 0, good["episodes"])
@@ -326,6 +338,8 @@ def test_a_damaged_round_file_is_one_line_naming_the_fix(two_rounds, tmp_path):
     for k, episodes in ((1, good["episodes"]), (0, {t: n + 1 for t, n in good["episodes"].items()})):
         with pytest.raises(UserError, match="another recipe's rounds; choose another --out, or delete"):
             rounds_mod.read_round(bad, k, episodes)
+    with pytest.raises(UserError, match="episodes, not round 0 on .* episodes of one-shot collection: another"):
+        rounds_mod.read_round(bad, 0, good["episodes"], collection="one-shot")  # a rounds file where one-shot's is
 
 
 def test_a_rounds_row_carries_the_trusted_and_wrong_interval_and_rows_without_it_still_read(two_rounds, tmp_path):

@@ -303,10 +303,14 @@ class CurveRow(_Strict):
     planning_time_s_median: NonNegative
 
 
-class RoundRow(CurveRow):
-    """A row of a collection round: ours after that round, on every round's episodes so far."""
+ROUNDS, ONE_SHOT = COLLECTIONS = ("rounds", "one-shot")  # how the episodes a round's MDEs learnt from were collected
 
-    collection: one_of(("rounds",), "collection")
+
+class RoundRow(CurveRow):
+    """A row of a collection round: ours after that round, on every round's episodes so far (or, for
+    one-shot collection, on as many episodes collected at once)."""
+
+    collection: one_of(COLLECTIONS, "collection")
     round: Count
 
 
@@ -322,7 +326,8 @@ class RecipeRecord(_Strict):
 
 
 class RoundInfo(_Strict):
-    """ROUND_k/round.json: a finished collection round (pipeline/rounds.py), written last."""
+    """ROUND_k/round.json: a finished collection round (pipeline/rounds.py), written last; also
+    ONE_SHOT/size_k/round.json, one-shot collection at round k's budget."""
 
     round: Count
     episodes: dict[TaskName, Count]
@@ -332,6 +337,8 @@ class RoundInfo(_Strict):
     @model_validator(mode="after")
     def _one_round(self) -> "RoundInfo":
         check_one_split_each(self.splits)
+        if len({r.collection for r in self.rows}) > 1:
+            raise ValueError("rows of both collections, rounds and one-shot, in one round's file")
         for r in self.rows:
             if r.round != self.round or r.episodes != self.episodes:
                 raise ValueError(f"a row of round {r.round} on {r.episodes} episodes in round {self.round}'s file")
