@@ -2,20 +2,24 @@
 seeds, from nothing: the measurement of docs/results.md's "Four more collection seeds".
 
     ./run python benchmarks/collection_seeds.py --seeds 2025-2028 [--recipe paper-rounds-committee-kept]
-        [--rounds K] [--between-trials 4] [--trials 300] [--training-seed S] [--eval-seed S]
+        [--rounds K] [--between-trials 4] [--trials 300] [--training-seeds 2021,...] [--eval-seed S]
         [--workers 2] [--work DIR]
 
 For each collection seed S: `pipe reproduce --recipe R --seed S --one-shot` (the recipe's rounds and
 one-shot collection of the same budgets; each round's own evaluation runs --between-trials trials,
 which the episodes do not depend on), then each collection's final episodes trained again pooled
-(`pipe train --pooled --dmax tested`, the paper's design, which pools both tasks) and evaluated with
-ours on the same --trials held-out trials per task (`pipe eval --methods ours`). Last, per task,
-`pipe compare` of every seed's pair, one-shot first: each seed's table, then the pooled one, whose
-trusted-and-wrong test is stratified by seed. Every step is a `pipe` command, and each resumes: after a
-stop, the same call finishes what was left.
+(`pipe train --pooled --dmax tested`, the paper's design, which pools both tasks) with each training
+seed and evaluated with ours on the same --trials held-out trials per task (`pipe eval --methods
+ours`). Last, per task, `pipe compare` of every pair, one-shot first, by collection seed and then
+training seed: each pair's table, then the pooled one, whose trusted-and-wrong test is stratified by
+pair. More than one training seed tells what a seed's episodes teach from what one training run
+happened to learn (docs/results.md: collection seed 2030's verdict turns with the training seed).
+Every step is a `pipe` command, and each resumes: after a stop, the same call finishes what was
+left, and a later call with more seeds or training seeds runs only what they add.
 
 Output under WORK (default out/collection-seeds-<recipe>): seed-S/ (the reproduction), its
-final-one-shot/ and final-rounds/ (mdes/, eval-<task>/), and compare-<task>.txt and .json.
+final-one-shot-train<T>/ and final-rounds-train<T>/ (mdes/, eval-<task>/), and compare-<task>.txt
+and .json.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ class Sweep:
     seeds: tuple[int, ...]
     between_trials: int
     trials: int
-    training_seed: int
+    training_seeds: tuple[int, ...]
     eval_seed: int
     workers: int
     work: Path
@@ -62,8 +66,12 @@ class Sweep:
         last = plan.rounds - 1
         return (plan.layout(last) if side == "rounds" else plan.one_shot_layout(last)).data
 
-    def final_eval(self, seed: int, side: str, task: str) -> Path:
-        return self.home(seed) / f"final-{side}" / f"eval-{task}"
+    def final(self, seed: int, side: str, training_seed: int) -> Path:
+        """One collection's final MDEs and their evaluations, trained with one training seed."""
+        return self.home(seed) / f"final-{side}-train{training_seed}"
+
+    def final_eval(self, seed: int, side: str, training_seed: int, task: str) -> Path:
+        return self.final(seed, side, training_seed) / f"eval-{task}"
 
 
 def seed_commands(sweep: Sweep, seed: int) -> list[list[str]]:
@@ -72,19 +80,23 @@ def seed_commands(sweep: Sweep, seed: int) -> list[list[str]]:
     commands = [["reproduce", "--recipe", sweep.recipe, "--seed", str(seed), "--rounds", str(sweep.plan.rounds),
                  "--one-shot", "--trials", str(sweep.between_trials), "--workers", str(sweep.workers),
                  "--out", str(home), "--quiet"]]
-    for side in SIDES:
-        mdes = home / f"final-{side}" / "mdes"
-        commands.append(["train", str(sweep.final_data(seed, side)), "--out", str(mdes), "--recipe", sweep.recipe,
-                         "--pooled", "--dmax", "tested", "--seed", str(sweep.training_seed), "--quiet"])
-        commands += [["eval", "--task", task, "--mdes", str(mdes), "--recipe", sweep.recipe, "--methods", "ours",
-                      "--seed", str(sweep.eval_seed), "--trials", str(sweep.trials), "--workers", str(sweep.workers),
-                      "--out", str(sweep.final_eval(seed, side, task)), "--quiet"] for task in sweep.tasks]
+    for training_seed in sweep.training_seeds:
+        for side in SIDES:
+            mdes = sweep.final(seed, side, training_seed) / "mdes"
+            commands.append(["train", str(sweep.final_data(seed, side)), "--out", str(mdes), "--recipe",
+                             sweep.recipe, "--pooled", "--dmax", "tested", "--seed", str(training_seed), "--quiet"])
+            commands += [["eval", "--task", task, "--mdes", str(mdes), "--recipe", sweep.recipe, "--methods", "ours",
+                          "--seed", str(sweep.eval_seed), "--trials", str(sweep.trials), "--workers",
+                          str(sweep.workers), "--out", str(sweep.final_eval(seed, side, training_seed, task)),
+                          "--quiet"] for task in sweep.tasks]
     return commands
 
 
 def compare_command(sweep: Sweep, task: str) -> list[str]:
-    """`pipe compare` of every seed's one-shot and rounds evaluation of `task`, in seed order."""
-    return ["compare", *(str(sweep.final_eval(s, side, task)) for s in sweep.seeds for side in SIDES)]
+    """`pipe compare` of each collection seed's and training seed's one-shot and rounds evaluation of
+    `task`, by collection seed and then training seed."""
+    return ["compare", *(str(sweep.final_eval(s, side, t, task)) for s in sweep.seeds
+                         for t in sweep.training_seeds for side in SIDES)]
 
 
 def _run(args: list[str], capture: bool = False) -> str:
@@ -112,7 +124,7 @@ def _sweep(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Sweep:
     except UserError as e:
         ap.error(str(e))
     return Sweep(args.recipe, plan, args.seeds, args.between_trials, args.trials,
-                 seed_of(args.training_seed, recipe), seed_of(args.eval_seed, recipe), args.workers, work)
+                 args.training_seeds or (seed_of(None, recipe),), seed_of(args.eval_seed, recipe), args.workers, work)
 
 
 def main() -> None:
@@ -123,7 +135,9 @@ def main() -> None:
     ap.add_argument("--rounds", type=count(2), help="rounds per collection (default: the recipe's)")
     ap.add_argument("--between-trials", type=count(1), default=4, help="trials of each round's own evaluation")
     ap.add_argument("--trials", type=count(1), default=300, help="held-out trials per task of the final evaluations")
-    ap.add_argument("--training-seed", type=count(0), help="seed of the final trainings (default: the recipe's)")
+    ap.add_argument("--training-seeds", type=seed_list,
+                    help="seeds of the final trainings, e.g. 2021-2023: each trains both collections again "
+                    "and is a pair of its own in the comparison (default: the recipe's seed)")
     ap.add_argument("--eval-seed", type=count(0), help="base seed of the held-out trials (default: the recipe's)")
     ap.add_argument("--workers", type=count(1), default=2, help="episodes and trials run at once")
     ap.add_argument("--work", type=Path, help="output folder (default: out/collection-seeds-<recipe name>)")

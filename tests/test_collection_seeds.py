@@ -28,7 +28,7 @@ def test_a_seed_list_refuses_what_is_not_seeds_or_names_one_twice(text):
 
 def _sweep(tmp_path, **given) -> cs.Sweep:
     args = dict(recipe="paper-rounds-committee-kept", rounds=None, seeds=(7, 3), between_trials=4, trials=300,
-                training_seed=None, eval_seed=None, workers=2, work=tmp_path)
+                training_seeds=None, eval_seed=None, workers=2, work=tmp_path)
     return cs._sweep(argparse.ArgumentParser(), argparse.Namespace(**{**args, **given}))
 
 
@@ -46,21 +46,36 @@ def test_each_seed_is_reproduced_then_both_final_collections_trained_and_evaluat
         assert train[train.index("--dmax") + 1] == "tested"
     evals = [s for s in steps if s[0] == "eval"]
     assert [(s[s.index("--task") + 1], s[s.index("--out") + 1]) for s in evals] == [
-        (task, str(home / f"final-{side}" / f"eval-{task}")) for side in ("one-shot", "rounds")
+        (task, str(home / f"final-{side}-train2021" / f"eval-{task}")) for side in ("one-shot", "rounds")
         for task in ("rod-in-box", "rod-in-drawer")]
+    assert [s[s.index("--mdes") + 1] for s in evals] == [
+        str(home / f"final-{side}-train2021" / "mdes") for side in ("one-shot", "rounds") for _ in range(2)]
     for s in evals:  # the same held-out trials on both sides
         assert (s[s.index("--seed") + 1], s[s.index("--trials") + 1], s[s.index("--methods") + 1]) == (
             "2021", "300", "ours")
 
 
 def test_the_comparison_pairs_each_seeds_one_shot_with_its_rounds_in_the_seeds_order(tmp_path):
-    sweep = _sweep(tmp_path, rounds=2, training_seed=5, eval_seed=6)
+    sweep = _sweep(tmp_path, rounds=2, training_seeds=(5,), eval_seed=6)
     assert cs.compare_command(sweep, "rod-in-box") == ["compare", *(
-        str(tmp_path / f"seed-{s}" / f"final-{side}" / "eval-rod-in-box") for s in (7, 3)
+        str(tmp_path / f"seed-{s}" / f"final-{side}-train5" / "eval-rod-in-box") for s in (7, 3)
         for side in ("one-shot", "rounds"))]
     assert sweep.final_data(3, "rounds") == tmp_path / "seed-3" / "ROUND_1" / "data"
     train, evaluate = cs.seed_commands(sweep, 3)[1:3]
     assert train[train.index("--seed") + 1] == "5" and evaluate[evaluate.index("--seed") + 1] == "6"
+
+
+def test_each_training_seed_trains_both_collections_again_and_makes_a_pair_of_its_own(tmp_path):
+    sweep = _sweep(tmp_path, training_seeds=(2022, 5))
+    steps = cs.seed_commands(sweep, 3)
+    trains = [s for s in steps if s[0] == "train"]
+    assert [(s[1], s[s.index("--seed") + 1], s[s.index("--out") + 1]) for s in trains] == [
+        (str(sweep.final_data(3, side)), str(t), str(tmp_path / "seed-3" / f"final-{side}-train{t}" / "mdes"))
+        for t in (2022, 5) for side in ("one-shot", "rounds")]
+    assert len([s for s in steps if s[0] == "reproduce"]) == 1  # the episodes are collected once
+    pairs = cs.compare_command(sweep, "rod-in-drawer")[1:]
+    assert pairs == [str(tmp_path / f"seed-{s}" / f"final-{side}-train{t}" / "eval-rod-in-drawer")
+                     for s in (7, 3) for t in (2022, 5) for side in ("one-shot", "rounds")]
 
 
 @pytest.mark.parametrize("given, words", [({"recipe": "small"}, "collects in one round"),
