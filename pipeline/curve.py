@@ -3,7 +3,8 @@
 The recipe's runs are collected once; each point trains MDEs on the first `fraction` of every
 task's episodes (episodes are independent, seeded by index, so a prefix is a smaller collection
 of the same kind) and evaluates the chosen methods on the recipe's held-out seeds, the same seeds
-at every point.
+at every point. curve.json and curve.png hold every point made in the output directory so far: a
+rerun with other fractions adds its points to the earlier ones (and makes again those it repeats).
 """
 
 from __future__ import annotations
@@ -23,10 +24,11 @@ from pipeline.reporting import SILENT, Reporter
 from pipeline.reproduce import (
     ReproduceLayout, augment_stage, claim_output, collect_stage, eval_stage, recipe_tasks, train_stage,
 )
+from pipeline.runs.schemas import CurveRecord, validate
 from pipeline.sole_writer import sole_writer
 from planner.errors import UserError
 from planner.methods import UniqueMethods
-from planner.schema import AtLeastOne, NumberText, comma_separated, request
+from planner.schema import AtLeastOne, NumberText, comma_separated, read_json_file, request
 
 CURVE_FILE = "curve.json"
 SERIES_MARKERS = ("o", "s", "^", "D", "v")
@@ -114,10 +116,24 @@ def _learning_curve(recipe: Recipe, out: Path, points: list[CurvePoint], methods
         results = eval_stage(recipe, root / "mdes", root / "eval", methods=methods, workers=workers,
                              progress=progress, say=say)
         rows += point_rows(results, pt.episodes, fraction=pt.fraction)
+    made = {tuple(pt.episodes.values()) for pt in points}
+    rows = sorted([r for r in earlier_points(out / CURVE_FILE) if tuple(r["episodes"].values()) not in made] + rows,
+                  key=lambda r: r["total_episodes"])  # stable: each point's rows keep their order
     curve = {"recipe": recipe.name, "seed": recipe.seed, "points": rows}
     atomic.write_json(out / CURVE_FILE, curve)
     plot_curve(rows, out / "curve.png")
     return curve
+
+
+def earlier_points(path: Path) -> list[dict]:
+    """The rows of curve.json as an earlier call left it (none before the first), checked against its
+    schema: claim_output has made sure that call had this recipe."""
+    if not path.is_file():
+        return []
+    fix = f"delete {path}; a rerun makes it again from this call's points"
+    record = read_json_file(path, UserError, fix)
+    validate(CurveRecord, record, path, fix)
+    return record["points"]
 
 
 def point_rows(results: dict, episodes: dict[str, int], **extra) -> list[dict]:

@@ -464,3 +464,26 @@ def test_a_learning_curve_trains_and_evaluates_each_point_on_its_prefix_of_one_c
         (f, n, m) for f, n in ((0.5, {BOX: 6, DRAWER: 2}), (1.0, {BOX: 12, DRAWER: 5})) for m in methods]
     assert (got["recipe"], got["seed"]) == ("r", 7)
     assert json.loads((tmp_path / curve.CURVE_FILE).read_text()) == got
+
+
+def test_a_rerun_with_other_fractions_adds_its_points_to_the_curve_and_makes_again_those_it_repeats(
+        tmp_path, monkeypatch):
+    successes = iter(range(1, 10))  # each evaluation its own count, to tell the points' rows apart
+
+    def evaluate(recipe, mdes, out, *, methods, workers, progress, say):
+        return {BOX: {m: _results(next(successes), 9) for m in methods}}
+
+    for stage in ("collect_stage", "augment_stage", "train_stage"):
+        monkeypatch.setattr(curve, stage, lambda *a, **k: None)
+    monkeypatch.setattr(curve, "eval_stage", evaluate)
+    monkeypatch.setattr(curve, "plot_curve", lambda rows, path: None)
+    recipe = _recipe({BOX: 12, DRAWER: 5})
+    curve.learning_curve(curve.CurveRequest(recipe, tmp_path, "0.5,1"))
+    got = curve.learning_curve(curve.CurveRequest(recipe, tmp_path, "0.25,1"))
+    assert [(r["fraction"], r["total_episodes"], r["successes"]) for r in got["points"]] == [
+        (0.25, 5, 3), (0.5, 8, 1), (1.0, 17, 4)]  # 0.5 kept from the first call, 1 made again
+    assert json.loads((tmp_path / curve.CURVE_FILE).read_text()) == got
+    for damage in ("{", json.dumps({**got, "points": [{**got["points"][0], "fraction": 0}]})):
+        (tmp_path / curve.CURVE_FILE).write_text(damage)
+        with pytest.raises(UserError, match="curve.json.*delete .*curve.json; a rerun makes it again"):
+            curve.learning_curve(curve.CurveRequest(recipe, tmp_path, "1"))

@@ -32,7 +32,8 @@ def learning_curve_cmd(
 ) -> None:
     """Collect the recipe's runs once, then for each fraction train MDEs on the first episodes of every
     run and evaluate the methods on the recipe's held-out seeds (the same at every point); writes
-    curve.json and curve.png. Rerunning resumes."""
+    curve.json and curve.png, which hold every point made in OUT so far (a rerun with other fractions
+    adds its points). Rerunning resumes."""
     from pipeline.curve import CurveRequest, learning_curve
     from pipeline.recipe import load_recipe
 

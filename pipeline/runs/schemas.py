@@ -303,6 +303,20 @@ class CurveRow(_Strict):
     planning_time_s_median: NonNegative
 
 
+class CurvePointRow(CurveRow):
+    """A row of a learning curve: at the first `fraction` of the recipe's episodes per task."""
+
+    fraction: float = Field(gt=0, le=1)
+
+
+class CurveRecord(_Strict):
+    """OUT/curve.json of `pipe learning-curve` (pipeline/curve.py): every point made in OUT so far."""
+
+    recipe: str
+    seed: Count
+    points: list[CurvePointRow]
+
+
 ROUNDS, ONE_SHOT = COLLECTIONS = ("rounds", "one-shot")  # how the episodes a round's MDEs learnt from were collected
 
 
