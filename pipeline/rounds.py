@@ -190,9 +190,7 @@ def _reproduce_rounds(plan: RoundsPlan, one_shot: bool, workers: int, progress: 
             runs = [plan.layout(j).run(t) for j in range(k + 1) for t in plan.tasks]
             say(f"round {k}: train on {plan.budget(k)} episodes, evaluate {LEARNED}")
             dataset, results = _learn_and_eval(plan, lay.root, runs, pinned, None, workers, progress, say)
-            finished = {"round": k, "episodes": plan.budget(k), "splits": dataset["splits"],
-                        "rows": point_rows(results, plan.budget(k), collection=ROUNDS, round=k)}
-            atomic.write_json(done, finished)
+            finished = _record_round(done, k, plan.budget(k), dataset, results, ROUNDS)
         pinned = {e: s for s, eps in finished["splits"].items() for e in eps}
         rows += finished["rows"]
         mdes = lay.mdes
@@ -210,6 +208,14 @@ def _reproduce_rounds(plan: RoundsPlan, one_shot: bool, workers: int, progress: 
     plot_curve(rows, plan.out / "rounds.png", series="collection", trusted_and_wrong=True)
     atomic.write_bytes(plan.out / "report.md", rounds_report(summary).encode())
     return summary
+
+
+def _record_round(path: Path, k: int, budget: dict[str, int], dataset: dict, results: dict, collection: str) -> dict:
+    """Write a finished round's round.json (last, so that a rerun skips the round) and return it."""
+    finished = {"round": k, "episodes": budget, "splits": dataset["splits"],
+                "rows": point_rows(results, budget, collection=collection, round=k)}
+    atomic.write_json(path, finished)
+    return finished
 
 
 def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[dict]:
@@ -242,9 +248,7 @@ def _one_shot(plan: RoundsPlan, workers: int, progress: Reporter, say) -> list[d
             dataset, results = _learn_and_eval(plan, plan.one_shot_layout(k).root, runs, None,
                                                lambda e, b=budget: episode_index(e) < b[e.task], workers,
                                                progress, say)
-            finished = {"round": k, "episodes": budget, "splits": dataset["splits"],
-                        "rows": point_rows(results, budget, collection=ONE_SHOT, round=k)}
-            atomic.write_json(path, finished)
+            finished = _record_round(path, k, budget, dataset, results, ONE_SHOT)
         rows += finished["rows"]
     return rows
 
