@@ -35,10 +35,11 @@ from pipeline.atomic import write_bytes
 from pipeline.commands.options import seed_of
 from pipeline.recipe import load_recipe
 from pipeline.rounds import RoundsPlan
+from pipeline.runs.schemas import ONE_SHOT, ROUNDS
 from planner.errors import UserError
 from arguments import count, seed_list  # benchmarks/ is on the path when a script runs
 
-SIDES = ("one-shot", "rounds")  # the order of each pair given to `pipe compare`: A, then B
+SIDES = (ONE_SHOT, ROUNDS)  # the order of each pair given to `pipe compare`: A, then B
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,7 @@ class Sweep:
         """The last round's tables: of all rounds' episodes (rounds), or of one shot of the whole budget."""
         plan = replace(self.plan, out=self.home(seed))
         last = plan.rounds - 1
-        return (plan.layout(last) if side == "rounds" else plan.one_shot_layout(last)).data
+        return (plan.layout(last) if side == ROUNDS else plan.one_shot_layout(last)).data
 
     def final(self, seed: int, side: str, training_seed: int) -> Path:
         """One collection's final MDEs and their evaluations, trained with one training seed."""

@@ -104,6 +104,7 @@ def learning_curve(req: CurveRequest, *, progress: Reporter = SILENT, say=lambda
 
 def _learning_curve(recipe: Recipe, out: Path, points: list[CurvePoint], methods: tuple[str, ...], workers: int,
                     progress: Reporter, say) -> dict:
+    earlier = earlier_points(out / CURVE_FILE)  # read first: a damaged file stops the call before any stage
     lay = ReproduceLayout(out)
     collect_stage(recipe, lay, workers=workers, progress=progress, say=say)
     runs = [lay.run(t) for t in recipe_tasks(recipe)]
@@ -117,7 +118,7 @@ def _learning_curve(recipe: Recipe, out: Path, points: list[CurvePoint], methods
                              progress=progress, say=say)
         rows += point_rows(results, pt.episodes, fraction=pt.fraction)
     made = {tuple(pt.episodes.values()) for pt in points}
-    rows = sorted([r for r in earlier_points(out / CURVE_FILE) if tuple(r["episodes"].values()) not in made] + rows,
+    rows = sorted([r for r in earlier if tuple(r["episodes"].values()) not in made] + rows,
                   key=lambda r: r["total_episodes"])  # stable: each point's rows keep their order
     curve = {"recipe": recipe.name, "seed": recipe.seed, "points": rows}
     atomic.write_json(out / CURVE_FILE, curve)

@@ -483,7 +483,10 @@ def test_a_rerun_with_other_fractions_adds_its_points_to_the_curve_and_makes_aga
     assert [(r["fraction"], r["total_episodes"], r["successes"]) for r in got["points"]] == [
         (0.25, 5, 3), (0.5, 8, 1), (1.0, 17, 4)]  # 0.5 kept from the first call, 1 made again
     assert json.loads((tmp_path / curve.CURVE_FILE).read_text()) == got
+    collected: list = []
+    monkeypatch.setattr(curve, "collect_stage", lambda *a, **k: collected.append(a))
     for damage in ("{", json.dumps({**got, "points": [{**got["points"][0], "fraction": 0}]})):
         (tmp_path / curve.CURVE_FILE).write_text(damage)
         with pytest.raises(UserError, match="curve.json.*delete .*curve.json; a rerun makes it again"):
             curve.learning_curve(curve.CurveRequest(recipe, tmp_path, "1"))
+    assert collected == []  # refused before any stage ran
