@@ -12,19 +12,21 @@ which the episodes do not depend on), then each collection's final episodes trai
 seed and evaluated with ours on the same --trials held-out trials per task (`pipe eval --methods
 ours`). Last, per task, `pipe compare` of every pair, one-shot first, by collection seed and then
 training seed: each pair's table, then the pooled one, whose trusted-and-wrong test is stratified by
-pair. More than one training seed tells what a seed's episodes teach from what one training run
+pair. The pairs are this call's, then those earlier calls finished in WORK (both evaluations' results
+written), so a sweep grown by later calls is compared whole. More than one training seed tells what a seed's episodes teach from what one training run
 happened to learn (docs/results.md: collection seed 2030's verdict turns with the training seed).
 Every step is a `pipe` command, and each resumes: after a stop, the same call finishes what was
 left, and a later call with more seeds or training seeds runs only what they add.
 
 Output under WORK (default out/collection-seeds-<recipe>): seed-S/ (the reproduction), its
 final-one-shot-train<T>/ and final-rounds-train<T>/ (mdes/, eval-<task>/), and compare-<task>.txt
-and .json.
+and .json (every pair in WORK).
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import subprocess
 import sys
 import time
@@ -35,7 +37,7 @@ from pipeline.atomic import write_bytes
 from pipeline.commands.options import seed_of
 from pipeline.recipe import load_recipe
 from pipeline.rounds import RoundsPlan
-from pipeline.runs.schemas import ONE_SHOT, ROUNDS
+from pipeline.runs.schemas import ONE_SHOT, RESULTS_FILE, ROUNDS
 from planner.errors import UserError
 from arguments import count, seed_list  # benchmarks/ is on the path when a script runs
 
@@ -93,11 +95,27 @@ def seed_commands(sweep: Sweep, seed: int) -> list[list[str]]:
     return commands
 
 
+def finished_pairs(sweep: Sweep, task: str) -> list[tuple[int, int]]:
+    """(collection seed, training seed) of each pair in WORK whose two evaluations of `task` finished
+    (results.json is written after an evaluation's last trial), by seed and then training seed."""
+    found = set()
+    for final in sweep.work.glob(f"seed-*/final-{ONE_SHOT}-train*"):
+        named = re.fullmatch(rf"seed-(\d+)/final-{ONE_SHOT}-train(\d+)", final.relative_to(sweep.work).as_posix())
+        if named is None:
+            continue
+        seed, training_seed = int(named[1]), int(named[2])
+        if all((sweep.final_eval(seed, side, training_seed, task) / RESULTS_FILE).is_file() for side in SIDES):
+            found.add((seed, training_seed))
+    return sorted(found)
+
+
 def compare_command(sweep: Sweep, task: str) -> list[str]:
     """`pipe compare` of each collection seed's and training seed's one-shot and rounds evaluation of
-    `task`, by collection seed and then training seed."""
-    return ["compare", *(str(sweep.final_eval(s, side, t, task)) for s in sweep.seeds
-                         for t in sweep.training_seeds for side in SIDES)]
+    `task`: this call's pairs by collection seed and then training seed, then the pairs earlier calls
+    finished in WORK."""
+    pairs = [(s, t) for s in sweep.seeds for t in sweep.training_seeds]
+    pairs += [p for p in finished_pairs(sweep, task) if p not in pairs]
+    return ["compare", *(str(sweep.final_eval(s, side, t, task)) for s, t in pairs for side in SIDES)]
 
 
 def _run(args: list[str], capture: bool = False) -> str:

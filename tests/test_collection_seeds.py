@@ -78,6 +78,26 @@ def test_each_training_seed_trains_both_collections_again_and_makes_a_pair_of_it
                      for s in (7, 3) for t in (2022, 5) for side in ("one-shot", "rounds")]
 
 
+def test_the_comparison_adds_the_pairs_earlier_calls_finished_in_the_work_folder(tmp_path):
+    sweep = _sweep(tmp_path, seeds=(7,), training_seeds=(5,))
+
+    def finish(seed, training_seed, sides=cs.SIDES, task="rod-in-drawer"):
+        for side in sides:
+            done = sweep.final_eval(seed, side, training_seed, task)
+            done.mkdir(parents=True)
+            (done / "results.json").write_text("{}")
+
+    finish(2, 5)
+    finish(2, 1)
+    finish(7, 5)  # this call's pair, listed once, first
+    finish(1, 5, sides=("one-shot",))  # rounds' evaluation unfinished: no pair
+    finish(4, 5, task="rod-in-box")  # the other task's
+    (tmp_path / "seed-x" / "final-one-shot-train5").mkdir(parents=True)  # not a name the sweep writes
+    pairs = cs.compare_command(sweep, "rod-in-drawer")[1:]
+    assert pairs == [str(sweep.final_eval(s, side, t, "rod-in-drawer"))
+                     for s, t in ((7, 5), (2, 1), (2, 5)) for side in ("one-shot", "rounds")]
+
+
 @pytest.mark.parametrize("given, words", [({"recipe": "small"}, "collects in one round"),
                                           ({"recipe": "small", "rounds": 9}, "cannot split 8 episodes"),
                                           ({"recipe": "nosuch"}, "not found")])
