@@ -68,6 +68,8 @@ def collect_stage(recipe: Recipe, lay: ReproduceLayout, *, workers: int = 1, pro
                              seed=recipe.seed, workers=workers, config=recipe.collect, recipe_name=recipe.name,
                              sim_workers=recipe.collect.sim_workers)
         out[task] = collect(req, progress=progress)
+        if not out[task].new:  # a rerun: the episodes were verified, none collected again
+            say(f"collect {task}: all {req.episodes} collected earlier")
     return out
 
 

@@ -107,10 +107,13 @@ def test_rerun_resumes_without_recollecting(small, job_workers):
     recipe, out, _ = small
     before = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*.mcap")}
     trials_before = (out / "eval" / "trials.jsonl").read_text()
-    result = reproduce(recipe, out, workers=job_workers)
+    said: list[str] = []
+    result = reproduce(recipe, out, workers=job_workers, say=said.append)
     after = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*.mcap")}
     assert before == after
     assert all(not s.new for s in result.collected.values())
+    assert {m for m in said if "collected earlier" in m} == {
+        f"collect {t}: all {n} collected earlier" for t, n in recipe.collect.episodes.items()}
     assert (out / "eval" / "trials.jsonl").read_text() == trials_before
 
 

@@ -4,6 +4,7 @@ The stages themselves run for real in test_reproduce.py."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -39,10 +40,16 @@ def _pairs_of(*tasks: str, without: tuple[str, str] | None = None) -> dict:
     return pairs
 
 
+@dataclass(frozen=True)
+class _Summary:  # a collection that added episodes (a rerun's adds none: pipeline.collect.runner.CollectSummary)
+    task: str
+    new: tuple = ("episode",)
+
+
 class _Stages:
     def __init__(self, monkeypatch):
         self.calls: list[tuple] = []
-        monkeypatch.setattr(rp, "collect", lambda req, progress: self.calls.append(("collect", req)) or f"summary {req.task}")
+        monkeypatch.setattr(rp, "collect", lambda req, progress: self.calls.append(("collect", req)) or _Summary(req.task))
         monkeypatch.setattr(rp, "load_runs", self._load_runs)
         monkeypatch.setattr(rp, "build_tables", self._build_tables)
         monkeypatch.setattr(rp, "train_all", self._train_all)
@@ -81,7 +88,7 @@ def test_reproduce_runs_each_stage_on_the_recipes_settings_in_order(tmp_path, mo
     assert (ev.task, ev.mdes_dir, ev.trials, ev.out, ev.methods, ev.seed, ev.workers) == (
         BOX, tmp_path / "out" / "mdes", 6, tmp_path / "out" / "eval", ("ours", "simulator-only"), 5, 2)
     assert ev.planner.max_expansions == 77 and ev.sim_workers == 1
-    assert res.collected == {BOX: f"summary {BOX}"} and res.dataset == {"tables": 9, "pairs": _pairs_of(BOX, DRAWER)}
+    assert res.collected == {BOX: _Summary(BOX)} and res.dataset == {"tables": 9, "pairs": _pairs_of(BOX, DRAWER)}
     assert res.metrics == {"pairs": 4} and res.results == {BOX: "r"}
     assert res.stage_seconds == {"collect": 2.0, "augment": 3.0, "train": 7.0, "eval": 11.0}
     assert said == [f"collect {BOX}: 3 episodes", "augment", "train", f"eval {BOX}: 6 trials x 2 methods"]
