@@ -67,3 +67,17 @@ def test_a_pair_list_names_known_pairs(text):
     import argparse
     with pytest.raises(argparse.ArgumentTypeError):
         mt._pair_list(text)
+
+
+@pytest.mark.parametrize("given, words", [
+    (["--collection", "m", "d"], "two or more --collection"),
+    (["--collection", "m", "nodata", "--collection", "m2", "d2"], "dataset.json not found"),
+    (["--collection", "m", "d", "--collection", "m2", "d2", "--pairs", "pick__nosuch"], "unknown pair"),
+])
+def test_what_cannot_be_judged_is_refused_in_one_line(tmp_path, monkeypatch, capsys, given, words):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["mde_transfer.py", *given])
+    with pytest.raises(SystemExit) as exc:
+        mt.main()
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and words in err and "Traceback" not in err
