@@ -26,6 +26,14 @@ def augment_cmd(
     deviation: Optional[str] = typer.Option(None, "--deviation", help="Deviation measure of the labels: "
                                             "'contact' (paper + a penalty per rod on the wrong support) or "
                                             "'paper' (overrides the recipe; default contact)."),
+    exclude: Optional[list[str]] = typer.Option(None, "--exclude", metavar="EPISODE", help="Leave this episode "
+                                                "out of the tables, by its id in dataset.json's splits (<run "
+                                                "directory name>/episode_NNNNNN); repeat for more. To measure what "
+                                                "one episode taught the MDEs: train and evaluate with and without it."),
+    splits_from: Optional[Path] = typer.Option(None, "--splits-from", metavar="DATA", help="Keep each episode in "
+                                               "the split another dataset (its dataset.json) gave it, so that tables "
+                                               "with and without an episode differ by that episode alone; episodes "
+                                               "it lacks are split among themselves, as collection rounds do."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Build one table per (skill, model): features, deviation label, split by episode (15 % test, then
@@ -33,7 +41,7 @@ def augment_cmd(
     and Gaussian noise (1 cm on state, 3 cm on parameter positions)."""
     from pipeline.augment.config import AugmentConfig
     from pipeline.augment.runs import load_runs
-    from pipeline.augment.tables import build_tables
+    from pipeline.augment.tables import build_tables, read_dataset
     from pipeline.recipe import load_recipe
     from pipeline.runs.kinds import require_run_dir
 
@@ -42,9 +50,16 @@ def augment_cmd(
     config = options.overrides(base, seed=options.seed_of(seed, rec), n_noise=n_noise, deviation=deviation)
     for run in runs:
         require_run_dir(run)
+    splits = read_dataset(splits_from)["splits"] if splits_from else None  # before the runs are read
     with progress_bars(quiet) as progress:
         sources = load_runs(runs, progress)
-    dataset = build_tables(sources, out, config)
+    unknown = sorted(set(exclude or ()) - {s.episode for s in sources})
+    if unknown:
+        raise typer.BadParameter(f"{unknown[0]} is no episode of the runs given (ids are <run directory "
+                                 f"name>/episode_NNNNNN, e.g. {sources[0].episode})", param_hint="--exclude")
+    sources = [s for s in sources if s.episode not in set(exclude or ())]
+    pinned = None if splits is None else {e: split for split, eps in splits.items() for e in eps}
+    dataset = build_tables(sources, out, config, pinned=pinned)
     table = Table(title=f"dataset: {out} (deviation: {config.deviation})")
     for col in ("pair", "train", "val", "test", "episodes train/val/test"):
         table.add_column(col, overflow="fold")
