@@ -13,8 +13,9 @@ seed and evaluated with ours on the same --trials held-out trials per task (`pip
 ours`). Last, per task, `pipe compare` of every pair, one-shot first, by collection seed and then
 training seed: each pair's table, then the pooled one, whose trusted-and-wrong test is stratified by
 pair. The pairs are this call's, then those earlier calls finished in WORK (both evaluations' results
-written), so a sweep grown by later calls is compared whole. More than one training seed tells what a seed's episodes teach from what one training run
-happened to learn (docs/results.md: collection seed 2030's verdict turns with the training seed).
+written), so a sweep grown by later calls is compared whole. More than one training seed tells what a
+seed's episodes teach from what one training run happened to learn (docs/results.md: collection seed
+2030's verdict turns with the training seed).
 Every step is a `pipe` command, and each resumes: after a stop, the same call finishes what was
 left, and a later call with more seeds or training seeds runs only what they add.
 

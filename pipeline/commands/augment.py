@@ -53,11 +53,12 @@ def augment_cmd(
     splits = read_dataset(splits_from)["splits"] if splits_from else None  # before the runs are read
     with progress_bars(quiet) as progress:
         sources = load_runs(runs, progress)
-    unknown = sorted(set(exclude or ()) - {s.episode for s in sources})
+    excluded = set(exclude or ())
+    unknown = sorted(excluded - {s.episode for s in sources})
     if unknown:
         raise typer.BadParameter(f"{unknown[0]} is no episode of the runs given (ids are <run directory "
                                  f"name>/episode_NNNNNN, e.g. {sources[0].episode})", param_hint="--exclude")
-    sources = [s for s in sources if s.episode not in set(exclude or ())]
+    sources = [s for s in sources if s.episode not in excluded]
     pinned = None if splits is None else {e: split for split, eps in splits.items() for e in eps}
     dataset = build_tables(sources, out, config, pinned=pinned)
     table = Table(title=f"dataset: {out} (deviation: {config.deviation})")
