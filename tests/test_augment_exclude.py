@@ -24,9 +24,9 @@ def test_an_excluded_episode_leaves_the_others_in_their_splits(eight, tmp_path, 
     assert run_cli(monkeypatch, capsys, "augment", str(eight), "--out", str(tmp_path / "all"), "--quiet")[0] == 0
     every = _splits(tmp_path / "all")
     gone = every["test"][0]  # an episode of the smallest split, so the rest could not be drawn alike by chance
-    code, _ = run_cli(monkeypatch, capsys, "augment", str(eight), "--out", str(tmp_path / "less"), "--quiet",
-                      "--exclude", gone, "--splits-from", str(tmp_path / "all"))
-    assert code == 0
+    code, text = run_cli(monkeypatch, capsys, "augment", str(eight), "--out", str(tmp_path / "less"), "--quiet",
+                         "--exclude", gone, "--splits-from", str(tmp_path / "all"))
+    assert code == 0 and f"left out: {gone}" in text
     assert _splits(tmp_path / "less") == {s: [e for e in eps if e != gone] for s, eps in every.items()}
     table = pd.read_parquet(tmp_path / "less" / "tables" / "pick__simulator.parquet")
     assert gone not in set(table["source_episode"]) and len(set(table["source_episode"])) == 7

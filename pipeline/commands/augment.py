@@ -70,6 +70,9 @@ def augment_cmd(
         table.add_row(name, str(rows.get("train", 0)), str(rows.get("val", 0)), str(rows.get("test", 0)),
                       "/".join(str(eps.get(s, 0)) for s in ("train", "val", "test")))
     Console().print(table)
+    if excluded:
+        Console().print(f"left out: {', '.join(sorted(excluded))}"
+                        + (f"; the others in their splits of {splits_from}" if splits_from else ""))
     untrainable = sorted(name for name, info in dataset["pairs"].items() if not info.get("rows", {}).get("train"))
     if untrainable:  # pipe train refuses such a pair; say so while the cause (too few episodes) is in view
         Console().print(f"[yellow]no train rows for {', '.join(untrainable)}: `pipe train` cannot fit them; collect "
