@@ -48,6 +48,7 @@ def transfer(collections: list[tuple[Path, Path]], pairs: list[str] | None, task
     """One row per collection, task and (skill, model) pair the task plans with."""
     datasets = [read_dataset(data) for _, data in collections]  # each checked once, as `pipe train` reads it
     sets = {(i, task): MDESet.load(mdes, task) for i, (mdes, _) in enumerate(collections) for task in tasks}
+    read: dict[str, list[pd.DataFrame]] = {}  # a pooled pair's table serves both tasks: read (and hashed) once
     out = []
     for task in tasks:
         for skill in TASK_SKILLS[task]:
@@ -55,8 +56,9 @@ def transfer(collections: list[tuple[Path, Path]], pairs: list[str] | None, task
                 name = pair_name(skill, model)
                 if pairs and name not in pairs:
                     continue
-                tables = [real_rows(data, name, ds) for (_, data), ds in zip(collections, datasets)]
-                tables = [t[t["task"] == task] if len(t) else t for t in tables]
+                if name not in read:
+                    read[name] = [real_rows(data, name, ds) for (_, data), ds in zip(collections, datasets)]
+                tables = [t[t["task"] == task] if len(t) else t for t in read[name]]
                 for i, (mdes, _) in enumerate(collections):
                     others = [t for j, t in enumerate(tables) if j != i and len(t)]
                     if not others:

@@ -31,6 +31,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pipeline import atomic
+from pipeline.augment.splits import episode_splits
 from pipeline.collect.runner import CollectRequest, collect
 from pipeline.curve import episode_index, plot_curve, point_rows
 from pipeline.evaluate.compare import compare_trials, trusted_and_wrong_text
@@ -191,7 +192,7 @@ def _reproduce_rounds(plan: RoundsPlan, one_shot: bool, workers: int, progress: 
             say(f"round {k}: train on {plan.budget(k)} episodes, evaluate {LEARNED}")
             dataset, results = _learn_and_eval(plan, lay.root, runs, pinned, None, workers, progress, say)
             finished = _record_round(done, k, plan.budget(k), dataset, results, ROUNDS)
-        pinned = {e: s for s, eps in finished["splits"].items() for e in eps}
+        pinned = episode_splits(finished["splits"])
         rows += finished["rows"]
         mdes = lay.mdes
     paired: list[dict] = []

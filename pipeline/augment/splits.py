@@ -22,7 +22,8 @@ from planner.constants import TEST_FRACTION, VAL_FRACTION
 
 MIN_EPISODES = 3  # one each for train, val and test
 
-__all__ = ["DatasetError", "MIN_EPISODES", "SPLITS", "Split", "extend_split", "split_counts", "split_episodes"]
+__all__ = ["DatasetError", "MIN_EPISODES", "SPLITS", "Split", "extend_split", "split_counts", "split_episodes",
+           "episode_splits"]
 
 
 @dataclass(frozen=True)
@@ -35,10 +36,15 @@ class Split:
 
     def of(self) -> dict[str, str]:
         """episode id -> split name."""
-        return {e: name for name in SPLITS for e in getattr(self, name)}
+        return episode_splits(self.as_dict())
 
     def as_dict(self) -> dict[str, list[str]]:
         return {name: list(getattr(self, name)) for name in SPLITS}
+
+
+def episode_splits(splits: Mapping[str, Iterable[str]]) -> dict[str, str]:
+    """episode id -> split name, from split name -> episode ids (dataset.json's `splits`)."""
+    return {e: name for name, episodes in splits.items() for e in episodes}
 
 
 def split_counts(n: int) -> tuple[int, int, int]:

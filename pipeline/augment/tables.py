@@ -22,7 +22,7 @@ from pipeline.augment.config import AugmentConfig
 from pipeline.augment.source import (
     DatasetError, EpisodeTransitions, PairRows, collect_rows,
 )
-from pipeline.augment.splits import SPLITS, extend_split, split_episodes
+from pipeline.augment.splits import SPLITS, episode_splits, extend_split, split_episodes
 from pipeline.runs.kinds import pointer
 from pipeline.runs.schemas import DATASET_FILE, TABLES_DIR, Dataset, table_file, validate
 from pipeline.runs.settings import first_difference
@@ -245,7 +245,7 @@ def load_table(data_dir: str | os.PathLike, name: str, dataset: dict | None = No
     if sorted(set(df["task"])) != entry["tasks"]:  # per-task training picks its rows by these
         raise DatasetError(f"{path} holds rows of {sorted(set(df['task']))}, {DATASET_FILE} says {entry['tasks']}; "
                            f"rebuild with `pipe augment`")
-    split_of = {e: name for name, episodes in dataset["splits"].items() for e in episodes}
+    split_of = episode_splits(dataset["splits"])
     moved = df["split"].to_numpy() != df["source_episode"].map(split_of).to_numpy()
     if moved.any():  # a row in another split than its episode's would leak between train and test
         row = df[moved].iloc[0]

@@ -41,6 +41,7 @@ def augment_cmd(
     and Gaussian noise (1 cm on state, 3 cm on parameter positions)."""
     from pipeline.augment.config import AugmentConfig
     from pipeline.augment.runs import load_runs
+    from pipeline.augment.splits import episode_splits
     from pipeline.augment.tables import build_tables, read_dataset
     from pipeline.recipe import load_recipe
     from pipeline.runs.kinds import require_run_dir
@@ -59,7 +60,7 @@ def augment_cmd(
         raise typer.BadParameter(f"{unknown[0]} is no episode of the runs given (ids are <run directory "
                                  f"name>/episode_NNNNNN, e.g. {sources[0].episode})", param_hint="--exclude")
     sources = [s for s in sources if s.episode not in excluded]
-    pinned = None if splits is None else {e: split for split, eps in splits.items() for e in eps}
+    pinned = None if splits is None else episode_splits(splits)
     dataset = build_tables(sources, out, config, pinned=pinned)
     table = Table(title=f"dataset: {out} (deviation: {config.deviation})")
     for col in ("pair", "train", "val", "test", "episodes train/val/test"):
